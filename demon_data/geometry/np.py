@@ -1,0 +1,69 @@
+"""The geometry functions for single, unbatched numpy arrays.
+
+Each wrapper adds a batch dimension to every array argument, runs the torch function in
+float64 on the CPU and returns numpy arrays without the batch dimension. Layouts are those
+of the torch functions minus the batch: depth ``[H, W]``, images ``[C, H, W]`` in [0, 1],
+flow ``[2, H, W]``, ``K``/``R`` ``[3, 3]``, ``t`` ``[3]``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy
+import torch
+
+from . import camera, checks, flow, poses, surface
+
+
+def _to_tensor(value):
+    if isinstance(value, numpy.ndarray):
+        return torch.from_numpy(numpy.asarray(value, dtype=numpy.float64))[None]
+    return value
+
+
+def _to_numpy(value):
+    if isinstance(value, torch.Tensor):
+        return value[0].numpy()
+    if isinstance(value, tuple):
+        return tuple(_to_numpy(item) for item in value)
+    return value
+
+
+def unbatched(function):
+    """Wrap a batched torch geometry function for single numpy arrays."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        args = [_to_tensor(arg) for arg in args]
+        kwargs = {name: _to_tensor(value) for name, value in kwargs.items()}
+        with torch.no_grad():
+            return _to_numpy(function(*args, **kwargs))
+
+    return wrapper
+
+
+depth_to_flow = unbatched(flow.depth_to_flow)
+flow_to_depth = unbatched(flow.flow_to_depth)
+warp = unbatched(flow.warp)
+depth_to_normals = unbatched(surface.depth_to_normals)
+backproject = unbatched(camera.backproject)
+visibility_mask = unbatched(checks.visibility_mask)
+visible_fraction = unbatched(checks.visible_fraction)
+photo_consistency_error = unbatched(checks.photo_consistency_error)
+depth_consistency = unbatched(checks.depth_consistency)
+triangulation_angles = unbatched(checks.triangulation_angles)
+median_triangulation_angle = unbatched(checks.median_triangulation_angle)
+optical_axis_angle = unbatched(checks.optical_axis_angle)
+relative_motion = unbatched(poses.relative_motion)
+angle_axis_to_matrix = unbatched(poses.angle_axis_to_matrix)
+matrix_to_angle_axis = unbatched(poses.matrix_to_angle_axis)
+rotation_angle = unbatched(poses.rotation_angle)
+camera_center = unbatched(poses.camera_center)
+look_at = unbatched(poses.look_at)
+pose_from_camera_to_world = unbatched(poses.pose_from_camera_to_world)
+
+
+def demon_intrinsics(width: int, height: int) -> numpy.ndarray:
+    """DeMoN's intrinsics ``[3, 3]`` as a numpy array."""
+    return camera.demon_intrinsics(width, height).numpy()

@@ -1,0 +1,147 @@
+"""The scene description handed to the Blender backend (and to the ray caster).
+
+Units are scene units (the Scenes11 sampler thinks of them as metres, but nothing is
+calibrated). Poses follow CONVENTIONS.md section 1: cameras are OpenCV world-to-camera
+``(R, t)``; objects carry an object-to-world 4x4 matrix applied to their local vertices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import trimesh
+
+#: Texture patterns the backend knows how to build (Blender texture nodes), plus a flat
+#: colour ("plain") and an image file ("image", box-projected).
+PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic", "plain", "image")
+
+
+@dataclass
+class Material:
+    """A diffuse-ish surface: a texture pattern blending two colours (linear RGB in [0, 1])."""
+
+    pattern: str
+    color1: tuple[float, float, float]
+    color2: tuple[float, float, float]
+    scale: float = 1.0  # texture frequency in cycles per scene unit
+    roughness: float = 0.8
+    specular: float = 0.2  # Principled "Specular IOR Level"; 0 makes the surface Lambertian
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # texture-space shift, varies patterns
+    image: str | None = None  # file for pattern "image"
+
+    def __post_init__(self):
+        if self.pattern not in PATTERNS:
+            raise ValueError(f"unknown material pattern {self.pattern!r}; choose from {PATTERNS}")
+        if self.pattern == "image" and not self.image:
+            raise ValueError("material pattern 'image' needs an image file")
+
+
+@dataclass
+class MeshObject:
+    """A triangle mesh: local ``vertices [N, 3]``, ``faces [M, 3]``, object-to-world ``pose``."""
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+    material: int = 0  # index into SceneDescription.materials
+    smooth: bool = False
+
+    def world_vertices(self) -> np.ndarray:
+        return self.vertices @ self.pose[:3, :3].T + self.pose[:3, 3]
+
+
+@dataclass
+class Sun:
+    """A directional light; ``direction`` points from the scene towards the sun."""
+
+    direction: tuple[float, float, float] = (0.3, 0.2, 0.9)
+    strength: float = 3.0  # irradiance, W/m^2 in Blender's units
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    angle: float = 0.02  # angular diameter in radians (shadow softness)
+
+
+@dataclass
+class World:
+    """A uniform sky at infinity: the background colour and how much light it casts."""
+
+    color: tuple[float, float, float] = (0.45, 0.6, 0.85)
+    strength: float = 0.8
+
+
+@dataclass
+class Camera:
+    """A pinhole camera: OpenCV world-to-camera ``R [3, 3]``, ``t [3]``, intrinsics ``K`` in pixels."""
+
+    R: np.ndarray
+    t: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+
+    def pose(self) -> np.ndarray:
+        """World-to-camera 3x4 ``[R | t]``."""
+        return np.concatenate([np.asarray(self.R, float), np.asarray(self.t, float)[:, None]], 1)
+
+
+@dataclass
+class SceneDescription:
+    """Everything the backend needs to build a scene; cameras are passed to the renderer separately."""
+
+    name: str
+    objects: list[MeshObject]
+    materials: list[Material]
+    sun: Sun = field(default_factory=Sun)
+    world: World = field(default_factory=World)
+
+    def world_mesh(self) -> trimesh.Trimesh:
+        """All triangles in world coordinates as one mesh (the ray caster's view of the scene)."""
+        vertices, faces, offset = [], [], 0
+        for obj in self.objects:
+            vertices.append(obj.world_vertices())
+            faces.append(np.asarray(obj.faces) + offset)
+            offset += len(obj.vertices)
+        return trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=False)
+
+    def face_objects(self) -> np.ndarray:
+        """For every triangle of :meth:`world_mesh`, the index of its object."""
+        return np.repeat(np.arange(len(self.objects)), [len(o.faces) for o in self.objects])
+
+    def summary(self) -> dict:
+        """A small JSON-able record of the scene (for sample metadata)."""
+        return {
+            "name": self.name,
+            "objects": [o.name for o in self.objects],
+            "triangles": int(sum(len(o.faces) for o in self.objects)),
+            "sun": asdict(self.sun),
+            "world": asdict(self.world),
+        }
+
+
+@dataclass
+class RenderSettings:
+    """How to render: engine, sampling and which extra passes to read back.
+
+    ``threads`` is fixed per worker so that output never depends on the worker count;
+    ``seed`` fixes Cycles' sampling pattern so renders are reproducible.
+    """
+
+    engine: str = "cycles"  # "cycles" or "workbench"
+    samples: int = 16
+    max_bounces: int = 2
+    diffuse_bounces: int = 2
+    glossy_bounces: int = 1
+    denoise: bool = False
+    clamp_indirect: float = 5.0
+    pixel_filter_width: float = 1.5
+    seed: int = 0
+    threads: int = 1
+    normals: bool = False
+    view_transform: str = "Standard"
+
+    def __post_init__(self):
+        if self.engine not in ("cycles", "workbench"):
+            raise ValueError(f"unknown engine {self.engine!r}; choose cycles or workbench")
+        if self.normals and self.engine == "workbench":
+            raise ValueError("the workbench engine has no normal pass; render normals with cycles")

@@ -1,0 +1,65 @@
+"""Depth maps by ray casting a scene's triangles with trimesh (embree when installed).
+
+This is the independent reference for Blender's Z pass and the camera sampler's eyes:
+one ray per pixel centre, planar depth, +inf where the ray escapes to the sky.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import trimesh
+
+from demon_data.geometry import camera_center, pixel_rays
+
+from .description import Camera
+
+
+@dataclass
+class RayCast:
+    depth: np.ndarray  # [H, W] planar depth, +inf where nothing is hit
+    back_facing: np.ndarray  # [H, W] bool: the first hit is a triangle's back side
+    distance: np.ndarray  # [H, W] Euclidean distance from the camera centre (+inf on sky)
+    triangle: np.ndarray  # [H, W] index of the first triangle hit, -1 on sky
+
+
+def intersector(mesh: trimesh.Trimesh):
+    """A reusable ray intersector (embree if available, else trimesh's own)."""
+    try:
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+        return RayMeshIntersector(mesh)
+    except ImportError:
+        return trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+
+
+def cast(caster, camera: Camera, width: int | None = None, height: int | None = None) -> RayCast:
+    """Ray-cast ``camera`` through pixel centres; ``width``/``height`` rescale K to a smaller grid."""
+    width, height = width or camera.width, height or camera.height
+    k = np.asarray(camera.K, float).copy()
+    k[0] *= width / camera.width
+    k[1] *= height / camera.height
+    r = torch.as_tensor(np.asarray(camera.R, float))
+    t = torch.as_tensor(np.asarray(camera.t, float))
+    rays_camera = pixel_rays(torch.as_tensor(k)[None], height, width)[0].reshape(-1, 3)  # z = 1
+    directions = (rays_camera @ r).numpy()  # R^T d: camera rays in world coordinates
+    origin = camera_center(r, t).numpy()
+    origins = np.broadcast_to(origin, directions.shape)
+    locations, ray_index, triangle_index = caster.intersects_location(origins, directions, multiple_hits=False)
+    count = height * width
+    depth = np.full(count, np.inf)
+    distance = np.full(count, np.inf)
+    back = np.zeros(count, bool)
+    triangle = np.full(count, -1)
+    offsets = locations - origin
+    # Planar depth: the hit's distance along the ray divided by the ray's length at z = 1.
+    along = np.linalg.norm(offsets, axis=1)
+    depth[ray_index] = along / np.linalg.norm(directions[ray_index], axis=1)
+    distance[ray_index] = along
+    normals = caster.mesh.face_normals[triangle_index]
+    back[ray_index] = (normals * directions[ray_index]).sum(1) > 0
+    triangle[ray_index] = triangle_index
+    shape = (height, width)
+    return RayCast(depth.reshape(shape), back.reshape(shape), distance.reshape(shape), triangle.reshape(shape))

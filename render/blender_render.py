@@ -1,0 +1,134 @@
+"""Render a list of cameras with given settings; each view becomes one multilayer EXR.
+
+The EXR holds the linear colour (``Combined``), Cycles' planar Z pass (``Depth``) and,
+when asked, world-space normals (``Normal``); :mod:`render.exr` turns them into the
+sample's conventions.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+import torch
+
+from demon_data.geometry import blender_to_opencv_camera_to_world, camera_center
+from demon_data.scenes.description import Camera, RenderSettings
+
+#: Sensor width in mm; any value works, the focal length is expressed relative to it.
+_SENSOR_WIDTH = 36.0
+
+
+def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
+    """Engine, sampling, passes, colour management and EXR output for ``scene``."""
+    render = scene.render
+    render.resolution_x, render.resolution_y, render.resolution_percentage = width, height, 100
+    render.pixel_aspect_x = render.pixel_aspect_y = 1.0
+    render.threads_mode = "FIXED"
+    render.threads = settings.threads
+    render.use_persistent_data = False
+    render.film_transparent = False
+    render.filter_size = settings.pixel_filter_width
+    scene.view_settings.view_transform = settings.view_transform
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+    if settings.engine == "cycles":
+        render.engine = "CYCLES"
+        cycles = scene.cycles
+        cycles.device = "CPU"
+        cycles.samples = settings.samples
+        cycles.use_adaptive_sampling = False
+        cycles.seed = settings.seed
+        cycles.use_animated_seed = False
+        cycles.use_denoising = settings.denoise
+        cycles.max_bounces = settings.max_bounces
+        cycles.diffuse_bounces = settings.diffuse_bounces
+        cycles.glossy_bounces = settings.glossy_bounces
+        cycles.transmission_bounces = 0
+        cycles.volume_bounces = 0
+        cycles.transparent_max_bounces = 2
+        cycles.caustics_reflective = cycles.caustics_refractive = False
+        cycles.sample_clamp_indirect = settings.clamp_indirect
+    else:
+        render.engine = "BLENDER_WORKBENCH"
+        shading = scene.display.shading
+        shading.light = "STUDIO"
+        shading.color_type = "MATERIAL"
+        shading.use_world_space_lighting = True  # lighting fixed in the world, not to the view
+        shading.show_shadows = True
+        shading.show_cavity = False
+        shading.show_specular_highlight = False
+        scene.display.render_aa = "8"
+    layer = scene.view_layers[0]
+    layer.use_pass_combined = True
+    layer.use_pass_z = True
+    layer.use_pass_normal = settings.normals
+    image = render.image_settings
+    image.media_type = "MULTI_LAYER_IMAGE"
+    image.file_format = "OPEN_EXR_MULTILAYER"
+    image.color_depth = "32"
+    image.exr_codec = "NONE"
+
+
+def set_camera(scene, camera: Camera) -> bpy.types.Object:
+    """Place Blender's camera so that its projection equals ``camera.K`` exactly.
+
+    Blender cameras look down local -Z with +Y up (CONVENTIONS.md section 1). With the
+    sensor fitted horizontally, the focal length in pixels is ``lens / sensor_width * W``
+    and a shift moves the principal point by ``shift * W`` pixels in both axes.
+    """
+    k = np.asarray(camera.K, float)
+    width, height = camera.width, camera.height
+    if abs(k[0, 0] - k[1, 1]) > 1e-6 * k[0, 0] or abs(k[0, 1]) > 1e-12:
+        raise ValueError(f"Blender cameras need square pixels and no skew; got K={k.tolist()}")
+    obj = scene.camera
+    if obj is None:
+        obj = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+        scene.collection.objects.link(obj)
+        scene.camera = obj
+    data = obj.data
+    data.type = "PERSP"
+    data.sensor_fit = "HORIZONTAL"
+    data.sensor_width = _SENSOR_WIDTH
+    data.lens = k[0, 0] / width * _SENSOR_WIDTH
+    data.shift_x = (width / 2 - k[0, 2]) / width
+    data.shift_y = (k[1, 2] - height / 2) / width
+    data.clip_start = 1e-3
+    data.clip_end = 1e5
+    obj.matrix_world = camera_to_world_blender(camera).T.tolist()  # Blender: column vectors
+    return obj
+
+
+def camera_to_world_blender(camera: Camera) -> np.ndarray:
+    """Blender's 4x4 camera-to-world matrix for an OpenCV world-to-camera pose."""
+    r = torch.as_tensor(np.asarray(camera.R, float))
+    t = torch.as_tensor(np.asarray(camera.t, float))
+    opencv = torch.eye(4, dtype=torch.float64)
+    opencv[:3, :3] = r.T
+    opencv[:3, 3] = camera_center(r, t)
+    return blender_to_opencv_camera_to_world(opencv).numpy()  # the axis flip is its own inverse
+
+
+def render_views(scene, cameras: list[Camera], directory: str | Path, timings: dict | None = None) -> list[Path]:
+    """Render every camera of ``cameras`` to ``directory/view{i:03d}.exr``; returns the paths.
+
+    ``timings`` (optional) accumulates the seconds spent inside Blender's renderer.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for index, camera in enumerate(cameras):
+        if (camera.width, camera.height) != (scene.render.resolution_x, scene.render.resolution_y):
+            raise ValueError("all cameras must have the configured resolution")
+        set_camera(scene, camera)
+        path = directory / f"view{index:03d}.exr"
+        scene.render.filepath = str(path)
+        start = time.perf_counter()
+        bpy.ops.render.render(write_still=True)
+        if timings is not None:
+            timings["render"] = timings.get("render", 0.0) + time.perf_counter() - start
+        paths.append(path)
+    return paths

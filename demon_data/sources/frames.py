@@ -1,0 +1,168 @@
+"""What a video reader hands to the pair filters: frames with poses, and a bounded decode cache.
+
+A reader (``sun3d``, ``tum``) turns a sequence folder into a :class:`Sequence`: the camera
+(``K`` in this project's pixel-centre convention, the image size), and one :class:`Frame` per
+image with its world-to-camera pose. Frames whose metadata is wrong carry a ``problem``
+string and are never paired. Pixels are decoded lazily through :class:`FrameCache`, so a
+frame used by many candidate pairs is read from disk once.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from demon_data.errors import InputError
+
+#: How far a rotation matrix may be from orthonormal (max |R R^T - I|) and still be accepted.
+ORTHONORMAL_TOLERANCE = 1e-4
+
+
+class SequenceError(InputError):
+    """A whole sequence cannot be used (no extrinsics, fewer poses than images, ...).
+
+    ``reason`` is the short counter name reported in the rejection table.
+    """
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+class FrameError(InputError):
+    """One frame's data is wrong (unreadable depth PNG, bad pose, no association)."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass
+class Frame:
+    """One image of a video with the files and pose that belong to it.
+
+    ``R``, ``t``: world-to-camera (``X_cam = R X_world + t``), float64; None where unknown.
+    ``problem``: None for a usable frame, else ``(reason, message naming the file)``.
+    """
+
+    name: str
+    image_path: str
+    depth_path: str | None
+    timestamp: float
+    R: np.ndarray | None = None
+    t: np.ndarray | None = None
+    problem: tuple[str, str] | None = None
+
+    @property
+    def usable(self) -> bool:
+        return self.problem is None
+
+
+@dataclass
+class Sequence:
+    """A video sequence ready for pairing.
+
+    ``load(frame) -> (image HxWx3 uint8, depth HxW float32 metres, 0 = unknown)`` decodes one
+    frame (undistorting where the source needs it); it raises :class:`FrameError`.
+    """
+
+    source: str
+    name: str
+    K: np.ndarray
+    size: tuple[int, int]
+    frames: list[Frame]
+    load: Callable[[Frame], tuple[np.ndarray, np.ndarray]]
+    counters: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def usable(self) -> list[int]:
+        """Indices of the frames without a recorded problem."""
+        return [i for i, f in enumerate(self.frames) if f.usable]
+
+
+def world_to_camera(cam_to_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world (N,3,4 or N,4,4) -> world-to-camera (R (N,3,3), t (N,3)), float64."""
+    import torch
+
+    from demon_data.geometry.poses import pose_from_camera_to_world
+
+    R, t = pose_from_camera_to_world(torch.from_numpy(np.asarray(cam_to_world, dtype=np.float64)))
+    return R.numpy(), t.numpy()
+
+
+def pose_problem(R: np.ndarray, t: np.ndarray) -> str | None:
+    """Why a world-to-camera pose is unusable (NaN, not a rotation), or None."""
+    if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
+        return "pose not finite"
+    if np.abs(R @ R.T - np.eye(3)).max() > ORTHONORMAL_TOLERANCE or np.linalg.det(R) < 0:
+        return "pose rotation not orthonormal"
+    return None
+
+
+def nearest_index(sorted_times: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Index of the nearest entry of ``sorted_times`` for each query time."""
+    right = np.clip(np.searchsorted(sorted_times, query), 1, len(sorted_times) - 1)
+    left = right - 1
+    pick_right = np.abs(sorted_times[right] - query) < np.abs(query - sorted_times[left])
+    return np.where(pick_right, right, left)
+
+
+def check_depth(depth: np.ndarray, size: tuple[int, int], path: str) -> np.ndarray:
+    """Raise :class:`FrameError` unless ``depth`` is an H x W map of the sequence's size."""
+    width, height = size
+    if depth is None or depth.ndim != 2 or depth.shape != (height, width):
+        shape = None if depth is None else depth.shape
+        raise FrameError("depth unreadable", f"{path}: depth is {shape}, expected {height}x{width}")
+    return depth
+
+
+def camera_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """World-to-camera poses (N,3,3), (N,3) -> camera-to-world (N,3,4), float64."""
+    import torch
+
+    from demon_data.geometry.poses import camera_center
+
+    R = torch.as_tensor(np.asarray(R, dtype=np.float64))
+    centres = camera_center(R, torch.as_tensor(np.asarray(t, dtype=np.float64)))
+    return torch.cat([R.transpose(-1, -2), centres[..., None]], -1).numpy()
+
+
+class FrameCache:
+    """Least-recently-used cache of decoded frames, bounded by a frame count.
+
+    Candidates are visited reference by reference along the video, so a cache a little
+    larger than the candidate window decodes every frame exactly once. ``decodes`` counts
+    disk reads; failed frames are remembered so that they are not read again. ``convert``
+    maps a decoded ``(image, depth)`` to what is cached (e.g. adds tensors).
+    """
+
+    def __init__(self, sequence: Sequence, capacity: int, convert: Callable | None = None):
+        self.sequence = sequence
+        self.capacity = max(2, capacity)
+        self.convert = convert
+        self._items: collections.OrderedDict[int, tuple] = collections.OrderedDict()
+        self.failed: dict[int, FrameError] = {}
+        self.decodes = 0
+
+    def get(self, index: int):
+        """Decoded (and converted) frame ``index``; raises the frame's FrameError."""
+        if index in self.failed:
+            raise self.failed[index]
+        if index in self._items:
+            self._items.move_to_end(index)
+            return self._items[index]
+        self.decodes += 1
+        try:
+            item = self.sequence.load(self.sequence.frames[index])
+            if self.convert is not None:
+                item = self.convert(*item)
+        except FrameError as error:
+            self.failed[index] = error
+            raise
+        self._items[index] = item
+        if len(self._items) > self.capacity:
+            self._items.popitem(last=False)
+        return item

@@ -1,0 +1,248 @@
+"""TUM RGB-D SLAM sequences: reader, and a writer of the same layout for synthetic test data.
+
+Layout (``{root}/{sequence}/``, e.g. ``rgbd_dataset_freiburg1_desk``)::
+
+    rgb.txt, depth.txt     "timestamp filename" per line, '#' comments
+    groundtruth.txt        "timestamp tx ty tz qx qy qz qw", camera-to-world (motion capture)
+    rgb/*.png, depth/*.png depth: uint16, 5000 per metre, 0 = no measurement
+
+Association: each colour image takes the depth map with the nearest timestamp within
+``max_depth_dt`` (0.02 s). Its pose is **interpolated** at the image time (positions linearly,
+rotations by slerp) between the two ground-truth samples around it, provided both lie within
+``max_pose_dt`` (0.01 s) of the image; otherwise the frame has no pose and is skipped.
+The motion capture runs at 100 Hz, so nearest-sample poses would be off by up to 5 ms of
+motion, which at the sequences' speeds is several millimetres.
+
+Cameras: fr1 and fr2 images are distorted; the calibrations (OpenCV model, integer pixel
+centres) are those ORB-SLAM2 lists for the dataset. Image and registered depth are
+undistorted with one map (image bilinear, depth nearest) keeping K, and the principal point
+is shifted by +0.5 px to this project's pixel centres. fr3 images come undistorted.
+Depth uses 5000 per metre for every camera (ORB-SLAM2 uses 5208 for fr2; ``depth_scale``
+changes it).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import cv2
+import numpy as np
+
+from demon_data.sources.frames import (
+    Frame,
+    FrameError,
+    Sequence,
+    SequenceError,
+    camera_to_world,
+    check_depth,
+    nearest_index,
+    pose_problem,
+    world_to_camera,
+)
+
+DEPTH_SCALE = 5000.0
+
+#: fx, fy, cx, cy (OpenCV pixel centres) and k1, k2, p1, p2, k3 per camera.
+CALIBRATIONS = {
+    "fr1": ((517.306408, 516.469215, 318.643040, 255.313989),
+            (0.262383, -0.953104, -0.005358, 0.002628, 1.163314)),
+    "fr2": ((520.908620, 521.007327, 325.141442, 249.701764),
+            (0.231222, -0.784899, -0.003257, -0.000105, 0.917205)),
+    "fr3": ((535.4, 539.2, 320.1, 247.6), (0.0, 0.0, 0.0, 0.0, 0.0)),
+}
+
+#: The RGB-D SLAM test sequences the paper's authors used.
+TEST_SEQUENCES = ("fr2_flowerbouquet", "fr2_metallic_sphere", "fr3_teddy", "fr1_desk",
+                  "fr2_360_hemisphere", "fr2_rpy")
+
+
+def short_name(sequence: str) -> str:
+    """``rgbd_dataset_freiburg2_rpy`` -> ``fr2_rpy`` (names in split files use the short form)."""
+    base = os.path.basename(sequence.rstrip("/"))
+    base = re.sub(r"^rgbd_dataset_", "", base)
+    return re.sub(r"^freiburg(\d)_", r"fr\1_", base)
+
+
+def camera_of(sequence: str) -> str:
+    """Which calibration a sequence uses, from its name."""
+    match = re.match(r"fr(\d)_", short_name(sequence))
+    if not match or f"fr{match.group(1)}" not in CALIBRATIONS:
+        raise SequenceError("unknown camera", f"{sequence}: name names none of fr1, fr2, fr3")
+    return f"fr{match.group(1)}"
+
+
+def intrinsics(camera: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(K in OpenCV pixel centres, distortion)`` of a TUM camera."""
+    (fx, fy, cx, cy), distortion = CALIBRATIONS[camera]
+    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64), np.array(distortion)
+
+
+def to_pixel_centres(K_opencv: np.ndarray) -> np.ndarray:
+    """OpenCV's integer pixel centres -> this project's ``(x + 0.5, y + 0.5)`` centres."""
+    K = np.array(K_opencv, dtype=np.float64)
+    K[0, 2] += 0.5
+    K[1, 2] += 0.5
+    return K
+
+
+def read_list(path: str, columns: int) -> tuple[np.ndarray, list[list[str]]]:
+    """A TUM text list -> (timestamps float64, remaining columns per line), sorted by time."""
+    if not os.path.isfile(path):
+        raise SequenceError(f"no {os.path.basename(path)}", f"{path}: missing")
+    stamps, rows = [], []
+    with open(path) as handle:
+        for number, line in enumerate(handle, 1):
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            parts = line.replace(",", " ").split()
+            try:
+                if len(parts) != columns + 1:
+                    raise ValueError(f"{len(parts)} columns, expected {columns + 1}")
+                stamps.append(float(parts[0]))
+            except ValueError as error:
+                raise SequenceError(f"{os.path.basename(path)} unreadable",
+                                    f"{path}:{number}: {error}")
+            rows.append(parts[1:])
+    if not stamps:
+        raise SequenceError(f"{os.path.basename(path)} empty", f"{path}: no entries")
+    order = np.argsort(stamps, kind="stable")
+    return np.asarray(stamps)[order], [rows[i] for i in order]
+
+
+def interpolate_poses(gt_times: np.ndarray, gt_values: np.ndarray, times: np.ndarray,
+                      max_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world 3x4 at ``times`` (N,3,4), and a mask of where both neighbours are near.
+
+    ``gt_values`` rows are ``tx ty tz qx qy qz qw``. Quaternions are normalised first.
+    """
+    from scipy.spatial.transform import Rotation, Slerp
+
+    right = np.clip(np.searchsorted(gt_times, times), 1, len(gt_times) - 1)
+    left = right - 1
+    ok = (np.abs(times - gt_times[left]) <= max_dt) & (np.abs(gt_times[right] - times) <= max_dt)
+    if len(gt_times) == 1:
+        ok = np.abs(times - gt_times[0]) <= 1e-9
+        left = right = np.zeros_like(right)
+    quats = gt_values[:, 3:7]
+    norms = np.linalg.norm(quats, axis=1, keepdims=True)
+    finite = np.all(np.isfinite(gt_values), axis=1) & (norms[:, 0] > 0.5)
+    quats = np.where(finite[:, None], quats / np.where(norms > 0, norms, 1), [0, 0, 0, 1])
+    span = np.maximum(gt_times[right] - gt_times[left], 1e-12)
+    alpha = np.clip((times - gt_times[left]) / span, 0.0, 1.0)
+    rotations = []
+    for i, a in enumerate(alpha):
+        pair = Rotation.from_quat(quats[[left[i], right[i]]])
+        rotations.append(Slerp([0.0, 1.0], pair)([a]).as_matrix()[0])
+    position = (1 - alpha)[:, None] * gt_values[left, :3] + alpha[:, None] * gt_values[right, :3]
+    matrices = np.concatenate([np.asarray(rotations).reshape(-1, 3, 3), position[:, :, None]], 2)
+    bad = ~(finite[left] & finite[right])
+    matrices[bad] = np.nan
+    return matrices, ok
+
+
+def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt: float = 0.01,
+                  camera: str | None = None, depth_scale: float = DEPTH_SCALE,
+                  undistort: bool = True) -> Sequence:
+    """Read one TUM RGB-D sequence ``{root}/{name}``; raises :class:`SequenceError`."""
+    seq_dir = os.path.join(root, name)
+    rgb_times, rgb_rows = read_list(os.path.join(seq_dir, "rgb.txt"), 1)
+    depth_times, depth_rows = read_list(os.path.join(seq_dir, "depth.txt"), 1)
+    gt_path = os.path.join(seq_dir, "groundtruth.txt")
+    gt_times, gt_rows = read_list(gt_path, 7)
+    gt_values = np.array(gt_rows, dtype=np.float64)
+    camera = camera or camera_of(name)
+    K_cv, distortion = intrinsics(camera)
+    first = cv2.imread(os.path.join(seq_dir, rgb_rows[0][0]), cv2.IMREAD_COLOR)
+    size = (640, 480) if first is None else (first.shape[1], first.shape[0])
+    maps = None
+    if undistort and np.any(distortion != 0):
+        maps = cv2.initUndistortRectifyMap(K_cv, distortion, None, K_cv, size, cv2.CV_32FC1)
+    nearest_depth = nearest_index(depth_times, rgb_times)
+    cam_to_world, pose_ok = interpolate_poses(gt_times, gt_values, rgb_times, max_pose_dt)
+    Rs, ts = world_to_camera(cam_to_world)
+    frames = []
+    for i, (stamp, row) in enumerate(zip(rgb_times, rgb_rows)):
+        j = int(nearest_depth[i])
+        frame = Frame(os.path.splitext(os.path.basename(row[0]))[0],
+                      os.path.join(seq_dir, row[0]), os.path.join(seq_dir, depth_rows[j][0]),
+                      float(stamp), Rs[i], ts[i])
+        if abs(depth_times[j] - stamp) > max_depth_dt:
+            frame.problem = ("no depth within dt", f"{frame.image_path}: nearest depth is "
+                             f"{abs(depth_times[j] - stamp):.3f} s away")
+        elif not pose_ok[i]:
+            frame.problem = ("no pose within dt", f"{gt_path}: no ground truth within "
+                             f"{max_pose_dt} s on both sides of {row[0]}")
+        elif problem := pose_problem(Rs[i], ts[i]):
+            frame.problem = (problem, f"{gt_path}: pose at {stamp:.6f}: {problem}")
+        frames.append(frame)
+    if not any(f.usable for f in frames):
+        raise SequenceError("timestamps do not associate", f"{seq_dir}: no image has both a "
+                            f"depth map within {max_depth_dt} s and a pose within {max_pose_dt} s")
+    return Sequence("tum", short_name(name), to_pixel_centres(K_cv), size, frames,
+                    load=_Loader(size, maps, depth_scale))
+
+
+class _Loader:
+    """Picklable frame decoder: PNG to RGB and metres, then one undistortion map for both."""
+
+    def __init__(self, size, maps, depth_scale):
+        self.size, self.maps, self.depth_scale = size, maps, depth_scale
+
+    def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        bgr = cv2.imread(frame.image_path, cv2.IMREAD_COLOR)
+        if bgr is None or (bgr.shape[1], bgr.shape[0]) != self.size:
+            raise FrameError("image unreadable", f"{frame.image_path}: cannot decode a "
+                             f"{self.size[0]}x{self.size[1]} image")
+        raw = cv2.imread(frame.depth_path, cv2.IMREAD_UNCHANGED)
+        if raw is None or raw.dtype != np.uint16:
+            raise FrameError("depth unreadable", f"{frame.depth_path}: not a 16-bit PNG")
+        check_depth(raw, self.size, frame.depth_path)
+        if self.maps is not None:
+            bgr = cv2.remap(bgr, *self.maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            raw = cv2.remap(raw, *self.maps, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+        depth = raw.astype(np.float32) / np.float32(self.depth_scale)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth
+
+
+def list_sequences(root: str) -> list[str]:
+    """All folders directly under ``root`` that hold an ``rgb.txt``."""
+    return sorted(d for d in os.listdir(root) if os.path.isfile(os.path.join(root, d, "rgb.txt")))
+
+
+def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[np.ndarray],
+                   R: np.ndarray, t: np.ndarray, fps: float = 30.0, start: float = 1305031102.0,
+                   depth_offset: float = 0.005, gt_rate: float = 100.0) -> str:
+    """Write frames in TUM's layout (the reader's inverse); returns the sequence folder.
+
+    Images are written undistorted, so name the sequence after fr3 (or read it with
+    ``undistort=False``). Depth maps are stamped ``depth_offset`` s after their image, and
+    ground truth is sampled at ``gt_rate`` Hz by holding each frame's pose over its interval,
+    so that interpolation at the image time returns the frame's own pose exactly.
+    """
+    from scipy.spatial.transform import Rotation
+
+    seq_dir = os.path.join(root, name)
+    os.makedirs(os.path.join(seq_dir, "rgb"), exist_ok=True)
+    os.makedirs(os.path.join(seq_dir, "depth"), exist_ok=True)
+    cam_to_world = camera_to_world(R, t)
+    quats = Rotation.from_matrix(cam_to_world[:, :, :3]).as_quat()
+    rgb_lines, depth_lines, gt_lines = [], [], []
+    for i, (image, depth) in enumerate(zip(images, depths)):
+        stamp = start + i / fps
+        rgb_name, depth_name = f"rgb/{stamp:.6f}.png", f"depth/{stamp + depth_offset:.6f}.png"
+        cv2.imwrite(os.path.join(seq_dir, rgb_name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        raw = np.round(np.nan_to_num(depth, nan=0.0, posinf=0.0) * DEPTH_SCALE)
+        cv2.imwrite(os.path.join(seq_dir, depth_name), np.clip(raw, 0, 65535).astype(np.uint16))
+        rgb_lines.append(f"{stamp:.6f} {rgb_name}")
+        depth_lines.append(f"{stamp + depth_offset:.6f} {depth_name}")
+        # Samples at -1/gt_rate/2 and +1/gt_rate/2 around each image carry its pose.
+        for offset in (-0.5 / gt_rate, 0.5 / gt_rate):
+            values = " ".join(f"{v:.9f}" for v in (*cam_to_world[i, :, 3], *quats[i]))
+            gt_lines.append(f"{stamp + offset:.6f} {values}")
+    for filename, lines in (("rgb.txt", rgb_lines), ("depth.txt", depth_lines),
+                            ("groundtruth.txt", gt_lines)):
+        with open(os.path.join(seq_dir, filename), "w") as handle:
+            handle.write(f"# {filename}\n# timestamp data\n" + "\n".join(lines) + "\n")
+    return seq_dir

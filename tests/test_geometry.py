@@ -273,3 +273,10 @@ def test_numpy_wrappers_match_the_torch_functions():
     depth = _bumpy_depth(1, 12, 16, gen)[0]
     expected = g.depth_to_flow(depth[None], k[None], r[None], t[None])[0].numpy()
     assert np.array_equal(gn.depth_to_flow(depth.numpy(), k.numpy(), r.numpy(), t.numpy()), expected)
+
+
+def test_quaternion_of_a_quarter_turn_about_z_matches_angle_axis():
+    half = math.pi / 4
+    q = torch.tensor([[math.cos(half), 0, 0, math.sin(half)], [2.0, 0, 0, 0]], dtype=torch.float64)
+    expected = g.angle_axis_to_matrix(torch.tensor([[0, 0, math.pi / 2], [0, 0, 0]], dtype=torch.float64))
+    assert torch.allclose(g.quaternion_to_matrix(q), expected, atol=1e-12)

@@ -37,6 +37,7 @@ from .poses import (
     look_at,
     matrix_to_angle_axis,
     pose_from_camera_to_world,
+    quaternion_to_matrix,
     relative_motion,
     rotation_angle,
     skew,

@@ -62,6 +62,7 @@ rotation_angle = unbatched(poses.rotation_angle)
 camera_center = unbatched(poses.camera_center)
 look_at = unbatched(poses.look_at)
 pose_from_camera_to_world = unbatched(poses.pose_from_camera_to_world)
+quaternion_to_matrix = unbatched(poses.quaternion_to_matrix)
 
 
 def demon_intrinsics(width: int, height: int) -> numpy.ndarray:

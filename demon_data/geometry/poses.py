@@ -118,3 +118,18 @@ def blender_to_opencv_camera_to_world(camera_to_world):
     out = camera_to_world.clone()
     out[..., :3, :3] = camera_to_world[..., :3, :3] * flip
     return out
+
+
+def quaternion_to_matrix(quaternion: torch.Tensor) -> torch.Tensor:
+    """Rotation ``[..., 3, 3]`` of Hamilton quaternions ``[..., 4]`` ordered (w, x, y, z).
+
+    The quaternion is normalised first. (TUM lists qx qy qz qw: reorder before calling.)
+    """
+    q = quaternion / quaternion.norm(dim=-1, keepdim=True)
+    w, x, y, z = q.unbind(-1)
+    rows = [
+        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ]
+    return torch.stack(rows, -2)

@@ -1,0 +1,47 @@
+"""The ``demon-data`` command line.
+
+Each command is a module in :mod:`demon_data.commands` with ``register(subparsers)``; the
+modules are found automatically, so adding a command touches no central list.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from . import __version__, commands
+from .errors import InputError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="demon-data",
+        description="Make, check and inspect training pairs for DeMoN-style depth-and-motion networks.",
+    )
+    parser.add_argument("--version", action="version", version=f"demon-data {__version__}")
+    subparsers = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda module: module.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        if hasattr(module, "register"):
+            module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status = args.func(args)
+    except InputError as error:
+        print(f"demon-data: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("demon-data: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

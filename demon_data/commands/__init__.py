@@ -1,0 +1,1 @@
+"""One module per ``demon-data`` command, each with ``register(subparsers)``."""

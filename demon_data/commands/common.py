@@ -1,0 +1,100 @@
+"""Options and output shared by the commands: sizes, executor options, the run summary."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+from ..executors import resolve_task, run_job
+
+DEFAULT_SIZE = (256, 192)
+
+
+def parse_size(text: str) -> tuple[int, int] | None:
+    """``WxH`` (4:3, as DeMoN's intrinsics need) or ``native`` (None)."""
+    if text == "native":
+        return None
+    match = re.fullmatch(r"(\d+)x(\d+)", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"size must be WxH or 'native', not {text!r}")
+    width, height = int(match[1]), int(match[2])
+    if width * 3 != height * 4:
+        raise argparse.ArgumentTypeError(f"size {text} is not 4:3 (DeMoN's intrinsics have fx = fy only at 4:3)")
+    return width, height
+
+
+def add_size_argument(parser, allow_native=False):
+    choices = "WxH (4:3)" + (" or 'native'" if allow_native else "")
+    parser.add_argument("--size", type=parse_size if allow_native else _parse_fixed_size, default=DEFAULT_SIZE,
+                        metavar="WxH", help=f"output size, {choices}; DeMoN's intrinsics at that size (default 256x192)")
+
+
+def _parse_fixed_size(text):
+    size = parse_size(text)
+    if size is None:
+        raise argparse.ArgumentTypeError("this command renders at a fixed size: give WxH")
+    return size
+
+
+def add_output_arguments(parser, samples_per_shard=256):
+    parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--samples-per-shard", type=int, default=samples_per_shard, metavar="N",
+                        help=f"about this many samples per shard (a shard holds a fixed block of work units; default {samples_per_shard})")
+
+
+def add_executor_arguments(parser):
+    group = parser.add_argument_group("execution (never changes the output)")
+    group.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="worker processes on this machine (default: one per core; 0 runs in this process)")
+    group.add_argument("--task-index", type=int, default=None, metavar="I",
+                       help="this task's index in a job array (default: $SLURM_ARRAY_TASK_ID - $SLURM_ARRAY_TASK_MIN or $JOB_COMPLETION_INDEX)")
+    group.add_argument("--num-tasks", type=int, default=None, metavar="N",
+                       help="tasks in the job array (default: $SLURM_ARRAY_TASK_COUNT); join them with 'demon-data merge'")
+    group.add_argument("--executor", choices=("local", "ray"), default="local",
+                       help="'local' process pool (default) or 'ray' (pip install demon-data[ray])")
+    group.add_argument("--ray-address", default=None, help="Ray cluster address (default: start or join a local one)")
+    group.add_argument("--unit-timeout", type=float, default=None, metavar="S",
+                       help="give up on a work unit after S seconds (it is retried once, then reported)")
+    group.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run_with_executor(job, args, units_per_worker: int = 0):
+    """Run ``job`` with the command's execution options and print the summary."""
+    task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
+    if args.workers is not None and args.workers < 0:
+        raise InputError(f"--workers must be >= 0, not {args.workers}")
+    report = run_job(
+        job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
+        ray_address=args.ray_address, unit_timeout=args.unit_timeout, units_per_worker=units_per_worker,
+        command=["demon-data", *sys.argv[1:]], progress=not args.quiet,
+    )
+    print_summary(job, report)
+    return report
+
+
+def units_per_shard(samples_per_shard: int, samples_per_unit: int) -> int:
+    if samples_per_shard < 1:
+        raise InputError(f"--samples-per-shard must be >= 1, not {samples_per_shard}")
+    return max(1, samples_per_shard // max(1, samples_per_unit))
+
+
+def print_summary(job, report) -> None:
+    lines = [
+        f"{job.name}-{job.split}: {report.samples} samples in {report.shards_written} new shards "
+        f"({report.shards_skipped} already complete) in {report.seconds:.1f} s"
+        + (f", {60 * report.samples / report.seconds:.1f} samples/min" if report.seconds > 0 and report.samples else ""),
+    ]
+    if report.counters:
+        lines.append("  counts: " + ", ".join(f"{key} {value}" for key, value in report.counters.items()))
+    if report.timings:
+        total = sum(report.timings.values()) or 1.0
+        lines.append("  time per stage (worker seconds): " + ", ".join(
+            f"{key} {value:.1f} ({100 * value / total:.0f}%)" for key, value in report.timings.items()))
+    if report.failed_units:
+        lines.append(f"  FAILED units (left out, recorded in the manifest): {len(report.failed_units)}")
+        lines.extend(f"    unit {failure['unit']}: {failure['error']}" for failure in report.failed_units[:10])
+    lines.append(f"  manifest: {report.manifest}")
+    print("\n".join(lines))

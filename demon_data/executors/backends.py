@@ -1,0 +1,70 @@
+"""Where units run: in this process, or on a local pool of worker processes.
+
+A backend has ``submit(fn, params, unit) -> concurrent.futures.Future`` and ``close()``.
+The local pool restarts each worker after a bounded number of units (so memory held by a
+long-lived library, Blender's above all, stays flat), turns a crashed or hung worker into
+a failed future instead of a broken pool, and fixes each worker's thread count so results
+do not depend on how many workers run.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+
+import pebble
+
+
+def _limit_threads(threads: int) -> None:
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    os.environ["DEMON_WORKER_THREADS"] = str(threads)
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+class InlineBackend:
+    """Runs each unit immediately in this process (``--workers 0``: debugging, tiny jobs)."""
+
+    parallelism = 1
+
+    def submit(self, fn, params, unit):
+        future = concurrent.futures.Future()
+        try:
+            future.set_result(fn(params, unit))
+        except Exception as error:  # reported per unit, like a worker's failure
+            future.set_exception(error)
+        return future
+
+    def close(self, cancel=False):
+        pass
+
+
+class LocalPoolBackend:
+    """A pebble process pool of ``workers`` spawned processes."""
+
+    def __init__(self, workers: int, threads_per_worker: int = 1, units_per_worker: int = 0, timeout: float | None = None):
+        self.timeout = timeout
+        self.parallelism = workers
+        self.pool = pebble.ProcessPool(
+            max_workers=workers,
+            max_tasks=units_per_worker,
+            initializer=_limit_threads,
+            initargs=(threads_per_worker,),
+            context=multiprocessing.get_context("spawn"),
+        )
+
+    def submit(self, fn, params, unit):
+        return self.pool.schedule(fn, args=(params, unit), timeout=self.timeout)
+
+    def close(self, cancel=False):
+        if cancel:
+            self.pool.stop()
+        else:
+            self.pool.close()
+        self.pool.join()
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

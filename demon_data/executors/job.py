@@ -1,0 +1,66 @@
+"""A job: numbered units of work, the function that runs one, and how units map to shards."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+
+@dataclasses.dataclass
+class UnitResult:
+    """What one unit produced: encoded sample records in order, counters and stage timings."""
+
+    records: list[dict] = dataclasses.field(default_factory=list)
+    counters: dict[str, int] = dataclasses.field(default_factory=dict)
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class Job:
+    """``unit_fn(params, unit) -> UnitResult`` must be a picklable top-level function that is
+    deterministic in ``(params, unit)``; ``params`` must be JSON-serialisable (it is recorded in
+    the manifest and decides, with the unit index, every sample)."""
+
+    name: str
+    split: str
+    num_units: int
+    units_per_shard: int
+    unit_fn: Callable[[dict, int], UnitResult]
+    params: dict[str, Any]
+    unit_names: list[str] | None = None
+
+    @property
+    def num_shards(self) -> int:
+        return math.ceil(self.num_units / self.units_per_shard)
+
+    def shard_units(self, shard: int) -> range:
+        start = shard * self.units_per_shard
+        return range(start, min(start + self.units_per_shard, self.num_units))
+
+    def signature(self) -> dict:
+        """What identifies the job's output: two runs agree on it to share a directory."""
+        return json.loads(json.dumps({
+            "name": self.name,
+            "split": self.split,
+            "num_units": self.num_units,
+            "units_per_shard": self.units_per_shard,
+            "num_shards": self.num_shards,
+            "unit_fn": f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}",
+            "params": self.params,
+            "unit_names": self.unit_names,
+        }))
+
+
+def unit_rng(seed: int, unit: int, *stream: int) -> np.random.Generator:
+    """The random generator of one unit: independent of worker, task and execution order."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(unit), *stream]))
+
+
+def task_shards(num_shards: int, task_index: int, num_tasks: int) -> range:
+    """The contiguous block of shards that task ``task_index`` of ``num_tasks`` writes."""
+    start = num_shards * task_index // num_tasks
+    return range(start, num_shards * (task_index + 1) // num_tasks)

@@ -1,0 +1,209 @@
+"""Running a job: the task's shards, resumed where a previous run stopped.
+
+Units are submitted in order to a backend, a bounded number ahead; results are buffered per
+shard, and a shard is written (atomically) as soon as all its units have finished, then the
+manifest is rewritten. A unit that fails is retried once; if it fails again the shard is
+written without it and the hole is recorded, so no later sample moves.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ..errors import InputError
+from ..shards import manifest as manifests
+from ..shards.writer import remove_partial_shards, shard_name, write_shard
+from .backends import InlineBackend, LocalPoolBackend, default_workers
+from .job import Job, UnitResult, task_shards
+
+
+@dataclasses.dataclass
+class RunReport:
+    """What a run did, for the command's summary."""
+
+    samples: int = 0
+    shards_written: int = 0
+    shards_skipped: int = 0
+    failed_units: list = dataclasses.field(default_factory=list)
+    counters: dict = dataclasses.field(default_factory=dict)
+    timings: dict = dataclasses.field(default_factory=dict)
+    seconds: float = 0.0
+    manifest: Path | None = None
+
+
+def make_backend(executor: str, workers: int | None, unit_timeout: float | None, units_per_worker: int, ray_address=None):
+    if executor == "ray":
+        from .ray_backend import RayBackend
+
+        return RayBackend(address=ray_address, timeout=unit_timeout)
+    workers = default_workers() if workers is None else workers
+    if workers == 0:
+        return InlineBackend()
+    return LocalPoolBackend(workers, threads_per_worker=1, units_per_worker=units_per_worker, timeout=unit_timeout)
+
+
+class _ShardBuffer:
+    """Collects unit results until every unit of a shard is in."""
+
+    def __init__(self, job: Job, shard: int):
+        self.units = list(job.shard_units(shard))
+        self.results: dict[int, UnitResult] = {}
+        self.failures: dict[int, str] = {}
+
+    def done(self) -> bool:
+        return len(self.results) + len(self.failures) == len(self.units)
+
+    def records(self) -> list[dict]:
+        return [record for unit in self.units if unit in self.results for record in self.results[unit].records]
+
+
+def _describe(error: BaseException) -> str:
+    text = f"{type(error).__name__}: {error}".strip()
+    return text.splitlines()[0][:500] if text else type(error).__name__
+
+
+def run_job(
+    job: Job,
+    out: Path,
+    *,
+    workers: int | None = None,
+    task_index: int = 0,
+    num_tasks: int = 1,
+    executor: str = "local",
+    ray_address: str | None = None,
+    unit_timeout: float | None = None,
+    units_per_worker: int = 0,
+    command: list[str] | None = None,
+    progress: bool = True,
+    retries: int = 1,
+) -> RunReport:
+    """Write this task's shards of ``job`` into ``out`` and its (partial) manifest."""
+    start = time.monotonic()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
+    mine = task_shards(job.num_shards, task_index, num_tasks)
+    finished = _finished_shards(manifest_path, out, job)
+    report = RunReport(manifest=manifest_path)
+    report.shards_skipped = sum(1 for shard in mine if shard in finished)
+    todo = [shard for shard in mine if shard not in finished]
+    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in todo])
+    header = {
+        "format": manifests.FORMAT_VERSION,
+        "job": job.signature(),
+        "command": list(sys.argv if command is None else command),
+        "seed": job.params.get("seed"),
+        "versions": manifests.package_versions(),
+    }
+    if num_tasks > 1:
+        header["task"] = {"index": task_index, "count": num_tasks}
+    shards = {shard: finished[shard] for shard in mine if shard in finished}
+
+    def save(complete: bool):
+        body = dict(header, shards=[shards[index] for index in sorted(shards)], complete=complete)
+        body["counters"] = manifests.sum_counters(shard.get("counters", {}) for shard in body["shards"])
+        body["timings"] = manifests.sum_counters(shard.get("timings", {}) for shard in body["shards"])
+        manifests.write_json_atomically(manifest_path, body)
+
+    units = [unit for shard in todo for unit in job.shard_units(shard)]
+    done_units = sum(len(job.shard_units(shard)) for shard in mine) - len(units)
+    bar = tqdm(total=done_units + len(units), initial=done_units, unit="unit", desc=f"{job.name}-{job.split}",
+               disable=not progress, dynamic_ncols=True)
+    backend = make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
+    buffers = {shard: _ShardBuffer(job, shard) for shard in todo}
+    shard_of = {unit: shard for shard in todo for unit in job.shard_units(shard)}
+    try:
+        for unit, result, error in _run_units(backend, job, units, retries):
+            buffer = buffers[shard_of[unit]]
+            if error is None:
+                buffer.results[unit] = result
+                report.samples += len(result.records)
+            else:
+                buffer.failures[unit] = error
+                report.failed_units.append({"unit": unit, "error": error})
+                bar.write(f"unit {unit} failed twice and is left out: {error}", file=sys.stderr)
+            bar.update(1)
+            bar.set_postfix(samples=report.samples, per_min=f"{60 * report.samples / max(time.monotonic() - start, 1e-9):.1f}")
+            shard = shard_of[unit]
+            if buffer.done():
+                shards[shard] = _write(out, job, shard, buffer)
+                del buffers[shard]
+                report.shards_written += 1
+                save(complete=False)
+    except BaseException:
+        backend.close(cancel=True)
+        raise
+    finally:
+        bar.close()
+    backend.close()
+    save(complete=True)
+    report.counters = manifests.sum_counters(shard.get("counters", {}) for shard in shards.values())
+    report.timings = manifests.sum_counters(shard.get("timings", {}) for shard in shards.values())
+    report.seconds = time.monotonic() - start
+    return report
+
+
+def _run_units(backend, job: Job, units: list[int], retries: int):
+    """Yield ``(unit, result, error)`` as units finish, keeping a bounded number in flight."""
+    window = max(4, 2 * getattr(backend, "parallelism", 2))
+    queue = list(reversed(units))
+    attempts: dict[int, int] = {}
+    pending: dict[concurrent.futures.Future, int] = {}
+    while queue or pending:
+        while queue and len(pending) < window:
+            unit = queue.pop()
+            pending[backend.submit(job.unit_fn, job.params, unit)] = unit
+        finished, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
+        for future in sorted(finished, key=pending.get):
+            unit = pending.pop(future)
+            try:
+                yield unit, future.result(), None
+            except Exception as error:
+                attempts[unit] = attempts.get(unit, 0) + 1
+                if attempts[unit] <= retries:
+                    queue.append(unit)
+                else:
+                    yield unit, None, _describe(error)
+
+
+def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
+    name = shard_name(job.name, job.split, shard)
+    info = write_shard(out / name, buffer.records())
+    counters = manifests.sum_counters(result.counters for result in buffer.results.values())
+    timings = manifests.sum_counters(result.timings for result in buffer.results.values())
+    return {
+        "file": name,
+        "index": shard,
+        "units": [buffer.units[0], buffer.units[-1] + 1],
+        **info,
+        "failed_units": [{"unit": unit, "error": error} for unit, error in sorted(buffer.failures.items())],
+        "counters": counters,
+        "timings": {key: round(value, 3) for key, value in timings.items()},
+    }
+
+
+def _finished_shards(manifest_path: Path, out: Path, job: Job) -> dict[int, dict]:
+    """Shards a previous run of the same job completed (file present with the listed size)."""
+    candidates = [manifest_path]
+    if manifest_path.name != manifests.MANIFEST:
+        candidates.append(out / manifests.MANIFEST)
+    finished = {}
+    for path in candidates:
+        if not path.exists():
+            continue
+        previous = manifests.read_manifest(path)
+        if previous["job"] != job.signature():
+            raise InputError(
+                f"{path}: written by a different job (other options or inputs); use another --out or remove it"
+            )
+        for shard in previous["shards"]:
+            file = out / shard["file"]
+            if file.is_file() and file.stat().st_size == shard["bytes"]:
+                finished[shard["index"]] = shard
+    return finished

@@ -1,0 +1,1 @@
+"""WebDataset shards of pair samples: atomic writer, manifest, reader."""

@@ -1,0 +1,118 @@
+"""``manifest.json``: every shard with its units, samples, bytes and sha256, plus the run.
+
+A run of one task writes ``manifest.json``; task ``i`` of a job array of ``n`` writes
+``manifest.task-{i}-of-{n}.json``, and :func:`merge` joins those. A manifest is rewritten
+atomically after every finished shard, which is what makes a killed run resumable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from importlib import metadata
+from pathlib import Path
+
+from ..errors import InputError
+
+MANIFEST = "manifest.json"
+FORMAT_VERSION = 1
+_VERSIONED = ("demon-data", "numpy", "torch", "webdataset", "openexr", "pillow", "trimesh", "bpy")
+
+
+def partial_manifest_name(task_index: int, num_tasks: int) -> str:
+    return f"manifest.task-{task_index:04d}-of-{num_tasks:04d}.json"
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for package in _VERSIONED:
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            pass
+    return versions
+
+
+def write_json_atomically(path: Path, value) -> None:
+    """Write JSON to ``path`` through a temporary file and a rename."""
+    temporary = path.with_name(path.name + ".tmp")
+    with open(temporary, "w") as file:
+        json.dump(value, file, indent=1, sort_keys=True)
+        file.write("\n")
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(temporary, path)
+
+
+def read_manifest(path: Path) -> dict:
+    """Load a manifest, naming the file on any problem."""
+    try:
+        with open(path) as file:
+            manifest = json.load(file)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such manifest") from None
+    except (OSError, ValueError) as error:
+        raise InputError(f"{path}: unreadable manifest ({error})") from None
+    if not isinstance(manifest, dict) or "shards" not in manifest or "job" not in manifest:
+        raise InputError(f"{path}: not a demon-data manifest (no 'job' or 'shards')")
+    return manifest
+
+
+def job_signature(manifest: dict) -> dict:
+    """The part of a manifest that must agree for two runs to share an output directory."""
+    return manifest["job"]
+
+
+def merge(directory: Path) -> dict:
+    """Join the partial manifests of a job array into ``manifest.json``.
+
+    Refuses, naming them, partial manifests of different jobs, missing tasks, shards written
+    by two tasks, incomplete tasks, shards that are missing, and missing shard files.
+    """
+    directory = Path(directory)
+    parts = sorted(directory.glob("manifest.task-*-of-*.json"))
+    if not parts:
+        raise InputError(f"{directory}: no partial manifests (manifest.task-*-of-*.json) to merge")
+    manifests = [read_manifest(path) for path in parts]
+    first = manifests[0]
+    for path, manifest in zip(parts, manifests):
+        if job_signature(manifest) != job_signature(first):
+            raise InputError(f"{path}: belongs to a different job than {parts[0].name}")
+        if not manifest.get("complete"):
+            raise InputError(f"{path}: task {manifest['task']['index']} has not finished")
+    num_tasks = first["task"]["count"]
+    present = {manifest["task"]["index"] for manifest in manifests}
+    missing_tasks = sorted(set(range(num_tasks)) - present)
+    if missing_tasks or any(manifest["task"]["count"] != num_tasks for manifest in manifests):
+        raise InputError(f"{directory}: partial manifests for tasks {missing_tasks} of {num_tasks} are missing")
+    shards, owner = {}, {}
+    for path, manifest in zip(parts, manifests):
+        for shard in manifest["shards"]:
+            if shard["index"] in shards:
+                raise InputError(f"{path}: shard {shard['file']} was also written by {owner[shard['index']]}")
+            shards[shard["index"]], owner[shard["index"]] = shard, path.name
+    expected = set(range(first["job"]["num_shards"]))
+    gaps = sorted(expected - set(shards))
+    if gaps:
+        raise InputError(f"{directory}: shards {gaps} are in no partial manifest")
+    for shard in shards.values():
+        if not (directory / shard["file"]).is_file():
+            raise InputError(f"{directory / shard['file']}: listed in {owner[shard['index']]} but missing")
+    merged = {key: value for key, value in first.items() if key not in ("task", "shards", "counters", "timings")}
+    merged["shards"] = [shards[index] for index in sorted(shards)]
+    merged["counters"] = sum_counters(manifest.get("counters", {}) for manifest in manifests)
+    merged["timings"] = sum_counters(manifest.get("timings", {}) for manifest in manifests)
+    merged["complete"] = True
+    write_json_atomically(directory / MANIFEST, merged)
+    for path in parts:
+        path.unlink()
+    return merged
+
+
+def sum_counters(dicts) -> dict:
+    total: dict = {}
+    for counters in dicts:
+        for key, value in counters.items():
+            total[key] = total.get(key, 0) + value
+    return dict(sorted(total.items()))

@@ -1,0 +1,80 @@
+"""Reading shards with the plain ``webdataset`` library and this project's decoders.
+
+Every command that reads shards takes a *spec*: a directory (resolved through its
+``manifest.json``), a brace pattern (``out/synth-train-{000000..000009}.tar``) or a glob
+(``out/*.tar``), or a list of those.
+"""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+
+import braceexpand
+import webdataset as wds
+
+from .. import codecs
+from ..errors import InputError
+from ..sample import PairSample
+from .manifest import MANIFEST, read_manifest
+
+_DECODERS = {
+    "png": codecs.decode_png,
+    "json": codecs.decode_json,
+}
+
+
+def decode_member(key: str, data: bytes):
+    """A WebDataset decoder (``.decode(decode_member)``) for the members of a pair sample.
+
+    Images come back as ``[H, W, 3]`` uint8, depth as exact float32 ``[H, W]``, normals as
+    ``[H, W, 3]`` float32, ``meta.json`` as a dict; other members are left as bytes.
+    """
+    extension = key.rsplit(".", 1)[-1].lower()
+    if extension == "exr":
+        return codecs.decode_normals(data) if key.startswith("normals") else codecs.decode_depth(data)
+    decoder = _DECODERS.get(extension)
+    return None if decoder is None else decoder(data)
+
+
+def resolve_shards(spec) -> list[str]:
+    """The shard files a spec names, in order; an error naming the spec when there are none."""
+    if isinstance(spec, (list, tuple)):
+        return [path for item in spec for path in resolve_shards(item)]
+    text = str(spec)
+    path = Path(text)
+    if path.is_dir():
+        manifest_path = path / MANIFEST
+        if not manifest_path.exists():
+            partial = sorted(path.glob("manifest.task-*.json"))
+            hint = " (run 'demon-data merge' to join the partial manifests)" if partial else ""
+            raise InputError(f"{manifest_path}: no manifest in this directory{hint}")
+        manifest = read_manifest(manifest_path)
+        files = [str(path / shard["file"]) for shard in manifest["shards"]]
+    elif "{" in text:
+        files = list(braceexpand.braceexpand(text))
+    elif any(character in text for character in "*?["):
+        files = sorted(glob.glob(text))
+    else:
+        if not path.exists():
+            raise InputError(f"{text}: no such file or directory")
+        files = [text]
+    if not files:
+        raise InputError(f"{text}: names no shards")
+    return files
+
+
+def pair_dataset(spec, **webdataset_options) -> wds.WebDataset:
+    """A plain ``webdataset.WebDataset`` over the spec's shards, decoding pair samples.
+
+    Options go to ``WebDataset`` (e.g. ``shardshuffle``, ``nodesplitter``, ``resampled``);
+    by default shards are read in order, once.
+    """
+    webdataset_options.setdefault("shardshuffle", False)
+    return wds.WebDataset(resolve_shards(spec), **webdataset_options).decode(decode_member)
+
+
+def iter_pair_samples(spec):
+    """Every sample of the spec as a :class:`PairSample`, in shard order."""
+    for record in pair_dataset(spec):
+        yield PairSample.from_decoded(record)

@@ -1,0 +1,55 @@
+"""Writing one shard atomically and reproducibly.
+
+A shard is written as ``*.tar.part`` and renamed when complete; tar members carry a fixed
+mtime, owner and order, so the same records always give the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import webdataset as wds
+
+FIXED_MTIME = 0
+OWNER = "demon"
+PART_SUFFIX = ".part"
+
+
+def shard_name(name: str, split: str, index: int) -> str:
+    return f"{name}-{split}-{index:06d}.tar"
+
+
+def sha256_of(path: Path, chunk: int = 1 << 20) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        while block := file.read(chunk):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def write_shard(path: Path, records: list[dict]) -> dict:
+    """Write ``records`` (``PairSample.encode()`` dicts) to ``path``; return its size and hash.
+
+    The data is flushed to disk under the ``.part`` name before the rename, so a shard that
+    exists under its final name is always complete.
+    """
+    path = Path(path)
+    part = path.with_name(path.name + PART_SUFFIX)
+    with open(part, "wb") as file:
+        sink = wds.TarWriter(file, user=OWNER, group=OWNER, mtime=FIXED_MTIME, format="PAX_FORMAT", encoder=False)
+        for record in records:
+            sink.write(record)
+        sink.close()
+        file.flush()
+        os.fsync(file.fileno())
+    os.replace(part, path)
+    return {"samples": len(records), "bytes": path.stat().st_size, "sha256": sha256_of(path)}
+
+
+def remove_partial_shards(directory: Path, names: list[str]) -> None:
+    """Delete ``.part`` leftovers of an interrupted run for the given shard names."""
+    for name in names:
+        leftover = Path(directory) / (name + PART_SUFFIX)
+        leftover.unlink(missing_ok=True)

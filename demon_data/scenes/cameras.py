@@ -1,0 +1,220 @@
+"""Camera pairs for Scenes11, sampled around the scene and checked by ray casting.
+
+Camera 1 looks at a random point on a random object from a Gaussian elevation and a
+uniform azimuth and distance. Camera 2 turns by a rotation angle and moves along a random
+direction by exactly the baseline that gives a drawn triangulation angle (CONVENTIONS.md
+section 2: median over view-1 pixels). Both angles are drawn from gamma distributions
+whose means and standard deviations default to the paper's Table 1 for Scenes11
+(rotation 3.3 / 2.1 deg, triangulation 5.3 / 4.4 deg). The drawn angles are kept when a
+proposal is rejected, so rejections do not bias the distributions.
+
+A proposal is rejected, and the reason counted, when a camera is inside geometry (most
+rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
+the triangulation angle, or when less than ``min_visible`` of view 1 is visible in view 2.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from demon_data.geometry import np as geometry
+
+from . import raycast
+from .description import Camera, SceneDescription
+
+
+@dataclass
+class CameraOptions:
+    distance_min: float = 3.0  # camera 1 to its look-at point, uniform
+    distance_max: float = 10.0
+    elevation_mean: float = 15.0  # degrees above the horizon, Gaussian, clipped
+    elevation_sd: float = 10.0
+    elevation_min: float = 2.0
+    elevation_max: float = 70.0
+    target_sd: float = 0.3  # Gaussian jitter of the look-at point off the surface
+    roll_sd: float = 0.0  # degrees
+    rotation_mean: float = 3.3  # degrees, gamma distributed (Table 1, Scenes11)
+    rotation_sd: float = 2.1
+    triangulation_mean: float = 5.3  # degrees, gamma distributed (Table 1, Scenes11)
+    triangulation_sd: float = 4.4
+    clearance: float = 0.3  # minimum distance of a camera centre to any surface
+    max_sky: float = 0.5  # reject views with a larger sky fraction
+    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
+    min_visible: float = 0.5
+    check_width: int = 64  # ray-cast resolution of the checks
+    check_height: int = 48
+    max_attempts: int = 200  # camera proposals per pair before the pair is given up
+
+
+@dataclass
+class CameraPair:
+    camera1: Camera
+    camera2: Camera
+    rotation_deg: float  # drawn rotation angle
+    triangulation_deg: float  # measured at the check resolution
+    visible: float  # fraction of view 1 visible in view 2 (check resolution)
+    sky1: float
+    sky2: float
+
+
+@dataclass
+class CameraSampler:
+    """Samples checked camera pairs in one scene; ``rejections`` counts reasons."""
+
+    scene: SceneDescription
+    width: int
+    height: int
+    options: CameraOptions = field(default_factory=CameraOptions)
+    rejections: Counter = field(default_factory=Counter)
+
+    def __post_init__(self):
+        self.mesh = self.scene.world_mesh()
+        self.caster = raycast.intersector(self.mesh)
+        self.proximity = trimesh.proximity.ProximityQuery(self.mesh)
+        self.K = geometry.demon_intrinsics(self.width, self.height)
+        self.check_K = geometry.demon_intrinsics(self.options.check_width, self.options.check_height)
+        objects = self.scene.face_objects()
+        self._object_faces = [np.flatnonzero(objects == i) for i in range(1, len(self.scene.objects))]
+        if not self._object_faces:
+            raise ValueError(f"scene {self.scene.name} has no objects to look at")
+
+    def sample_pairs(self, rng, count: int) -> list[CameraPair]:
+        """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
+        pairs = []
+        for _ in range(count):
+            pair = self.sample_pair(rng)
+            if pair is None:
+                self.rejections["pair_given_up"] += 1
+            else:
+                pairs.append(pair)
+        return pairs
+
+    def sample_pair(self, rng) -> CameraPair | None:
+        o = self.options
+        rotation = np.radians(_gamma(rng, o.rotation_mean, o.rotation_sd))
+        triangulation = np.radians(_gamma(rng, o.triangulation_mean, o.triangulation_sd))
+        camera1 = view1 = None
+        for _ in range(o.max_attempts):
+            if camera1 is None:
+                camera1 = self._propose_first(rng)
+                view1 = self._check_view(camera1)
+                if view1 is None:
+                    camera1 = None
+                    continue
+            pair = self._propose_second(rng, camera1, view1, rotation, triangulation)
+            if pair is not None:
+                return pair
+            if rng.uniform() < 0.5:  # try another first camera now and then
+                camera1 = None
+        return None
+
+    def _camera(self, r, t) -> Camera:
+        return Camera(np.asarray(r, float), np.asarray(t, float), self.K, self.width, self.height)
+
+    def _propose_first(self, rng) -> Camera:
+        o = self.options
+        faces = self._object_faces[int(rng.integers(len(self._object_faces)))]
+        target = _surface_point(rng, self.mesh, faces) + rng.normal(0, o.target_sd, 3)
+        elevation = np.radians(np.clip(rng.normal(o.elevation_mean, o.elevation_sd), o.elevation_min, o.elevation_max))
+        azimuth = rng.uniform(0, 2 * np.pi)
+        distance = rng.uniform(o.distance_min, o.distance_max)
+        offset = distance * np.array(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
+        r, t = geometry.look_at(target + offset, target)
+        if o.roll_sd > 0:
+            roll = geometry.angle_axis_to_matrix(np.array([0.0, 0.0, np.radians(rng.normal(0, o.roll_sd))]))
+            r, t = roll @ r, roll @ t
+        return self._camera(r, t)
+
+    def _check_view(self, camera: Camera):
+        """The check-resolution ray cast of a valid view, or None (reason counted)."""
+        o = self.options
+        centre = geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
+        if self.proximity.on_surface(centre[None])[1][0] < o.clearance:
+            self.rejections["too_close"] += 1
+            return None
+        cast = raycast.cast(self.caster, camera, o.check_width, o.check_height)
+        hit = np.isfinite(cast.depth)
+        if hit.any() and cast.back_facing[hit].mean() > o.max_back_facing:
+            self.rejections["inside_geometry"] += 1
+            return None
+        if 1 - hit.mean() > o.max_sky:
+            self.rejections["mostly_sky"] += 1
+            return None
+        return cast
+
+    def _propose_second(self, rng, camera1, view1, rotation, triangulation) -> CameraPair | None:
+        o = self.options
+        axis = _unit(rng)
+        delta = geometry.angle_axis_to_matrix(axis * rotation)
+        r2 = delta @ np.asarray(camera1.R)
+        centre1 = geometry.camera_center(np.asarray(camera1.R), np.asarray(camera1.t))
+        direction = _unit(rng)
+        baseline = self._baseline_for(view1.depth, camera1, r2, centre1, direction, triangulation)
+        if baseline is None:
+            self.rejections["no_baseline"] += 1
+            return None
+        camera2 = self._camera(r2, -r2 @ (centre1 + baseline * direction))
+        view2 = self._check_view(camera2)
+        if view2 is None:
+            return None
+        r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
+        size = (o.check_height, o.check_width)
+        visible = float(geometry.visible_fraction(view1.depth, self.check_K, r12, t12, size))
+        if visible < o.min_visible:
+            self.rejections["low_visibility"] += 1
+            return None
+        measured = float(geometry.median_triangulation_angle(view1.depth, self.check_K, r12, t12))
+        return CameraPair(
+            camera1,
+            camera2,
+            float(np.degrees(rotation)),
+            float(np.degrees(measured)),
+            visible,
+            float(np.isinf(view1.depth).mean()),
+            float(np.isinf(view2.depth).mean()),
+        )
+
+    def _baseline_for(self, depth1, camera1, r2, centre1, direction, angle, steps=24):
+        """The baseline along ``direction`` whose median triangulation angle is ``angle`` (bisection)."""
+
+        def triangulation(baseline):
+            t2 = -r2 @ (centre1 + baseline * direction)
+            r12, t12 = geometry.relative_motion(camera1.R, camera1.t, r2, t2)
+            return float(geometry.median_triangulation_angle(depth1, self.check_K, r12, t12))
+
+        finite = depth1[np.isfinite(depth1)]
+        low, high = 0.0, 2.0 * float(np.median(finite))
+        if triangulation(high) < angle:
+            return None
+        for _ in range(steps):
+            middle = (low + high) / 2
+            low, high = (middle, high) if triangulation(middle) < angle else (low, middle)
+        return (low + high) / 2
+
+
+def _gamma(rng, mean, sd):
+    """A gamma-distributed draw with the given mean and standard deviation (> 0)."""
+    shape = (mean / sd) ** 2
+    return float(rng.gamma(shape, sd * sd / mean))
+
+
+def _unit(rng):
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+def _surface_point(rng, mesh, faces):
+    """A point uniformly distributed on the given faces of ``mesh``."""
+    areas = mesh.area_faces[faces]
+    face = faces[rng.choice(len(faces), p=areas / areas.sum())]
+    a, b = rng.uniform(size=2)
+    if a + b > 1:
+        a, b = 1 - a, 1 - b
+    v0, v1, v2 = mesh.vertices[mesh.faces[face]]
+    return v0 + a * (v1 - v0) + b * (v2 - v0)

@@ -1,0 +1,152 @@
+"""Random Scenes11-style scenes: textured primitives and assets on a ground plane under a sun.
+
+DeMoN's Scenes11 (paper, supplementary) put "randomly generated geometry and objects
+from ShapeNet" on "a ground plane which makes the scenes look like outdoor scenes".
+Every distribution here is a field of :class:`SceneOptions`, recorded with each sample.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .assets import asset_name, load_asset
+from .description import Material, MeshObject, SceneDescription, Sun, World
+from .shapes import SHAPES
+
+PROCEDURAL_PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".bmp")
+
+
+@dataclass
+class SceneOptions:
+    objects_min: int = 8
+    objects_max: int = 20
+    layout_radius: float = 5.0  # objects are placed uniformly in a disc of this radius
+    size_median: float = 1.0  # log-normal object size (largest extent, scene units)
+    size_sigma: float = 0.5
+    floating_fraction: float = 0.3
+    float_height_min: float = 0.3
+    float_height_max: float = 3.0
+    asset_fraction: float = 0.5  # share of objects drawn from --assets, when given
+    ground_size: float = 200.0
+    texture_scale_min: float = 0.5  # texture frequency, log-uniform, cycles per unit
+    texture_scale_max: float = 8.0
+    image_fraction: float = 0.7  # share of materials using --textures images, when given
+    roughness_min: float = 0.4
+    specular_max: float = 0.4
+    sun_elevation_min: float = 20.0  # degrees
+    sun_elevation_max: float = 80.0
+    sun_strength_min: float = 2.0
+    sun_strength_max: float = 5.0
+    sky_strength_min: float = 0.3
+    sky_strength_max: float = 1.0
+
+
+def find_textures(directory) -> list[Path]:
+    """Sorted image files under ``directory``."""
+    from demon_data.errors import InputError
+
+    root = Path(directory)
+    if not root.is_dir():
+        raise InputError(f"{root}: --textures is not a directory")
+    files = sorted(p for p in root.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    if not files:
+        raise InputError(f"{root}: no image files ({', '.join(IMAGE_SUFFIXES)}) found")
+    return files
+
+
+def _colour(rng) -> tuple[float, float, float]:
+    """A random colour, uniform in HSV, converted from sRGB to linear."""
+    rgb = np.array(colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.1, 0.9), rng.uniform(0.15, 0.95)))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return tuple(float(v) for v in linear)
+
+
+def sample_material(rng, options: SceneOptions, textures=()) -> Material:
+    scale = float(np.exp(rng.uniform(np.log(options.texture_scale_min), np.log(options.texture_scale_max))))
+    common = dict(
+        color1=_colour(rng),
+        color2=_colour(rng),
+        scale=scale,
+        roughness=float(rng.uniform(options.roughness_min, 1.0)),
+        specular=float(rng.uniform(0.0, options.specular_max)),
+        offset=tuple(float(v) for v in rng.uniform(0, 100, 3)),
+    )
+    if textures and rng.uniform() < options.image_fraction:
+        image = str(textures[int(rng.integers(len(textures)))])
+        return Material("image", image=image, **{**common, "scale": scale / 4})
+    return Material(PROCEDURAL_PATTERNS[int(rng.integers(len(PROCEDURAL_PATTERNS)))], **common)
+
+
+def _rotation(rng, floating: bool) -> np.ndarray:
+    """A random 4x4 rotation: any orientation when floating, a turn about z when resting."""
+    if floating:
+        return trimesh.transformations.random_rotation_matrix(rng.uniform(size=3))
+    return trimesh.transformations.rotation_matrix(rng.uniform(0, 2 * np.pi), [0, 0, 1])
+
+
+def _place(rng, mesh: trimesh.Trimesh, options: SceneOptions, floating: bool) -> np.ndarray:
+    """Object-to-world pose: random rotation, random spot in the disc, resting or floating."""
+    pose = _rotation(rng, floating)
+    rotated = mesh.vertices @ pose[:3, :3].T
+    radius = options.layout_radius * np.sqrt(rng.uniform())
+    angle = rng.uniform(0, 2 * np.pi)
+    lift = rng.uniform(options.float_height_min, options.float_height_max) if floating else 0.0
+    pose[:3, 3] = [radius * np.cos(angle), radius * np.sin(angle), lift - rotated[:, 2].min()]
+    return pose
+
+
+def _ground(options: SceneOptions) -> MeshObject:
+    h = options.ground_size / 2
+    vertices = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
+    return MeshObject("ground", vertices, np.array([[0, 1, 2], [0, 2, 3]]), material=0)
+
+
+def sample_scene(rng, options: SceneOptions, name: str, assets=(), asset_root=None, textures=()) -> SceneDescription:
+    """One random scene; ``assets`` (mesh files under ``asset_root``) and ``textures`` are optional."""
+    materials = [sample_material(rng, options, textures)]
+    objects = [_ground(options)]
+    count = int(rng.integers(options.objects_min, options.objects_max + 1))
+    shape_names = list(SHAPES)
+    for index in range(count):
+        size = float(options.size_median * np.exp(rng.normal(0, options.size_sigma)))
+        smooth = False
+        if assets and rng.uniform() < options.asset_fraction:
+            path = assets[int(rng.integers(len(assets)))]
+            mesh = load_asset(str(path)).copy()
+            mesh.apply_scale(size)
+            label = asset_name(path, asset_root) if asset_root else Path(path).stem
+        else:
+            label = shape_names[int(rng.integers(len(shape_names)))]
+            make, smooth = SHAPES[label]
+            mesh = make(rng, size)
+        floating = bool(rng.uniform() < options.floating_fraction)
+        pose = _place(rng, mesh, options, floating)
+        materials.append(sample_material(rng, options, textures))
+        objects.append(
+            MeshObject(f"{index:02d}-{label}", np.asarray(mesh.vertices), np.asarray(mesh.faces), pose, len(materials) - 1, smooth)
+        )
+    return SceneDescription(name, objects, materials, _sun(rng, options), _world(rng, options))
+
+
+def _sun(rng, options: SceneOptions) -> Sun:
+    elevation = np.radians(rng.uniform(options.sun_elevation_min, options.sun_elevation_max))
+    azimuth = rng.uniform(0, 2 * np.pi)
+    direction = (np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation))
+    warmth = rng.uniform(0.0, 0.15)
+    return Sun(
+        direction=tuple(float(v) for v in direction),
+        strength=float(rng.uniform(options.sun_strength_min, options.sun_strength_max)),
+        color=(1.0, float(1 - warmth / 2), float(1 - warmth)),
+    )
+
+
+def _world(rng, options: SceneOptions) -> World:
+    hue = rng.uniform(0.52, 0.65)
+    rgb = colorsys.hsv_to_rgb(hue, rng.uniform(0.2, 0.6), rng.uniform(0.6, 1.0))
+    return World(tuple(float(v) for v in rgb), float(rng.uniform(options.sky_strength_min, options.sky_strength_max)))

@@ -106,8 +106,9 @@ def flow_losses(out: dict, gt: dict, w: LossWeights, with_gradient: bool) -> dic
         "conf": w.flow_confidence * confidence_loss(out["conf"], out["flow"], gt["flow"]),
         "conf5": w.flow_confidence * confidence_loss(out["conf5"], out["flow5"], gt["flow5"]),
     }
-    if with_gradient:
-        losses["flow_grad"] = w.flow_gradient * gradient_loss(out["flow"], gt["flow"])
+    # present before the gradient loss starts too, so logs keep fixed columns
+    losses["flow_grad"] = (w.flow_gradient * gradient_loss(out["flow"], gt["flow"]) if with_gradient
+                           else out["flow"].new_zeros((), dtype=torch.float32))
     return losses
 
 

@@ -1,0 +1,195 @@
+"""The training loader: shard mixtures, shuffling, worker/rank streams, augmentation.
+
+Each (rank, worker) pair is one stream: it draws shards with replacement from every shard
+set (resampling, so every rank sees an endless, even supply), mixes the sets by weight,
+shuffles undecoded records in a buffer, and only then decodes. Every stream is seeded by
+(seed, rank, worker), so its sequence is reproducible; a batch carries how many records
+its stream had consumed, and a resumed run fast-forwards each stream past that many
+records without decoding them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from webdataset import tariterators
+
+from demon_data import geometry
+from demon_data.sample import PairSample
+from demon_data.shards import reader
+
+_MIRROR = np.diag([-1.0, 1.0, 1.0])
+_ROTATE = np.diag([-1.0, -1.0, 1.0])
+
+
+@dataclass
+class ShardSet:
+    urls: list[str]
+    weight: float = 1.0
+
+
+def shard_sets(specs: list[list[str]]) -> list[ShardSet]:
+    """``--shards SPEC [WEIGHT]`` arguments to shard sets (directory, brace pattern or glob)."""
+    sets = []
+    for spec in specs:
+        weight = float(spec[1]) if len(spec) > 1 else 1.0
+        sets.append(ShardSet(reader.resolve_shards(spec[0]), weight))
+    return sets
+
+
+def usable(sample: PairSample) -> bool:
+    """Training needs known motion with a defined scale (CONVENTIONS.md, section 1)."""
+    return bool(sample.motion_known) and sample.t is not None and float(np.linalg.norm(sample.t)) >= 1e-6
+
+
+def _maybe(value):
+    return None if value is None else np.asarray(value, np.float64)
+
+
+def to_size(sample: PairSample, size: tuple[int, int]) -> dict:
+    """Arrays of a sample at ``size = (W, H)``; other sizes are resampled to DeMoN's K."""
+    h0, w0 = sample.depth1.shape
+    arrays = {"image1": sample.image1, "image2": sample.image2, "depth1": sample.depth1,
+              "K": np.asarray(sample.K, np.float64), "R": _maybe(sample.R), "t": _maybe(sample.t),
+              "normals1": sample.normals1, "key": sample.key}
+    if (w0, h0) != tuple(size):
+        image1, depth1, K = geometry.resample_to_intrinsics(sample.image1, sample.depth1, sample.K, size)
+        image2, _, _ = geometry.resample_to_intrinsics(sample.image2, None, sample.K, size)
+        arrays.update(image1=image1, image2=image2, depth1=depth1, K=K, normals1=None)
+    return arrays
+
+
+def _flip(arrays: dict, S: np.ndarray, flip_rows: bool) -> dict:
+    """Flip both images (and depth, normals) about the principal axis; the camera frames
+    change by S = diag(-1, +-1, 1), so R -> S R S, t -> S t, and the principal point mirrors."""
+    h, w = arrays["depth1"].shape
+    index = (slice(None, None, -1) if flip_rows else slice(None), slice(None, None, -1))
+    out = dict(arrays)
+    for name in ("image1", "image2", "depth1"):
+        out[name] = np.ascontiguousarray(arrays[name][index])
+    if arrays.get("normals1") is not None:
+        out["normals1"] = np.ascontiguousarray(arrays["normals1"][index] * np.diag(S))
+    K = arrays["K"].copy()
+    K[0, 2] = w - K[0, 2]
+    if flip_rows:
+        K[1, 2] = h - K[1, 2]
+    out["K"], out["R"], out["t"] = K, S @ arrays["R"] @ S, S @ arrays["t"]
+    return out
+
+
+def mirror(arrays: dict) -> dict:
+    return _flip(arrays, _MIRROR, flip_rows=False)
+
+
+def rotate180(arrays: dict) -> dict:
+    return _flip(arrays, _ROTATE, flip_rows=True)
+
+
+def augment(arrays: dict, rng: np.random.Generator) -> dict:
+    """The authors' augmentation: 180-degree rotation and horizontal mirroring, each half the time."""
+    if rng.random() < 0.5:
+        arrays = rotate180(arrays)
+    if rng.random() < 0.5:
+        arrays = mirror(arrays)
+    return arrays
+
+
+def collate(items: list[dict]) -> dict:
+    """Stack arrays into a batch: images (B,3,H,W) in [0, 1], depth (B,H,W), K, R, t (float32)."""
+    images = lambda n: torch.from_numpy(np.stack([i[n] for i in items])).permute(0, 3, 1, 2).float() / 255  # noqa: E731
+    stack = lambda n: torch.from_numpy(np.stack([np.asarray(i[n], np.float32) for i in items]))  # noqa: E731
+    batch = {"image1": images("image1"), "image2": images("image2"), "depth1": stack("depth1"),
+             "K": stack("K"), "R": stack("R"), "t": stack("t"), "key": [i["key"] for i in items]}
+    if all(i.get("normals1") is not None for i in items):
+        batch["normals1"] = stack("normals1").permute(0, 3, 1, 2)
+    return batch
+
+
+def decode(raw: dict) -> PairSample:
+    record = {k: (reader.decode_member(k, v) if not k.startswith("__") else v) for k, v in raw.items()}
+    return PairSample.from_decoded(record)
+
+
+def _records(urls: list[str], rng: np.random.Generator):
+    """Endless undecoded records from shards drawn with replacement."""
+    while True:
+        url = urls[int(rng.integers(len(urls)))]
+        yield from tariterators.tarfile_samples(iter([{"url": url}]))
+
+
+def _mixed(sets: list[ShardSet], rng: np.random.Generator):
+    streams = [_records(s.urls, rng) for s in sets]
+    p = np.array([s.weight for s in sets], np.float64)
+    p /= p.sum()
+    while True:
+        yield next(streams[int(rng.choice(len(streams), p=p))])
+
+
+def _shuffled(records, buffer: int, rng: np.random.Generator):
+    pool = []
+    for record in records:
+        if len(pool) < buffer:
+            pool.append(record)
+            continue
+        i = int(rng.integers(buffer))
+        yield pool[i]
+        pool[i] = record
+
+
+class TrainStream(torch.utils.data.IterableDataset):
+    """Endless batches for one rank; DataLoader workers split it into seeded sub-streams.
+
+    ``positions`` maps stream id -> records already consumed (from a checkpoint).
+    """
+
+    def __init__(self, sets: list[ShardSet], batch_size: int, size: tuple[int, int], seed: int = 0,
+                 rank: int = 0, shuffle_buffer: int = 64, augmentation: bool = True,
+                 positions: dict[int, int] | None = None):
+        super().__init__()
+        self.sets, self.batch_size, self.size, self.seed, self.rank = sets, batch_size, tuple(size), seed, rank
+        self.shuffle_buffer, self.augmentation = shuffle_buffer, augmentation
+        self.positions = dict(positions or {})
+
+    def stream_id(self) -> int:
+        info = torch.utils.data.get_worker_info()
+        worker = info.id if info is not None else 0
+        return self.rank * 1000 + worker
+
+    def __iter__(self):
+        sid = self.stream_id()
+        rng = np.random.default_rng([self.seed, sid])
+        records = _shuffled(_mixed(self.sets, rng), self.shuffle_buffer, rng)
+        consumed = 0
+        for _ in range(self.positions.get(sid, 0)):
+            next(records)
+            consumed += 1
+        items = []
+        for raw in records:
+            consumed += 1
+            sample = decode(raw)
+            if not usable(sample):
+                continue
+            arrays = to_size(sample, self.size)
+            if self.augmentation:
+                arrays = augment(arrays, np.random.default_rng([self.seed, sid, consumed]))
+            items.append(arrays)
+            if len(items) == self.batch_size:
+                batch = collate(items)
+                batch["stream"] = (sid, consumed)
+                yield batch
+                items = []
+
+
+def train_loader(stream: TrainStream, workers: int) -> torch.utils.data.DataLoader:
+    return torch.utils.data.DataLoader(stream, batch_size=None, num_workers=workers,
+                                       persistent_workers=False, prefetch_factor=2 if workers else None)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    w, h = (int(v) for v in text.lower().split("x"))
+    if w % 32 or h % 32:
+        raise ValueError(f"size {text}: width and height must be multiples of 32")
+    return w, h
+

@@ -1,0 +1,85 @@
+"""``demon-data export-h5``: pair shards back into the layout of DeMoN's h5 files."""
+
+from __future__ import annotations
+
+import os
+
+DESCRIPTION = """\
+Write pair shards as one h5 file in the layout of the authors' files, so code written
+for those files can read this project's data: one group per sample (named by its key)
+with views v0 (image 1, depth 1) and v1 (image 2, depth 2 or zeros = unknown),
+viewpoint_pairs [0, 1], depth as raw LZ4 blocks of float16 (camera_z), cameras as 17
+numbers (the sample's poses, else view 1 at the origin and view 2 at R12, t12; NaN for
+view 2 when the motion is unknown). Images are lossless WebP unless --webp-quality is
+given. The sample's meta.json is kept on the group, so import-h5 gives the same samples
+back (depth rounded to float16). The file is written as FILE.h5.part and renamed."""
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("export-h5", help="pair shards -> a DeMoN-layout h5 file", description=DESCRIPTION)
+    parser.add_argument("shards", nargs="+", metavar="SHARDS",
+                        help="shard directory (through its manifest.json), brace pattern or glob")
+    parser.add_argument("--out", required=True, metavar="FILE.h5", help="h5 file to write")
+    parser.add_argument("--webp-quality", type=int, default=None, metavar="Q",
+                        help="lossy WebP at quality Q (0-100) instead of lossless")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def _sample_count(shards: list[str]) -> int | None:
+    """Samples listed in the shards' manifest, when the shards come from one directory."""
+    import json
+
+    folders = {os.path.dirname(os.path.abspath(s)) for s in shards}
+    if len(folders) != 1:
+        return None
+    manifest = os.path.join(folders.pop(), "manifest.json")
+    if not os.path.isfile(manifest):
+        return None
+    with open(manifest) as f:
+        listed = {s["file"]: s.get("samples") for s in json.load(f).get("shards", [])}
+    counts = [listed.get(os.path.basename(s)) for s in shards]
+    return None if None in counts else sum(counts)
+
+
+def run(args) -> int:
+    import time
+
+    import h5py
+    from tqdm import tqdm
+
+    from demon_data.errors import InputError
+    from demon_data.shards.reader import iter_pair_samples, resolve_shards
+    from demon_data.sources import demon_h5
+
+    if args.webp_quality is not None and not 0 <= args.webp_quality <= 100:
+        raise InputError(f"--webp-quality must be in 0..100, not {args.webp_quality}")
+    shards = resolve_shards(args.shards)
+    start = time.monotonic()
+    partial = f"{args.out}.part"
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    samples = without_depth2 = without_motion = 0
+    try:
+        with h5py.File(partial, "w") as h5, tqdm(total=_sample_count(shards), unit="sample", desc="export-h5",
+                                                 disable=args.quiet, dynamic_ncols=True) as bar:
+            for sample in iter_pair_samples(shards):
+                if sample.key in h5:
+                    raise InputError(f"{args.shards[0]}: sample key {sample.key} occurs twice")
+                views, meta = demon_h5.sample_views(sample)
+                demon_h5.write_group(h5, sample.key, views, [0, 1], meta, args.webp_quality)
+                samples += 1
+                without_depth2 += sample.depth2 is None
+                without_motion += not sample.motion_known
+                bar.update(1)
+    except BaseException:
+        if os.path.exists(partial):
+            os.remove(partial)
+        raise
+    os.replace(partial, args.out)
+    size = os.path.getsize(args.out)
+    print(f"export-h5: {samples} samples from {len(shards)} shards to {args.out} "
+          f"({size / 1e6:.1f} MB) in {time.monotonic() - start:.1f} s")
+    print(f"  counts: samples {samples}, without depth2 (zeros written) {without_depth2}, "
+          f"without motion (NaN camera 2) {without_motion}, webp "
+          f"{'lossless' if args.webp_quality is None else f'quality {args.webp_quality}'}")
+    return 0

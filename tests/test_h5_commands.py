@@ -1,0 +1,164 @@
+"""``import-h5`` and ``export-h5`` end to end on files written by the tests' own h5 writer."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+from test_h5_format import make_view, ray_length, relative, write_demon_file
+
+from demon_data.cli import main
+from demon_data.commands import import_h5
+from demon_data.shards.reader import iter_pair_samples
+
+
+@pytest.fixture
+def files(tmp_path):
+    rng = np.random.default_rng(11)
+    views = [make_view(rng) for _ in range(3)]
+    sun3d = tmp_path / "sun3d_test.h5"
+    write_demon_file(str(sun3d), {
+        "mit_32_d463.d463_1-0000123": (views, [0, 1, 2, 0, 1, 2], "camera_z"),
+        "hotel_umd.maryland_hotel3-0000042": ([make_view(rng), make_view(rng)], [0, 1, 1, 0], "ray_length"),
+    })
+    nyu = tmp_path / "nyu2_test.h5"
+    write_demon_file(str(nyu), {"0001": ([make_view(rng), make_view(rng)], [0, 1], "camera_z")})
+    return {"sun3d": str(sun3d), "nyu": str(nyu), "views": views, "tmp": tmp_path}
+
+
+def _import(paths, out, *extra):
+    return main(["import-h5", *paths, "--out", str(out), "--workers", "0", "--quiet", *extra])
+
+
+def test_import_writes_exact_ground_truth(files):
+    out = files["tmp"] / "shards"
+    assert _import([files["sun3d"], files["nyu"]], out, "--size", "native") == 0
+    samples = {s.key: s for s in iter_pair_samples(str(out))}
+    assert len(samples) == 3 + 2 + 1
+    s = samples["sun3d_test-mit_32_d463_d463_1-0000123-v1-v2"]
+    a, b = files["views"][1], files["views"][2]
+    np.testing.assert_array_equal(s.depth1, a["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.depth2, b["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.image1, a["image"])
+    np.testing.assert_array_equal(s.K, a["K"])
+    R12, t12 = relative(a, b)
+    np.testing.assert_allclose(s.R, R12, atol=1e-12)
+    np.testing.assert_allclose(s.t, t12, atol=1e-12)
+    assert s.scene == "mit_32_d463.d463_1-0000123" and s.frames == ("v1", "v2")
+    assert s.metric_scale and s.motion_known
+    nyu = samples["nyu2_test-0001-v0-v1"]
+    assert not nyu.motion_known and nyu.R is None and nyu.t is None
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["counters"]["samples"] == 6 and manifest["counters"]["samples without motion"] == 1
+    assert all(shard["file"].startswith("demon_h5-test-") for shard in manifest["shards"])
+
+
+def test_ray_length_file_imports_as_camera_z(files):
+    out = files["tmp"] / "ray"
+    assert _import([files["sun3d"]], out, "--size", "native", "--pairs", "first") == 0
+    samples = {s.key: s for s in iter_pair_samples(str(out))}
+    assert len(samples) == 2
+    s = samples["sun3d_test-hotel_umd_maryland_hotel3-0000042-v0-v1"]
+    with h5py.File(files["sun3d"]) as h5:
+        assert h5["hotel_umd.maryland_hotel3-0000042/frames/t0/v0/depth"].attrs["depth_metric"] == b"ray_length"
+    finite = np.isfinite(s.depth1) & (s.depth1 > 0)
+    # Back to ray length with the test's own formula: the stored float16 values come back.
+    stored = ray_length(s.depth1, s.K)
+    with h5py.File(files["sun3d"]) as h5:
+        import lz4.block
+
+        raw = h5["hotel_umd.maryland_hotel3-0000042/frames/t0/v0/depth"][()].tobytes()
+        half = np.frombuffer(lz4.block.decompress(raw, uncompressed_size=2 * 48 * 64), np.float16).reshape(48, 64)
+    np.testing.assert_allclose(stored[finite], half.astype(np.float32)[finite], rtol=1e-6)
+
+
+def test_export_import_round_trip_is_lossless_apart_from_float16(files):
+    first = files["tmp"] / "first"
+    assert _import([files["sun3d"], files["nyu"]], first, "--size", "32x24") == 0
+    exported = files["tmp"] / "export" / "ours.h5"
+    assert main(["export-h5", str(first), "--out", str(exported), "--quiet"]) == 0
+    assert not exported.with_suffix(".h5.part").exists()
+    with h5py.File(exported) as h5:
+        group = next(iter(h5))
+        assert h5[f"{group}/frames/t0"].attrs["viewpoint_pairs"].tolist() == [0, 1]
+        assert h5[f"{group}/frames/t0/v0/depth"].attrs["format"] == b"lz4half"
+    second = files["tmp"] / "second"
+    assert _import([str(exported)], second, "--size", "32x24") == 0
+    before = {s.key: s for s in iter_pair_samples(str(first))}
+    after = {s.key: s for s in iter_pair_samples(str(second))}
+    assert before.keys() == after.keys() and len(before) == 6
+    for key, a in before.items():
+        b = after[key]
+        for name in ("image1", "image2", "K"):
+            np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=f"{key} {name}")
+        # Depth is stored as float16: camera-z files come back bit for bit, depth converted
+        # from ray length comes back rounded to float16.
+        for name in ("depth1", "depth2"):
+            want = getattr(a, name).astype(np.float16).astype(np.float32)
+            np.testing.assert_array_equal(getattr(b, name), want, err_msg=f"{key} {name}")
+            if "hotel" not in key:
+                np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+        if a.motion_known:
+            np.testing.assert_allclose(b.R, a.R, atol=1e-12)
+            np.testing.assert_allclose(b.t, a.t, atol=1e-12)
+            np.testing.assert_allclose(b.pose1, a.pose1, atol=0)
+        meta_a, meta_b = a.meta(), b.meta()
+        for name in ("R", "t", "pose1", "pose2"):
+            meta_a.pop(name), meta_b.pop(name)
+        assert meta_a == meta_b
+
+
+def test_lossy_export_changes_only_images(files):
+    first = files["tmp"] / "first"
+    assert _import([files["nyu"]], first, "--size", "native") == 0
+    exported = files["tmp"] / "lossy.h5"
+    assert main(["export-h5", str(first), "--out", str(exported), "--quiet", "--webp-quality", "80"]) == 0
+    second = files["tmp"] / "second"
+    assert _import([str(exported)], second, "--size", "native") == 0
+    (a,), (b,) = list(iter_pair_samples(str(first))), list(iter_pair_samples(str(second)))
+    np.testing.assert_array_equal(b.depth1, a.depth1)
+    assert b.key == a.key and not b.motion_known
+    # The images are exactly what Pillow's lossy WebP at that quality makes of the originals.
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(a.image1).save(buffer, "WEBP", quality=80)
+    np.testing.assert_array_equal(b.image1, np.asarray(Image.open(buffer).convert("RGB")))
+    assert not np.array_equal(b.image1, a.image1)
+
+
+def test_bad_groups_are_counted_or_stop_the_run(files, capsys):
+    with h5py.File(files["sun3d"], "a") as h5:
+        del h5["mit_32_d463.d463_1-0000123/frames/t0/v2/depth"]
+    out = files["tmp"] / "skip"
+    assert _import([files["sun3d"]], out, "--size", "native") == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["counters"]["groups skipped: no depth"] == 1
+    assert manifest["counters"]["samples"] == 2
+    assert "sun3d_test.h5:mit_32_d463.d463_1-0000123/frames/t0/v2: no depth" in capsys.readouterr().err
+    status = _import([files["sun3d"]], files["tmp"] / "strict", "--size", "native", "--strict")
+    assert status == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.startswith("demon-data: error: ") and "sun3d_test.h5:mit_32_d463.d463_1-0000123" in error
+
+
+def test_not_hdf5_stops_with_one_line(files, capsys):
+    bogus = files["tmp"] / "mvs_test.h5"
+    bogus.write_bytes(b"\x89HDF-not-really")
+    assert _import([str(bogus)], files["tmp"] / "x") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "mvs_test.h5" in err
+
+
+def test_units_are_bounded_blocks_of_groups(tmp_path):
+    rng = np.random.default_rng(4)
+    two = [make_view(rng), make_view(rng)]
+    path = tmp_path / "scenes11_train.h5"
+    write_demon_file(str(path), {f"{i:04d}.x": (two, [0, 1, 1, 0], "camera_z") for i in range(40)})
+    units = import_h5.plan_units([str(path)], "all", limit=32)
+    assert units == [[0, 0, 16], [0, 16, 32], [0, 32, 40]]
+    assert import_h5.plan_units([str(path)], "first", limit=32) == [[0, 0, 32], [0, 32, 40]]

@@ -259,3 +259,64 @@ def select_next_frame(frames: list[RawFrame], start: int, threshold: float, max_
         best = max(best, difference)
         skipped["near_duplicate" if difference < DUPLICATE_DIFFERENCE else "similar"] += 1
     return Selection(None, 0, best, skipped)
+
+
+# ---------------------------------------------------------------- test pairs
+
+
+class PairSkipped(Exception):
+    """A labeled frame gives no pair; ``reason`` is its counter name."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def _raw_frames_for(labeled: LabeledFile, index: int, raw_root: str):
+    """The raw frames of a labeled frame's scene and the position of its own raw frame."""
+    relative, scene = labeled.raw_rgb_filename(index), labeled.scene(index)
+    folder = find_scene_folder(raw_root, relative, scene)
+    if folder is None:
+        raise PairSkipped("raw scene folder missing", f"{os.path.join(raw_root, os.path.dirname(relative))}: "
+                                                      f"raw scene folder missing (labeled frame {index + 1})")
+    frames = list_raw_frames(folder)
+    names = [f.name for f in frames]
+    if os.path.basename(relative) not in names:
+        raise PairSkipped("raw frame missing", f"{os.path.join(folder, os.path.basename(relative))}: raw frame "
+                                               f"of labeled frame {index + 1} missing")
+    return relative, scene, frames, names.index(os.path.basename(relative))
+
+
+def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: float, max_offset: int, size):
+    """The test pair of labeled frame ``index`` (0-based) and its :class:`Selection`.
+
+    Image 1 and depth 1 come from the labeled file; image 2 is the selected raw frame,
+    undistorted like the labeled images, so both share NYU's RGB K. Both are resampled to
+    DeMoN's intrinsics at ``size`` (None keeps 640 x 480 and NYU's K). Raises
+    :class:`PairSkipped` when there is no pair.
+    """
+    from demon_data.sample import PairSample
+
+    relative, scene, frames, start = _raw_frames_for(labeled, index, raw_root)
+    selection = select_next_frame(frames, start, threshold, max_offset)
+    if selection.frame is None:
+        raise PairSkipped(f"no frame over the threshold within {max_offset}",
+                          f"{frames[start].path}: no frame within {max_offset} differs by more than {threshold}")
+    image1, depth1, K = labeled.image(index), labeled.depth(index), rgb_intrinsics()
+    image2 = undistort(read_raw_rgb(selection.frame.path))
+    if size is not None:
+        from demon_data.geometry import resample_to_intrinsics
+
+        image1, depth1, _ = resample_to_intrinsics(image1, depth1, K, size)
+        image2, _, K = resample_to_intrinsics(image2, None, K, size)
+    folder = os.path.dirname(relative)
+    sample = PairSample(
+        image1=image1, image2=image2, depth1=depth1, K=K, R=None, t=None,
+        source="nyu", scene=scene, frames=(os.path.splitext(frames[start].name)[0],
+                                           os.path.splitext(selection.frame.name)[0]),
+        metric_scale=True, motion_known=False,
+        scores={"difference": round(selection.difference, 6), "offset": selection.offset},
+        extra={"labeled_index": index + 1, "depth": labeled.depth_key,
+               "raw_files": [f"{folder}/{frames[start].name}", f"{folder}/{selection.frame.name}"]},
+    )
+    return sample, selection

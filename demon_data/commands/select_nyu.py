@@ -1,0 +1,123 @@
+"""``demon-data select-nyu``: NYU Depth v2 test pairs (labeled frame + next different raw frame)."""
+
+from __future__ import annotations
+
+import collections
+import os
+import sys
+
+DESCRIPTION = """\
+Make NYU Depth v2 test pairs the way DeMoN's authors describe: image 1 and depth 1 are a
+labeled frame of nyu_depth_v2_labeled.mat, image 2 is the next raw frame of its scene
+that is sufficiently different from the labeled frame's own raw frame. The difference is
+the mean absolute grey-level difference (0-255) of the two raw frames inside Eigen's crop
+after averaging 4x4 blocks; the first frame over --threshold wins, near-duplicates and
+unreadable frames are skipped. Image 2 is undistorted with NYU's RGB calibration like the
+labeled images; both are resampled to DeMoN's intrinsics (--size). NYU has no poses:
+motion_known is false, R and t are null; the difference score, the frame offset and the
+raw file names are in meta.json. With --split (Eigen's splits.mat) only its 654 test
+frames are used, else every labeled frame."""
+
+
+def register(subparsers) -> None:
+    from demon_data.commands.common import add_executor_arguments, add_output_arguments, add_size_argument
+    from demon_data.sources import nyu
+
+    parser = subparsers.add_parser("select-nyu", help="NYU v2 labeled frames -> test pairs", description=DESCRIPTION)
+    parser.add_argument("--labeled", required=True, help="nyu_depth_v2_labeled.mat (MATLAB v7.3)")
+    parser.add_argument("--raw", required=True, help="root of the raw scene folders ({raw}/{scene}/r-*.ppm)")
+    parser.add_argument("--split", default=None,
+                        help="split file with 1-based indices (Eigen's splits.mat); default: every labeled frame")
+    parser.add_argument("--split-key", default="testNdxs", help="variable of the split file (default testNdxs)")
+    add_output_arguments(parser, samples_per_shard=256)
+    parser.add_argument("--threshold", type=float, default=nyu.DEFAULT_THRESHOLD, metavar="G",
+                        help=f"difference in grey levels that makes a frame 'sufficiently different' "
+                             f"(default {nyu.DEFAULT_THRESHOLD:g}: about 1.5-3 px of image motion on natural-image "
+                             f"statistics, 14x the sensor-noise floor; see bench/nyu_threshold.py)")
+    parser.add_argument("--max-offset", type=int, default=60, metavar="N",
+                        help="look at most N raw frames ahead (default 60, 2-3 s of video)")
+    parser.add_argument("--depth", choices=("raw", "inpainted"), default="raw",
+                        help="depth 1 from rawDepths (measured, 0 = unknown; default) or depths (in-painted, dense)")
+    add_size_argument(parser, allow_native=True)
+    add_executor_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+_LABELED: dict = {}
+
+
+def _labeled(path: str, depth: str):
+    """The labeled file, opened once per worker process."""
+    from demon_data.sources import nyu
+
+    key = (path, depth)
+    if key not in _LABELED:
+        _LABELED[key] = nyu.LabeledFile(path, depth)
+    return _LABELED[key]
+
+
+def select_unit(params: dict, unit: int):
+    """Work unit: the test pair of one labeled frame."""
+    import time
+
+    from demon_data.executors import UnitResult
+    from demon_data.sources import nyu
+
+    start = time.perf_counter()
+    index = params["indices"][unit]
+    counters = collections.Counter(frames=1)
+    size = None if params["size"] is None else tuple(params["size"])
+    try:
+        sample, selection = nyu.select_pair(_labeled(params["labeled"], params["depth"]), index, params["raw"],
+                                            params["threshold"], params["max_offset"], size)
+    except nyu.PairSkipped as error:
+        counters[f"pairs skipped: {error.reason}"] += 1
+        print(f"demon-data: skipped {error}", file=sys.stderr)
+        return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
+    sample.generator = {key: params[key] for key in ("threshold", "max_offset", "depth", "size")}
+    counters.update({f"raw frames skipped: {k}": v for k, v in selection.skipped.items() if v})
+    counters[f"offset {selection.offset:03d}"] += 1
+    counters["pairs"] += 1
+    chosen = time.perf_counter()
+    return UnitResult([sample.encode()], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
+
+
+def offset_summary(counters: dict) -> str:
+    """The distribution of chosen frame offsets: count per offset and the median."""
+    offsets = sorted((int(k.split()[1]), v) for k, v in counters.items() if k.startswith("offset "))
+    if not offsets:
+        return "  chosen frame offsets: none"
+    flat = [o for o, v in offsets for _ in range(v)]
+    table = ", ".join(f"{o}: {v}" for o, v in offsets)
+    return f"  chosen frame offsets (raw frames ahead: pairs): {table}; median {flat[len(flat) // 2]}, max {flat[-1]}"
+
+
+def run(args) -> int:
+    from demon_data.commands.common import run_with_executor, units_per_shard
+    from demon_data.errors import InputError
+    from demon_data.executors import Job
+    from demon_data.sources import nyu
+
+    labeled_path = os.path.abspath(args.labeled)
+    if not os.path.isfile(labeled_path):
+        raise InputError(f"{args.labeled}: no such file")
+    if not os.path.isdir(args.raw):
+        raise InputError(f"{args.raw}: raw scene root is not a folder")
+    if args.threshold <= 0 or args.max_offset < 1:
+        raise InputError("--threshold must be > 0 and --max-offset >= 1")
+    labeled = nyu.LabeledFile(labeled_path, args.depth)
+    count = labeled.count
+    labeled.close()
+    indices = nyu.read_split(args.split, args.split_key) if args.split else list(range(count))
+    bad = [i + 1 for i in indices if not 0 <= i < count]
+    if bad:
+        raise InputError(f"{args.split}: index {bad[0]} outside the labeled file's 1..{count}")
+    params = {"labeled": labeled_path, "raw": os.path.abspath(args.raw), "indices": indices,
+              "threshold": args.threshold, "max_offset": args.max_offset, "depth": args.depth,
+              "size": None if args.size is None else list(args.size)}
+    job = Job(name="nyu", split="test", num_units=len(indices),
+              units_per_shard=units_per_shard(args.samples_per_shard, 1), unit_fn=select_unit, params=params,
+              unit_names=[f"labeled {i + 1}" for i in indices])
+    report = run_with_executor(job, args)
+    print(offset_summary(report.counters))
+    return 1 if report.failed_units else 0

@@ -7,7 +7,10 @@ sample's conventions.
 
 from __future__ import annotations
 
+import os
+import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import bpy
@@ -127,8 +130,30 @@ def render_views(scene, cameras: list[Camera], directory: str | Path, timings: d
         path = directory / f"view{index:03d}.exr"
         scene.render.filepath = str(path)
         start = time.perf_counter()
-        bpy.ops.render.render(write_still=True)
+        with _silenced():
+            bpy.ops.render.render(write_still=True)
         if timings is not None:
             timings["render"] = timings.get("render", 0.0) + time.perf_counter() - start
         paths.append(path)
     return paths
+
+
+@contextmanager
+def _silenced():
+    """Keep Blender's per-render log lines (and Mesa's EGL chatter) off the terminal.
+
+    Errors still arrive as Python exceptions from ``bpy.ops``.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)

@@ -29,8 +29,8 @@ from .description import Camera, SceneDescription
 
 @dataclass
 class CameraOptions:
-    distance_min: float = 3.0  # camera 1 to its look-at point, uniform
-    distance_max: float = 10.0
+    distance_min: float = 2.5  # camera 1 to its look-at point, uniform
+    distance_max: float = 8.0
     elevation_mean: float = 15.0  # degrees above the horizon, Gaussian, clipped
     elevation_sd: float = 10.0
     elevation_min: float = 2.0

@@ -80,10 +80,6 @@ class Camera:
     width: int
     height: int
 
-    def pose(self) -> np.ndarray:
-        """World-to-camera 3x4 ``[R | t]``."""
-        return np.concatenate([np.asarray(self.R, float), np.asarray(self.t, float)[:, None]], 1)
-
 
 @dataclass
 class SceneDescription:

@@ -1,0 +1,122 @@
+"""``demon-data render-scenes11``: procedural Scenes11 pairs rendered with Blender.
+
+Each work unit is one random scene (primitives and optional mesh assets on a ground plane,
+procedural or image textures, sun and sky) with several camera pairs, rendered in a
+worker process that builds the scene once. Scene and camera distributions default to the
+DeMoN paper's Scenes11 (Table 1: rotation 3.3 / 2.1 deg, triangulation angle 5.3 / 4.4
+deg); every one of them is an option and is recorded in the manifest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+from pathlib import Path
+
+from ..errors import InputError
+from ..scenes.cameras import CameraOptions
+from ..scenes.description import RenderSettings
+from ..scenes.scenes11 import SceneOptions
+from . import common
+
+#: Restart a worker process after this many scenes so Blender's memory stays flat.
+SCENES_PER_WORKER = 50
+_OPTION_GROUPS = (("scene distributions", SceneOptions, "scene"), ("camera distributions", CameraOptions, "cameras"))
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "render-scenes11",
+        help="render Scenes11-style pairs (random geometry on a ground plane) with Blender",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    parser.add_argument("--n", type=int, required=True, help="number of pairs to render")
+    common.add_output_arguments(parser)
+    parser.add_argument("--seed", type=int, default=0, help="seed of scenes, cameras and Cycles' sampling (default 0)")
+    common.add_size_argument(parser)
+    parser.add_argument("--pairs-per-scene", type=int, default=12, help="camera pairs rendered per scene (default 12)")
+    parser.add_argument("--assets", default=None, metavar="DIR",
+                        help="mesh files (OBJ/PLY/GLB/STL/OFF, ShapeNet layout recognised) mixed with the primitives")
+    parser.add_argument("--textures", default=None, metavar="DIR", help="image textures used instead of most procedural ones")
+    parser.add_argument("--depth2", action="store_true", help="also store depth of view 2")
+    parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1 (cycles only)")
+    render = parser.add_argument_group("rendering")
+    render.add_argument("--engine", choices=("cycles", "workbench"), default="cycles",
+                        help="Cycles path tracing (default), or the fast flat-shaded Workbench")
+    defaults = RenderSettings()
+    render.add_argument("--samples", type=int, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
+    render.add_argument("--bounces", type=int, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
+    render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on Cycles renders")
+    for title, options, _ in _OPTION_GROUPS:
+        group = parser.add_argument_group(title)
+        for field in dataclasses.fields(options):
+            group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
+                               metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+    common.add_executor_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def job_params(args) -> dict:
+    """The options that decide every sample (recorded in the manifest and in each sample)."""
+    if args.n < 1 or args.pairs_per_scene < 1:
+        raise InputError(f"--n ({args.n}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
+    try:
+        render = RenderSettings(engine=args.engine, samples=args.samples, max_bounces=args.bounces,
+                                diffuse_bounces=min(args.bounces, RenderSettings.diffuse_bounces),
+                                denoise=args.denoise, normals=args.normals)
+    except ValueError as error:
+        raise InputError(str(error)) from error
+    params = {
+        "seed": args.seed,
+        "size": list(args.size),
+        "pairs": args.n,
+        "pairs_per_scene": args.pairs_per_scene,
+        "assets": _directory(args.assets),
+        "textures": _directory(args.textures),
+        "depth2": args.depth2,
+        "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
+    }
+    for _, options, key in _OPTION_GROUPS:
+        params[key] = {field.name: getattr(args, field.name) for field in dataclasses.fields(options)}
+        try:
+            options(**params[key])
+        except (TypeError, ValueError) as error:
+            raise InputError(f"bad {key} option: {error}") from error
+    return params
+
+
+def _directory(path):
+    return None if path is None else str(Path(path).resolve())
+
+
+def job(params: dict, samples_per_shard: int):
+    from render.worker import scenes11_unit
+
+    from ..executors import Job
+
+    scenes = math.ceil(params["pairs"] / params["pairs_per_scene"])
+    return Job(
+        name="scenes11",
+        split="train",
+        num_units=scenes,
+        units_per_shard=common.units_per_shard(samples_per_shard, params["pairs_per_scene"]),
+        unit_fn=scenes11_unit,
+        params=params,
+    )
+
+
+def run(args) -> int:
+    if importlib.util.find_spec("bpy") is None:
+        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
+    params = job_params(args)
+    if params["assets"]:
+        from ..scenes.assets import find_assets
+
+        print(f"assets: {len(find_assets(params['assets']))} meshes under {params['assets']}")
+    if params["textures"]:
+        from ..scenes.scenes11 import find_textures
+
+        print(f"textures: {len(find_textures(params['textures']))} images under {params['textures']}")
+    report = common.run_with_executor(job(params, args.samples_per_shard), args, units_per_worker=SCENES_PER_WORKER)
+    return 1 if report.failed_units else 0

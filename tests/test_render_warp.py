@@ -1,0 +1,70 @@
+"""Rendered pairs agree with their own ground truth: image 2 warped into view 1 is image 1."""
+
+import numpy as np
+import pytest
+import torch
+
+from demon_data import geometry
+from demon_data.cli import build_parser
+from demon_data.commands.render_scenes11 import job_params
+from demon_data.sample import PairSample
+from demon_data.shards.reader import decode_member
+
+pytest.importorskip("bpy")
+pytestmark = pytest.mark.blender
+
+
+def _params(*options):
+    args = build_parser().parse_args(["render-scenes11", "--n", "4", "--out", "unused", *options])
+    return job_params(args)
+
+
+def _decode(record) -> PairSample:
+    return PairSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
+
+
+def _torch(array):
+    return torch.as_tensor(np.asarray(array, dtype=np.float64))[None]
+
+
+def _smooth(depth):
+    """Pixels whose 4 neighbours have depth within 10 % (no occluding edge through them)."""
+    d = torch.nan_to_num(depth, posinf=1e6)
+    ok = torch.isfinite(depth) & (depth > 0)
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        shifted = torch.roll(d, (dy, dx), (1, 2))
+        ok &= (shifted - d).abs() < 0.1 * d
+    ok[:, [0, -1], :] = False
+    ok[:, :, [0, -1]] = False
+    return ok
+
+
+def test_image2_warped_with_ground_truth_matches_image1():
+    from render.worker import scenes11_unit
+
+    # Lambertian surfaces, textures coarse enough not to alias at 64 x 48, enough samples that
+    # path-tracing noise stays well under the threshold.
+    params = _params("--size", "64x48", "--pairs-per-scene", "4", "--samples", "64", "--depth2",
+                     "--specular-max", "0", "--roughness-min", "1", "--texture-scale-max", "1.5", "--seed", "5")
+    result = scenes11_unit(params, 0)
+    assert len(result.records) == 4
+    errors = []
+    for record in result.records:
+        sample = _decode(record)
+        k, r, t = _torch(sample.K), _torch(sample.R), _torch(sample.t)
+        depth1, depth2 = _torch(sample.depth1), _torch(sample.depth2)
+        image1 = _torch(sample.image1).permute(0, 3, 1, 2) / 255
+        image2 = _torch(sample.image2).permute(0, 3, 1, 2) / 255
+        flow = geometry.depth_to_flow(depth1, k, r, t)
+        visible = geometry.visibility_mask(depth1, k, r, t, depth2.shape[-2:], margin=1.0)
+        # Not occluded in view 2: view 2's own depth at the projection equals the point's z there.
+        points2 = geometry.transform_points(geometry.backproject(depth1, k), r, t)
+        z2 = points2[..., 2]
+        seen_depth2 = geometry.warp(depth2.nan_to_num(posinf=1e6)[:, None], flow)[:, 0]
+        unoccluded = (seen_depth2 - z2).abs() < 0.01 * z2
+        warped_smooth = geometry.warp(_smooth(depth2).to(torch.float64)[:, None], flow)[:, 0] > 0.999
+        mask = visible & unoccluded & _smooth(depth1) & warped_smooth
+        assert mask.float().mean() > 0.2
+        difference = (image1 - geometry.warp(image2, flow)).abs().mean(1)[mask]
+        errors.append(float(difference.mean()))
+    assert max(errors) < 0.03, errors

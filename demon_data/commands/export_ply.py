@@ -1,0 +1,41 @@
+"""``demon-data export-ply``: the coloured point cloud of one sample."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "export-ply",
+        help="coloured point cloud of one sample's view 1 (PLY)",
+        description="Back-project depth 1 of the sample KEY with its K and colour it with image 1; "
+        "points are in view 1's camera frame (OpenCV: x right, y down, z forward). Sky and unknown depth are left out.",
+    )
+    parser.add_argument("shards", help="shard directory (with manifest.json), brace pattern or glob")
+    parser.add_argument("key", help="sample key (as listed by verify or in the tar)")
+    parser.add_argument("--out", type=Path, required=True, help="PLY file to write")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+    import trimesh
+
+    from ..errors import InputError
+    from ..geometry import np as gn
+    from ..shards.reader import iter_pair_samples
+
+    sample = next((s for s in iter_pair_samples(args.shards) if s.key == args.key), None)
+    if sample is None:
+        raise InputError(f"{args.shards}: no sample with key {args.key}")
+    depth = sample.depth1.astype(np.float64)
+    valid = np.isfinite(depth) & (depth > 0)
+    points = gn.backproject(depth, sample.K)[valid]
+    cloud = trimesh.PointCloud(points, colors=sample.image1[valid])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = args.out.with_name(args.out.name + ".part")
+    temporary.write_bytes(cloud.export(file_type="ply"))
+    temporary.replace(args.out)
+    print(f"wrote {args.out}: {len(points)} points of {args.key}")
+    return 0

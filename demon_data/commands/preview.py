@@ -1,0 +1,39 @@
+"""``demon-data preview``: a contact sheet of samples for a quick look."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "preview",
+        help="contact sheet: images, depth, flow, image 2 warped into view 1 and the difference",
+        description="Write a PNG with one row per sample: image 1, image 2, depth 1 (inverse depth, turbo), "
+        "ground-truth flow (colour wheel), image 2 warped into view 1 through depth and motion, and the "
+        "absolute difference to image 1 on visible pixels (x4). A correct pair shows a dark difference.",
+    )
+    parser.add_argument("shards", help="shard directory (with manifest.json), brace pattern or glob")
+    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
+    parser.add_argument("--n", type=int, default=6, help="number of samples (default 6, from the start)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from PIL import Image
+
+    from ..errors import InputError
+    from ..inspect.preview import COLUMNS, contact_sheet
+    from ..shards.reader import iter_pair_samples
+
+    samples = list(itertools.islice(iter_pair_samples(args.shards), max(1, args.n)))
+    if not samples:
+        raise InputError(f"{args.shards}: no samples")
+    sheet = contact_sheet(samples)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = args.out.with_name(args.out.name + ".part")
+    Image.fromarray(sheet).save(temporary, format="PNG")
+    temporary.replace(args.out)
+    print(f"wrote {args.out}: {len(samples)} samples x ({', '.join(COLUMNS)})")
+    return 0

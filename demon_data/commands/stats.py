@@ -1,0 +1,66 @@
+"""``demon-data stats``: counts, motion and depth statistics comparable to the paper's Table 1."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+#: Table 1 of the paper's supplementary: rotation and triangulation angle (mean, sd), degrees.
+PAPER_TABLE1 = {
+    "sun3d": ((10.6, 7.5), (5.2, 4.6)),
+    "rgbd": ((10.4, 8.3), (6.8, 4.5)),
+    "scenes11": ((3.3, 2.1), (5.3, 4.4)),
+    "mvs": ((34.3, 24.7), (28.9, 17.5)),
+    "blendswap": ((23.1, 17.1), (20.1, 13.6)),
+}
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "stats",
+        help="sample counts, baseline, rotation and triangulation angles, visibility, depth range",
+        description="Compute per-pair statistics (baseline, rotation angle, median triangulation angle, "
+        "visible fraction, sky and valid-depth fractions, depth range), print mean and sd next to the "
+        "paper's Table 1, and write stats.json and a histogram PNG.",
+    )
+    parser.add_argument("shards", help="shard directory (with manifest.json), brace pattern or glob")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="stats.json path (default: stats.json in the shard directory, or ./stats.json)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..inspect.stats import plot_histograms, sample_statistics, summarise
+    from ..shards.manifest import write_json_atomically
+    from ..shards.reader import iter_pair_samples
+
+    rows, sources, sizes = [], {}, {}
+    for sample in tqdm(iter_pair_samples(args.shards), unit="sample", desc="stats", disable=args.quiet):
+        rows.append(sample_statistics(sample))
+        sources[sample.source] = sources.get(sample.source, 0) + 1
+        size = "x".join(map(str, sample.image1.shape[1::-1]))
+        sizes[size] = sizes.get(size, 0) + 1
+    summary = summarise(rows)
+    result = {"samples": len(rows), "sources": sources, "sizes": sizes, "statistics": summary}
+    out = args.out or (Path(args.shards) / "stats.json" if Path(args.shards).is_dir() else Path("stats.json"))
+    write_json_atomically(out, result)
+    plot = out.with_suffix(".png")
+    plot_histograms(rows, plot)
+    _print(result, sources)
+    print(f"wrote {out} and {plot}")
+    return 0
+
+
+def _print(result, sources):
+    print(f"{result['samples']} samples; sources: " + ", ".join(f"{name} {count}" for name, count in sources.items())
+          + "; sizes: " + ", ".join(f"{size} {count}" for size, count in result["sizes"].items()))
+    print(f"{'statistic':<22}{'mean':>10}{'sd':>10}{'min':>10}{'median':>10}{'max':>10}")
+    for name, values in result["statistics"].items():
+        print(f"{name:<22}" + "".join(f"{values[key]:>10.3f}" for key in ("mean", "sd", "min", "median", "max")))
+    for source in sources:
+        if source in PAPER_TABLE1:
+            (rotation, rotation_sd), (angle, angle_sd) = PAPER_TABLE1[source]
+            print(f"paper, {source}: rotation {rotation} (sd {rotation_sd}) deg, triangulation angle {angle} (sd {angle_sd}) deg")

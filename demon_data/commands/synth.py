@@ -1,0 +1,59 @@
+"""``demon-data synth``: procedural pairs ray-cast exactly, no Blender needed."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from . import common
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "synth",
+        help="procedural pairs (boxes, spheres, ground plane) ray-cast exactly, without Blender",
+        description="Write N procedural pairs with exact depth and motion: textured boxes and spheres on a "
+        "ground plane, ray-cast in torch, at DeMoN's intrinsics, with camera motion like Scenes11's.",
+    )
+    parser.add_argument("--n", type=int, required=True, help="number of pairs")
+    parser.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same shards")
+    common.add_size_argument(parser)
+    parser.add_argument("--pairs-per-scene", type=int, default=4, metavar="P", help="pairs rendered per scene (default 4)")
+    parser.add_argument("--supersample", type=int, default=2, metavar="S", help="S x S rays per image pixel (default 2)")
+    parser.add_argument("--depth2", action="store_true", help="also store the depth of view 2")
+    parser.add_argument("--normals", action="store_true", help="also store exact camera-space normals of view 1")
+    common.add_output_arguments(parser, samples_per_shard=256)
+    common.add_executor_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..errors import InputError
+    from ..executors import Job
+    from ..synth.cameras import CameraOptions
+    from ..synth.pairs import synth_unit
+    from ..synth.scene import SceneOptions
+
+    if args.n < 1 or args.pairs_per_scene < 1 or args.supersample < 1:
+        raise InputError("--n, --pairs-per-scene and --supersample must be >= 1")
+    params = {
+        "seed": args.seed,
+        "n": args.n,
+        "pairs_per_scene": args.pairs_per_scene,
+        "size": list(args.size),
+        "supersample": args.supersample,
+        "depth2": args.depth2,
+        "normals": args.normals,
+        "scene": dataclasses.asdict(SceneOptions()),
+        "cameras": dataclasses.asdict(CameraOptions()),
+    }
+    job = Job(
+        name="synth",
+        split="train",
+        num_units=math.ceil(args.n / args.pairs_per_scene),
+        units_per_shard=common.units_per_shard(args.samples_per_shard, args.pairs_per_scene),
+        unit_fn=synth_unit,
+        params=params,
+    )
+    report = common.run_with_executor(job, args)
+    return 1 if report.failed_units else 0

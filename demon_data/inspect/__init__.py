@@ -1,0 +1,1 @@
+"""Checking and looking at shards: verify, statistics, contact sheets, point clouds."""

@@ -1,0 +1,77 @@
+"""Dataset statistics comparable to the paper's Table 1 (CONVENTIONS.md, section 6)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from .. import geometry as g
+from ..sample import PairSample
+
+PER_SAMPLE = ("baseline", "rotation_deg", "triangulation_deg", "visible_fraction", "sky_fraction",
+              "valid_depth_fraction", "depth_min", "depth_median", "depth_max")
+
+
+def sample_statistics(sample: PairSample) -> dict[str, float]:
+    """The per-pair numbers; motion-dependent ones are NaN where the motion is unknown."""
+    depth = torch.from_numpy(sample.depth1.astype(np.float64))[None]
+    finite = depth[g.valid_depth(depth)]
+    numbers = {
+        "sky_fraction": float(torch.isinf(depth).double().mean()),
+        "valid_depth_fraction": float(g.valid_depth(depth).double().mean()),
+        "depth_min": float(finite.min()) if len(finite) else math.nan,
+        "depth_median": float(finite.median()) if len(finite) else math.nan,
+        "depth_max": float(finite.max()) if len(finite) else math.nan,
+    }
+    if not sample.motion_known:
+        return {**numbers, "baseline": math.nan, "rotation_deg": math.nan, "triangulation_deg": math.nan,
+                "visible_fraction": math.nan}
+    k = torch.from_numpy(sample.K)[None]
+    r = torch.from_numpy(sample.R)[None]
+    t = torch.from_numpy(sample.t)[None]
+    height, width = sample.image2.shape[:2]
+    return {
+        **numbers,
+        "baseline": float(g.baseline(t)),
+        "rotation_deg": math.degrees(float(g.rotation_angle(r))),
+        "triangulation_deg": math.degrees(float(g.median_triangulation_angle(depth, k, r, t))),
+        "visible_fraction": float(g.visible_fraction(depth, k, r, t, (height, width))),
+    }
+
+
+def summarise(rows: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean, sd, min, median and max of each per-sample number (NaNs left out)."""
+    summary = {}
+    for name in PER_SAMPLE:
+        values = np.array([row[name] for row in rows], dtype=np.float64)
+        values = values[np.isfinite(values)]
+        if len(values) == 0:
+            continue
+        summary[name] = {
+            "count": int(len(values)),
+            "mean": float(values.mean()),
+            "sd": float(values.std()),
+            "min": float(values.min()),
+            "median": float(np.median(values)),
+            "max": float(values.max()),
+        }
+    return summary
+
+
+def plot_histograms(rows: list[dict[str, float]], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot
+
+    names = ("rotation_deg", "triangulation_deg", "baseline", "visible_fraction", "depth_median", "sky_fraction")
+    figure, axes = pyplot.subplots(2, 3, figsize=(12, 6.5))
+    for axis, name in zip(axes.flat, names):
+        values = np.array([row[name] for row in rows], dtype=np.float64)
+        axis.hist(values[np.isfinite(values)], bins=30, color="#4472c4")
+        axis.set_title(name.replace("_", " "))
+    figure.tight_layout()
+    figure.savefig(path, dpi=80)
+    pyplot.close(figure)

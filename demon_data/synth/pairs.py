@@ -1,0 +1,84 @@
+"""The synth work unit: one scene and its pairs, as encoded samples."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..executors import UnitResult, unit_rng
+from ..geometry import np as gn
+from ..sample import PairSample, pose_matrix
+from .cameras import CameraOptions, propose_pair, rejection_reason
+from .raycast import render_depth, render_image
+from .scene import SceneOptions, sample_scene
+
+PREVIEW_SIZE = (32, 24)
+
+
+def synth_unit(params: dict, unit: int) -> UnitResult:
+    """Scene ``unit`` of a synth job: ``params`` holds the seed, counts, size and options."""
+    rng = unit_rng(params["seed"], unit)
+    scene = sample_scene(rng, SceneOptions(**params["scene"]))
+    cameras = CameraOptions(**params["cameras"])
+    size = tuple(params["size"])
+    k = gn.demon_intrinsics(*size)
+    preview_k = gn.demon_intrinsics(*PREVIEW_SIZE)
+    first = unit * params["pairs_per_scene"]
+    count = min(params["pairs_per_scene"], params["n"] - first)
+    result = UnitResult(counters={"scenes": 1})
+    for pair in range(count):
+        started = time.perf_counter()
+        pose = _accepted_pose(rng, scene, cameras, preview_k, result.counters)
+        result.timings["camera_sampling"] = result.timings.get("camera_sampling", 0) + time.perf_counter() - started
+        if pose is None:
+            result.counters["pairs_given_up"] = result.counters.get("pairs_given_up", 0) + 1
+            continue
+        started = time.perf_counter()
+        sample = _render_pair(scene, pose, k, size, params, unit, pair)
+        rendered = time.perf_counter()
+        result.records.append(sample.encode())
+        result.timings["raycast"] = result.timings.get("raycast", 0) + rendered - started
+        result.timings["encode"] = result.timings.get("encode", 0) + time.perf_counter() - rendered
+        result.counters["pairs"] = result.counters.get("pairs", 0) + 1
+    return result
+
+
+def _accepted_pose(rng, scene, options, preview_k, counters):
+    for _ in range(options.max_attempts):
+        pose = propose_pair(rng, scene, options)
+        preview, _ = render_depth(scene, pose[0], pose[1], preview_k, PREVIEW_SIZE)
+        reason = rejection_reason(scene, pose, preview, preview_k, PREVIEW_SIZE, options)
+        if reason is None:
+            return pose
+        key = f"rejected_{reason}"
+        counters[key] = counters.get(key, 0) + 1
+    return None
+
+
+def _render_pair(scene, pose, k, size, params, unit, pair) -> PairSample:
+    r1, t1, r2, t2 = pose
+    depth1, normals1 = render_depth(scene, r1, t1, k, size)
+    image1 = render_image(scene, r1, t1, k, size, params["supersample"])
+    image2 = render_image(scene, r2, t2, k, size, params["supersample"])
+    depth2 = render_depth(scene, r2, t2, k, size)[0] if params["depth2"] else None
+    r12, t12 = gn.relative_motion(r1, t1, r2, t2)
+    return PairSample(
+        image1=image1,
+        image2=image2,
+        depth1=depth1.astype(np.float32),
+        K=k,
+        R=r12,
+        t=t12,
+        source="synth",
+        scene=f"{unit:06d}",
+        frames=(f"{2 * pair}", f"{2 * pair + 1}"),
+        pose1=pose_matrix(r1, t1),
+        pose2=pose_matrix(r2, t2),
+        metric_scale=True,
+        motion_known=True,
+        depth2=None if depth2 is None else depth2.astype(np.float32),
+        normals1=normals1.astype(np.float32) if params["normals"] else None,
+        generator={"seed": params["seed"], "unit": unit, "pair": pair, "scene": params["scene"],
+                   "cameras": params["cameras"], "supersample": params["supersample"]},
+    )

@@ -319,7 +319,7 @@ class _Loader:
 
         try:
             with Image.open(frame.image_path) as image:
-                rgb = np.asarray(image.convert("RGB"))
+                rgb = np.array(image.convert("RGB"))
         except (OSError, UnidentifiedImageError, ValueError) as error:
             raise FrameError("image unreadable", f"{frame.image_path}: cannot read image ({error})") from None
         try:

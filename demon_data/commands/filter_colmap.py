@@ -1,0 +1,174 @@
+"""``demon-data filter-colmap``: a COLMAP reconstruction (MVS) to filtered pair shards."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+DESCRIPTION = """\
+Sample image pairs from a COLMAP reconstruction the way the paper built its MVS set
+("the same image pair sampling strategy" as SUN3D): the filters' paper preset
+(baseline, >= 50 % of view 1 visible in view 2, photo-consistency) on the undistorted
+images (--images, e.g. dense/images), the sparse model (--model: cameras, images,
+points3D, binary or text; e.g. dense/sparse) and the dense depth maps (--depth:
+stereo/depth_maps/{name}.geometric.bin). Depth is sparse, so visibility and
+photo-consistency count pixels with depth only, and a view needs depth on
+--min-valid-depth of its pixels (default 0.1, not the preset's 0.5). The model's scale is
+arbitrary: the default --min-baseline is 2 % of the median depth of the model's 3-D
+points (5 cm is 2 % of a 2.5 m SUN3D room), metric_scale is false, and t12 and depth
+stay in model units. The images are a photo collection, not a video: every image is a
+candidate partner of every other (--window off, --stride 1)."""
+
+#: Default smallest baseline as a fraction of the median point depth of the model.
+BASELINE_FRACTION = 0.02
+MIN_VALID_DEPTH = 0.1
+MAX_CACHED_FRAMES = 1024
+
+
+def register(subparsers) -> None:
+    from demon_data.commands.common import add_executor_arguments, add_size_argument
+    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT
+
+    parser = subparsers.add_parser("filter-colmap", help="COLMAP reconstruction -> filtered pair shards",
+                                   description=DESCRIPTION)
+    parser.add_argument("--model", required=True, help="sparse model folder (cameras/images/points3D .bin or .txt)")
+    parser.add_argument("--images", required=True, help="folder of the (undistorted) images the model names")
+    parser.add_argument("--depth", required=True, help="folder of COLMAP depth maps (stereo/depth_maps)")
+    parser.add_argument("--depth-type", choices=("geometric", "photometric"), default="geometric",
+                        help="which depth maps to read (default geometric: filtered for consistency)")
+    parser.add_argument("--out", required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--scene", default=None, help="scene name in keys and meta (default: from the model path)")
+    parser.add_argument("--split", choices=("train", "test"), default="train", help="split in the shard names")
+    add_size_argument(parser, allow_native=True)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the partner choice (default 0)")
+    parser.add_argument("--strict", action="store_true", help="stop at the first bad image or depth map")
+    parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
+    group = parser.add_argument_group("criteria and candidates (paper preset; 'off' disables a threshold)")
+    options = [
+        ("--window", _count_or_off, "largest index offset between a reference and a candidate, in name order "
+                                    "(default off: all)"),
+        ("--stride", int, "every N-th image is a reference (default 1)"),
+        ("--max-partners", int, "pairs kept per reference, chosen at random (paper preset: 3)"),
+        ("--min-baseline", _number_or_off, f"model units (default {BASELINE_FRACTION:g} x median point depth)"),
+        ("--min-valid-depth", _number_or_off, f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})"),
+        ("--min-visibility", _number_or_off, "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)"),
+        ("--max-photo-error", _number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
+    ]
+    for flag, kind, text in options:
+        group.add_argument(flag, type=kind, default=None, help=text)
+    add_executor_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def _number_or_off(text: str):
+    import argparse
+
+    from demon_data.pairs.presets import OFF
+
+    if text.lower() == OFF:
+        return OFF
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'off', not {text!r}") from None
+
+
+def _count_or_off(text: str):
+    value = _number_or_off(text)
+    return value if isinstance(value, str) else int(value)
+
+
+# ---------------------------------------------------------------- the work unit
+
+
+def colmap_unit(params: dict, unit: int):
+    """Work unit: filter one group of images of the model into encoded samples."""
+    import collections
+    import time
+
+    import numpy as np
+
+    from demon_data.executors import UnitResult
+    from demon_data.pairs.engine import filter_sequence
+    from demon_data.pairs.presets import FilterSettings
+    from demon_data.pairs.video_job import make_sample
+    from demon_data.sources import colmap
+
+    start = time.perf_counter()
+    model = colmap.read_model(params["model"])
+    size = None if params["size"] is None else tuple(params["size"])
+    sequence = colmap.colmap_sequence(model, params["units"][unit], params["images"], params["depth"],
+                                      params["scene"], size, params["depth_type"])
+    read = time.perf_counter()
+    result = filter_sequence(sequence, FilterSettings.from_dict(params["settings"]),
+                             np.random.SeedSequence([params["seed"], unit]), strict=params["strict"],
+                             device=params["device"], cache_frames=min(len(sequence.frames), MAX_CACHED_FRAMES))
+    filtered = time.perf_counter()
+    counters = collections.Counter(result.counters, sequences=1)
+    generator = {"filter": params["settings"], "size": params["size"], "split": params["split"],
+                 "seed": params["seed"], "depth_type": params["depth_type"]}
+    records = []
+    for pair in result.pairs:
+        # Frames are resampled when decoded, so the sample keeps them as they are.
+        sample = make_sample(sequence, pair, result.cache, dict(params, size=None))
+        records.append(dataclasses.replace(sample, metric_scale=False, generator=generator).encode())
+    counters["samples"] += len(records)
+    counters["frames decoded"] = result.cache.decodes
+    return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
+                                                "encode": time.perf_counter() - filtered})
+
+
+# ---------------------------------------------------------------- the command
+
+
+def scene_name(model_dir: str) -> str:
+    """``south-building/dense/sparse`` -> ``south-building``: the first folder above the
+    model that is not one of COLMAP's own (sparse, dense, numbered sub-models)."""
+    parts = os.path.abspath(model_dir).split(os.sep)
+    for part in reversed(parts):
+        if part and part not in ("sparse", "dense") and not part.isdigit():
+            return part
+    return "colmap"
+
+
+def run(args) -> int:
+    from demon_data.commands.common import run_with_executor
+    from demon_data.errors import InputError
+    from demon_data.executors import Job
+    from demon_data.pairs.video_job import rejection_table
+    from demon_data.pairs.presets import settings_for
+    from demon_data.sources import colmap
+
+    for flag, folder in (("--model", args.model), ("--images", args.images), ("--depth", args.depth)):
+        if not os.path.isdir(folder):
+            raise InputError(f"{folder}: {flag} folder not found")
+    model = colmap.read_model(args.model)
+    if len(model.images) < 2:
+        raise InputError(f"{args.model}: the model has {len(model.images)} images; pairs need two")
+    where = os.path.join(args.model, "cameras")
+    groups = [sorted(model.images)] if args.size is not None else colmap.camera_groups(model, where)
+    for camera in model.cameras.values():
+        camera.K(where)  # undistorted pinhole cameras only
+    min_baseline = args.min_baseline
+    if min_baseline is None:
+        depth = colmap.median_point_depth(model)
+        if depth is None:
+            raise InputError(f"{args.model}: no 3-D points seen in front of a camera; give --min-baseline")
+        min_baseline = BASELINE_FRACTION * depth
+    window = args.window if args.window is not None else "off"
+    settings = settings_for("paper", window=window, stride=args.stride or 1, max_partners=args.max_partners,
+                            min_baseline=min_baseline, min_valid_depth=args.min_valid_depth or MIN_VALID_DEPTH,
+                            min_visibility=args.min_visibility, max_photo_error=args.max_photo_error)
+    scene = args.scene or scene_name(args.model)
+    params = {"model": os.path.abspath(args.model), "images": os.path.abspath(args.images),
+              "depth": os.path.abspath(args.depth), "depth_type": args.depth_type, "scene": scene,
+              "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
+              "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
+    job = Job(name="mvs", split=args.split, num_units=len(groups), units_per_shard=1, unit_fn=colmap_unit,
+              params=params, unit_names=[f"{scene} camera group {i}" for i in range(len(groups))])
+    report = run_with_executor(job, args)
+    print(rejection_table(report.counters))
+    if args.strict and report.failed_units:
+        error = report.failed_units[0]["error"]
+        raise InputError(error.split(": ", 1)[1] if ": " in error else error)
+    return 1 if report.failed_units else 0

@@ -1,0 +1,226 @@
+"""COLMAP models and ``filter-colmap`` on a tiny reconstruction written by the test.
+
+The scene is a textured plane; images and depth maps are ray-cast here with plain numpy
+(independent of the project's geometry), the model is written in COLMAP's binary and text
+formats, and depth maps as ``width&height&channels&`` plus column-major float32.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy.spatial.transform import Rotation
+
+from demon_data.cli import main
+from demon_data.errors import InputError
+from demon_data.shards.reader import iter_pair_samples
+from demon_data.sources import colmap
+
+W, H = 64, 48
+K = np.array([[60.0, 0.0, 32.0], [0.0, 60.0, 24.0], [0.0, 0.0, 1.0]])
+PLANE_Z = 6.0
+
+
+def texture(X, Y):
+    r = 0.5 + 0.25 * np.sin(2.1 * X) + 0.2 * np.cos(1.7 * Y + 0.5 * np.sin(3 * X))
+    g = 0.5 + 0.3 * np.cos(1.3 * X - 0.9 * Y)
+    b = 0.5 + 0.3 * np.sin(0.8 * X + 1.9 * Y)
+    return np.clip(np.stack([r, g, b], -1), 0, 1)
+
+
+def cameras():
+    """World-to-camera (R, t): five cameras along x, one looking away from the plane."""
+    poses = []
+    for k in range(5):
+        R = Rotation.from_euler("xy", [0.5 * k, -1.0 * k], degrees=True).as_matrix()
+        centre = np.array([0.4 * k, 0.05 * k, 0.0])
+        poses.append((R, -R @ centre))
+    R = Rotation.from_euler("y", 180, degrees=True).as_matrix()
+    poses.append((R, -R @ np.array([0.8, 0.0, 0.0])))
+    return poses
+
+
+def render(R, t, rng):
+    """Image and camera-z depth (40 % of pixels dropped, as sparse MVS depth) of the plane."""
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    world_rays = rays @ R  # R^T applied to each ray
+    centre = -R.T @ t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (PLANE_Z - centre[2]) / world_rays[..., 2]
+    hit = np.isfinite(lam) & (lam > 0)
+    points = centre + np.where(hit, lam, 0)[..., None] * world_rays
+    image = np.where(hit[..., None], texture(points[..., 0], points[..., 1]), 0.0)
+    depth = np.where(hit, lam, 0.0).astype(np.float32)  # ray z = 1, so lambda is camera z
+    depth[rng.random((H, W)) < 0.4] = 0.0
+    return (image * 255).round().astype(np.uint8), depth
+
+
+def quaternion(R):
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
+
+
+def write_depth_map(path, depth):
+    with open(path, "wb") as f:
+        f.write(f"{depth.shape[1]}&{depth.shape[0]}&1&".encode())
+        f.write(depth.T.reshape(-1, order="F").astype("<f4").tobytes())
+
+
+def observations(points, R, t):
+    cam = points @ R.T + t
+    pix = cam @ K.T
+    xy = pix[:, :2] / pix[:, 2:]
+    ok = (cam[:, 2] > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+    return [(float(xy[i, 0]), float(xy[i, 1]), i + 1) for i in np.flatnonzero(ok)]
+
+
+def write_model_binary(folder, images, points, camera_model=1, params=None):
+    params = [K[0, 0], K[1, 1], K[0, 2], K[1, 2]] if params is None else params
+    with open(os.path.join(folder, "cameras.bin"), "wb") as f:
+        f.write(struct.pack("<Q", 1) + struct.pack("<iiQQ", 1, camera_model, W, H))
+        f.write(struct.pack(f"<{len(params)}d", *params))
+    with open(os.path.join(folder, "images.bin"), "wb") as f:
+        f.write(struct.pack("<Q", len(images)))
+        for image_id, name, R, t, obs in images:
+            f.write(struct.pack("<i4d3di", image_id, *quaternion(R), *t, 1) + name.encode() + b"\x00")
+            f.write(struct.pack("<Q", len(obs)))
+            for x, y, pid in obs:
+                f.write(struct.pack("<ddq", x, y, pid))
+    with open(os.path.join(folder, "points3D.bin"), "wb") as f:
+        f.write(struct.pack("<Q", len(points)))
+        for pid, xyz, track in points:
+            f.write(struct.pack("<Q3d3Bd", pid, *xyz, 128, 128, 128, 0.5) + struct.pack("<Q", len(track)))
+            for image_id, index in track:
+                f.write(struct.pack("<ii", image_id, index))
+
+
+def write_model_text(folder, images, points):
+    with open(os.path.join(folder, "cameras.txt"), "w") as f:
+        f.write("# Camera list with one line of data per camera:\n")
+        f.write(f"1 PINHOLE {W} {H} {K[0, 0]!r} {K[1, 1]!r} {K[0, 2]!r} {K[1, 2]!r}\n")
+    with open(os.path.join(folder, "images.txt"), "w") as f:
+        f.write("# Image list with two lines of data per image:\n")
+        for image_id, name, R, t, obs in images:
+            q = quaternion(R)
+            f.write(" ".join(repr(float(v)) for v in (*q, *t)).join([f"{image_id} ", f" 1 {name}\n"]))
+            f.write(" ".join(f"{x!r} {y!r} {pid}" for x, y, pid in obs) + "\n")
+    with open(os.path.join(folder, "points3D.txt"), "w") as f:
+        f.write("# 3D point list with one line of data per point:\n")
+        for pid, xyz, track in points:
+            f.write(f"{pid} {xyz[0]!r} {xyz[1]!r} {xyz[2]!r} 128 128 128 0.5 "
+                    + " ".join(f"{i} {j}" for i, j in track) + "\n")
+
+
+def write_reconstruction(root, text=False):
+    """``root/dense/{images, sparse, stereo/depth_maps}``; image 7 has no depth map."""
+    rng = np.random.default_rng(5)
+    dense = root / "plane-scene" / "dense"
+    for sub in ("images", "sparse", "stereo/depth_maps"):
+        (dense / sub).mkdir(parents=True, exist_ok=True)
+    poses = cameras() + [cameras()[2]]
+    points_xyz = np.c_[rng.uniform(-1, 3, 60), rng.uniform(-1.5, 1.5, 60), np.full(60, PLANE_Z)]
+    images, tracks, truth = [], {i + 1: [] for i in range(60)}, {}
+    for k, (R, t) in enumerate(poses):
+        name = f"IMG_{k:04d}.JPG" if k < 6 else "IMG_extra.JPG"
+        image, depth = render(R, t, rng)
+        Image.fromarray(image).save(dense / "images" / name, quality=100, subsampling=0)
+        if k < 6:
+            write_depth_map(dense / "stereo" / "depth_maps" / f"{name}.geometric.bin", depth)
+        obs = observations(points_xyz, R, t)
+        for index, (_, _, pid) in enumerate(obs):
+            tracks[pid].append((k + 1, index))
+        images.append((k + 1, name, R, t, obs))
+        truth[name] = (R, t, np.asarray(Image.open(dense / "images" / name).convert("RGB")), depth)
+    points = [(pid, points_xyz[pid - 1], track) for pid, track in tracks.items()]
+    (write_model_text if text else write_model_binary)(str(dense / "sparse"), images, points)
+    return dense, truth, images, points
+
+
+def _filter(dense, out, *extra):
+    return main(["filter-colmap", "--model", str(dense / "sparse"), "--images", str(dense / "images"),
+                 "--depth", str(dense / "stereo" / "depth_maps"), "--out", str(out), "--workers", "0",
+                 "--quiet", *extra])
+
+
+def test_binary_and_text_models_read_the_same(tmp_path):
+    dense_b, truth, images, _ = write_reconstruction(tmp_path / "b")
+    dense_t, _, _, _ = write_reconstruction(tmp_path / "t", text=True)
+    binary, text = colmap.read_model(str(dense_b / "sparse")), colmap.read_model(str(dense_t / "sparse"))
+    assert binary.cameras[1].model == text.cameras[1].model == "PINHOLE"
+    np.testing.assert_array_equal(binary.cameras[1].K("x"), K)
+    for image_id, name, R, t, obs in images:
+        for model in (binary, text):
+            entry = model.images[image_id]
+            assert entry.name == name
+            R_read, t_read = colmap.image_pose(entry)
+            np.testing.assert_allclose(R_read, R, atol=1e-12)
+            np.testing.assert_allclose(t_read, t, atol=1e-12)
+            assert entry.point3D_ids.tolist() == [pid for _, _, pid in obs]
+    assert binary.points.keys() == text.points.keys()
+    depth = colmap.read_depth_map(str(dense_b / "stereo" / "depth_maps" / "IMG_0001.JPG.geometric.bin"))
+    np.testing.assert_array_equal(depth, truth["IMG_0001.JPG"][3])
+    assert colmap.median_point_depth(binary) == pytest.approx(PLANE_Z, rel=0.05)
+
+
+@pytest.mark.parametrize("text", [False, True])
+def test_filter_keeps_overlapping_pairs_with_exact_ground_truth(tmp_path, text):
+    dense, truth, _, _ = write_reconstruction(tmp_path, text=text)
+    out = tmp_path / "out"
+    assert _filter(dense, out, "--size", "native", "--max-partners", "10") == 0
+    samples = list(iter_pair_samples(str(out)))
+    pairs = sorted(s.frames for s in samples)
+    expected = sorted((f"IMG_{i:04d}.JPG", f"IMG_{j:04d}.JPG") for i in range(5) for j in range(i + 1, 5))
+    assert pairs == expected
+    for s in samples:
+        R1, t1, image1, depth1 = truth[s.frames[0]]
+        R2, t2, _, depth2 = truth[s.frames[1]]
+        R12 = R2 @ R1.T
+        np.testing.assert_allclose(s.R, R12, atol=1e-9)
+        np.testing.assert_allclose(s.t, t2 - R12 @ t1, atol=1e-9)
+        np.testing.assert_array_equal(s.depth1, depth1)
+        np.testing.assert_array_equal(s.depth2, depth2)
+        np.testing.assert_array_equal(s.image1, image1)
+        np.testing.assert_array_equal(s.K, K)
+        assert s.metric_scale is False and s.motion_known and s.scene == "plane-scene"
+        assert s.scores["visibility"] >= 0.5 and s.scores["baseline"] >= 0.02 * PLANE_Z * 0.9
+    counters = json.loads((out / "manifest.json").read_text())["counters"]
+    assert counters["frames skipped: depth missing"] == 1
+    assert counters["pairs kept"] == 10 and counters["samples"] == 10
+    assert sum(v for k, v in counters.items() if k.startswith("rejected: ")) > 0
+
+
+def test_resampled_pairs_use_demon_intrinsics(tmp_path):
+    from demon_data.geometry import np as gnp
+
+    dense, _, _, _ = write_reconstruction(tmp_path)
+    out = tmp_path / "out"
+    assert _filter(dense, out, "--size", "32x24", "--max-partners", "2", "--split", "test") == 0
+    samples = list(iter_pair_samples(str(out)))
+    assert samples and all(s.image1.shape == (24, 32, 3) for s in samples)
+    np.testing.assert_allclose(samples[0].K, gnp.demon_intrinsics(32, 24))
+    assert samples[0].generator["size"] == [32, 24]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["shards"][0]["file"].startswith("mvs-test-")
+
+
+def test_distorted_cameras_and_broken_files_are_input_errors(tmp_path, capsys):
+    dense, _, images, points = write_reconstruction(tmp_path)
+    write_model_binary(str(dense / "sparse"), images, points, camera_model=4, params=[60, 60, 32, 24, 0.1, 0, 0, 0])
+    assert _filter(dense, tmp_path / "o") == 2
+    assert "image_undistorter" in capsys.readouterr().err
+    path = dense / "sparse" / "images.bin"
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(InputError, match="images.bin: truncated"):
+        colmap.read_model(str(dense / "sparse"))
+    bad = dense / "stereo" / "depth_maps" / "IMG_0000.JPG.geometric.bin"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(InputError, match="IMG_0000.JPG.geometric.bin"):
+        colmap.read_depth_map(str(bad))
+    assert main(["filter-colmap", "--model", str(tmp_path / "none"), "--images", ".", "--depth", ".",
+                 "--out", str(tmp_path / "o")]) == 2

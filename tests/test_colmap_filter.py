@@ -173,6 +173,7 @@ def test_filter_keeps_overlapping_pairs_with_exact_ground_truth(tmp_path, text):
     dense, truth, _, _ = write_reconstruction(tmp_path, text=text)
     out = tmp_path / "out"
     assert _filter(dense, out, "--size", "native", "--max-partners", "10") == 0
+    assert main(["verify", str(out), "--quiet"]) == 0
     samples = list(iter_pair_samples(str(out)))
     pairs = sorted(s.frames for s in samples)
     expected = sorted((f"IMG_{i:04d}.JPG", f"IMG_{j:04d}.JPG") for i in range(5) for j in range(i + 1, 5))

@@ -35,6 +35,7 @@ def _import(paths, out, *extra):
 def test_import_writes_exact_ground_truth(files):
     out = files["tmp"] / "shards"
     assert _import([files["sun3d"], files["nyu"]], out, "--size", "native") == 0
+    assert main(["verify", str(out), "--quiet"]) == 0
     samples = {s.key: s for s in iter_pair_samples(str(out))}
     assert len(samples) == 3 + 2 + 1
     s = samples["sun3d_test-mit_32_d463_d463_1-0000123-v1-v2"]
@@ -86,6 +87,7 @@ def test_export_import_round_trip_is_lossless_apart_from_float16(files):
         assert h5[f"{group}/frames/t0/v0/depth"].attrs["format"] == b"lz4half"
     second = files["tmp"] / "second"
     assert _import([str(exported)], second, "--size", "32x24") == 0
+    assert main(["verify", str(second), "--quiet"]) == 0
     before = {s.key: s for s in iter_pair_samples(str(first))}
     after = {s.key: s for s in iter_pair_samples(str(second))}
     assert before.keys() == after.keys() and len(before) == 6

@@ -26,6 +26,7 @@ def test_pairs_pick_the_expected_frames(nyu_files, tmp_path, capsys):
     f = nyu_files
     out = tmp_path / "out"
     assert _select(f, out, "--size", "native") == 0
+    assert main(["verify", str(out), "--quiet"]) == 0
     samples = list(iter_pair_samples(str(out)))
     assert len(samples) == 2
     first, second = samples

@@ -9,6 +9,8 @@ output depends only on ``(params, unit)``.
 from __future__ import annotations
 
 import os
+import re
+import sys
 import tempfile
 import time
 from contextlib import contextmanager
@@ -17,6 +19,12 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = "scenes11"
+
+if "bpy" not in sys.modules:
+    # A spawned worker inherits its parent's sys.path. Where the parent had imported bpy, that
+    # path holds Blender's bundled script folders, whose pure-Python "bpy" package would
+    # shadow the compiled module and fail on "import _bpy"; drop them until bpy loads.
+    sys.path[:] = [p for p in sys.path if not re.search(r"[/\\]bpy[/\\][0-9.]+[/\\]scripts", p)]
 
 
 @contextmanager

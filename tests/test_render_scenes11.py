@@ -1,0 +1,83 @@
+"""The render-scenes11 command: shards, manifest, determinism, resume and input errors."""
+
+import json
+import pkgutil
+
+import numpy as np
+import pytest
+
+from demon_data import commands
+from demon_data.cli import main
+from demon_data.geometry import np as geometry
+from demon_data.shards.reader import iter_pair_samples
+
+pytest.importorskip("bpy")
+pytestmark = pytest.mark.blender
+
+TINY = ["--size", "64x48", "--samples", "1", "--pairs-per-scene", "2", "--samples-per-shard", "2", "--quiet"]
+
+
+def _run(out, *options):
+    return main(["render-scenes11", "--out", str(out), *options])
+
+
+def _shards(out):
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"]
+    return {shard["file"]: shard["sha256"] for shard in manifest["shards"]}, manifest
+
+
+def test_tiny_run_writes_samples_and_resumes(tmp_path):
+    out = tmp_path / "a"
+    assert _run(out, "--n", "3", "--seed", "2", "--workers", "0", "--depth2", *TINY) == 0
+    shards, manifest = _shards(out)
+    assert sorted(shards) == ["scenes11-train-000000.tar", "scenes11-train-000001.tar"]
+    assert manifest["job"]["params"]["cameras"]["rotation_mean"] == 3.3  # distributions are recorded
+    assert manifest["counters"]["pairs"] == 3 and manifest["counters"]["scenes"] == 2
+    samples = list(iter_pair_samples(str(out)))
+    assert [s.key for s in samples] == ["scenes11-000000-00a-00b", "scenes11-000000-01a-01b", "scenes11-000001-00a-00b"]
+    for sample in samples:
+        assert sample.image1.shape == (48, 64, 3) and sample.depth1.shape == (48, 64)
+        np.testing.assert_allclose(sample.K, geometry.demon_intrinsics(64, 48))
+        r12, t12 = geometry.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3], sample.pose2[:, :3], sample.pose2[:, 3])
+        np.testing.assert_allclose(sample.R, r12, atol=1e-12)
+        np.testing.assert_allclose(sample.t, t12, atol=1e-12)
+        finite = np.isfinite(sample.depth1)
+        assert finite.mean() > 0.5 and (sample.depth1[finite] > 0).all()
+        assert sample.depth2 is not None and sample.generator["seed"] == 2
+        assert sample.scores["visible"] >= 0.45
+    # Remove one shard: a rerun writes exactly it again, byte for byte.
+    (out / "scenes11-train-000001.tar").unlink()
+    assert _run(out, "--n", "3", "--seed", "2", "--workers", "0", "--depth2", *TINY) == 0
+    assert _shards(out)[0] == shards
+
+
+def test_bad_inputs_exit_with_one_line(tmp_path, capsys):
+    assert _run(tmp_path / "x", "--n", "2", "--assets", str(tmp_path / "missing"), *TINY) == 2
+    assert "missing" in capsys.readouterr().err
+    assert _run(tmp_path / "x", "--n", "2", "--engine", "workbench", "--normals", *TINY) == 2
+    assert "normal" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_worker_count_does_not_change_the_output(tmp_path):
+    assert _run(tmp_path / "inline", "--n", "4", "--seed", "4", "--workers", "0", *TINY) == 0
+    assert _run(tmp_path / "pool", "--n", "4", "--seed", "4", "--workers", "2", *TINY) == 0
+    assert _shards(tmp_path / "inline")[0] == _shards(tmp_path / "pool")[0]
+
+
+@pytest.mark.slow
+def test_end_to_end_256x192(tmp_path):
+    out = tmp_path / "e2e"
+    status = _run(out, "--n", "4", "--seed", "3", "--pairs-per-scene", "2", "--samples", "8", "--normals",
+                  "--workers", "2", "--quiet")
+    assert status == 0
+    samples = list(iter_pair_samples(str(out)))
+    assert len(samples) == 4
+    for sample in samples:
+        assert sample.image1.shape == (192, 256, 3) and sample.normals1.shape == (192, 256, 3)
+        assert 20 < sample.image1.mean() < 235 and sample.image1.std() > 10
+        norms = np.linalg.norm(sample.normals1, axis=-1)
+        np.testing.assert_allclose(norms[np.isfinite(sample.depth1)], 1, atol=1e-3)
+    if any(m.name == "verify" for m in pkgutil.iter_modules(commands.__path__)):
+        assert main(["verify", str(out)]) == 0

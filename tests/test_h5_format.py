@@ -173,7 +173,7 @@ def _broken(tmp_path, mutate):
 @pytest.mark.parametrize(
     "mutate, reason, match",
     [
-        (lambda t0: t0["v1"].__delitem__("depth"), "no depth", r"mvs_test\.h5:g\.1/frames/t0/v1: no depth"),
+        (lambda t0: t0["v0"].__delitem__("depth"), "no depth", r"mvs_test\.h5:g\.1/frames/t0/v0: no depth"),
         (lambda t0: t0["v0/image"].attrs.__setitem__("format", np.bytes_("png")), "bad image format",
          r"mvs_test\.h5:g\.1/frames/t0/v0/image: format 'png'"),
         (lambda t0: _replace(t0["v0"], "depth", t0["v0/depth"][()][:-20]), "corrupt lz4",
@@ -214,3 +214,18 @@ def test_encoders_round_trip():
     np.testing.assert_array_equal(depth, view["z"].astype(np.float16).astype(np.float32))
     K, R, t = demon_h5.decode_camera(demon_h5.encode_camera(view["K"], view["R"], view["t"]), "x")
     np.testing.assert_array_equal(R, view["R"])
+
+
+def test_second_view_may_lack_depth(tmp_path):
+    rng = np.random.default_rng(8)
+    path = tmp_path / "nyu2_test.h5"
+    write_demon_file(str(path), {"0002": ([make_view(rng), make_view(rng)], [0, 1], "camera_z")})
+    with h5py.File(path, "a") as h5:
+        del h5["0002/frames/t0/v1/depth"]
+        t0 = h5["0002/frames/t0"]
+        t0.attrs["viewpoint_pairs"] = np.array([0, 1, 1, 0], np.int32)
+    with demon_h5.open_file(str(path)) as h5:
+        (sample,) = demon_h5.group_samples(h5, str(path), "0002", "first", size=(32, 24))
+        assert sample.depth2 is None and sample.depth1.shape == (24, 32)
+        with pytest.raises(demon_h5.GroupError, match="0002/frames/t0/v1: no depth"):
+            demon_h5.group_samples(h5, str(path), "0002", "all")

@@ -54,11 +54,12 @@ class GroupError(InputError):
 
 @dataclass
 class View:
-    """One decoded view: RGB image, camera-z depth (float32, 0 unknown), K, world-to-camera R, t."""
+    """One decoded view: RGB image, camera-z depth (float32, 0 unknown; None: none stored),
+    K, world-to-camera R, t."""
 
     name: str
     image: np.ndarray
-    depth: np.ndarray
+    depth: np.ndarray | None
     K: np.ndarray
     R: np.ndarray
     t: np.ndarray
@@ -205,8 +206,9 @@ def _member(view: h5py.Group, name: str, fmt: str, where: str) -> h5py.Dataset:
     return dataset
 
 
-def read_view(h5: h5py.File, group: str, index: int, where: str) -> View:
-    """Decode view ``v{index}`` of a group; depth comes back as camera z."""
+def read_view(h5: h5py.File, group: str, index: int, where: str, need_depth: bool = True) -> View:
+    """Decode view ``v{index}`` of a group; depth comes back as camera z, or None where the
+    view has no depth dataset and ``need_depth`` is false (a pair's second view)."""
     where = f"{where}/frames/t0/v{index}"
     view = h5.get(f"{group}/frames/t0/v{index}")
     if not isinstance(view, h5py.Group):
@@ -214,6 +216,9 @@ def read_view(h5: h5py.File, group: str, index: int, where: str) -> View:
     if int(view.attrs.get("sub_views", 1)) != 1:
         raise GroupError("sub views", f"{where}: views with sub_views > 1 are not supported")
     image = decode_image(_bytes(_member(view, "image", "webp", where)), f"{where}/image")
+    K, R, t = decode_camera(_member(view, "camera", "pinhole", where)[()], f"{where}/camera")
+    if "depth" not in view and not need_depth:
+        return View(f"v{index}", image, None, K, R, t)
     depth_ds = _member(view, "depth", "lz4half", where)
     if "extents" not in depth_ds.attrs:
         raise GroupError("bad depth", f"{where}/depth: no extents attribute")
@@ -221,7 +226,6 @@ def read_view(h5: h5py.File, group: str, index: int, where: str) -> View:
     metric = _attr_str(depth_ds.attrs.get("depth_metric", CAMERA_Z))
     if metric not in DEPTH_METRICS:
         raise GroupError("bad depth", f"{where}/depth: unknown depth_metric '{metric}'")
-    K, R, t = decode_camera(_member(view, "camera", "pinhole", where)[()], f"{where}/camera")
     if image.shape[:2] != depth.shape:
         raise GroupError(
             "size mismatch", f"{where}: image {image.shape[1]}x{image.shape[0]} but depth extents {depth.shape[::-1]}"
@@ -339,7 +343,8 @@ def group_samples(h5: h5py.File, path: str, group: str, pairs: str = "all", size
     where = f"{path}:{group}"
     meta = read_meta(h5, group, where)
     wanted = viewpoint_pairs(h5, group, where, pairs)
-    views = {i: read_view(h5, group, i, where) for i in sorted({i for p in wanted for i in p})}
+    firsts = {a for a, _ in wanted}
+    views = {i: read_view(h5, group, i, where, i in firsts) for i in sorted({i for p in wanted for i in p})}
     return [pair_sample(path, group, views[a], views[b], size, meta) for a, b in wanted]
 
 

@@ -76,7 +76,7 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     image.exr_codec = "NONE"
 
 
-def set_camera(scene, camera: Camera) -> bpy.types.Object:
+def set_camera(scene, camera: Camera, settings: RenderSettings) -> bpy.types.Object:
     """Place Blender's camera so that its projection equals ``camera.K`` exactly.
 
     Blender cameras look down local -Z with +Y up (CONVENTIONS.md section 1). With the
@@ -99,8 +99,8 @@ def set_camera(scene, camera: Camera) -> bpy.types.Object:
     data.lens = k[0, 0] / width * _SENSOR_WIDTH
     data.shift_x = (width / 2 - k[0, 2]) / width
     data.shift_y = (k[1, 2] - height / 2) / width
-    data.clip_start = 1e-3
-    data.clip_end = 1e5
+    data.clip_start = settings.clip_start
+    data.clip_end = settings.clip_end
     obj.matrix_world = camera_to_world_blender(camera).T.tolist()  # Blender: column vectors
     return obj
 
@@ -115,7 +115,9 @@ def camera_to_world_blender(camera: Camera) -> np.ndarray:
     return blender_to_opencv_camera_to_world(opencv).numpy()  # the axis flip is its own inverse
 
 
-def render_views(scene, cameras: list[Camera], directory: str | Path, timings: dict | None = None) -> list[Path]:
+def render_views(
+    scene, cameras: list[Camera], settings: RenderSettings, directory: str | Path, timings: dict | None = None
+) -> list[Path]:
     """Render every camera of ``cameras`` to ``directory/view{i:03d}.exr``; returns the paths.
 
     ``timings`` (optional) accumulates the seconds spent inside Blender's renderer.
@@ -126,7 +128,7 @@ def render_views(scene, cameras: list[Camera], directory: str | Path, timings: d
     for index, camera in enumerate(cameras):
         if (camera.width, camera.height) != (scene.render.resolution_x, scene.render.resolution_y):
             raise ValueError("all cameras must have the configured resolution")
-        set_camera(scene, camera)
+        set_camera(scene, camera, settings)
         path = directory / f"view{index:03d}.exr"
         scene.render.filepath = str(path)
         start = time.perf_counter()

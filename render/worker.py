@@ -80,7 +80,7 @@ def render_description(scene, cameras, settings, timings: dict) -> list:
         blender_render.configure(state, settings, cameras[0].width, cameras[0].height)
     scratch = "/dev/shm" if Path("/dev/shm").is_dir() else None
     with tempfile.TemporaryDirectory(prefix="demon-render-", dir=scratch) as directory:
-        paths = blender_render.render_views(state, cameras, directory, timings)
+        paths = blender_render.render_views(state, cameras, settings, directory, timings)
         with _timed(timings, "readback"):
             return [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
 

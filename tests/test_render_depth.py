@@ -50,8 +50,9 @@ def rendered(scene, tmp_path_factory):
 
     cameras = _cameras()
     state = blender_state.build_scene(scene)
-    blender_render.configure(state, RenderSettings(samples=2, normals=True), WIDTH, HEIGHT)
-    paths = blender_render.render_views(state, cameras, tmp_path_factory.mktemp("views"))
+    settings = RenderSettings(samples=2, normals=True)
+    blender_render.configure(state, settings, WIDTH, HEIGHT)
+    paths = blender_render.render_views(state, cameras, settings, tmp_path_factory.mktemp("views"))
     return cameras, [exr.read_render(p, c, normals=True) for p, c in zip(paths, cameras)]
 
 
@@ -81,6 +82,22 @@ def test_depth_equals_ray_cast_through_pixel_centres(scene, rendered):
         assert np.percentile(relative, 95) <= 1e-3
 
 
+def test_workbench_depth_equals_ray_cast(scene, tmp_path):
+    from render import blender_render, blender_state, exr
+
+    camera = _cameras()[0]
+    state = blender_state.build_scene(scene)
+    settings = RenderSettings(engine="workbench")
+    blender_render.configure(state, settings, WIDTH, HEIGHT)
+    view = exr.read_render(blender_render.render_views(state, [camera], settings, tmp_path)[0], camera)
+    reference = raycast.cast(raycast.intersector(scene.world_mesh()), camera)
+    interior = _interior(np.append(scene.face_objects(), -1)[reference.triangle])
+    assert np.array_equal(np.isinf(view.depth)[interior], np.isinf(reference.depth)[interior])
+    hit = interior & np.isfinite(reference.depth)
+    relative = np.abs(view.depth[hit] - reference.depth[hit]) / reference.depth[hit]
+    assert np.median(relative) <= 1e-4
+
+
 def test_normals_are_camera_frame_face_normals(scene, rendered):
     mesh = scene.world_mesh()
     caster = raycast.intersector(mesh)
@@ -104,7 +121,8 @@ def test_images_are_rgb8_and_reproducible(scene, rendered, tmp_path):
     assert views[0].image.dtype == np.uint8 and views[0].image.shape == (HEIGHT, WIDTH, 3)
     assert views[0].image.std() > 5
     state = blender_state.build_scene(scene)
-    blender_render.configure(state, RenderSettings(samples=2), WIDTH, HEIGHT)
-    again = exr.read_render(blender_render.render_views(state, cameras[:1], tmp_path)[0], cameras[0])
+    settings = RenderSettings(samples=2)
+    blender_render.configure(state, settings, WIDTH, HEIGHT)
+    again = exr.read_render(blender_render.render_views(state, cameras[:1], settings, tmp_path)[0], cameras[0])
     np.testing.assert_array_equal(again.image, views[0].image)
     np.testing.assert_array_equal(again.depth, views[0].depth)

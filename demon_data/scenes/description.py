@@ -135,6 +135,10 @@ class RenderSettings:
     threads: int = 1
     normals: bool = False
     view_transform: str = "Standard"
+    # Camera clipping range (scene units). Nearer than clip_start is invisible; a larger
+    # clip_start makes Workbench's depth buffer (but not Cycles' Z) more precise.
+    clip_start: float = 0.05
+    clip_end: float = 1e4
 
     def __post_init__(self):
         if self.engine not in ("cycles", "workbench"):

@@ -29,9 +29,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_thread_per_process() -> None:
+    """Commands parallelise over worker processes; torch's own threads only oversubscribe
+    the cores then (small tensors, many processes), which is many times slower."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _one_thread_per_process()
     try:
         status = args.func(args)
     except InputError as error:

@@ -93,7 +93,7 @@ def run_job(
     report = RunReport(manifest=manifest_path)
     report.shards_skipped = sum(1 for shard in mine if shard in finished)
     todo = [shard for shard in mine if shard not in finished]
-    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in todo])
+    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in mine])
     header = {
         "format": manifests.FORMAT_VERSION,
         "job": job.signature(),

@@ -30,9 +30,10 @@ def decode_member(key: str, data: bytes):
     Images come back as ``[H, W, 3]`` uint8, depth as exact float32 ``[H, W]``, normals as
     ``[H, W, 3]`` float32, ``meta.json`` as a dict; other members are left as bytes.
     """
-    extension = key.rsplit(".", 1)[-1].lower()
+    name = key.lstrip(".").lower()  # webdataset passes ".normals1.exr"
+    extension = name.rsplit(".", 1)[-1]
     if extension == "exr":
-        return codecs.decode_normals(data) if key.startswith("normals") else codecs.decode_depth(data)
+        return codecs.decode_normals(data) if name.startswith("normals") else codecs.decode_depth(data)
     decoder = _DECODERS.get(extension)
     return None if decoder is None else decoder(data)
 

@@ -1,0 +1,21 @@
+"""Shared fixtures: tiny synth datasets made by the project itself."""
+
+from __future__ import annotations
+
+import pytest
+
+from demon_data.cli import main
+
+
+def run_cli(*argv) -> int:
+    return main([str(arg) for arg in argv])
+
+
+@pytest.fixture(scope="session")
+def tiny_synth(tmp_path_factory):
+    """8 synth pairs at 64x48 in 4 shards (2 scenes of 2 pairs... see options), run in process."""
+    out = tmp_path_factory.mktemp("synth") / "tiny"
+    status = run_cli("synth", "--n", 8, "--out", out, "--seed", 7, "--size", "64x48", "--pairs-per-scene", 2,
+                     "--samples-per-shard", 2, "--depth2", "--normals", "--workers", 0, "--quiet")
+    assert status == 0
+    return out

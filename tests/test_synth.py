@@ -1,0 +1,119 @@
+"""synth's exact ray caster against independent computations, and its pairs' geometry."""
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from demon_data import geometry as g
+from demon_data.geometry import np as gn
+from demon_data.shards.reader import iter_pair_samples
+from demon_data.synth.raycast import render_depth, render_image
+from demon_data.synth.scene import SceneOptions, sample_scene
+
+
+def _box_scene(seed):
+    """A scene whose boxes and ground can be rebuilt as exact triangles (spheres removed)."""
+    scene = sample_scene(np.random.default_rng(seed), SceneOptions(min_objects=8, max_objects=8))
+    scene.sphere_centres = scene.sphere_centres[:0]
+    scene.sphere_radii = scene.sphere_radii[:0]
+    return scene
+
+
+def _triangles(scene):
+    meshes = [trimesh.creation.box(extents=[200, 200, 1], transform=trimesh.transformations.translation_matrix([0, 0, -0.5]))]
+    for centre, half, yaw in zip(scene.box_centres, scene.box_half_sizes, scene.box_yaws):
+        transform = trimesh.transformations.rotation_matrix(yaw, [0, 0, 1])
+        transform[:3, 3] = centre
+        meshes.append(trimesh.creation.box(extents=2 * half, transform=transform))
+    return trimesh.util.concatenate(meshes)
+
+
+def test_depth_matches_a_trimesh_ray_cast_of_the_same_boxes():
+    scene = _box_scene(11)
+    size = (64, 48)
+    k = gn.demon_intrinsics(*size)
+    eye = scene.box_centres[0] + np.array([4.0, 3.0, 2.0])
+    r, t = gn.look_at(eye, scene.box_centres[0])
+    depth, _ = render_depth(scene, r, t, k, size)
+    rays = g.pixel_rays(torch.from_numpy(k)[None], 48, 64)[0].reshape(-1, 3).numpy()
+    directions = rays @ r  # camera ray z = 1, in world coordinates
+    mesh = _triangles(scene)
+    origins = np.repeat(gn.camera_center(r, t)[None], len(directions), 0)
+    locations, index, _ = mesh.ray.intersects_location(origins, directions, multiple_hits=False)
+    reference = np.full(len(directions), np.inf)
+    reference[index] = ((locations - origins[index]) * directions[index]).sum(-1) / (directions[index] ** 2).sum(-1)
+    reference = reference.reshape(48, 64)
+    assert np.isfinite(depth).mean() > 0.5
+    # The triangle ground is 100 units wide; beyond that both count as far.
+    far = (depth > 90) & (np.isinf(reference) | (reference > 90))
+    agree = np.isclose(depth, reference, rtol=1e-5) | far
+    assert (depth < 90).mean() > 0.4
+    assert agree.mean() > 0.995  # a few rays graze edges between triangles
+
+
+def test_exact_normals_agree_with_normals_derived_from_depth():
+    scene = sample_scene(np.random.default_rng(12))
+    size = (96, 72)
+    k = gn.demon_intrinsics(*size)
+    r, t = gn.look_at(scene.object_centres[0] + np.array([5.0, -2.0, 2.5]), scene.object_centres[0])
+    depth, normals = render_depth(scene, r, t, k, size)
+    derived = gn.depth_to_normals(depth, k).transpose(1, 2, 0)
+    smooth = (np.linalg.norm(derived, axis=-1) > 0.5) & np.isfinite(depth)
+    cosine = (derived * normals).sum(-1)[smooth]
+    assert smooth.mean() > 0.5
+    assert np.median(cosine) > 0.9999 and (cosine > 0.99).mean() > 0.9
+
+
+def test_rendered_image2_warped_into_view1_reproduces_image1(tiny_synth):
+    for sample in iter_pair_samples(str(tiny_synth)):
+        depth = torch.from_numpy(sample.depth1.astype(np.float64))[None]
+        k, r, t = (torch.from_numpy(np.asarray(v, np.float64))[None] for v in (sample.K, sample.R, sample.t))
+        image1 = torch.from_numpy(sample.image1 / 255.0).permute(2, 0, 1)[None]
+        image2 = torch.from_numpy(sample.image2 / 255.0).permute(2, 0, 1)[None]
+        warped = g.warp(image2, g.depth_to_flow(depth, k, r, t))
+        visible = g.visibility_mask(depth, k, r, t, (48, 64), margin=1.0)
+        # Not at depth edges (occlusions, anti-aliased silhouettes): depth varies < 5 % around the pixel.
+        padded = torch.nn.functional.pad(depth[:, None], (1, 1, 1, 1), mode="replicate")
+        neighbourhood = torch.nn.functional.max_pool2d(padded, 3, 1) / -torch.nn.functional.max_pool2d(-padded, 3, 1)
+        interior = visible & (neighbourhood[:, 0] < 1.05)
+        if interior.sum() < 200:
+            continue
+        # Also only where depth 2 confirms the point is not occluded in view 2.
+        error = (warped - image1).abs().mean(1)[interior]
+        assert error.median() < 0.03, sample.key
+        assert g.photo_consistency_error(image1, image2, depth, k, r, t).item() < 0.06
+
+
+def test_pairs_have_valid_motion_and_camera_frames(tiny_synth):
+    samples = list(iter_pair_samples(str(tiny_synth)))
+    assert len(samples) == 8
+    for sample in samples:
+        r1, t1 = sample.pose1[:, :3], sample.pose1[:, 3]
+        r2, t2 = sample.pose2[:, :3], sample.pose2[:, 3]
+        r12, t12 = gn.relative_motion(r1, t1, r2, t2)
+        assert np.allclose(r12, sample.R) and np.allclose(t12, sample.t)
+        assert sample.depth2 is not None and sample.normals1 is not None
+        assert np.allclose(sample.K, gn.demon_intrinsics(64, 48))
+        assert gn.visible_fraction(sample.depth1.astype(np.float64), sample.K, sample.R, sample.t, (48, 64)) >= 0.5
+
+
+def test_depth2_is_consistent_with_depth1_and_the_motion(tiny_synth):
+    for sample in iter_pair_samples(str(tiny_synth)):
+        consistent, finite = gn.depth_consistency(sample.depth1.astype(np.float64), sample.depth2.astype(np.float64),
+                                                  sample.K, sample.R, sample.t)
+        assert consistent > 0.8 and finite > 0.2, sample.key
+
+
+@pytest.mark.slow
+def test_default_camera_motion_is_scenes11_like(tmp_path):
+    from demon_data.cli import main
+    from demon_data.inspect.stats import sample_statistics, summarise
+
+    assert main(["synth", "--n", "48", "--out", str(tmp_path), "--size", "64x48", "--seed", "3", "--quiet",
+                 "--workers", "0"]) == 0
+    summary = summarise([sample_statistics(s) for s in iter_pair_samples(str(tmp_path))])
+    # Table 1 (Scenes11): rotation 3.3 +- 2.1 deg, triangulation angle 5.3 +- 4.4 deg; 48 pairs give
+    # a standard error of the mean of about 0.3 and 0.6 degrees.
+    assert abs(summary["rotation_deg"]["mean"] - 3.3) < 1.2
+    assert abs(summary["triangulation_deg"]["mean"] - 5.3) < 2.0

@@ -20,6 +20,8 @@ RATIO_TEST = 0.8
 RANSAC_CONFIDENCE = 0.999
 RANSAC_THRESHOLD_PX = 1.0
 MIN_INLIERS = 8
+SIFT_CONTRAST = 0.01  # below OpenCV's 0.04: rendered and indoor textures are often smooth
+CHEIRALITY_RANGE = 1e4
 
 
 @dataclass
@@ -38,7 +40,7 @@ def _gray(image: np.ndarray) -> np.ndarray:
 
 def match_sift(image1: np.ndarray, image2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Matched keypoints (N,2) in both images after Lowe's ratio test, our pixel convention."""
-    sift = cv2.SIFT_create()
+    sift = cv2.SIFT_create(contrastThreshold=SIFT_CONTRAST)
     k1, d1 = sift.detectAndCompute(_gray(image1), None)
     k2, d2 = sift.detectAndCompute(_gray(image2), None)
     if d1 is None or d2 is None or len(k1) < 2 or len(k2) < 2:
@@ -58,7 +60,8 @@ def relative_pose(p1: np.ndarray, p2: np.ndarray, K: np.ndarray) -> tuple[np.nda
     if len(p1) >= 5:
         E, mask = cv2.findEssentialMat(p1, p2, K, cv2.RANSAC, RANSAC_CONFIDENCE, RANSAC_THRESHOLD_PX)
         if E is not None and E.shape == (3, 3):
-            inliers, R, t, _ = cv2.recoverPose(E, p1, p2, K, mask=mask)
+            # distanceThresh in units of |t|: the default (50) drops distant points of short baselines
+            inliers, R, t, _, _ = cv2.recoverPose(E, p1, p2, K, distanceThresh=CHEIRALITY_RANGE, mask=mask)
             if inliers >= MIN_INLIERS:
                 return R, t[:, 0] / np.linalg.norm(t), int(inliers)
     return np.eye(3), np.array([0.0, 0.0, 1.0]), 0

@@ -1,0 +1,150 @@
+"""Training, evaluation and prediction on small synth pairs (128 x 96, batch 2, width 0.125)."""
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from demon_data.geometry import np as gnp
+from demon_data.shards import reader
+from demon_model import baseline, data, evaluate, metrics
+
+PY = sys.executable
+SMALL = ["--size", "128x96", "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard"]
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth") / "D"
+    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "8", "--size", "128x96", "--out", str(out),
+                    "--workers", "0", "--quiet", "--samples-per-shard", "4"], check=True)
+    return str(out)
+
+
+def _train(shards, out, *extra):
+    cmd = [PY, "-m", "demon_model.train", "--shards", shards, "--out", str(out), *SMALL, *extra]
+    subprocess.run(cmd, check=True, capture_output=True)
+    with open(Path(out) / "train.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
+    sample = next(reader.iter_pair_samples(shards))
+    arrays = data.to_size(sample, (128, 96))
+    gt = evaluate.ground_truth(arrays)
+    perfect = evaluate.score(gt["depth"], gt["R"], gt["t"], gt["flow"], gt)
+    assert perfect["l1_inv"] == pytest.approx(0, abs=1e-9) and perfect["sc_inv"] == pytest.approx(0, abs=1e-6)
+    assert perfect["a1"] == 1.0 and perfect["epe"] == pytest.approx(0, abs=1e-9)
+    assert perfect["rot_deg"] == pytest.approx(0, abs=1e-3) and perfect["tran_deg"] == pytest.approx(0, abs=1e-3)
+    assert gt["visible"].mean() > 0.3
+    worse = evaluate.score(gt["depth"] * 1.2, gt["R"].T, -gt["t"], gt["flow"] + 0.01, gt)
+    assert worse["l1_rel"] == pytest.approx(0.2) and worse["tran_deg"] == pytest.approx(180)
+    assert worse["epe"] == pytest.approx(0.01 * math.sqrt(2))
+
+
+def test_pairs_without_motion_get_sc_inv_only(shards):
+    sample = next(reader.iter_pair_samples(shards))
+    sample.R, sample.t, sample.motion_known = None, None, False
+    gt = evaluate.ground_truth(data.to_size(sample, (128, 96)))
+    row = evaluate.score(gt["depth"] * 3.0, None, None, None, gt)
+    assert list(row) == ["sc_inv"] and row["sc_inv"] == pytest.approx(0, abs=1e-6)
+    assert not data.usable(sample)
+
+
+def test_five_point_pose_recovers_an_exact_motion():
+    """Projected random points in our pixel convention give back R12 and the direction of t12."""
+    rng = np.random.default_rng(0)
+    K = gnp.demon_intrinsics(256, 192)
+    R = gnp.angle_axis_to_matrix(np.array([0.03, -0.08, 0.02]))
+    t = np.array([0.4, -0.1, 0.2])
+    X = np.concatenate([rng.uniform(-2, 2, (200, 2)), rng.uniform(3, 8, (200, 1))], 1)
+    p1 = (X / X[:, 2:]) @ K.T
+    X2 = X @ R.T + t
+    p2 = (X2 / X2[:, 2:]) @ K.T
+    R_est, t_est, inliers = baseline.relative_pose(p1[:, :2], p2[:, :2], K)
+    assert inliers > 150
+    assert metrics.rotation_error_deg(R_est, R) < 0.01
+    assert metrics.translation_angle_deg(t_est, t) < 0.1
+
+
+def test_classic_baseline_runs_on_a_synth_pair(shards):
+    sample = next(reader.iter_pair_samples(shards))
+    a = data.to_size(sample, (128, 96))
+    est = baseline.estimate(a["image1"], a["image2"], a["K"])
+    assert np.allclose(est.R @ est.R.T, np.eye(3), atol=1e-6) and np.linalg.norm(est.t) == pytest.approx(1.0)
+    assert est.flow.shape == (2, 96, 128) and est.depth.shape == (96, 128)
+
+
+@pytest.mark.slow
+def test_training_overfits_a_few_pairs_and_writes_a_checkpoint(shards, tmp_path):
+    rows = _train(shards, tmp_path / "R", "--steps", "60", "--lr", "1e-3", "--no-augment", "--log-every", "5",
+                  "--shuffle-buffer", "1", "--flow-gradient-start", "0")
+    losses = [float(r["loss"]) for r in rows]
+    assert losses[-1] < losses[0] / 3
+    state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
+    assert state["step"] == 60 and state["config"]["width"] == 0.125
+
+
+@pytest.mark.slow
+def test_resumed_training_matches_an_uninterrupted_run(shards, tmp_path):
+    common = ["--log-every", "1", "--lr-steps", "3,7", "--checkpoint-every", "100"]
+    straight = _train(shards, tmp_path / "A", "--steps", "10", *common)
+    _train(shards, tmp_path / "B", "--steps", "5", *common)
+    resumed = _train(shards, tmp_path / "B", "--steps", "10", *common)
+    assert [r["step"] for r in resumed] == [str(i) for i in range(1, 11)]
+    for a, b in zip(straight, resumed):
+        assert float(a["loss"]) == pytest.approx(float(b["loss"]), rel=1e-5)
+        assert float(a["lr"]) == pytest.approx(float(b["lr"]))
+
+
+@pytest.mark.slow
+def test_two_process_gloo_ddp_takes_two_steps(shards, tmp_path):
+    torchrun = Path(PY).with_name("torchrun")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "demon_model.train", "--shards", shards,
+           "--out", str(tmp_path / "R"), *SMALL, "--steps", "2", "--log-every", "1"]
+    subprocess.run(cmd, check=True, capture_output=True, env=env, timeout=300)
+    state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
+    assert state["step"] == 2 and state["config"]["world_size"] == 2 and len(state["ranks"]) == 2
+    assert state["ranks"][0]["positions"].keys() != state["ranks"][1]["positions"].keys()
+
+
+@pytest.mark.slow
+def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
+    _train(shards, tmp_path / "R", "--steps", "2")
+    ckpt = tmp_path / "R" / "last.pt"
+    out = subprocess.run([PY, "-m", "demon_model.evaluate", "--checkpoint", str(ckpt), "--shards", shards,
+                          "--limit", "3", "--csv", str(tmp_path / "eval.csv")], check=True, capture_output=True,
+                         text=True).stdout
+    assert "DeMoN" in out and "SIFT+5pt" in out and "L1-inv" in out
+    with open(tmp_path / "eval.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted({r["method"] for r in rows}) == ["DeMoN", "SIFT+5pt"] and len(rows) == 6
+    assert all(float(r["rot_deg"]) >= 0 for r in rows)
+
+    sample = next(reader.iter_pair_samples(shards))
+    from PIL import Image
+
+    Image.fromarray(sample.image1).save(tmp_path / "a.png")
+    Image.fromarray(sample.image2).save(tmp_path / "b.png")
+    k = sample.K
+    subprocess.run([PY, "-m", "demon_model.predict", "--checkpoint", str(ckpt), str(tmp_path / "a.png"),
+                    str(tmp_path / "b.png"), "--out", str(tmp_path / "P"),
+                    "--K", f"{k[0, 0]},{k[1, 1]},{k[0, 2]},{k[1, 2]}"], check=True, capture_output=True)
+    motion = json.loads((tmp_path / "P" / "motion.json").read_text())
+    assert np.asarray(motion["R"]).shape == (3, 3) and len(motion["t"]) == 3
+    from demon_data import codecs
+
+    depth = codecs.decode_depth((tmp_path / "P" / "depth.exr").read_bytes())
+    assert depth.shape == (96, 128)
+    import trimesh
+
+    cloud = trimesh.load(tmp_path / "P" / "points.ply")
+    assert len(cloud.vertices) > 0 and np.isfinite(cloud.vertices).all()

@@ -32,6 +32,7 @@ class Job:
     unit_fn: Callable[[dict, int], UnitResult]
     params: dict[str, Any]
     unit_names: list[str] | None = None
+    progress_counters: tuple[str, ...] = ()  # counters whose running sums the progress bar shows
 
     @property
     def num_shards(self) -> int:

@@ -118,18 +118,22 @@ def run_job(
     backend = make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
     buffers = {shard: _ShardBuffer(job, shard) for shard in todo}
     shard_of = {unit: shard for shard in todo for unit in job.shard_units(shard)}
+    running = {name: 0 for name in job.progress_counters}
     try:
         for unit, result, error in _run_units(backend, job, units, retries):
             buffer = buffers[shard_of[unit]]
             if error is None:
                 buffer.results[unit] = result
                 report.samples += len(result.records)
+                for name in running:
+                    running[name] += result.counters.get(name, 0)
             else:
                 buffer.failures[unit] = error
                 report.failed_units.append({"unit": unit, "error": error})
                 bar.write(f"unit {unit} failed twice and is left out: {error}", file=sys.stderr)
             bar.update(1)
-            bar.set_postfix(samples=report.samples, per_min=f"{60 * report.samples / max(time.monotonic() - start, 1e-9):.1f}")
+            rate = 60 * report.samples / max(time.monotonic() - start, 1e-9)
+            bar.set_postfix(running, samples=report.samples, per_min=f"{rate:.1f}")
             shard = shard_of[unit]
             if buffer.done():
                 shards[shard] = _write(out, job, shard, buffer)

@@ -16,34 +16,36 @@ from .flow import depth_to_flow, warp
 from .poses import camera_center
 
 
-def visibility_mask(depth1, k1, r12, t12, size2, k2=None, margin=0.0):
+def visibility_mask(depth1, k1, r12, t12, size2, k2=None, margin=0.0, flow=None):
     """View-1 pixels with valid depth whose point lies in front of camera 2 and inside image 2.
 
     ``size2`` is ``(H2, W2)``; ``margin`` (pixels) shrinks image 2, e.g. 0.5 so that bilinear
-    sampling touches only pixels inside it.
+    sampling touches only pixels inside it. ``flow``, when given, must be
+    ``depth_to_flow(depth1, k1, r12, t12, k2)``: callers that already have it save its cost.
     """
     height2, width2 = size2
-    flow = depth_to_flow(depth1, k1, r12, t12, k2)
+    flow = depth_to_flow(depth1, k1, r12, t12, k2) if flow is None else flow
     pixels2 = pixel_grid(*depth1.shape[-2:], flow.dtype, flow.device) + flow.permute(0, 2, 3, 1)
     return valid_depth(depth1) & inside_image(pixels2, height2, width2, margin)
 
 
-def visible_fraction(depth1, k1, r12, t12, size2, k2=None):
+def visible_fraction(depth1, k1, r12, t12, size2, k2=None, flow=None):
     """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2."""
-    visible = visibility_mask(depth1, k1, r12, t12, size2, k2).flatten(1).sum(1).to(depth1.dtype)
+    visible = visibility_mask(depth1, k1, r12, t12, size2, k2, flow=flow).flatten(1).sum(1).to(depth1.dtype)
     return visible / valid_depth(depth1).flatten(1).sum(1).clamp_min(1)
 
 
-def photo_consistency_error(image1, image2, depth1, k1, r12, t12, k2=None, gain_correction=False):
+def photo_consistency_error(image1, image2, depth1, k1, r12, t12, k2=None, gain_correction=False, flow=None):
     """Mean absolute difference ``[B]`` between image 1 and image 2 warped into view 1.
 
     Averaged over channels and over the pixels visible in both views (NaN where there are
     none). With ``gain_correction`` the warped image is first scaled by the least-squares
-    gain per pair, which absorbs a global exposure change between the frames.
+    gain per pair, which absorbs a global exposure change between the frames. ``flow`` as in
+    :func:`visibility_mask`.
     """
-    flow = depth_to_flow(depth1, k1, r12, t12, k2)
+    flow = depth_to_flow(depth1, k1, r12, t12, k2) if flow is None else flow
     warped = warp(image2, flow)
-    visible = visibility_mask(depth1, k1, r12, t12, image2.shape[-2:], k2, margin=0.5)[:, None]
+    visible = visibility_mask(depth1, k1, r12, t12, image2.shape[-2:], k2, margin=0.5, flow=flow)[:, None]
     weight = visible.to(image1.dtype).expand_as(image1)
     if gain_correction:
         gain = (image1 * warped * weight).flatten(1).sum(1) / (warped * warped * weight).flatten(1).sum(1)

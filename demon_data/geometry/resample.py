@@ -8,7 +8,6 @@ of the crop is applied exactly, so the returned K is DeMoN's K for the output si
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from .camera import demon_intrinsics
@@ -28,7 +27,9 @@ def _affine_to_cv(scale_x, offset_x, scale_y, offset_y):
 
 
 def _warp(array, matrix, size, interpolation, border):
-    flags = interpolation | cv2.WARP_INVERSE_MAP
+    import cv2  # imported here: the torch geometry must import without OpenCV
+
+    flags = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR}[interpolation] | cv2.WARP_INVERSE_MAP
     return cv2.warpAffine(array, matrix, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
 
 
@@ -49,13 +50,15 @@ def resample_to_intrinsics(image, depth, k, size, target_k=None):
     out_depth = None
     if depth is not None:
         matrix = _affine_to_cv(scale_x, offset_x, scale_y, offset_y)
-        out_depth = _warp(np.ascontiguousarray(depth, np.float32), matrix, size, cv2.INTER_NEAREST, 0.0)
+        out_depth = _warp(np.ascontiguousarray(depth, np.float32), matrix, size, "nearest", 0.0)
     out_image = _resample_image(image, scale_x, offset_x, scale_y, offset_y, size)
     return out_image, out_depth, target
 
 
 def _resample_image(image, scale_x, offset_x, scale_y, offset_y, size):
     """Area-average down to about the output scale, then apply the exact affine map."""
+    import cv2
+
     height0, width0 = image.shape[:2]
     if scale_x > 1 or scale_y > 1:
         width1 = max(1, int(np.ceil(width0 / max(scale_x, 1))))
@@ -68,4 +71,4 @@ def _resample_image(image, scale_x, offset_x, scale_y, offset_y, size):
         image = shrunk
     matrix = _affine_to_cv(scale_x, offset_x, scale_y, offset_y)
     channels = 1 if image.ndim == 2 else image.shape[2]
-    return _warp(image, matrix, size, cv2.INTER_LINEAR, (PAD_GREY,) * channels)
+    return _warp(image, matrix, size, "linear", (PAD_GREY,) * channels)

@@ -69,9 +69,11 @@ def pair_dataset(spec, **webdataset_options) -> wds.WebDataset:
     """A plain ``webdataset.WebDataset`` over the spec's shards, decoding pair samples.
 
     Options go to ``WebDataset`` (e.g. ``shardshuffle``, ``nodesplitter``, ``resampled``);
-    by default shards are read in order, once.
+    by default shards are read in order, once, and shards without samples (every unit of a
+    block skipped) are allowed.
     """
     webdataset_options.setdefault("shardshuffle", False)
+    webdataset_options.setdefault("empty_check", False)
     return wds.WebDataset(resolve_shards(spec), **webdataset_options).decode(decode_member)
 
 

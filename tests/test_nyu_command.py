@@ -102,3 +102,13 @@ def test_threshold_moves_the_choice(nyu_files, tmp_path, threshold, offset):
     else:
         samples = [s for s in iter_pair_samples(str(out)) if s.extra["labeled_index"] == 1]
         assert samples[0].scores["offset"] == offset  # the 0.5 px move already passes
+
+
+def test_unreadable_reference_frame_is_counted(nyu_files, tmp_path):
+    path = os.path.join(nyu_files["raw"], "bedroom_0001a", nyu_files["names"][1])
+    with open(path, "wb") as f:
+        f.write(b"P6\n640 480\n255\n")
+    out = tmp_path / "out"
+    assert _select(nyu_files, out, "--size", "native") == 0
+    counters = json.loads((out / "manifest.json").read_text())["counters"]
+    assert counters["pairs skipped: raw frame unreadable"] == 1 and counters["pairs"] == 1

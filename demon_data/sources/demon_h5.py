@@ -23,6 +23,7 @@ Malformed data raises :class:`GroupError`, whose message names the file and the 
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -269,20 +270,21 @@ def file_traits(path: str) -> tuple[str, bool, bool]:
     return stem, METRIC_BY_PREFIX.get(prefix, False), prefix not in MOTION_UNKNOWN_PREFIXES
 
 
-def _fit(view: View, size, where: str):
-    """``(image, depth, K)`` of a view at ``size`` (None = native) through the one resampler;
-    a view already at DeMoN's intrinsics for ``size`` is passed through unchanged."""
+def fit_view(view: View, size, where: str) -> View:
+    """The view at ``size`` with DeMoN's intrinsics, through the one resampler (None: as it
+    is); a view already at DeMoN's intrinsics for ``size`` is passed through unchanged."""
     if size is None:
-        return view.image, view.depth, view.K
+        return view
     from demon_data.geometry import np as gnp
     from demon_data.geometry import resample_to_intrinsics
 
     target = gnp.demon_intrinsics(*size)
     if view.image.shape[1::-1] == tuple(size) and np.allclose(view.K, target, rtol=0, atol=1e-9):
-        return view.image, view.depth, target
+        return dataclasses.replace(view, K=target)
     if abs(view.K[0, 1]) > 1e-9:
         raise GroupError("skewed camera", f"{where}/{view.name}: camera has skew {view.K[0, 1]}, cannot resample")
-    return resample_to_intrinsics(view.image, view.depth, view.K, size)
+    image, depth, K = resample_to_intrinsics(view.image, view.depth, view.K, size)
+    return dataclasses.replace(view, image=image, depth=depth, K=K)
 
 
 def _motion(first: View, second: View):
@@ -291,8 +293,9 @@ def _motion(first: View, second: View):
     return gnp.relative_motion(first.R, first.t, second.R, second.t)
 
 
-def pair_sample(path: str, group: str, first: View, second: View, size, meta: dict | None):
-    """The :class:`~demon_data.sample.PairSample` of views ``first -> second`` of a group.
+def pair_sample(path: str, group: str, first: View, second: View, meta: dict | None):
+    """The :class:`~demon_data.sample.PairSample` of views ``first -> second`` of a group
+    (both already at the output size, see :func:`fit_view`).
 
     ``meta``: the group's own sample metadata (files written by :func:`write_group`), which
     restores names, flags and scores; else they follow from the file name.
@@ -300,10 +303,9 @@ def pair_sample(path: str, group: str, first: View, second: View, size, meta: di
     from demon_data.sample import PairSample, pose_matrix
 
     where = f"{path}:{group}"
-    if size is None and not np.allclose(first.K, second.K, rtol=1e-9, atol=1e-9):
+    if not np.allclose(first.K, second.K, rtol=1e-9, atol=1e-9):
         raise GroupError("intrinsics differ", f"{where}: views {first.name}, {second.name} have different K; use --size")
-    image1, depth1, K = _fit(first, size, where)
-    image2, depth2, _ = _fit(second, size, where)
+    depth2 = second.depth
     source, metric, motion_known = file_traits(path)
     cameras_finite = all(np.all(np.isfinite(a)) for a in (first.R, first.t, second.R, second.t))
     motion_known = motion_known and cameras_finite
@@ -321,7 +323,7 @@ def pair_sample(path: str, group: str, first: View, second: View, size, meta: di
     if fields["motion_known"]:
         R, t = _motion(first, second)
     return PairSample(
-        image1=image1, image2=image2, depth1=depth1, K=K, R=R, t=t, depth2=depth2,
+        image1=first.image, image2=second.image, depth1=first.depth, K=first.K, R=R, t=t, depth2=depth2,
         pose1=pose_matrix(first.R, first.t) if with_poses else None,
         pose2=pose_matrix(second.R, second.t) if with_poses else None,
         **fields,
@@ -344,8 +346,9 @@ def group_samples(h5: h5py.File, path: str, group: str, pairs: str = "all", size
     meta = read_meta(h5, group, where)
     wanted = viewpoint_pairs(h5, group, where, pairs)
     firsts = {a for a, _ in wanted}
-    views = {i: read_view(h5, group, i, where, i in firsts) for i in sorted({i for p in wanted for i in p})}
-    return [pair_sample(path, group, views[a], views[b], size, meta) for a, b in wanted]
+    views = {i: fit_view(read_view(h5, group, i, where, i in firsts), size, where)
+             for i in sorted({i for p in wanted for i in p})}
+    return [pair_sample(path, group, views[a], views[b], meta) for a, b in wanted]
 
 
 def sample_views(sample) -> tuple[list[View], str]:

@@ -225,14 +225,24 @@ def frame_difference(reference: np.ndarray, other: np.ndarray) -> float:
     return _mean_absolute(difference_image(reference), difference_image(other))
 
 
+class PairSkipped(Exception):
+    """A labeled frame gives no pair; ``reason`` is its counter name."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
 @dataclass
 class Selection:
-    """The chosen second frame (``frame`` None when none qualified) and what was skipped."""
+    """The chosen second frame and its pixels (``frame`` None when none qualified), and
+    what was skipped on the way."""
 
     frame: RawFrame | None
     offset: int
     difference: float
     skipped: dict[str, int]
+    image: np.ndarray | None = None
 
 
 def select_next_frame(frames: list[RawFrame], start: int, threshold: float, max_offset: int) -> Selection:
@@ -243,7 +253,7 @@ def select_next_frame(frames: list[RawFrame], start: int, threshold: float, max_
     skipped = {"unreadable": 0, "near_duplicate": 0, "similar": 0}
     reference = read_raw_rgb(frames[start].path)
     if reference is None:
-        raise InputError(f"{frames[start].path}: cannot read the labeled frame's raw RGB frame")
+        raise PairSkipped("raw frame unreadable", f"{frames[start].path}: cannot read the labeled frame's raw frame")
     reference_image = difference_image(reference)
     best = 0.0
     for offset in range(1, max_offset + 1):
@@ -255,21 +265,13 @@ def select_next_frame(frames: list[RawFrame], start: int, threshold: float, max_
             continue
         difference = _mean_absolute(reference_image, difference_image(candidate))
         if difference > threshold:
-            return Selection(frames[start + offset], offset, difference, skipped)
+            return Selection(frames[start + offset], offset, difference, skipped, candidate)
         best = max(best, difference)
         skipped["near_duplicate" if difference < DUPLICATE_DIFFERENCE else "similar"] += 1
     return Selection(None, 0, best, skipped)
 
 
 # ---------------------------------------------------------------- test pairs
-
-
-class PairSkipped(Exception):
-    """A labeled frame gives no pair; ``reason`` is its counter name."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
 
 
 def _raw_frames_for(labeled: LabeledFile, index: int, raw_root: str):
@@ -303,7 +305,7 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
         raise PairSkipped(f"no frame over the threshold within {max_offset}",
                           f"{frames[start].path}: no frame within {max_offset} differs by more than {threshold}")
     image1, depth1, K = labeled.image(index), labeled.depth(index), rgb_intrinsics()
-    image2 = undistort(read_raw_rgb(selection.frame.path))
+    image2 = undistort(selection.image)
     if size is not None:
         from demon_data.geometry import resample_to_intrinsics
 

@@ -129,7 +129,7 @@ def test_tum_round_trip_quaternions_and_association(tmp_path):
     tum.write_sequence(str(tmp_path), name, images, depths, R, t)
     seq = tum.read_sequence(str(tmp_path), name)
     assert seq.name == "fr3_synthetic" and seq.usable == list(range(6))
-    np.testing.assert_allclose(seq.K, tum.to_pixel_centres(tum.intrinsics("fr3")[0]))
+    np.testing.assert_allclose(seq.K, tum.camera_matrix("fr3", SIZE))
     gt = np.loadtxt(tmp_path / name / "groundtruth.txt")
     for i, frame in enumerate(seq.frames):
         np.testing.assert_allclose(frame.R, R[i], atol=1e-7)

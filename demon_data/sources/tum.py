@@ -8,7 +8,7 @@ Layout (``{root}/{sequence}/``, e.g. ``rgbd_dataset_freiburg1_desk``)::
 
 Association: each colour image takes the depth map with the nearest timestamp within
 ``max_depth_dt`` (0.02 s). Its pose is **interpolated** at the image time (positions linearly,
-rotations by slerp) between the two ground-truth samples around it, provided both lie within
+rotations along the geodesic, i.e. slerp) between the two ground-truth samples around it, provided both lie within
 ``max_pose_dt`` (0.01 s) of the image; otherwise the frame has no pose and is skipped.
 The motion capture runs at 100 Hz, so nearest-sample poses would be off by up to 5 ms of
 motion, which at the sequences' speeds is several millimetres.
@@ -72,10 +72,26 @@ def camera_of(sequence: str) -> str:
     return f"fr{match.group(1)}"
 
 
-def intrinsics(camera: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(K in OpenCV pixel centres, distortion)`` of a TUM camera."""
+CALIBRATED_SIZE = (640, 480)
+
+
+def intrinsics(camera: str, size: tuple[int, int] = CALIBRATED_SIZE) -> tuple[np.ndarray, np.ndarray]:
+    """``(K in OpenCV pixel centres, distortion)`` of a TUM camera at image ``size``.
+
+    The calibrations are for 640 x 480; other sizes (synthetic test videos) scale them.
+    """
     (fx, fy, cx, cy), distortion = CALIBRATIONS[camera]
-    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64), np.array(distortion)
+    K_cv = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
+    scale = np.diag([size[0] / CALIBRATED_SIZE[0], size[1] / CALIBRATED_SIZE[1], 1.0])
+    K = scale @ to_pixel_centres(K_cv)
+    K[0, 2] -= 0.5
+    K[1, 2] -= 0.5
+    return K, np.array(distortion)
+
+
+def camera_matrix(camera: str, size: tuple[int, int] = CALIBRATED_SIZE) -> np.ndarray:
+    """K of a TUM camera at ``size`` in this project's pixel-centre convention (undistorted)."""
+    return to_pixel_centres(intrinsics(camera, size)[0])
 
 
 def to_pixel_centres(K_opencv: np.ndarray) -> np.ndarray:
@@ -113,33 +129,32 @@ def read_list(path: str, columns: int) -> tuple[np.ndarray, list[list[str]]]:
 
 def interpolate_poses(gt_times: np.ndarray, gt_values: np.ndarray, times: np.ndarray,
                       max_dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-to-world 3x4 at ``times`` (N,3,4), and a mask of where both neighbours are near.
+    """Camera-to-world 3x4 at ``times`` (N,3,4), and where both neighbours lie within ``max_dt``.
 
-    ``gt_values`` rows are ``tx ty tz qx qy qz qw``. Quaternions are normalised first.
+    ``gt_values`` rows are ``tx ty tz qx qy qz qw``. Rotations follow the geodesic between the
+    neighbours (slerp): ``R_a exp(alpha log(R_a^T R_b))``. Non-finite samples give NaN poses.
     """
-    from scipy.spatial.transform import Rotation, Slerp
+    import torch
 
-    right = np.clip(np.searchsorted(gt_times, times), 1, len(gt_times) - 1)
-    left = right - 1
-    ok = (np.abs(times - gt_times[left]) <= max_dt) & (np.abs(gt_times[right] - times) <= max_dt)
+    from demon_data import geometry
+
     if len(gt_times) == 1:
+        left = right = np.zeros(len(times), dtype=int)
         ok = np.abs(times - gt_times[0]) <= 1e-9
-        left = right = np.zeros_like(right)
-    quats = gt_values[:, 3:7]
-    norms = np.linalg.norm(quats, axis=1, keepdims=True)
-    finite = np.all(np.isfinite(gt_values), axis=1) & (norms[:, 0] > 0.5)
-    quats = np.where(finite[:, None], quats / np.where(norms > 0, norms, 1), [0, 0, 0, 1])
+    else:
+        right = np.clip(np.searchsorted(gt_times, times), 1, len(gt_times) - 1)
+        left = right - 1
+        ok = (np.abs(times - gt_times[left]) <= max_dt) & (np.abs(gt_times[right] - times) <= max_dt)
     span = np.maximum(gt_times[right] - gt_times[left], 1e-12)
-    alpha = np.clip((times - gt_times[left]) / span, 0.0, 1.0)
-    rotations = []
-    for i, a in enumerate(alpha):
-        pair = Rotation.from_quat(quats[[left[i], right[i]]])
-        rotations.append(Slerp([0.0, 1.0], pair)([a]).as_matrix()[0])
-    position = (1 - alpha)[:, None] * gt_values[left, :3] + alpha[:, None] * gt_values[right, :3]
-    matrices = np.concatenate([np.asarray(rotations).reshape(-1, 3, 3), position[:, :, None]], 2)
-    bad = ~(finite[left] & finite[right])
-    matrices[bad] = np.nan
-    return matrices, ok
+    alpha = torch.as_tensor(np.clip((times - gt_times[left]) / span, 0.0, 1.0))[:, None]
+    values = torch.as_tensor(gt_values, dtype=torch.float64)
+    rotations = geometry.quaternion_to_matrix(values[:, [6, 3, 4, 5]])  # to (w, x, y, z)
+    left_t, right_t = torch.as_tensor(left), torch.as_tensor(right)
+    r_left = rotations[left_t]
+    delta = geometry.matrix_to_angle_axis(r_left.transpose(-1, -2) @ rotations[right_t])
+    rotation = r_left @ geometry.angle_axis_to_matrix(alpha * delta)
+    position = (1 - alpha) * values[left_t, :3] + alpha * values[right_t, :3]
+    return torch.cat([rotation, position[:, :, None]], 2).numpy(), ok
 
 
 def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt: float = 0.01,
@@ -153,9 +168,9 @@ def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt:
     gt_times, gt_rows = read_list(gt_path, 7)
     gt_values = np.array(gt_rows, dtype=np.float64)
     camera = camera or camera_of(name)
-    K_cv, distortion = intrinsics(camera)
     first = cv2.imread(os.path.join(seq_dir, rgb_rows[0][0]), cv2.IMREAD_COLOR)
-    size = (640, 480) if first is None else (first.shape[1], first.shape[0])
+    size = CALIBRATED_SIZE if first is None else (first.shape[1], first.shape[0])
+    K_cv, distortion = intrinsics(camera, size)
     maps = None
     if undistort and np.any(distortion != 0):
         maps = cv2.initUndistortRectifyMap(K_cv, distortion, None, K_cv, size, cv2.CV_32FC1)
@@ -216,7 +231,8 @@ def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[
                    depth_offset: float = 0.005, gt_rate: float = 100.0) -> str:
     """Write frames in TUM's layout (the reader's inverse); returns the sequence folder.
 
-    Images are written undistorted, so name the sequence after fr3 (or read it with
+    Images are written undistorted and must have been rendered with the K the reader will
+    use, :func:`camera_matrix` (name the sequence after fr3, or read it with
     ``undistort=False``). Depth maps are stamped ``depth_offset`` s after their image, and
     ground truth is sampled at ``gt_rate`` Hz by holding each frame's pose over its interval,
     so that interpolation at the image time returns the frame's own pose exactly.

@@ -1,0 +1,185 @@
+"""Pair-filter speed at 640 x 480, and the measurements behind the photo-consistency default.
+
+Speed (default): a synthetic 640 x 480 video in SUN3D's layout (JPEG images, bit-rotated
+depth PNGs) is filtered with the ``paper`` preset. Our figures: candidate pairs decided per
+second and frames per second of the engine (each frame decoded once, cheapest criteria
+first, batched, partners drawn in random order until enough survive), and the same with
+every pose-surviving candidate measured in full (``--max-partners`` unlimited). Baseline,
+measured in the same run on the same candidates: the straightforward filter that decodes
+both frames of every candidate and computes every criterion on it. Then the whole command
+on two sequences with two workers (wall clock, encoding included).
+
+Photo study (``--photo-study``): the photo-consistency error of candidate pairs (baseline
+>= 5 cm, visibility >= 50 %) on a video with real-sensor effects (per-frame exposure gain
+0.93-1.07, Gaussian noise of 2 grey levels, JPEG quality 90 with 4:2:0 chroma, Kinect-like
+depth noise 1.2 mm + 1.9 mm (z - 0.4)^2 quantised to mm, and reconstruction-like pose noise
+of 0.2 degrees and 5 mm), for the recorded poses ("clean") and for view 2's pose rotated by
+1, 2, 3 and 5 degrees about a random axis. It prints percentiles per group, with and without
+gain correction, and the threshold halfway between the clean 98th and the 3-degree 2nd
+percentiles.
+
+Run: ``.venv/bin/python bench/filter.py [--frames 60]`` and
+``.venv/bin/python bench/filter.py --photo-study``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import cv2
+import numpy as np
+import torch
+
+from demon_data import geometry
+from demon_data.pairs import criteria
+from demon_data.pairs.engine import SequenceFilter
+from demon_data.pairs.presets import settings_for
+from demon_data.sources import sun3d, synthetic
+
+SIZE = (640, 480)
+
+
+def make_video(root: str, name: str, frames: int, seed: int, size=SIZE):
+    K, images, depths, R, t = synthetic.video_with_faults(frames, size, seed=seed)
+    sun3d.write_sequence(root, name, images, depths, K, R, t)
+
+
+def straightforward(sequence, settings, candidates):
+    """Every candidate: decode both frames from disk, compute every criterion (B = 1)."""
+    K = torch.as_tensor(sequence.K, dtype=torch.float32)[None]
+    for i, j in candidates:
+        (image1, depth1), (image2, depth2) = (sequence.load(sequence.frames[k]) for k in (i, j))
+        f1, f2 = sequence.frames[i], sequence.frames[j]
+        R12, t12 = criteria.motion(*(torch.as_tensor(a)[None] for a in (f1.R, f1.t, f2.R, f2.t)))
+        R12, t12 = R12.float(), t12.float()
+        d1 = torch.from_numpy(depth1)[None]
+        im1 = torch.from_numpy(image1).permute(2, 0, 1)[None].float() / 255
+        im2 = torch.from_numpy(image2).permute(2, 0, 1)[None].float() / 255
+        scores = (criteria.baseline(t12), criteria.optical_axis_angle_deg(R12),
+                  criteria.valid_depth_fraction(d1), criteria.visibility(d1, K, R12, t12, depth2.shape),
+                  criteria.photo_consistency(im1, im2, d1, K, R12, t12))
+        _ = [bool(s <= settings.max_photo_error) for s in scores[-1:]]
+
+
+def speed(args):
+    torch.set_num_threads(1)
+    root = args.data or tempfile.mkdtemp(prefix="bench_filter_")
+    names = ["bench/seq_a", "bench/seq_b"]
+    started = time.perf_counter()
+    for k, name in enumerate(names):
+        if not os.path.isdir(os.path.join(root, name)):
+            make_video(root, name, args.frames, seed=k)
+    print(f"data: {root} ({len(names)} x {args.frames} frames at {SIZE[0]}x{SIZE[1]}, "
+          f"{time.perf_counter() - started:.0f} s to make)")
+    sequence = sun3d.read_sequence(root, names[0])
+    paper = settings_for("paper")
+    rows = []
+    for label, settings in (("ours, paper preset", paper),
+                            ("ours, every candidate measured", paper.replace(max_partners=10 ** 9))):
+        engine = SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
+        t0 = time.perf_counter()
+        result = engine.run()
+        seconds = time.perf_counter() - t0
+        c = result.counters
+        rows.append((label, c["candidates"] / seconds, len(sequence.frames) / seconds))
+        print(f"{label}: {c['candidates']} candidates ({c['measured: images']} through the image stage), "
+              f"{result.cache.decodes} decodes, {len(result.pairs)} kept, {seconds:.2f} s")
+    candidates = [(i, j) for i, j, _ in engine.decisions]
+    subset = candidates[:: max(1, len(candidates) // args.baseline_candidates)]
+    t0 = time.perf_counter()
+    straightforward(sequence, paper, subset)
+    seconds = time.perf_counter() - t0
+    base_rate = len(subset) / seconds
+    print(f"straightforward: {len(subset)} of the {len(candidates)} candidates, {seconds:.2f} s")
+    print(f"\n{'one core (torch 1 thread)':<34} {'candidates/s':>13} {'frames/s':>9} {'x straightforward':>18}")
+    for label, rate, fps in rows:
+        print(f"{label:<34} {rate:>13.1f} {fps:>9.1f} {rate / base_rate:>18.1f}")
+    print(f"{'straightforward':<34} {base_rate:>13.1f} {'':>9} {1.0:>18.1f}")
+    out = tempfile.mkdtemp(prefix="bench_filter_out_")
+    t0 = time.perf_counter()
+    command = [sys.executable, "-m", "demon_data.cli", "filter-sun3d", "--root", root, "--out", out,
+               "--workers", "2", "--quiet"]
+    log = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+    seconds = time.perf_counter() - t0
+    tested = int(next(line.split()[-1] for line in log.splitlines() if "candidates tested" in line))
+    print(f"\ncommand, 2 workers, 2 sequences (wall, with start-up and encoding): {tested} candidates, "
+          f"{2 * args.frames} frames in {seconds:.1f} s = {tested / seconds:.1f} candidates/s, "
+          f"{2 * args.frames / seconds:.1f} frames/s")
+
+
+# -- photo-consistency study ----------------------------------------------------------------------
+
+def _degrade(images, depths, R, t, rng):
+    """Real-sensor effects on a rendered video (see the module docstring)."""
+    out_images, out_depths = [], []
+    for image, depth in zip(images, depths):
+        noisy = image.astype(np.float32) * rng.uniform(0.93, 1.07) + rng.normal(0, 2.0, image.shape)
+        ok, jpeg = cv2.imencode(".jpg", np.clip(noisy, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 90])
+        out_images.append(cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED))
+        sigma = 0.0012 + 0.0019 * (depth - 0.4) ** 2
+        out_depths.append(np.round((depth + rng.normal(0, 1, depth.shape) * sigma) * 1000) / 1000)
+    noise = [geometry.angle_axis_to_matrix(torch.as_tensor(rng.normal(0, np.radians(0.2) / np.sqrt(3), 3)))
+             for _ in R]
+    R = np.stack([n.numpy() @ r for n, r in zip(noise, R)])
+    t = t + rng.normal(0, 0.005 / np.sqrt(3), t.shape)
+    return out_images, [d.astype(np.float32) for d in out_depths], R, t
+
+
+def photo_study(args):
+    torch.set_num_threads(1)
+    size = (320, 240)
+    rng = np.random.default_rng(7)
+    groups = {"clean": [], "1 deg": [], "2 deg": [], "3 deg": [], "5 deg": []}
+    gain = {name: [] for name in groups}
+    for seed in range(args.videos):
+        K, images, depths, R_true, t_true = synthetic.video_with_faults(args.frames, size, seed=seed)
+        images, depths, R, t = _degrade(images, depths, R_true, t_true, rng)
+        Kt = torch.as_tensor(K, dtype=torch.float32)[None]
+        for i in range(0, args.frames, 5):
+            for j in range(i + 3, min(i + 31, args.frames), 4):
+                for name in groups:
+                    R2 = R[j]
+                    if name != "clean":
+                        axis = rng.normal(size=3)
+                        angle = np.radians(float(name.split()[0]))
+                        R2 = geometry.angle_axis_to_matrix(torch.as_tensor(axis / np.linalg.norm(axis) * angle)).numpy() @ R2
+                    R12, t12 = criteria.motion(*(torch.as_tensor(a)[None] for a in (R[i], t[i], R2, t[j])))
+                    R12, t12 = R12.float(), t12.float()
+                    d1 = torch.from_numpy(depths[i])[None]
+                    if criteria.baseline(t12) < 0.05 or criteria.visibility(d1, Kt, R12, t12, d1.shape[1:]) < 0.5:
+                        continue
+                    im1 = torch.from_numpy(images[i]).permute(2, 0, 1)[None].float() / 255
+                    im2 = torch.from_numpy(images[j]).permute(2, 0, 1)[None].float() / 255
+                    groups[name].append(float(criteria.photo_consistency(im1, im2, d1, Kt, R12, t12)))
+                    gain[name].append(float(criteria.photo_consistency(im1, im2, d1, Kt, R12, t12, True)))
+    percentiles = (2, 5, 50, 95, 98)
+    for title, data in (("photo-consistency error", groups), ("with gain correction", gain)):
+        print(f"\n{title} ({size[0]}x{size[1]}, {args.videos} videos)")
+        print(f"{'poses':<8} {'pairs':>6} " + " ".join(f"{'p' + str(p):>7}" for p in percentiles))
+        for name, values in data.items():
+            print(f"{name:<8} {len(values):>6} " + " ".join(f"{v:7.4f}" for v in np.percentile(values, percentiles)))
+        threshold = 0.5 * (np.percentile(data["clean"], 98) + np.percentile(data["3 deg"], 2))
+        kept = {name: np.mean(np.asarray(v) <= threshold) for name, v in data.items()}
+        print(f"threshold halfway between clean p98 and 3-degree p2: {threshold:.4f}; kept: "
+              + ", ".join(f"{name} {100 * fraction:.1f}%" for name, fraction in kept.items()))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--photo-study", action="store_true", help="measure the photo-consistency distributions")
+    parser.add_argument("--frames", type=int, default=60, help="frames per synthetic video (default 60)")
+    parser.add_argument("--videos", type=int, default=3, help="videos in the photo study (default 3)")
+    parser.add_argument("--baseline-candidates", type=int, default=40,
+                        help="candidates the straightforward filter is timed on (default 40)")
+    parser.add_argument("--data", default=None, help="reuse (or create) the benchmark videos here")
+    args = parser.parse_args()
+    photo_study(args) if args.photo_study else speed(args)
+
+
+if __name__ == "__main__":
+    main()

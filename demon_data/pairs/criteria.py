@@ -1,0 +1,117 @@
+"""The pair criteria, one small pure function each, on the shared torch geometry.
+
+Every function is batched over candidate pairs and knows nothing about where the views come
+from: it takes poses, ``K``, depth maps and images as tensors (depth ``[B, H, W]`` metres,
+images ``[B, 3, H, W]`` in ``[0, 1]``, ``R12 [B, 3, 3]``, ``t12 [B, 3]``), so the SUN3D, TUM
+and COLMAP filters share them. The measurements themselves live in
+:mod:`demon_data.geometry.checks`; this module names what the filters compare.
+
+Photo-consistency error (the paper's criterion, made precise): image 2 is warped into view 1
+through depth 1 and the motion (bilinear, zeros outside); the error is the mean absolute
+difference of the RGB values on ``[0, 1]`` over the view-1 pixels with valid depth that
+project at least half a pixel inside image 2, averaged over the three channels. With gain
+correction the warped image is first multiplied by the pair's least-squares gain, which
+absorbs an auto-exposure change between the two frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from demon_data import geometry
+
+DEGREES = 180.0 / np.pi
+
+#: Baseline bins of the released SUN3D script, metres.
+RELEASED_BASELINE_BINS = ((0.01, 0.10), (0.10, 0.20), (0.20, 0.40), (0.40, 0.80), (0.80, 1.60),
+                          (1.60, float("inf")))
+
+
+def motion(R1, t1, R2, t2):
+    """Relative motion ``(R12, t12)`` of candidate pairs from their world-to-camera poses."""
+    return geometry.relative_motion(R1, t1, R2, t2)
+
+
+def baseline(t12) -> torch.Tensor:
+    """Distance between the camera centres ``[B]`` (metres for SUN3D and TUM)."""
+    return geometry.baseline(t12)
+
+
+def optical_axis_angle_deg(R12) -> torch.Tensor:
+    """Angle between the two optical axes ``[B]``, degrees."""
+    return geometry.optical_axis_angle(R12) * DEGREES
+
+
+def rotation_deg(R12) -> torch.Tensor:
+    """Rotation angle of the relative motion ``[B]``, degrees (reported, not filtered)."""
+    return geometry.rotation_angle(R12) * DEGREES
+
+
+def valid_depth_fraction(depth) -> torch.Tensor:
+    """Fraction ``[B]`` of pixels with a finite positive depth."""
+    return geometry.valid_depth(depth).flatten(1).float().mean(1)
+
+
+def visibility(depth1, K, R12, t12, size2) -> torch.Tensor:
+    """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2.
+
+    ``size2`` is ``(H2, W2)``.
+    """
+    return geometry.visible_fraction(depth1, K, R12, t12, size2)
+
+
+def photo_consistency(image1, image2, depth1, K, R12, t12, gain_correction=False) -> torch.Tensor:
+    """Photo-consistency error ``[B]`` as defined in the module docstring (NaN: none visible)."""
+    return geometry.photo_consistency_error(image1, image2, depth1, K, R12, t12,
+                                            gain_correction=gain_correction)
+
+
+def depth_consistency_two_way(depth1, depth2, K, R12, t12, ratio=0.9) -> dict[str, torch.Tensor]:
+    """The released code's depth check in both directions.
+
+    Returns, per direction (``12``: view 1 against view 2, ``21`` back), the fraction of
+    finite depth ratios among all pixels and the fraction of consistent ratios among all
+    pixels (the released script divides both counts by the pixel count).
+    """
+    R21, t21 = geometry.inverse_motion(R12, t12)
+    scores = {}
+    for tag, (d1, d2, r, t) in {"12": (depth1, depth2, R12, t12),
+                                "21": (depth2, depth1, R21, t21)}.items():
+        consistent_of_finite, finite = geometry.depth_consistency(d1, d2, K, r, t, K, ratio)
+        scores[f"depth_finite_{tag}"] = finite
+        scores[f"depth_consistent_{tag}"] = consistent_of_finite * finite
+    return scores
+
+
+def laplacian_sharpness(image: np.ndarray) -> float:
+    """Variance of the Laplacian of the grey image (higher is sharper), as the released code.
+
+    ``image`` is ``H x W x 3`` uint8 RGB; grey by ITU-R 601 luma, 4-neighbour Laplacian with
+    reflected borders.
+    """
+    from scipy.ndimage import laplace
+
+    grey = image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    return float(np.var(laplace(grey)))
+
+
+def sharp_frames(sharpness: np.ndarray, window: int = 30) -> np.ndarray:
+    """Indices of frames whose sharpness is the maximum within a window of ``window`` frames.
+
+    Non-maximum suppression over a centred window (frames beyond the ends count as 0);
+    unusable frames should carry sharpness ``-inf`` so that they are never picked.
+    """
+    from scipy.ndimage import maximum_filter1d
+
+    values = np.asarray(sharpness, dtype=np.float64)
+    peak = maximum_filter1d(values, size=window, mode="constant", cval=0.0)
+    return np.flatnonzero((values == peak) & np.isfinite(values))
+
+
+def baseline_bin(distance: float, bins=RELEASED_BASELINE_BINS) -> int | None:
+    """Index of the half-open bin ``[lo, hi)`` holding ``distance``, or None."""
+    for index, (lo, hi) in enumerate(bins):
+        if lo <= distance < hi:
+            return index
+    return None

@@ -1,0 +1,106 @@
+"""Filter settings: every threshold in one dataclass, and the two presets.
+
+``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2,
+photo-consistency error (after a per-pair gain correction for auto-exposure) below a
+threshold; candidates within a frame window of each reference frame. Added here: view 1 needs valid depth on at least half its pixels
+(visibility is measured over pixels with depth, so a nearly empty depth map would
+otherwise pass), and at most ``max_partners`` pairs per reference, drawn at random among
+the survivors so that a reference does not flood the set with near-duplicates.
+
+``released-code`` (lmb-freiburg/demon, ``generate_sun3d_train_datasets.py``): sharp frames
+only (variance of the Laplacian, non-maximum suppression over 30 frames); for each sharp
+reference not yet used as a partner, later sharp frames in order with a baseline inside one
+of six bins, optical axes within 70 degrees, valid depth on half of each view and two-way
+depth consistency, until 10 partners are found; every ordered pair inside such a group is
+emitted, including partner-to-partner pairs that were never tested against each other.
+
+The photo-consistency default (:data:`PHOTO_ERROR_DEFAULT`) was chosen from measured error
+distributions of clean pairs and of pairs whose pose was perturbed by a few degrees; see
+``bench/filter.py --photo-study``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
+
+#: Marks a threshold given as "off" on the command line (None there means "the preset's").
+OFF = "off"
+
+#: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
+#: Measured (bench/filter.py --photo-study, 320 x 240 synthetic videos with sensor noise,
+#: exposure changes, JPEG, Kinect-like depth noise, 0.2 degree pose noise): clean pairs have
+#: p50 0.026 / p98 0.046; with view 2 rotated by 2 degrees p2 0.033 / p50 0.065, by 3 degrees
+#: p2 0.045 / p50 0.080. 0.045 keeps about 96 % of clean pairs and drops about 96 % of the
+#: 3-degree ones and 89 % of the 2-degree ones.
+PHOTO_ERROR_DEFAULT = 0.045
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """Candidate generation and thresholds; a criterion set to None is off."""
+
+    preset: str = "paper"
+    # candidates
+    window: int | None = 30          # largest frame offset of a partner; None: whole sequence
+    min_offset: int = 1              # smallest frame offset
+    stride: int = 10                 # every stride-th usable frame is a reference
+    max_partners: int = 3            # pairs kept per reference (per baseline bin)
+    partner_choice: str = "random"   # "random" among survivors, or "first" in frame order
+    groups: bool = False             # emit every ordered pair inside reference + partners
+    sharpness_window: int | None = None  # NMS window of the sharp-frame selection
+    # pose criteria
+    min_baseline: float | None = 0.05
+    max_baseline: float | None = None
+    baseline_bins: tuple[tuple[float, float], ...] | None = None
+    max_axis_angle: float | None = None  # degrees
+    # depth criteria
+    min_valid_depth: float | None = 0.5
+    valid_depth_both: bool = False
+    min_visibility: float | None = 0.5
+    depth_ratio: float | None = None
+    min_depth_finite: float = 0.4
+    min_depth_consistent: float = 0.7
+    # image criteria
+    max_photo_error: float | None = PHOTO_ERROR_DEFAULT
+    gain_correction: bool = True
+
+    def replace(self, **changes) -> "FilterSettings":
+        """A copy with ``changes`` applied: None keeps a value, :data:`OFF` turns a criterion off."""
+        changes = {k: (None if v == OFF else v) for k, v in changes.items() if v is not None}
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["baseline_bins"] = None if self.baseline_bins is None else [
+            [lo, None if math.isinf(hi) else hi] for lo, hi in self.baseline_bins]
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "FilterSettings":
+        """Inverse of :meth:`as_dict`."""
+        values = dict(values)
+        if values.get("baseline_bins") is not None:
+            values["baseline_bins"] = tuple((lo, float("inf") if hi is None else hi)
+                                            for lo, hi in values["baseline_bins"])
+        return cls(**values)
+
+
+PRESETS = {
+    "paper": FilterSettings(),
+    "released-code": FilterSettings(
+        preset="released-code", window=None, stride=1, max_partners=10, partner_choice="first",
+        groups=True, sharpness_window=30, min_baseline=None, baseline_bins=RELEASED_BASELINE_BINS,
+        max_axis_angle=70.0, min_valid_depth=0.5, valid_depth_both=True, min_visibility=None,
+        depth_ratio=0.9, max_photo_error=None, gain_correction=False),
+}
+
+
+def settings_for(preset: str, **overrides) -> FilterSettings:
+    """The named preset with the given thresholds overridden (None leaves the preset's)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
+    return PRESETS[preset].replace(**overrides)

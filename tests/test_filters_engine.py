@@ -1,0 +1,127 @@
+"""The pair filter on synthetic videos with planted faults: the right pairs survive, and each
+rejected candidate is rejected for the right reason."""
+
+import numpy as np
+import pytest
+import torch
+
+from demon_data.pairs.engine import SequenceFilter
+from demon_data.pairs.presets import settings_for
+from demon_data.sources import sun3d, synthetic
+
+SIZE = (80, 60)
+PERTURBED, WRONG_DEPTH, AWAY = 20, 10, 45  # frame 10 carries frame 45's depth map
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Small tensors: torch's thread pool costs more than it gains on a busy machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sun3d")
+    K, images, depths, R, t = synthetic.video_with_faults(
+        60, SIZE, perturbed=PERTURBED, wrong_depth=(WRONG_DEPTH, AWAY), looking_away=AWAY)
+    sun3d.write_sequence(str(root), "room/take_1", images, depths, K, R, t)
+    return sun3d.read_sequence(str(root), "room/take_1"), R, t
+
+
+def _centres(R, t):
+    """Camera centres by hand: C = -R^T t."""
+    return -np.einsum("nji,nj->ni", R, t)
+
+
+def _decisions(sequence, **overrides):
+    settings = settings_for("paper", stride=1, max_partners=10_000, **overrides)
+    engine = SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
+    result = engine.run()
+    return {(i, j): reason for i, j, reason in engine.decisions}, result
+
+
+def test_paper_preset_rejects_each_fault_for_its_reason(video):
+    sequence, R, t = video
+    decisions, result = _decisions(sequence)
+    centres = _centres(R, t)
+    assert len(decisions) == result.counters["candidates"]
+    for (i, j), reason in decisions.items():
+        baseline = np.linalg.norm(centres[i] - centres[j])
+        if baseline < 0.05:
+            assert reason == "baseline", (i, j, baseline)
+            continue
+        assert reason != "baseline"
+        if AWAY in (i, j):
+            assert reason == "visibility", (i, j)
+        elif PERTURBED in (i, j):
+            assert reason in ("photo consistency", "visibility"), (i, j, reason)
+        elif i == WRONG_DEPTH and baseline >= 0.1:
+            # A wrong depth map barely moves the warp at the smallest baselines.
+            assert reason in ("photo consistency", "visibility"), (i, j, reason)
+    clean = [reason for (i, j), reason in decisions.items()
+             if not {i, j} & {PERTURBED, WRONG_DEPTH, AWAY} and 0.05 <= np.linalg.norm(centres[i] - centres[j]) <= 0.3]
+    assert clean.count("kept") >= 0.9 * len(clean)
+    kept = [(p.i, p.j) for p in result.pairs]
+    assert all(PERTURBED not in pair and AWAY not in pair and pair[0] != WRONG_DEPTH for pair in kept)
+    # The perturbation is caught by photo-consistency, not by anything cheaper.
+    photo = [pair for pair, reason in decisions.items() if reason == "photo consistency"]
+    assert sum(PERTURBED in pair for pair in photo) >= 20
+    assert sum(pair[0] == WRONG_DEPTH for pair in photo) >= 10
+    # Every frame was decoded once although many candidates share it.
+    assert result.cache.decodes == len(sequence.usable)
+    for pair in result.pairs:
+        assert pair.scores["baseline"] >= 0.05 and pair.scores["visibility"] >= 0.5
+        assert pair.scores["photo_error"] <= settings_for("paper").max_photo_error
+
+
+def test_scores_match_an_independent_computation(video):
+    sequence, R, t = video
+    _, result = _decisions(sequence)
+    pair = result.pairs[len(result.pairs) // 2]
+    centres = _centres(R, t)
+    assert pair.scores["baseline"] == pytest.approx(np.linalg.norm(centres[pair.i] - centres[pair.j]), abs=1e-9)
+    cosine = R[pair.i][2] @ R[pair.j][2]  # optical axes are the third rows of R
+    assert pair.scores["axis_angle"] == pytest.approx(np.degrees(np.arccos(cosine)), abs=1e-4)
+
+
+def test_random_partner_choice_is_seeded_and_bounded(video):
+    sequence, _, _ = video
+    settings = settings_for("paper", stride=5, max_partners=2)
+    runs = [SequenceFilter(sequence, settings, np.random.SeedSequence(seed)).run() for seed in (1, 1, 2)]
+    pairs = [[(p.i, p.j) for p in run.pairs] for run in runs]
+    assert pairs[0] == pairs[1] and pairs[0] != pairs[2]
+    per_reference = {}
+    for i, _ in pairs[0]:
+        per_reference[i] = per_reference.get(i, 0) + 1
+    assert max(per_reference.values()) <= 2
+    counters = runs[0].counters
+    decided = sum(v for k, v in counters.items() if k.startswith("rejected: ")) + counters["pairs kept"]
+    assert decided == counters["candidates"]
+
+
+def test_released_code_preset_groups(video):
+    sequence, R, _ = video
+    engine = SequenceFilter(sequence, settings_for("released-code", sharpness_window=2),
+                            np.random.SeedSequence(0), record=True)
+    result = engine.run()
+    sharp = set(result.sharpness)
+    assert sharp and AWAY not in {i for i, j, reason in engine.decisions if reason == "kept"} - {None}
+    for i, j, reason in engine.decisions:
+        assert i in sharp and j in sharp and j > i
+        if AWAY in (i, j) and reason not in ("baseline", "partner limit"):
+            assert reason == "axis angle"
+    tested = [p for p in result.pairs if p.scores["tested"] == "reference-partner"]
+    assert tested
+    for pair in tested:
+        lo, hi = settings_for("released-code").baseline_bins[pair.scores["baseline_bin"]]
+        assert lo <= pair.scores["baseline"] < hi
+        assert pair.scores["axis_angle"] <= 70
+        assert min(pair.scores[f"depth_consistent_{d}"] for d in ("12", "21")) >= 0.7
+    # Every ordered pair inside a group is emitted, partner-to-partner ones untested.
+    emitted = {(p.i, p.j, p.scores["baseline_bin"]) for p in result.pairs}
+    for pair in tested:
+        assert (pair.j, pair.i, pair.scores["baseline_bin"]) in emitted
+    assert any(p.scores["tested"] == "untested" for p in result.pairs)

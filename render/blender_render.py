@@ -26,9 +26,9 @@ _SENSOR_WIDTH = 36.0
 
 def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     """Engine, sampling, passes, colour management and EXR output for ``scene``."""
+    engine = "CYCLES" if settings.engine == "cycles" else "BLENDER_WORKBENCH"
+    configure_output(scene, width, height, engine, settings.normals)
     render = scene.render
-    render.resolution_x, render.resolution_y, render.resolution_percentage = width, height, 100
-    render.pixel_aspect_x = render.pixel_aspect_y = 1.0
     render.threads_mode = "FIXED"
     render.threads = settings.threads
     render.use_persistent_data = False
@@ -39,7 +39,6 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     scene.view_settings.exposure = 0.0
     scene.view_settings.gamma = 1.0
     if settings.engine == "cycles":
-        render.engine = "CYCLES"
         cycles = scene.cycles
         cycles.device = "CPU"
         cycles.samples = settings.samples
@@ -56,19 +55,30 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
         cycles.caustics_reflective = cycles.caustics_refractive = False
         cycles.sample_clamp_indirect = settings.clamp_indirect
     else:
-        render.engine = "BLENDER_WORKBENCH"
         shading = scene.display.shading
         shading.light = "STUDIO"
+        shading.background_type = "WORLD"
         shading.color_type = "MATERIAL"
         shading.use_world_space_lighting = True  # lighting fixed in the world, not to the view
         shading.show_shadows = True
         shading.show_cavity = False
         shading.show_specular_highlight = False
-        scene.display.render_aa = "8"
+        scene.display.render_aa = settings.workbench_aa
+
+
+def configure_output(scene, width: int, height: int, engine: str = "CYCLES", normals: bool = False) -> None:
+    """Only what reading the views back needs: engine, size, passes, 32-bit multilayer EXR.
+
+    Everything else keeps Blender's defaults (the benchmark's baseline renders this way).
+    """
+    render = scene.render
+    render.engine = engine
+    render.resolution_x, render.resolution_y, render.resolution_percentage = width, height, 100
+    render.pixel_aspect_x = render.pixel_aspect_y = 1.0
     layer = scene.view_layers[0]
     layer.use_pass_combined = True
     layer.use_pass_z = True
-    layer.use_pass_normal = settings.normals
+    layer.use_pass_normal = normals
     image = render.image_settings
     image.media_type = "MULTI_LAYER_IMAGE"
     image.file_format = "OPEN_EXR_MULTILAYER"

@@ -124,4 +124,5 @@ def _build_world(scene, world: World) -> None:
     background = result.node_tree.nodes.get("Background") or result.node_tree.nodes.new("ShaderNodeBackground")
     background.inputs["Color"].default_value = (*world.color, 1.0)
     background.inputs["Strength"].default_value = world.strength
+    result.color = world.color  # what the workbench engine shows as background
     scene.world = result

@@ -43,25 +43,33 @@ def pairs_in_unit(params: dict, unit: int) -> int:
     return min(params["pairs_per_scene"], params["pairs"] - unit * params["pairs_per_scene"])
 
 
-def scenes11_unit(params: dict, unit: int):
-    """Render the pairs of Scenes11 scene ``unit``; see :func:`demon_data.commands.render_scenes11.job`."""
-    from demon_data.executors import UnitResult, unit_rng
-    from demon_data.scenes import RenderSettings
+def sample_unit(params: dict, unit: int):
+    """Scene ``unit`` and its checked camera pairs (no Blender): ``(scene, sampler, pairs)``."""
+    from demon_data.executors import unit_rng
     from demon_data.scenes.assets import find_assets
     from demon_data.scenes.cameras import CameraOptions, CameraSampler
     from demon_data.scenes.scenes11 import SceneOptions, find_textures, sample_scene
 
-    timings: dict[str, float] = {}
     width, height = params["size"]
     rng = unit_rng(params["seed"], unit)
+    assets = find_assets(params["assets"]) if params.get("assets") else ()
+    textures = find_textures(params["textures"]) if params.get("textures") else ()
+    scene = sample_scene(rng, SceneOptions(**params["scene"]), f"{unit:06d}", assets, params.get("assets"), textures)
+    sampler = CameraSampler(scene, width, height, CameraOptions(**params["cameras"]))
+    return scene, sampler, sampler.sample_pairs(rng, pairs_in_unit(params, unit))
+
+
+def scenes11_unit(params: dict, unit: int):
+    """Render the pairs of Scenes11 scene ``unit``; see :func:`demon_data.commands.render_scenes11.job`."""
+    from demon_data.executors import UnitResult
+    from demon_data.scenes import RenderSettings
+
+    timings: dict[str, float] = {}
     with _timed(timings, "sample"):
-        assets = find_assets(params["assets"]) if params.get("assets") else ()
-        textures = find_textures(params["textures"]) if params.get("textures") else ()
-        scene = sample_scene(rng, SceneOptions(**params["scene"]), f"{unit:06d}", assets, params.get("assets"), textures)
-        sampler = CameraSampler(scene, width, height, CameraOptions(**params["cameras"]))
-        pairs = sampler.sample_pairs(rng, pairs_in_unit(params, unit))
+        scene, sampler, pairs = sample_unit(params, unit)
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
-    views = render_description(scene, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
+    cameras = [c for p in pairs for c in (p.camera1, p.camera2)]
+    views = render_description(scene, cameras, settings, timings) if cameras else []
     records = []
     with _timed(timings, "encode"):
         for index, pair in enumerate(pairs):

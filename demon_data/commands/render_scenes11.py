@@ -48,6 +48,8 @@ def register(subparsers) -> None:
     render.add_argument("--samples", type=int, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
     render.add_argument("--bounces", type=int, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
     render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on Cycles renders")
+    render.add_argument("--workbench-aa", default=defaults.workbench_aa, choices=("OFF", "FXAA", "5", "8", "11", "16", "32"),
+                        help=f"Workbench anti-aliasing samples (default {defaults.workbench_aa})")
     for title, options, _ in _OPTION_GROUPS:
         group = parser.add_argument_group(title)
         for field in dataclasses.fields(options):
@@ -64,7 +66,7 @@ def job_params(args) -> dict:
     try:
         render = RenderSettings(engine=args.engine, samples=args.samples, max_bounces=args.bounces,
                                 diffuse_bounces=min(args.bounces, RenderSettings.diffuse_bounces),
-                                denoise=args.denoise, normals=args.normals)
+                                denoise=args.denoise, normals=args.normals, workbench_aa=args.workbench_aa)
     except ValueError as error:
         raise InputError(str(error)) from error
     params = {

@@ -124,12 +124,13 @@ class RenderSettings:
     """
 
     engine: str = "cycles"  # "cycles" or "workbench"
-    samples: int = 16
+    samples: int = 12  # 256 x 192 Scenes11 views: about 32 dB PSNR against 256 samples
     max_bounces: int = 2
-    diffuse_bounces: int = 2
+    diffuse_bounces: int = 1
     glossy_bounces: int = 1
     denoise: bool = False
     clamp_indirect: float = 5.0
+    workbench_aa: str = "5"  # Workbench anti-aliasing samples: OFF, FXAA, 5, 8, 11, 16 or 32
     pixel_filter_width: float = 1.5
     seed: int = 0
     threads: int = 1
@@ -143,5 +144,7 @@ class RenderSettings:
     def __post_init__(self):
         if self.engine not in ("cycles", "workbench"):
             raise ValueError(f"unknown engine {self.engine!r}; choose cycles or workbench")
+        if self.workbench_aa not in ("OFF", "FXAA", "5", "8", "11", "16", "32"):
+            raise ValueError(f"workbench anti-aliasing must be OFF, FXAA, 5, 8, 11, 16 or 32, not {self.workbench_aa!r}")
         if self.normals and self.engine == "workbench":
             raise ValueError("the workbench engine has no normal pass; render normals with cycles")

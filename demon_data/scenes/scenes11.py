@@ -34,6 +34,7 @@ class SceneOptions:
     float_height_max: float = 3.0
     asset_fraction: float = 0.5  # share of objects drawn from --assets, when given
     ground_size: float = 200.0
+    ground_texture_scale_max: float = 2.0  # the ground is seen at grazing angles: coarser
     texture_scale_min: float = 0.5  # texture frequency, log-uniform, cycles per unit
     texture_scale_max: float = 8.0
     image_fraction: float = 0.7  # share of materials using --textures images, when given
@@ -67,8 +68,9 @@ def _colour(rng) -> tuple[float, float, float]:
     return tuple(float(v) for v in linear)
 
 
-def sample_material(rng, options: SceneOptions, textures=()) -> Material:
-    scale = float(np.exp(rng.uniform(np.log(options.texture_scale_min), np.log(options.texture_scale_max))))
+def sample_material(rng, options: SceneOptions, textures=(), scale_max=None) -> Material:
+    high = options.texture_scale_max if scale_max is None else scale_max
+    scale = float(np.exp(rng.uniform(np.log(options.texture_scale_min), np.log(high))))
     common = dict(
         color1=_colour(rng),
         color2=_colour(rng),
@@ -109,7 +111,7 @@ def _ground(options: SceneOptions) -> MeshObject:
 
 def sample_scene(rng, options: SceneOptions, name: str, assets=(), asset_root=None, textures=()) -> SceneDescription:
     """One random scene; ``assets`` (mesh files under ``asset_root``) and ``textures`` are optional."""
-    materials = [sample_material(rng, options, textures)]
+    materials = [sample_material(rng, options, textures, options.ground_texture_scale_max)]
     objects = [_ground(options)]
     count = int(rng.integers(options.objects_min, options.objects_max + 1))
     shape_names = list(SHAPES)

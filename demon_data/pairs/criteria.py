@@ -53,32 +53,50 @@ def valid_depth_fraction(depth) -> torch.Tensor:
     return geometry.valid_depth(depth).flatten(1).float().mean(1)
 
 
-def visibility(depth1, K, R12, t12, size2) -> torch.Tensor:
+def subgrid(array, K, stride: int):
+    """The pixels at the centre of each ``stride x stride`` block, and their intrinsics.
+
+    ``array`` is ``[..., H, W]``; ``stride`` must be odd, so that the kept pixel centres lie at
+    ``stride * (x' + 0.5)``: the subgrid is then exactly the image seen by a camera with the
+    first two rows of ``K`` divided by ``stride``. Criteria measured on it are means over a
+    regular sample of view 1's pixels, each projected exactly into the full-size view 2.
+    """
+    if stride == 1:
+        return array, K
+    if stride % 2 == 0:
+        raise ValueError(f"the measurement stride must be odd, not {stride}")
+    scale = torch.tensor([1.0 / stride, 1.0 / stride, 1.0], dtype=K.dtype, device=K.device)
+    half = stride // 2
+    return array[..., half::stride, half::stride], K * scale[:, None]
+
+
+def visibility(depth1, K1, R12, t12, size2, K2=None) -> torch.Tensor:
     """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2.
 
-    ``size2`` is ``(H2, W2)``.
+    ``size2`` is ``(H2, W2)``; ``K2`` defaults to ``K1``.
     """
-    return geometry.visible_fraction(depth1, K, R12, t12, size2)
+    return geometry.visible_fraction(depth1, K1, R12, t12, size2, K2)
 
 
-def photo_consistency(image1, image2, depth1, K, R12, t12, gain_correction=False) -> torch.Tensor:
+def photo_consistency(image1, image2, depth1, K1, R12, t12, gain_correction=False, K2=None) -> torch.Tensor:
     """Photo-consistency error ``[B]`` as defined in the module docstring (NaN: none visible)."""
-    return geometry.photo_consistency_error(image1, image2, depth1, K, R12, t12,
+    return geometry.photo_consistency_error(image1, image2, depth1, K1, R12, t12, K2,
                                             gain_correction=gain_correction)
 
 
-def depth_consistency_two_way(depth1, depth2, K, R12, t12, ratio=0.9) -> dict[str, torch.Tensor]:
+def depth_consistency_two_way(views1, views2, R12, t12, ratio=0.9) -> dict[str, torch.Tensor]:
     """The released code's depth check in both directions.
 
-    Returns, per direction (``12``: view 1 against view 2, ``21`` back), the fraction of
-    finite depth ratios among all pixels and the fraction of consistent ratios among all
-    pixels (the released script divides both counts by the pixel count).
+    ``views1``, ``views2``: ``(measured depth, its K, full depth, its K)`` of each view (the
+    measured one may be a :func:`subgrid`). Returns, per direction (``12``: view 1 against
+    view 2, ``21`` back), the fraction of finite depth ratios among the measured pixels and
+    the fraction of consistent ratios among them (the released script divides both counts by
+    the pixel count).
     """
     R21, t21 = geometry.inverse_motion(R12, t12)
     scores = {}
-    for tag, (d1, d2, r, t) in {"12": (depth1, depth2, R12, t12),
-                                "21": (depth2, depth1, R21, t21)}.items():
-        consistent_of_finite, finite = geometry.depth_consistency(d1, d2, K, r, t, K, ratio)
+    for tag, (a, b, r, t) in {"12": (views1, views2, R12, t12), "21": (views2, views1, R21, t21)}.items():
+        consistent_of_finite, finite = geometry.depth_consistency(a[0], b[2], a[1], r, t, b[3], ratio)
         scores[f"depth_finite_{tag}"] = finite
         scores[f"depth_consistent_{tag}"] = consistent_of_finite * finite
     return scores

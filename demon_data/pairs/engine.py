@@ -162,7 +162,7 @@ class SequenceFilter:
         R12 = pose["R12"].to(self.device, torch.float32)
         t12 = pose["t12"].to(self.device, torch.float32)
         K = self.K.expand(n, 3, 3)
-        depth1 = ref[3].expand(n, *ref[3].shape)
+        depth1, K1 = criteria.subgrid(ref[3].expand(n, *ref[3].shape), K, s.check_stride)
         scores = {name: pose[name].tolist() for name in ("baseline", "axis_angle", "rotation")}
         scores["valid_depth1"] = [self.views.valid(i)] * n
         if s.valid_depth_both:
@@ -171,12 +171,14 @@ class SequenceFilter:
         tests = []
         self.counters["measured: depth"] += n
         if s.min_visibility is not None:
-            vis = criteria.visibility(depth1, K, R12, t12, tuple(ref[3].shape))
+            vis = criteria.visibility(depth1, K1, R12, t12, tuple(ref[3].shape), K)
             scores["visibility"] = vis.tolist()
             tests.append(("visibility", vis >= s.min_visibility))
         if s.depth_ratio is not None:
-            depth2 = torch.stack([o[3] for o in others])
-            dc = criteria.depth_consistency_two_way(depth1, depth2, K, R12, t12, s.depth_ratio)
+            depth2_full = torch.stack([o[3] for o in others])
+            depth2, K2 = criteria.subgrid(depth2_full, K, s.check_stride)
+            dc = criteria.depth_consistency_two_way((depth1, K1, ref[3].expand_as(depth2_full), K),
+                                                    (depth2, K2, depth2_full, K), R12, t12, s.depth_ratio)
             ok = torch.ones(n, dtype=torch.bool)
             for tag in ("12", "21"):
                 ok &= (dc[f"depth_finite_{tag}"] >= s.min_depth_finite).cpu()
@@ -185,20 +187,24 @@ class SequenceFilter:
             tests.append(("depth consistency", ok))
         self._first_failures(failed, tests)
         if s.max_photo_error is not None:
-            alive = [k for k in range(n) if failed[k] is None]
-            error = [float("nan")] * n
-            self.counters["measured: images"] += len(alive)
-            if alive:
-                image1 = ref[2].expand(len(alive), *ref[2].shape)
-                image2 = torch.stack([others[k][2] for k in alive])
-                values = criteria.photo_consistency(image1, image2, depth1[alive], K[alive],
-                                                    R12[alive], t12[alive], s.gain_correction)
-                for k, value in zip(alive, values.tolist()):
-                    error[k] = value
-                    if not value <= s.max_photo_error:  # NaN fails too
-                        failed[k] = "photo consistency"
-            scores["photo_error"] = error
+            self._photo(ref, others, depth1, K1, K, R12, t12, failed, scores)
         return [failed[k] or {name: v[k] for name, v in scores.items()} for k in range(n)]
+
+    def _photo(self, ref, others, depth1, K1, K, R12, t12, failed, scores):
+        s = self.settings
+        alive = [k for k in range(len(others)) if failed[k] is None]
+        error = [float("nan")] * len(others)
+        self.counters["measured: images"] += len(alive)
+        if alive:
+            image1 = criteria.subgrid(ref[2].expand(len(alive), *ref[2].shape), K, s.check_stride)[0]
+            image2 = torch.stack([others[k][2] for k in alive])
+            values = criteria.photo_consistency(image1, image2, depth1[alive], K1[alive], R12[alive],
+                                                t12[alive], s.gain_correction, K[alive])
+            for k, value in zip(alive, values.tolist()):
+                error[k] = value
+                if not value <= s.max_photo_error:  # NaN fails too
+                    failed[k] = "photo consistency"
+        scores["photo_error"] = error
 
     @staticmethod
     def _first_failures(failed, tests):

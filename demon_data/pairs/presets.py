@@ -52,6 +52,7 @@ class FilterSettings:
     partner_choice: str = "random"   # "random" among survivors, or "first" in frame order
     groups: bool = False             # emit every ordered pair inside reference + partners
     sharpness_window: int | None = None  # NMS window of the sharp-frame selection
+    check_stride: int = 3            # measure on every 3rd pixel of view 1 each way (odd; 1: all)
     # pose criteria
     min_baseline: float | None = 0.05
     max_baseline: float | None = None
@@ -67,6 +68,15 @@ class FilterSettings:
     # image criteria
     max_photo_error: float | None = PHOTO_ERROR_DEFAULT
     gain_correction: bool = True
+
+    def __post_init__(self):
+        if self.check_stride < 1 or self.check_stride % 2 == 0:
+            raise ValueError(f"check_stride must be odd and >= 1, not {self.check_stride}")
+        if self.partner_choice not in ("random", "first"):
+            raise ValueError(f"partner_choice must be 'random' or 'first', not {self.partner_choice!r}")
+        for name in ("stride", "max_partners", "min_offset"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, not {getattr(self, name)}")
 
     def replace(self, **changes) -> "FilterSettings":
         """A copy with ``changes`` applied: None keeps a value, :data:`OFF` turns a criterion off."""

@@ -166,6 +166,8 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
         ("--min-depth-finite", float, "released-code: 0.4"),
         ("--min-depth-consistent", float, "released-code: 0.7"),
         ("--sharpness-window", int, "non-maximum suppression window in frames (released-code: 30)"),
+        ("--check-stride", int, "measure depth and image criteria on every N-th pixel of view 1 in "
+                                "each direction, N odd (default 3; 1 measures every pixel)"),
     ]
     for flag, kind, text in options:
         group.add_argument(flag, type=kind, default=None, help=text)
@@ -222,6 +224,22 @@ def reader_options(args, source: str) -> dict:
             "depth_scale": args.depth_scale, "undistort": not args.no_undistort}
 
 
+def check_metadata(args, source: str, names: list[str]) -> None:
+    """Under --strict: read every sequence's lists and poses first, so that bad metadata stops
+    the run before any work with a one-line error (pixel data is checked as it is decoded)."""
+    from demon_data.sources.frames import SequenceError
+
+    params = {"source": source, "root": str(args.root), "reader": reader_options(args, source)}
+    for name in names:
+        try:
+            sequence = read_sequence(params, name)
+        except SequenceError as error:
+            raise InputError(str(error)) from None
+        bad = next((f.problem for f in sequence.frames if f.problem), None)
+        if bad:
+            raise InputError(bad[1])
+
+
 def run_filter(args, source: str):
     """Build the job, run it on the foundation's executor, print the rejection table."""
     from demon_data.commands.common import run_with_executor
@@ -230,10 +248,13 @@ def run_filter(args, source: str):
     from demon_data.pairs.testset import quotas
 
     names = choose_sequences(args, source)
+    if args.strict:
+        check_metadata(args, source, names)
     overrides = {key: getattr(args, key) for key in (
         "window", "min_offset", "stride", "max_partners", "min_baseline", "max_baseline",
         "max_axis_angle", "min_valid_depth", "min_visibility", "max_photo_error", "depth_ratio",
-        "min_depth_finite", "min_depth_consistent", "sharpness_window", "gain_correction")}
+        "min_depth_finite", "min_depth_consistent", "sharpness_window", "gain_correction",
+        "check_stride")}
     try:
         settings = settings_for(args.preset, **overrides)
     except (TypeError, ValueError) as error:

@@ -1,0 +1,157 @@
+"""filter-sun3d and filter-rgbd end to end on synthetic videos written in both layouts."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from demon_data import cli, geometry
+from demon_data.shards.reader import iter_pair_samples
+from demon_data.sources import sun3d, synthetic, tum
+
+SIZE = (80, 60)
+FRAMES = 40
+COMMON = ["--workers", "0", "--quiet", "--size", "64x48", "--stride", "3", "--window", "20"]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _render(seed, K=None):
+    return synthetic.video_with_faults(FRAMES, SIZE, seed=seed, perturbed=12, wrong_depth=(6, 30),
+                                       looking_away=30, K=K)
+
+
+@pytest.fixture(scope="module")
+def roots(tmp_path_factory):
+    base = tmp_path_factory.mktemp("videos")
+    for name, seed in (("office/take_1", 0), ("hotel/take_2", 1)):
+        K, images, depths, R, t = _render(seed)
+        sun3d.write_sequence(str(base / "sun3d"), name, images, depths, K, R, t)
+    # A sequence the reconstruction never finished: no extrinsics.
+    sun3d.write_sequence(str(base / "sun3d"), "lab/take_3", images[:5], depths[:5], K, R[:5], t[:5])
+    for entry in os.listdir(base / "sun3d/lab/take_3/extrinsics"):
+        os.remove(base / "sun3d/lab/take_3/extrinsics" / entry)
+    K_fr3 = tum.camera_matrix("fr3", SIZE)
+    for name, seed in (("rgbd_dataset_freiburg3_office", 2), ("rgbd_dataset_freiburg3_teddy", 3)):
+        K, images, depths, R, t = _render(seed, K_fr3)
+        tum.write_sequence(str(base / "tum"), name, images, depths, R, t)
+    return base
+
+
+def _run(capsys, *argv):
+    status = cli.main(list(argv))
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+def _check_against_renderer(out_dir):
+    """Independent check of each stored pair: re-render the room from the stored pose and K."""
+    samples = list(iter_pair_samples(str(out_dir)))
+    assert samples
+    K = geometry.demon_intrinsics(64, 48).numpy()
+    for sample in samples[:: max(1, len(samples) // 6)]:
+        np.testing.assert_allclose(sample.K, K, atol=1e-9)
+        _, depth = synthetic.render_room(sample.K, sample.pose1[:, :3], sample.pose1[:, 3], (64, 48))
+        relative = np.abs(sample.depth1 - depth) / depth
+        assert np.median(relative) < 0.01 and np.mean(relative < 0.03) > 0.85
+        # The stored motion warps image 2 onto image 1 (the pair is photo-consistent).
+        error = geometry.np.photo_consistency_error(
+            sample.image1.transpose(2, 0, 1) / 255.0, sample.image2.transpose(2, 0, 1) / 255.0,
+            sample.depth1.astype(np.float64), sample.K, sample.R, sample.t)
+        assert error < 0.06
+        assert sample.metric_scale and sample.motion_known and sample.depth2 is None
+        assert sample.scores["baseline"] >= 0.05
+        R12, t12 = geometry.np.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3],
+                                               sample.pose2[:, :3], sample.pose2[:, 3])
+        np.testing.assert_allclose(sample.R, R12, atol=1e-9)
+    return samples
+
+
+def test_filter_sun3d_train(roots, tmp_path, capsys):
+    out = tmp_path / "sun3d"
+    status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(out), *COMMON)
+    assert status == 0
+    assert "rejections:" in stdout and "sequences skipped: no extrinsics" in stdout
+    manifest = json.loads((out / "manifest.json").read_text())
+    counters = manifest["counters"]
+    assert counters["sequences"] == 3 and counters["sequences skipped: no extrinsics"] == 1
+    assert counters["rejected: baseline"] > 0 and counters["rejected: visibility"] > 0
+    assert counters["frames decoded"] <= 2 * FRAMES
+    samples = _check_against_renderer(out)
+    assert {s.scene for s in samples} == {"office/take_1", "hotel/take_2"}
+    for s in samples:
+        assert 12 not in [int(f[:7]) - 1 for f in s.frames]  # the perturbed frame (1-based ids)
+    assert cli.main(["verify", str(out), "--quiet"]) == 0
+    first = (out / "sun3d-train-000000.tar").read_bytes()
+    # A rerun resumes (nothing to do); a fresh run writes the same bytes.
+    status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(out), *COMMON)
+    assert status == 0 and "3 already complete" in stdout
+    again = tmp_path / "again"
+    _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(again), *COMMON)
+    assert (again / "sun3d-train-000000.tar").read_bytes() == first
+
+
+def test_filter_sun3d_test_split_and_strict(roots, tmp_path, capsys):
+    split = tmp_path / "test_scenes.txt"
+    split.write_text("# test scenes\nhotel\n")
+    out = tmp_path / "test"
+    status, _, _ = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(out),
+                        "--split", "test", "--split-file", str(split), "--test-pairs", "4", *COMMON)
+    assert status == 0
+    samples = list(iter_pair_samples(str(out)))
+    assert len(samples) == 4 and {s.scene for s in samples} == {"hotel/take_2"}
+    frames = sorted(int(s.frames[0][:7]) for s in samples)
+    assert min(np.diff(frames)) >= 3  # spread over the video, not clustered
+    status, _, stderr = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out",
+                             str(tmp_path / "strict"), "--strict", *COMMON)
+    assert status == 2 and "extrinsics" in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_unreadable_depth_is_counted_or_fatal(roots, tmp_path, capsys):
+    root = tmp_path / "broken"
+    K, images, depths, R, t = _render(4)
+    sun3d.write_sequence(str(root), "office/take_9", images, depths, K, R, t)
+    victim = sorted(os.listdir(root / "office/take_9/depthTSDF"))[9]
+    (root / "office/take_9/depthTSDF" / victim).write_bytes(b"\x89PNG broken")
+    status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(tmp_path / "a"), *COMMON)
+    assert status == 0 and "frames skipped: depth unreadable" in stdout
+    for sample in iter_pair_samples(str(tmp_path / "a")):
+        assert victim[:-4] not in sample.frames
+    status, _, stderr = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(tmp_path / "b"),
+                             "--strict", *COMMON)
+    last = stderr.strip().splitlines()[-1]
+    assert status == 2 and last.startswith("demon-data: error: ") and victim in last
+
+
+def test_filter_rgbd_train_and_default_test_sequences(roots, tmp_path, capsys):
+    out = tmp_path / "rgbd"
+    status, stdout, _ = _run(capsys, "filter-rgbd", "--root", str(roots / "tum"), "--out", str(out), *COMMON)
+    assert status == 0 and "rejections:" in stdout
+    samples = _check_against_renderer(out)
+    assert {s.scene for s in samples} == {"fr3_office"}  # fr3_teddy is one of the paper's test sequences
+    assert all(s.source == "tum" and "." not in s.key for s in samples)
+    assert cli.main(["verify", str(out), "--quiet"]) == 0
+    status, _, _ = _run(capsys, "filter-rgbd", "--root", str(roots / "tum"), "--out", str(tmp_path / "t"),
+                        "--split", "test", "--test-pairs", "3", *COMMON)
+    assert status == 0
+    assert {s.scene for s in iter_pair_samples(str(tmp_path / "t"))} == {"fr3_teddy"}
+
+
+def test_released_code_preset_writes_groups(roots, tmp_path, capsys):
+    out = tmp_path / "released"
+    status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(out),
+                             "--workers", "0", "--quiet", "--size", "native", "--preset", "released-code",
+                             "--sharpness-window", "3")
+    assert status == 0 and "rejected: depth consistency" in stdout
+    samples = list(iter_pair_samples(str(out)))
+    assert samples and all(s.depth2 is not None and s.image1.shape == (60, 80, 3) for s in samples)
+    assert {s.scores["tested"] for s in samples} >= {"reference-partner", "partner-reference"}
+    assert cli.main(["verify", str(out), "--quiet"]) == 0

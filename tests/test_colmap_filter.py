@@ -180,12 +180,12 @@ def test_filter_keeps_overlapping_pairs_with_exact_ground_truth(tmp_path, text):
     assert pairs == expected
     for s in samples:
         R1, t1, image1, depth1 = truth[s.frames[0]]
-        R2, t2, _, depth2 = truth[s.frames[1]]
+        R2, t2, _, _ = truth[s.frames[1]]
         R12 = R2 @ R1.T
         np.testing.assert_allclose(s.R, R12, atol=1e-9)
         np.testing.assert_allclose(s.t, t2 - R12 @ t1, atol=1e-9)
         np.testing.assert_array_equal(s.depth1, depth1)
-        np.testing.assert_array_equal(s.depth2, depth2)
+        assert s.depth2 is None  # stored only where a filter checked it (not in the paper preset)
         np.testing.assert_array_equal(s.image1, image1)
         np.testing.assert_array_equal(s.K, K)
         assert s.metric_scale is False and s.motion_known and s.scene == "plane-scene"

@@ -165,7 +165,8 @@ def run(args) -> int:
               "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
               "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
     job = Job(name="mvs", split=args.split, num_units=len(groups), units_per_shard=1, unit_fn=colmap_unit,
-              params=params, unit_names=[f"{scene} camera group {i}" for i in range(len(groups))])
+              params=params, progress_counters=("candidates", "pairs kept"),
+              unit_names=[f"{scene} camera group {i}" for i in range(len(groups))])
     report = run_with_executor(job, args)
     print(rejection_table(report.counters))
     if args.strict and report.failed_units:

@@ -117,6 +117,7 @@ def run(args) -> int:
               "size": None if args.size is None else list(args.size)}
     job = Job(name="nyu", split="test", num_units=len(indices),
               units_per_shard=units_per_shard(args.samples_per_shard, 1), unit_fn=select_unit, params=params,
+              progress_counters=("pairs",),
               unit_names=[f"labeled {i + 1}" for i in indices])
     report = run_with_executor(job, args)
     print(offset_summary(report.counters))

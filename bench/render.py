@@ -15,6 +15,7 @@ Run: ``.venv/bin/python bench/render.py`` (about 10 minutes on 2 cores). It prin
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import tempfile
@@ -47,21 +48,31 @@ def run_command(out: Path, pairs: int, pairs_per_scene: int, workers: int, *opti
         ["render-scenes11", "--n", str(pairs), "--out", str(out), "--pairs-per-scene", str(pairs_per_scene), *options]
     )
     params = job_params(args)
+    cpu_before = _cpu_seconds()
     start = time.perf_counter()
     report = run_job(job(params, 256), out, workers=workers, progress=False)
     seconds = time.perf_counter() - start
-    return params, report, seconds
+    return params, report, seconds, _cpu_seconds() - cpu_before
 
 
-def print_run(name, report, seconds):
+def _cpu_seconds() -> float:
+    """CPU time of this process and its finished children (the pool's workers, once joined)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def print_run(name, report, seconds, cpu, cores):
     rate = 60 * report.samples / seconds
     worker = sum(report.timings.values())
     render = report.timings.get("render", 0.0)
-    print(f"{name}: {report.samples} pairs in {seconds:.1f} s wall = {rate:.1f} pairs/min")
+    print(f"{name}: {report.samples} pairs in {seconds:.1f} s wall = {rate:.1f} pairs/min "
+          f"(load average {os.getloadavg()[0]:.1f}); {cpu / report.samples:.2f} CPU s per pair, "
+          f"i.e. {60 * cores * report.samples / cpu:.1f} pairs/min on {cores} idle cores")
     print("  worker seconds per stage: " + ", ".join(f"{k} {v:.1f}" for k, v in report.timings.items()))
     print(f"  outside Blender's rendering: {100 * (1 - render / max(worker, 1e-9)):.1f} % of worker time")
     print("  " + ", ".join(f"{k} {v}" for k, v in report.counters.items()))
-    return rate
+    return rate, cpu / report.samples
 
 
 def render_in_process(scene, cameras, settings):
@@ -122,11 +133,11 @@ def main():
     threads = args.workers  # in-process renders below use as many threads as the pool had workers
     with tempfile.TemporaryDirectory() as directory:
         common = (args.pairs, args.pairs_per_scene, args.workers, "--seed", str(args.seed))
-        params, report, seconds = run_command(Path(directory) / "cycles", *common)
-        cycles_rate = print_run("cycles (defaults)", report, seconds)
+        params, report, seconds, cpu = run_command(Path(directory) / "cycles", *common)
+        cycles_rate, cycles_cpu = print_run("cycles (defaults)", report, seconds, cpu, args.workers)
         ours = [s for s in iter_pair_samples(str(Path(directory) / "cycles"))][:1]
-        _, report, seconds = run_command(Path(directory) / "workbench", *common, "--engine", "workbench")
-        print_run("workbench", report, seconds)
+        _, report, seconds, cpu = run_command(Path(directory) / "workbench", *common, "--engine", "workbench")
+        print_run("workbench", report, seconds, cpu, args.workers)
 
     scene, _, pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
     cameras = [pairs[0].camera1, pairs[0].camera2]
@@ -145,13 +156,16 @@ def main():
     print(f"PSNR of our views vs {args.reference_samples} samples, 4 bounces "
           f"({reference_seconds / 2:.1f} s/view): " + ", ".join(f"{q:.2f} dB" for q in quality))
 
+    cpu_before = time.process_time()
     base_views, base_seconds = baseline(scene, pairs[: args.baseline_pairs], width, height, threads)
+    base_cpu = (time.process_time() - cpu_before) / args.baseline_pairs
     base_rate = 60 * args.baseline_pairs / base_seconds
     base_quality = [psnr(v.image, r.image) for v, r in zip(base_views[:2], reference)]
     print(f"baseline (fresh scene per pair, Blender's default Cycles settings, {threads} threads): "
-          f"{args.baseline_pairs} pairs in {base_seconds:.1f} s = {base_rate:.2f} pairs/min; "
+          f"{args.baseline_pairs} pairs in {base_seconds:.1f} s = {base_rate:.2f} pairs/min, {base_cpu:.1f} CPU s per pair; "
           "PSNR vs reference " + ", ".join(f"{q:.2f} dB" for q in base_quality))
-    print(f"ratio ours / baseline (cycles): {cycles_rate / base_rate:.1f}x")
+    print(f"ratio ours / baseline (cycles): {cycles_rate / base_rate:.1f}x in wall-clock pairs/min, "
+          f"{base_cpu / cycles_cpu:.1f}x in CPU seconds per pair")
     if args.memory_scenes:
         print(f"memory over {args.memory_scenes} tiny scenes (64 x 48, 1 sample), one process:")
         memory_over_scenes(args.memory_scenes)

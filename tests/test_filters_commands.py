@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from demon_data import cli, geometry
+from demon_data.geometry import np as gnp
 from demon_data.shards.reader import iter_pair_samples
 from demon_data.sources import sun3d, synthetic, tum
 
@@ -63,13 +64,13 @@ def _check_against_renderer(out_dir):
         relative = np.abs(sample.depth1 - depth) / depth
         assert np.median(relative) < 0.01 and np.mean(relative < 0.03) > 0.85
         # The stored motion warps image 2 onto image 1 (the pair is photo-consistent).
-        error = geometry.np.photo_consistency_error(
+        error = gnp.photo_consistency_error(
             sample.image1.transpose(2, 0, 1) / 255.0, sample.image2.transpose(2, 0, 1) / 255.0,
             sample.depth1.astype(np.float64), sample.K, sample.R, sample.t)
         assert error < 0.06
         assert sample.metric_scale and sample.motion_known and sample.depth2 is None
         assert sample.scores["baseline"] >= 0.05
-        R12, t12 = geometry.np.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3],
+        R12, t12 = gnp.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3],
                                                sample.pose2[:, :3], sample.pose2[:, 3])
         np.testing.assert_allclose(sample.R, R12, atol=1e-9)
     return samples

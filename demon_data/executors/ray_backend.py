@@ -1,22 +1,28 @@
 """Units as Ray tasks: one task per unit, on a local Ray instance or a cluster.
 
 ``--executor ray`` changes where units run, never what they produce: each task fixes its
-thread count like a local pool worker, Ray's own retries are off (the executor retries a
-failed unit once, whatever backend), and a task past ``timeout`` seconds is cancelled (its
-worker process killed) and reported as a :class:`TimeoutError`.
+thread count like a local pool worker, and Ray's own retries are off (the executor retries
+a failed unit once, whatever the backend). At most one task per cluster CPU is handed to
+Ray at a time, so a task starts about when it is handed over and ``timeout`` can count
+from then; a task past it is cancelled (its worker process killed) and fails with a
+:class:`TimeoutError`.
 
 The nodes must be able to import ``demon_data`` (install the package on every node, or
-start the cluster with a ``runtime_env``); ``params`` paths must be readable there.
+start the cluster with a ``runtime_env``); paths in ``params`` must be readable there.
 """
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import logging
 import threading
+import time
 
 from ..errors import InputError
 from .backends import _limit_threads
+
+_POLL_SECONDS = 0.2
 
 
 def _run_unit(fn, params, unit):
@@ -45,52 +51,70 @@ class RayBackend:
                 raise InputError(f"--ray-address {address}: cannot connect to Ray ({error})") from None
         self.parallelism = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._task = ray.remote(_run_unit).options(num_cpus=1, max_retries=0, retry_exceptions=False)
-        self._pending: dict[concurrent.futures.Future, object] = {}
-        self._lock = threading.Lock()
+        self._waiting: collections.deque = collections.deque()  # (future, fn, params, unit) not yet handed over
+        self._running: dict = {}  # ObjectRef -> (future, unit, deadline)
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._monitor = threading.Thread(target=self._serve, name="ray-units", daemon=True)
+        self._monitor.start()
 
     def submit(self, fn, params, unit) -> concurrent.futures.Future:
-        ref = self._task.remote(fn, params, unit)
         future = concurrent.futures.Future()
-        with self._lock:
-            self._pending[future] = ref
-        timer = None
-        if self.timeout is not None:
-            timer = threading.Timer(self.timeout, self._expire, (future, ref, unit))
-            timer.daemon = True
-            timer.start()
-
-        def settle(ray_future):
-            if timer is not None:
-                timer.cancel()
-            try:
-                result = ray_future.result()
-            except BaseException as error:  # the unit's own exception, not Ray's wrapper
-                self._finish(future, error=getattr(error, "cause", None) or error)
-            else:
-                self._finish(future, result=result)
-
-        ref.future().add_done_callback(settle)
+        with self._wake:
+            self._waiting.append((future, fn, params, unit))
+            self._wake.notify()
         return future
 
-    def _finish(self, future, result=None, error=None) -> None:
-        with self._lock:
-            if self._pending.pop(future, None) is None:
-                return  # already settled (timed out or cancelled)
-        if error is None:
-            future.set_result(result)
-        else:
-            future.set_exception(error)
+    def _serve(self) -> None:
+        """Hand units to Ray, collect finished ones, cancel those past their time."""
+        while True:
+            with self._wake:
+                while not self._stopping and not self._waiting and not self._running:
+                    self._wake.wait()
+                if self._stopping:
+                    return
+                while self._waiting and len(self._running) < self.parallelism:
+                    future, fn, params, unit = self._waiting.popleft()
+                    deadline = None if self.timeout is None else time.monotonic() + self.timeout
+                    self._running[self._task.remote(fn, params, unit)] = (future, unit, deadline)
+                refs = list(self._running)
+            ready, rest = self._ray.wait(refs, num_returns=1, timeout=_POLL_SECONDS)
+            if ready and rest:
+                more, rest = self._ray.wait(rest, num_returns=len(rest), timeout=0)
+                ready += more
+            for ref in ready:
+                self._settle(ref)
+            now = time.monotonic()
+            for ref in rest:
+                future, unit, deadline = self._running[ref]
+                if deadline is not None and now > deadline:
+                    self._ray.cancel(ref, force=True)
+                    self._pop(ref)
+                    future.set_exception(TimeoutError(f"unit {unit} ran past --unit-timeout {self.timeout:g} s"))
 
-    def _expire(self, future, ref, unit) -> None:
-        self._ray.cancel(ref, force=True)
-        self._finish(future, error=TimeoutError(f"unit {unit} ran past --unit-timeout {self.timeout:g} s"))
+    def _pop(self, ref):
+        with self._wake:
+            return self._running.pop(ref)
+
+    def _settle(self, ref) -> None:
+        future, _, _ = self._pop(ref)
+        try:
+            result = self._ray.get(ref)
+        except Exception as error:  # the unit's own exception rather than Ray's wrapper of it
+            future.set_exception(getattr(error, "cause", None) or error)
+        else:
+            future.set_result(result)
 
     def close(self, cancel: bool = False) -> None:
-        with self._lock:
-            pending = list(self._pending.items())
+        with self._wake:
+            self._stopping = True
+            self._wake.notify()
+        self._monitor.join()
         if cancel:
-            for future, ref in pending:
+            for ref, (future, _, _) in self._running.items():
                 self._ray.cancel(ref, force=True)
-                self._finish(future, error=concurrent.futures.CancelledError())
+                future.cancel()
+            for future, *_ in self._waiting:
+                future.cancel()
         if self._owns_connection:
             self._ray.shutdown()

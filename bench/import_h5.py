@@ -1,11 +1,12 @@
 """import-h5 memory and speed on synthetic files in DeMoN's layout (640 x 480 views).
 
 Our figure: the peak resident memory of ``demon-data import-h5 --workers 0
---samples-per-shard 32`` (one process) for a file and for a file three times as large, and
+--samples-per-shard 32`` (one process) for a file and for a file six times as large, and
 its samples per second. Memory is bounded by the shard buffer (samples per shard), not by
 the file: groups are decoded one block at a time. Baseline,
 measured in the same run: a reader that loads the whole file into memory first (what a
-plain ``{k: v[()] for ...}`` copy does), and the decode-only speed (WebP + LZ4, no
+plain ``{k: v[()] for ...}`` copy does; it imports the same libraries, so the difference is
+data), and the decode-only speed (WebP + LZ4, no
 resampling or encoding). Run: ``.venv/bin/python bench/import_h5.py [--groups 20]``.
 """
 
@@ -26,6 +27,7 @@ W, H, VIEWS = 640, 480, 3
 
 _LOAD_ALL = """
 import resource, sys, h5py
+import demon_data.cli, demon_data.executors, demon_data.sources.demon_h5  # the same libraries as import-h5
 data = {}
 with h5py.File(sys.argv[1]) as h5:
     h5.visititems(lambda name, item: data.__setitem__(name, item[()]) if hasattr(item, "dtype") else None)
@@ -86,7 +88,7 @@ def main():
     pairs_per_group = VIEWS * (VIEWS - 1)
     with tempfile.TemporaryDirectory() as tmp:
         rows = []
-        for groups in (args.groups, 3 * args.groups):
+        for groups in (args.groups, 6 * args.groups):
             path = os.path.join(tmp, f"sun3d_train_{groups}.h5")
             write_file(path, groups)
             size_mb = os.path.getsize(path) / 1e6
@@ -102,9 +104,10 @@ def main():
     growth_naive = rows[1][3] - rows[0][3]
     print(f"peak memory growth for {rows[1][1] - rows[0][1]:.0f} MB more file: import {growth_ours:.0f} MB, "
           f"load-all {growth_naive:.0f} MB")
-    print(f"decode only (baseline): {views / decode_seconds:.1f} views/s; import decodes "
-          f"{rows[1][4] * 2:.1f} views/s incl. resampling, PNG/EXR encoding and shard writing")
-
+    import_views = rows[1][4] * VIEWS / pairs_per_group
+    print(f"decode only (baseline): {views / decode_seconds:.1f} views/s; import: {import_views:.1f} views/s "
+          f"(ratio {import_views / (views / decode_seconds):.2f}; {VIEWS} views give {pairs_per_group} samples, "
+          f"each resampled to 256x192 and encoded as PNG + EXR)")
 
 if __name__ == "__main__":
     main()

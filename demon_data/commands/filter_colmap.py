@@ -156,8 +156,9 @@ def run(args) -> int:
             raise InputError(f"{args.model}: no 3-D points seen in front of a camera; give --min-baseline")
         min_baseline = BASELINE_FRACTION * depth
     window = args.window if args.window is not None else "off"
-    settings = settings_for("paper", window=window, stride=args.stride or 1, max_partners=args.max_partners,
-                            min_baseline=min_baseline, min_valid_depth=args.min_valid_depth or MIN_VALID_DEPTH,
+    valid = MIN_VALID_DEPTH if args.min_valid_depth is None else args.min_valid_depth
+    settings = settings_for("paper", window=window, stride=1 if args.stride is None else args.stride,
+                            max_partners=args.max_partners, min_baseline=min_baseline, min_valid_depth=valid,
                             min_visibility=args.min_visibility, max_photo_error=args.max_photo_error)
     scene = args.scene or scene_name(args.model)
     params = {"model": os.path.abspath(args.model), "images": os.path.abspath(args.images),

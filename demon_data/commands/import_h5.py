@@ -141,9 +141,11 @@ def run(args) -> int:
     from demon_data.executors import Job
 
     files = [os.path.abspath(f) for f in args.files]
-    for path in files:
+    for position, path in enumerate(files):
         if not os.path.isfile(path):
             raise InputError(f"{path}: no such file")
+        if path in files[:position]:
+            raise InputError(f"{path}: given twice (its samples would repeat)")
     units = plan_units(files, args.pairs)
     if not units:
         raise InputError(f"{', '.join(args.files)}: no sample groups in these files")

@@ -25,6 +25,7 @@ Calibration: RGBDemo's (OpenCV model and integer pixel centres), from the toolbo
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 from dataclasses import dataclass
@@ -158,14 +159,16 @@ def parse_raw_name(filename: str) -> float | None:
     return float(match.group(1)) if match else None
 
 
-def list_raw_frames(folder: str) -> list[RawFrame]:
-    """The RGB frames of a raw scene folder in time order (ties by name)."""
+@functools.lru_cache(maxsize=8)
+def list_raw_frames(folder: str) -> tuple[RawFrame, ...]:
+    """The RGB frames of a raw scene folder in time order (ties by name); cached, since
+    the labeled frames of one scene share a folder of thousands of files."""
     frames = []
     for name in os.listdir(folder):
         time = parse_raw_name(name)
         if time is not None:
             frames.append(RawFrame(name, time, os.path.join(folder, name)))
-    return sorted(frames, key=lambda f: (f.time, f.name))
+    return tuple(sorted(frames, key=lambda f: (f.time, f.name)))
 
 
 def find_scene_folder(raw_root: str, relative_name: str, scene: str) -> str | None:
@@ -245,7 +248,7 @@ class Selection:
     image: np.ndarray | None = None
 
 
-def select_next_frame(frames: list[RawFrame], start: int, threshold: float, max_offset: int) -> Selection:
+def select_next_frame(frames, start: int, threshold: float, max_offset: int) -> Selection:
     """Walk forward from ``frames[start]`` to the first frame whose difference to it exceeds
     ``threshold``, at most ``max_offset`` frames on. Unreadable frames and near-duplicates
     (difference under ``DUPLICATE_DIFFERENCE``) are skipped and counted, as are frames that

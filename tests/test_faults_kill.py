@@ -1,0 +1,153 @@
+"""kill -9 of a writer at random points, then the same command again: the uninterrupted shards.
+
+Each killed run is a process group (the command and its pool workers) killed with SIGKILL,
+either from outside at a random moment after a random number of finished shards (most of
+the time is spent rendering or ray casting), or by the command itself at the k-th arrival
+(k random) at a point that a random moment rarely hits: half-way through writing a shard,
+just before a shard's rename, just before the manifest's rename. The run after the kills
+must leave byte-identical shards, an identical complete manifest and no temporary files.
+(tests/test_executor.py kills synth once after three shards; this extends that to random
+points, repeated kills, a renderer and a filter.)
+"""
+
+import importlib.util
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from faults import leftovers, same_output, shard_entries, tars
+
+pytestmark = pytest.mark.slow
+
+# Runs the command and SIGKILLs its own process group at the k-th arrival at a point.
+_SELF_KILLING = r"""
+import os, signal, sys
+import webdataset
+from demon_data.cli import main
+
+point, when, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+arrivals = 0
+
+def arrive():
+    global arrivals
+    arrivals += 1
+    if arrivals == when:
+        os.killpg(0, signal.SIGKILL)
+
+if point == "mid-shard":
+    write = webdataset.TarWriter.write
+    def patched_write(self, record):
+        written = write(self, record)
+        arrive()
+        return written
+    webdataset.TarWriter.write = patched_write
+else:
+    replace = os.replace
+    suffix = {"shard-rename": ".tar", "manifest-rename": "manifest.json"}[point]
+    def patched_replace(source, target):
+        if str(target).endswith(suffix):
+            arrive()
+        return replace(source, target)
+    os.replace = patched_replace
+sys.exit(main(argv))
+"""
+
+
+def _kill_at_random_moment(argv, out: Path, shards_first: int, rng: random.Random) -> int:
+    process = subprocess.Popen([sys.executable, "-m", "demon_data", *argv], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while len(list(out.glob("*.tar"))) < shards_first and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(rng.uniform(0.0, 0.5))
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGKILL)
+    return process.wait()
+
+
+def _kill_at_point(argv, point: str, when: int) -> int:
+    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, point, str(when), *argv],
+                             capture_output=True, start_new_session=True, timeout=300)
+    return process.returncode
+
+
+def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[str]) -> list[int]:
+    """Kill runs of ``argv`` (writing ``out``) at random moments and at ``points``, then finish it."""
+    rng = random.Random(seed)
+    codes = []
+    for point in points:
+        done = len(list(out.glob("*.tar"))) if out.exists() else 0
+        if point == "random":
+            codes.append(_kill_at_random_moment(argv, out, rng.randint(done, max(done, num_shards - 2)), rng))
+        else:
+            codes.append(_kill_at_point(argv, point, rng.randint(1, 3)))
+    assert run_cli(*argv) == 0
+    return codes
+
+
+def test_synth_200_killed_at_random_points_resumes_to_the_uninterrupted_shards(tmp_path):
+    common = ["synth", "--n", 200, "--seed", 11, "--size", "64x48", "--pairs-per-scene", 4, "--samples-per-shard", 8,
+              "--quiet"]
+    assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
+    assert len(tars(tmp_path / "reference")) == 25
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    codes = _kill_then_resume(argv, tmp_path / "killed", 25, seed=1,
+                              points=["random", "mid-shard", "random", "shard-rename", "manifest-rename"])
+    assert codes.count(-signal.SIGKILL) >= 4, codes  # the runs really died (one random moment may come late)
+    assert same_output(tmp_path / "killed", tmp_path / "reference")
+    assert run_cli("verify", tmp_path / "killed", "--quiet") == 0
+
+
+def test_a_kill_leaves_only_complete_shards_and_temporaries_the_rerun_removes(tmp_path):
+    """The state right after a kill: every *.tar is complete, a .part or .tmp may remain."""
+    argv = ["synth", "--n", "24", "--seed", "2", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
+            "--workers", "0", "--quiet", "--out", str(tmp_path / "out")]
+    assert _kill_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
+    assert sorted(tars(tmp_path / "out")) == ["synth-train-000000.tar", "synth-train-000001.tar"]
+    assert leftovers(tmp_path / "out") == ["synth-train-000002.tar.part"]
+    assert [shard["index"] for shard in shard_entries(tmp_path / "out")] == [0, 1]
+    assert _kill_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
+    assert leftovers(tmp_path / "out") == ["manifest.json.tmp"]
+    assert run_cli(*argv) == 0 and not leftovers(tmp_path / "out")
+    assert len(tars(tmp_path / "out")) == 6
+
+
+@pytest.mark.blender
+@pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")
+def test_render_scenes11_killed_mid_render_and_mid_shard_resumes_identically(tmp_path):
+    common = ["render-scenes11", "--n", 8, "--seed", 4, "--size", "64x48", "--samples", 1, "--pairs-per-scene", 2,
+              "--samples-per-shard", 2, "--quiet"]
+    assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    codes = _kill_then_resume(argv, tmp_path / "killed", 4, seed=2, points=["random", "mid-shard"])
+    assert codes[1] == -signal.SIGKILL, codes
+    assert same_output(tmp_path / "killed", tmp_path / "reference")
+
+
+@pytest.fixture(scope="module")
+def sun3d_root(tmp_path_factory):
+    """Six short synthetic SUN3D sequences (one shard each)."""
+    from demon_data.sources import sun3d, synthetic
+
+    root = tmp_path_factory.mktemp("sun3d")
+    for seed in range(6):
+        K, images, depths, R, t = synthetic.video_with_faults(24, (64, 48), seed=seed, perturbed=10)
+        sun3d.write_sequence(str(root), f"place_{seed}/take", images, depths, K, R, t)
+    return root
+
+
+def test_filter_sun3d_killed_at_random_points_resumes_identically(tmp_path, sun3d_root):
+    common = ["filter-sun3d", "--root", sun3d_root, "--size", "64x48", "--stride", 3, "--window", 12, "--quiet"]
+    assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
+    assert len(tars(tmp_path / "reference")) == 6
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    codes = _kill_then_resume(argv, tmp_path / "killed", 6, seed=3, points=["random", "shard-rename"])
+    assert codes[1] == -signal.SIGKILL, codes
+    assert same_output(tmp_path / "killed", tmp_path / "reference")

@@ -70,18 +70,24 @@ def subgrid(array, K, stride: int):
     return array[..., half::stride, half::stride], K * scale[:, None]
 
 
-def visibility(depth1, K1, R12, t12, size2, K2=None) -> torch.Tensor:
+def flow(depth1, K1, R12, t12, K2=None) -> torch.Tensor:
+    """Optical flow of view 1's pixels into view 2, shared by visibility and photo-consistency."""
+    return geometry.depth_to_flow(depth1, K1, R12, t12, K2)
+
+
+def visibility(depth1, K1, R12, t12, size2, K2=None, flow=None) -> torch.Tensor:
     """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2.
 
-    ``size2`` is ``(H2, W2)``; ``K2`` defaults to ``K1``.
+    ``size2`` is ``(H2, W2)``; ``K2`` defaults to ``K1``; ``flow``: :func:`flow`, if known.
     """
-    return geometry.visible_fraction(depth1, K1, R12, t12, size2, K2)
+    return geometry.visible_fraction(depth1, K1, R12, t12, size2, K2, flow=flow)
 
 
-def photo_consistency(image1, image2, depth1, K1, R12, t12, gain_correction=False, K2=None) -> torch.Tensor:
+def photo_consistency(image1, image2, depth1, K1, R12, t12, gain_correction=False, K2=None,
+                      flow=None) -> torch.Tensor:
     """Photo-consistency error ``[B]`` as defined in the module docstring (NaN: none visible)."""
     return geometry.photo_consistency_error(image1, image2, depth1, K1, R12, t12, K2,
-                                            gain_correction=gain_correction)
+                                            gain_correction=gain_correction, flow=flow)
 
 
 def depth_consistency_two_way(views1, views2, R12, t12, ratio=0.9) -> dict[str, torch.Tensor]:

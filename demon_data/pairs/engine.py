@@ -170,8 +170,11 @@ class SequenceFilter:
         failed: list[str | None] = [None] * n
         tests = []
         self.counters["measured: depth"] += n
+        flow = None
+        if s.min_visibility is not None or s.max_photo_error is not None:
+            flow = criteria.flow(depth1, K1, R12, t12, K)
         if s.min_visibility is not None:
-            vis = criteria.visibility(depth1, K1, R12, t12, tuple(ref[3].shape), K)
+            vis = criteria.visibility(depth1, K1, R12, t12, tuple(ref[3].shape), K, flow)
             scores["visibility"] = vis.tolist()
             tests.append(("visibility", vis >= s.min_visibility))
         if s.depth_ratio is not None:
@@ -187,10 +190,10 @@ class SequenceFilter:
             tests.append(("depth consistency", ok))
         self._first_failures(failed, tests)
         if s.max_photo_error is not None:
-            self._photo(ref, others, depth1, K1, K, R12, t12, failed, scores)
+            self._photo(ref, others, depth1, K1, K, R12, t12, flow, failed, scores)
         return [failed[k] or {name: v[k] for name, v in scores.items()} for k in range(n)]
 
-    def _photo(self, ref, others, depth1, K1, K, R12, t12, failed, scores):
+    def _photo(self, ref, others, depth1, K1, K, R12, t12, flow, failed, scores):
         s = self.settings
         alive = [k for k in range(len(others)) if failed[k] is None]
         error = [float("nan")] * len(others)
@@ -199,7 +202,7 @@ class SequenceFilter:
             image1 = criteria.subgrid(ref[2].expand(len(alive), *ref[2].shape), K, s.check_stride)[0]
             image2 = torch.stack([others[k][2] for k in alive])
             values = criteria.photo_consistency(image1, image2, depth1[alive], K1[alive], R12[alive],
-                                                t12[alive], s.gain_correction, K[alive])
+                                                t12[alive], s.gain_correction, K[alive], flow[alive])
             for k, value in zip(alive, values.tolist()):
                 error[k] = value
                 if not value <= s.max_photo_error:  # NaN fails too

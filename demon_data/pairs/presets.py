@@ -31,11 +31,11 @@ from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
 OFF = "off"
 
 #: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
-#: Measured (bench/filter.py --photo-study, 320 x 240 synthetic videos with sensor noise,
-#: exposure changes, JPEG, Kinect-like depth noise, 0.2 degree pose noise): clean pairs have
-#: p50 0.026 / p98 0.046; with view 2 rotated by 2 degrees p2 0.033 / p50 0.065, by 3 degrees
-#: p2 0.045 / p50 0.080. 0.045 keeps about 96 % of clean pairs and drops about 96 % of the
-#: 3-degree ones and 89 % of the 2-degree ones.
+#: Measured (``bench/filter.py --photo-study``: three 320 x 240 synthetic videos with sensor
+#: noise, exposure changes, JPEG, Kinect-like depth noise and 0.2 degree pose noise, about 170
+#: pairs per group): clean pairs p50 0.026, p98 0.046; view 2 rotated by 2 degrees p2 0.034,
+#: p50 0.064; by 3 degrees p2 0.045, p50 0.078. At 0.045, 97.6 % of clean pairs are kept and
+#: 49 %, 87 %, 97.6 % and 100 % of the pairs perturbed by 1, 2, 3 and 5 degrees dropped.
 PHOTO_ERROR_DEFAULT = 0.045
 
 

@@ -22,7 +22,9 @@ candidate partner of every other (--window off, --stride 1)."""
 #: Default smallest baseline as a fraction of the median point depth of the model.
 BASELINE_FRACTION = 0.02
 MIN_VALID_DEPTH = 0.1
-MAX_CACHED_FRAMES = 1024
+#: Memory for decoded frames (numpy arrays and tensors, about 23 bytes a pixel); every image
+#: is a candidate of every other, so the cache should hold the whole model where it can.
+CACHE_BYTES = 2 << 30
 
 
 def register(subparsers) -> None:
@@ -81,6 +83,12 @@ def _count_or_off(text: str):
 # ---------------------------------------------------------------- the work unit
 
 
+def cache_frames(sequence) -> int:
+    """Decoded frames to keep: the whole sequence if it fits in :data:`CACHE_BYTES`."""
+    width, height = sequence.size
+    return max(8, min(len(sequence.frames), CACHE_BYTES // (23 * width * height)))
+
+
 def colmap_unit(params: dict, unit: int):
     """Work unit: filter one group of images of the model into encoded samples."""
     import collections
@@ -102,7 +110,7 @@ def colmap_unit(params: dict, unit: int):
     read = time.perf_counter()
     result = filter_sequence(sequence, FilterSettings.from_dict(params["settings"]),
                              np.random.SeedSequence([params["seed"], unit]), strict=params["strict"],
-                             device=params["device"], cache_frames=min(len(sequence.frames), MAX_CACHED_FRAMES))
+                             device=params["device"], cache_frames=cache_frames(sequence))
     filtered = time.perf_counter()
     counters = collections.Counter(result.counters, sequences=1)
     generator = {"filter": params["settings"], "size": params["size"], "split": params["split"],

@@ -216,3 +216,17 @@ def test_rgb_intrinsics_move_to_pixel_centres():
     K = nyu.rgb_intrinsics()
     assert K[0, 2] == pytest.approx(nyu.RGB_INTRINSICS[2] + 0.5)
     assert K[1, 2] == pytest.approx(nyu.RGB_INTRINSICS[3] + 0.5)
+
+
+def test_scene_folder_found_one_level_deeper_or_by_scene(tmp_path):
+    deep = tmp_path / "raw" / "bedrooms_part1" / "bedroom_0001a"
+    deep.mkdir(parents=True)
+    (deep / "r-1.5-2.ppm").write_bytes(b"")
+    by_scene = tmp_path / "raw" / "office_0004"
+    by_scene.mkdir()
+    (by_scene / "r-3.5-4.ppm").write_bytes(b"")
+    root = str(tmp_path / "raw")
+    assert nyu.find_scene_folder(root, "bedroom_0001a/r-1.5-2.ppm", "bedroom_0001") == str(deep)
+    assert nyu.find_scene_folder(root, "r-3.5-4.ppm", "office_0004") == str(by_scene)
+    assert nyu.find_scene_folder(root, "office_0004/r-9.5-9.ppm", "office_0004") == str(by_scene)
+    assert nyu.find_scene_folder(root, "kitchen_0001/r-1.5-2.ppm", "kitchen_0001") is None

@@ -173,18 +173,17 @@ def list_raw_frames(folder: str) -> tuple[RawFrame, ...]:
 
 def find_scene_folder(raw_root: str, relative_name: str, scene: str) -> str | None:
     """The raw folder holding ``relative_name`` (``{folder}/r-*.ppm``): ``{raw}/{folder}``,
-    else ``{raw}/{scene}``, else ``{raw}/*/{folder}`` (the raw zips unpack one level deeper)."""
-    folder = os.path.dirname(relative_name)
-    candidates = [os.path.join(raw_root, folder), os.path.join(raw_root, scene)]
+    else ``{raw}/{scene}``, else ``{raw}/*/{folder}`` (the raw zips unpack one level deeper).
+    Without the frame file, the first of the first two that exists (the frame is then missing)."""
+    folder = os.path.dirname(relative_name) or scene
+    named = [os.path.join(raw_root, folder), os.path.join(raw_root, scene)]
+    candidates = named
     if os.path.isdir(raw_root):
-        candidates += [os.path.join(raw_root, d, folder) for d in sorted(os.listdir(raw_root))]
+        candidates = named + [os.path.join(raw_root, d, folder) for d in sorted(os.listdir(raw_root))]
     for candidate in candidates:
         if os.path.isfile(os.path.join(candidate, os.path.basename(relative_name))):
             return candidate
-    for candidate in candidates[:2]:
-        if os.path.isdir(candidate):
-            return candidate
-    return None
+    return next((candidate for candidate in named if os.path.isdir(candidate)), None)
 
 
 def read_raw_rgb(path: str) -> np.ndarray | None:
@@ -282,14 +281,15 @@ def _raw_frames_for(labeled: LabeledFile, index: int, raw_root: str):
     relative, scene = labeled.raw_rgb_filename(index), labeled.scene(index)
     folder = find_scene_folder(raw_root, relative, scene)
     if folder is None:
-        raise PairSkipped("raw scene folder missing", f"{os.path.join(raw_root, os.path.dirname(relative))}: "
-                                                      f"raw scene folder missing (labeled frame {index + 1})")
+        expected = os.path.join(raw_root, os.path.dirname(relative) or scene)
+        raise PairSkipped("raw scene folder missing", f"{expected}: raw scene folder missing "
+                                                      f"(labeled frame {index + 1})")
     frames = list_raw_frames(folder)
     names = [f.name for f in frames]
     if os.path.basename(relative) not in names:
         raise PairSkipped("raw frame missing", f"{os.path.join(folder, os.path.basename(relative))}: raw frame "
                                                f"of labeled frame {index + 1} missing")
-    return relative, scene, frames, names.index(os.path.basename(relative))
+    return folder, scene, frames, names.index(os.path.basename(relative))
 
 
 def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: float, max_offset: int, size):
@@ -302,7 +302,7 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
     """
     from demon_data.sample import PairSample
 
-    relative, scene, frames, start = _raw_frames_for(labeled, index, raw_root)
+    folder, scene, frames, start = _raw_frames_for(labeled, index, raw_root)
     selection = select_next_frame(frames, start, threshold, max_offset)
     if selection.frame is None:
         raise PairSkipped(f"no frame over the threshold within {max_offset}",
@@ -314,7 +314,7 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
 
         image1, depth1, _ = resample_to_intrinsics(image1, depth1, K, size)
         image2, _, K = resample_to_intrinsics(image2, None, K, size)
-    folder = os.path.dirname(relative)
+    folder = os.path.relpath(folder, raw_root).replace(os.sep, "/")
     sample = PairSample(
         image1=image1, image2=image2, depth1=depth1, K=K, R=None, t=None,
         source="nyu", scene=scene, frames=(os.path.splitext(frames[start].name)[0],

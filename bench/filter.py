@@ -25,6 +25,7 @@ Run: ``.venv/bin/python bench/filter.py [--frames 60]`` and
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -104,12 +105,16 @@ def speed(args):
     t0 = time.perf_counter()
     command = [sys.executable, "-m", "demon_data.cli", "filter-sun3d", "--root", root, "--out", out,
                "--workers", "2", "--quiet"]
-    log = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+    subprocess.run(command, capture_output=True, text=True, check=True)
     seconds = time.perf_counter() - t0
-    tested = int(next(line.split()[-1] for line in log.splitlines() if "candidates tested" in line))
-    print(f"\ncommand, 2 workers, 2 sequences (wall, with start-up and encoding): {tested} candidates, "
-          f"{2 * args.frames} frames in {seconds:.1f} s = {tested / seconds:.1f} candidates/s, "
-          f"{2 * args.frames / seconds:.1f} frames/s")
+    with open(os.path.join(out, "manifest.json")) as handle:
+        manifest = json.load(handle)
+    counters, timings = manifest["counters"], manifest["timings"]
+    print(f"\ncommand, 2 workers, 2 sequences: {counters['candidates']} candidates, {2 * args.frames} frames, "
+          f"{counters['samples']} samples in {seconds:.1f} s wall (worker start-up included); worker "
+          f"seconds: read {timings['read']:.1f}, filter {timings['filter']:.1f} "
+          f"({counters['candidates'] / timings['filter']:.1f} candidates/s per worker), encode "
+          f"{timings['encode']:.1f} ({1000 * timings['encode'] / max(1, counters['samples']):.0f} ms per sample)")
 
 
 # -- photo-consistency study ----------------------------------------------------------------------

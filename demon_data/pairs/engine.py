@@ -41,8 +41,9 @@ class FilterResult:
 
 
 class _Views:
-    """Frames as tensors (image ``[3, H, W]`` float32 on [0, 1], depth ``[H, W]``) plus the
-    decoded numpy arrays, through one bounded cache; records frame failures once."""
+    """Frames as tensors (image ``[3, H, W]`` uint8, depth ``[H, W]``; on the CPU they share
+    memory with the decoded numpy arrays, which come along), through one bounded cache;
+    records frame failures once."""
 
     def __init__(self, sequence: Sequence, capacity: int, device, counters, strict):
         self.device, self.counters, self.strict = device, counters, strict
@@ -50,7 +51,7 @@ class _Views:
         self.valid_fraction: dict[int, float] = {}
 
     def _convert(self, image, depth):
-        image_t = torch.from_numpy(image).to(self.device).permute(2, 0, 1).float().div_(255.0)
+        image_t = torch.from_numpy(image).to(self.device).permute(2, 0, 1)
         return image, depth, image_t, torch.from_numpy(depth).to(self.device)
 
     def get(self, index: int):
@@ -199,8 +200,9 @@ class SequenceFilter:
         error = [float("nan")] * len(others)
         self.counters["measured: images"] += len(alive)
         if alive:
-            image1 = criteria.subgrid(ref[2].expand(len(alive), *ref[2].shape), K, s.check_stride)[0]
-            image2 = torch.stack([others[k][2] for k in alive])
+            image1 = criteria.subgrid(ref[2], K, s.check_stride)[0].float().div_(255.0)
+            image1 = image1.expand(len(alive), *image1.shape)
+            image2 = torch.stack([others[k][2] for k in alive]).float().div_(255.0)
             values = criteria.photo_consistency(image1, image2, depth1[alive], K1[alive], R12[alive],
                                                 t12[alive], s.gain_correction, K[alive], flow[alive])
             for k, value in zip(alive, values.tolist()):

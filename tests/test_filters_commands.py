@@ -134,7 +134,8 @@ def test_unreadable_depth_is_counted_or_fatal(roots, tmp_path, capsys):
 
 def test_filter_rgbd_train_and_default_test_sequences(roots, tmp_path, capsys):
     out = tmp_path / "rgbd"
-    status, stdout, _ = _run(capsys, "filter-rgbd", "--root", str(roots / "tum"), "--out", str(out), *COMMON)
+    status, stdout, _ = _run(capsys, "filter-rgbd", "--root", str(roots / "tum"), "--out", str(out),
+                             "--sequences", "fr3_office,rgbd_dataset_freiburg3_teddy", *COMMON)
     assert status == 0 and "rejections:" in stdout
     samples = _check_against_renderer(out)
     assert {s.scene for s in samples} == {"fr3_office"}  # fr3_teddy is one of the paper's test sequences

@@ -199,7 +199,11 @@ def choose_sequences(args, source: str) -> list[str]:
     module = sun3d if source == "sun3d" else tum
     if not args.root.is_dir():
         raise InputError(f"{args.root}: not a folder")
-    names = _names_from(args.sequences) or module.list_sequences(str(args.root))
+    found = module.list_sequences(str(args.root))
+    names = _names_from(args.sequences) or found
+    if source == "tum":  # lists may use the short names (fr1_desk) of the folders
+        folders = {tum.short_name(folder): folder for folder in found}
+        names = [folders.get(name, name) for name in names]
     tests = _names_from(str(args.split_file)) if args.split_file else None
     if args.split_file and not args.split_file.is_file():
         raise InputError(f"{args.split_file}: split file not found")
@@ -284,7 +288,9 @@ def rejection_table(counters: dict) -> str:
     rows += [("frames", counters.get("frames", 0)), ("frames decoded", counters.get("frames decoded", 0))]
     rows += sorted((k, v) for k, v in counters.items() if k.startswith("frames ") and k not in
                    ("frames decoded",))
-    rows += [("candidates tested", counters.get("candidates", 0))]
+    rows += [("candidates tested", counters.get("candidates", 0)),
+             ("  through the depth stage", counters.get("measured: depth", 0)),
+             ("  through the image stage", counters.get("measured: images", 0))]
     rows += sorted(((k, v) for k, v in counters.items() if k.startswith("rejected: ")),
                    key=lambda kv: -kv[1])
     rows += [("pairs kept", counters.get("pairs kept", 0)), ("samples written", counters.get("samples", 0))]

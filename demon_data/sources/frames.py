@@ -10,7 +10,7 @@ frame used by many candidate pairs is read from disk once.
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -75,7 +75,6 @@ class Sequence:
     size: tuple[int, int]
     frames: list[Frame]
     load: Callable[[Frame], tuple[np.ndarray, np.ndarray]]
-    counters: dict[str, int] = field(default_factory=dict)
 
     @property
     def usable(self) -> list[int]:
@@ -104,6 +103,8 @@ def pose_problem(R: np.ndarray, t: np.ndarray) -> str | None:
 
 def nearest_index(sorted_times: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Index of the nearest entry of ``sorted_times`` for each query time."""
+    if len(sorted_times) == 1:
+        return np.zeros(len(query), dtype=int)
     right = np.clip(np.searchsorted(sorted_times, query), 1, len(sorted_times) - 1)
     left = right - 1
     pick_right = np.abs(sorted_times[right] - query) < np.abs(query - sorted_times[left])

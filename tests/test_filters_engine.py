@@ -125,3 +125,19 @@ def test_released_code_preset_groups(video):
     for pair in tested:
         assert (pair.j, pair.i, pair.scores["baseline_bin"]) in emitted
     assert any(p.scores["tested"] == "untested" for p in result.pairs)
+
+
+def test_subgrid_measurement_agrees_with_every_pixel(tmp_path):
+    K, images, depths, R, t = synthetic.video_with_faults(24, (160, 120), seed=5)
+    sun3d.write_sequence(str(tmp_path), "room/take_2", images, depths, K, R, t)
+    sequence = sun3d.read_sequence(str(tmp_path), "room/take_2")
+    scores = {}
+    for stride in (1, 3):
+        settings = settings_for("paper", stride=4, max_partners=10_000, check_stride=stride,
+                                max_photo_error=1.0, min_visibility=0.0)
+        result = SequenceFilter(sequence, settings, np.random.SeedSequence(0)).run()
+        scores[stride] = {(p.i, p.j): p.scores for p in result.pairs}
+    assert scores[1].keys() == scores[3].keys() and len(scores[1]) > 10
+    for key, full in scores[1].items():
+        assert scores[3][key]["visibility"] == pytest.approx(full["visibility"], abs=0.01)
+        assert scores[3][key]["photo_error"] == pytest.approx(full["photo_error"], abs=0.003)

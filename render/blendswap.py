@@ -168,3 +168,9 @@ def _skipped(reason: str):
     from demon_data.executors import UnitResult
 
     return UnitResult(counters={"skipped_blocks": 1, f"skipped_{reason}": 1})
+
+
+def render_view(scene, camera, settings, overrides) -> np.ndarray:
+    """One 8-bit view of the loaded ``scene`` (for previews)."""
+    configure(scene, settings, camera.width, camera.height, overrides)
+    return render_cameras(scene, [camera], settings, {})[0].image

@@ -1,0 +1,73 @@
+"""An annotation against its scene: the file, its sha256, and the volumes against the geometry."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .format import Annotation, file_sha256
+
+#: Volumes may reach this share of the scene's diagonal beyond its bounding box.
+BOUNDS_TOLERANCE = 0.02
+#: Points drawn per camera volume to estimate its free share.
+FREE_PROBES = 64
+
+
+@dataclass(frozen=True)
+class Problem:
+    reason: str  # a short identifier, used as a counter name in multi-scene runs
+    message: str  # one line naming the file and the field
+
+
+def file_problems(annotation: Annotation, origin: str, scene_dir) -> list[Problem]:
+    """The scene file exists, looks like a .blend and has the annotated sha256."""
+    path = Path(scene_dir) / annotation.scene_file
+    if not path.is_file():
+        return [Problem("missing_scene", f"{origin}: scene.file: {path} not found")]
+    if annotation.sha256 is None:
+        return [Problem("no_sha256", f"{origin}: scene.sha256: not set (a template); put `sha256sum {path}` there")]
+    if not looks_like_blend(path):
+        return [Problem("unreadable_blend", f"{path}: not a .blend file (named by {origin})")]
+    actual = file_sha256(path)
+    if actual != annotation.sha256:
+        return [Problem("sha256_mismatch", f"{origin}: scene.sha256: {path} has sha256 {actual}, "
+                                           f"the annotation says {annotation.sha256}")]
+    return []
+
+
+def looks_like_blend(path) -> bool:
+    """A .blend starts with ``BLENDER``, or is gzip or zstd compressed (Blender's two compressions)."""
+    with open(path, "rb") as handle:
+        head = handle.read(7)
+    return head.startswith((b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd"))
+
+
+def scene_problems(annotation: Annotation, space, bounds, origin: str = "", clearance: float = 0.0) -> list[Problem]:
+    """Volumes inside the scene's bounds; every camera volume partly free of geometry.
+
+    ``space`` is a :class:`demon_data.blendswap.space.SceneSpace` (None for a scene without
+    triangles), ``bounds`` its mesh's ``[2, 3]`` bounding box.
+    """
+    prefix = f"{origin}: " if origin else ""
+    if space is None:
+        return [Problem("empty_scene", f"{prefix}the scene has no render-visible geometry")]
+    bounds = np.asarray(bounds, float)
+    slack = BOUNDS_TOLERANCE * float(np.linalg.norm(bounds[1] - bounds[0]))
+    problems = []
+    for key, reason in (("camera_volumes", "camera_volume_outside_scene"), ("look_at_volumes", "look_at_outside_scene"),
+                        ("exclusion_volumes", "exclusion_outside_scene")):
+        for index, box in enumerate(getattr(annotation, key)):
+            corners = box.corners()
+            if np.any(corners < bounds[0] - slack) or np.any(corners > bounds[1] + slack):
+                problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches outside the scene's bounds "
+                                                f"{np.round(bounds, 3).tolist()}"))
+    rng = np.random.default_rng(0)
+    for index, box in enumerate(annotation.camera_volumes):
+        points = box.sample(rng, FREE_PROBES)
+        free = int(space.free(points, clearance).sum())
+        if free == 0:
+            problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: entirely inside "
+                                                                 f"geometry (0 of {FREE_PROBES} probe points free)"))
+    return problems

@@ -1,0 +1,53 @@
+"""What ``annotate`` and ``check-annotations`` share: a scene opened in Blender, its free space,
+and a preview with sampled pairs and one rendered view (runs Blender in this process)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..annotations.format import Annotation
+from ..errors import InputError
+from .sampling import PairOptions, PairSampler, SampledPair
+from .space import SceneSpace
+
+PREVIEW_SIZE = (256, 192)
+
+
+@dataclass
+class OpenedScene:
+    state: object  # Blender's scene
+    space: SceneSpace | None  # None when the scene has no triangles
+
+
+def open_scene(path) -> OpenedScene:
+    """Open ``path`` in Blender (InputError when it does not open) and export its triangles."""
+    from render.blendswap import SceneLoadError, open_scene as blender_open, scene_triangles
+
+    try:
+        state = blender_open(path)
+    except SceneLoadError as error:
+        raise InputError(str(error)) from None
+    mesh, _, _ = scene_triangles(state)
+    return OpenedScene(state, SceneSpace(mesh) if len(mesh.faces) else None)
+
+
+def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0):
+    """Up to ``count`` checked pairs at the preview size, and the sampler (its rejection counts)."""
+    sampler = PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions())
+    return sampler.sample_pairs(np.random.default_rng(seed), count), sampler
+
+
+def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16):
+    """Write the preview PNG; the view is rendered with Cycles at ``samples`` samples per pixel."""
+    from render.blendswap import render_view
+
+    from ..scenes.description import RenderSettings
+    from .preview import write_preview
+
+    view = None
+    if pairs:
+        view = render_view(scene.state, pairs[0].camera1, RenderSettings(samples=samples, max_bounces=3,
+                                                                          diffuse_bounces=2), annotation.overrides)
+    return write_preview(path, scene.space, annotation, pairs, view)

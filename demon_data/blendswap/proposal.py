@@ -1,0 +1,177 @@
+"""Propose camera and look-at volumes from a scene's triangles, for a person to check.
+
+1. The floor is the lowest height with a large area of upward-facing triangles; the ceiling
+   the lowest large area of downward-facing ones at least 1.5 units above it (none: open sky).
+2. The room's yaw is that of the smallest rectangle around the floor (so volumes line up
+   with the walls).
+3. Cameras: a grid over the floor, at a few heights between ``camera_low`` and
+   ``camera_high`` above the floor (kept ``ceiling_margin`` under the ceiling), marks the
+   free cells (not inside geometry, ``clearance`` from every surface). The camera box starts
+   as the floor's rectangle and loses its worst edge row or column until ``min_free`` of its
+   cells are free.
+4. Targets ("the furnished region"): the triangles strictly inside the free rectangle,
+   between floor and ceiling (furniture, not walls, floor or ceiling); the box spans their
+   area-weighted 2nd to 98th percentiles, from just above the floor to at most
+   ``target_high``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from ..annotations.format import Annotation, Box
+from .space import SceneSpace
+
+
+@dataclass
+class ProposalOptions:
+    camera_low: float = 1.2  # camera heights above the floor (scene units)
+    camera_high: float = 2.0
+    ceiling_margin: float = 0.4
+    clearance: float = 0.25
+    min_free: float = 0.9  # share of free grid cells the camera box must reach
+    wall_free: float = 0.3  # an edge row of the floor grid with fewer free cells is a wall
+    grid: int = 28  # cells along the floor's longer side
+    target_high: float = 1.6  # top of the look-at box above the floor, at most
+    level_step: float = 0.05  # height resolution of the floor and ceiling search
+
+
+def _level(heights, areas, step, share=0.3):
+    """The lowest height bin holding at least ``share`` of the largest bin's area."""
+    if len(heights) == 0:
+        return None
+    bins = np.floor(heights / step).astype(np.int64)
+    unique, inverse = np.unique(bins, return_inverse=True)
+    totals = np.bincount(inverse, weights=areas)
+    first = unique[np.flatnonzero(totals >= share * totals.max())[0]]
+    chosen = bins == first
+    return float(np.average(heights[chosen], weights=areas[chosen]))
+
+
+def _weighted_percentiles(values, weights, low=2.0, high=98.0):
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    cumulative /= cumulative[-1]
+    return (float(values[order][np.searchsorted(cumulative, low / 100)]),
+            float(values[order][min(np.searchsorted(cumulative, high / 100), len(values) - 1)]))
+
+
+@dataclass
+class Proposal:
+    annotation: Annotation
+    floor: float
+    ceiling: float | None
+    free_share: float  # share of free grid cells inside the camera box
+
+
+def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_per_unit: float | None = None,
+            options: ProposalOptions | None = None, space: SceneSpace | None = None) -> Proposal:
+    o = options or ProposalOptions()
+    space = space or SceneSpace(mesh)
+    normals, areas, centres = mesh.face_normals, mesh.area_faces, mesh.triangles_center
+    up, down = normals[:, 2] > 0.9, normals[:, 2] < -0.9
+    floor = _level(centres[up, 2], areas[up], o.level_step)
+    if floor is None:
+        raise ValueError("no upward-facing surface to stand on")
+    above = down & (centres[:, 2] > floor + 1.5)
+    ceiling = _level(centres[above, 2], areas[above], o.level_step)
+    floor_faces = up & (np.abs(centres[:, 2] - floor) < o.level_step)
+    floor_points = mesh.vertices[np.unique(mesh.faces[floor_faces])][:, :2]
+    transform, _ = trimesh.bounds.oriented_bounds_2D(floor_points)
+    yaw = math.degrees(math.atan2(transform[0, 1], transform[0, 0]))  # room frame -> world is a turn by yaw
+    yaw = (yaw + 45.0) % 90.0 - 45.0  # a rectangle looks the same turned by 90 degrees: keep the smallest turn
+    rotation = Box((0, 0, 0), (1, 1, 1), yaw).rotation
+    local = floor_points @ rotation[:2, :2]  # world xy -> room frame
+    low, high = floor + o.camera_low, floor + o.camera_high
+    if ceiling is not None:
+        high = min(high, ceiling - o.ceiling_margin)
+    if high <= low:
+        raise ValueError(f"no room for cameras between floor {floor:.2f} and ceiling {ceiling:.2f}")
+
+    extent = local.max(0) - local.min(0)
+    step = float(extent.max()) / o.grid
+    xs = np.arange(local[:, 0].min() + step / 2, local[:, 0].max(), step)
+    ys = np.arange(local[:, 1].min() + step / 2, local[:, 1].max(), step)
+    zs = np.linspace(low, high, 3)
+    gx, gy, gz = np.meshgrid(xs, ys, zs, indexing="ij")
+    points_local = np.stack([gx, gy, gz], -1).reshape(-1, 3)
+    points = points_local @ rotation.T
+    free_levels = space.free(points, o.clearance).reshape(len(xs), len(ys), len(zs))
+    free, free_any = free_levels.all(-1), free_levels.any(-1)
+    if not free.any():
+        raise ValueError("no free space for cameras above the floor")
+    room = _strip_walls(free_any, o.wall_free)
+    rect = _free_rectangle(free, o.min_free, room)
+    x0, x1, y0, y1 = rect
+    share = float(free[x0:x1, y0:y1].mean())
+    corner_low = np.array([xs[x0] - step / 2, ys[y0] - step / 2])
+    corner_high = np.array([xs[x1 - 1] + step / 2, ys[y1 - 1] + step / 2])
+    camera = _box(corner_low, corner_high, low, high, rotation, yaw, "free space (proposed)")
+
+    # Furniture: triangles inside the walls' free rectangle, off the floor and ceiling planes.
+    inner_low = np.array([xs[room[0]] - step / 2, ys[room[2]] - step / 2])
+    inner_high = np.array([xs[room[1] - 1] + step / 2, ys[room[3] - 1] + step / 2])
+    centres_local = centres @ rotation
+    top = ceiling if ceiling is not None else np.inf
+    furniture = (np.all((centres_local[:, :2] > inner_low) & (centres_local[:, :2] < inner_high), 1)
+                 & (centres[:, 2] > floor + 0.01) & (centres[:, 2] < top - 0.01))
+    if furniture.sum() >= 4:
+        weights = areas[furniture]
+        bounds = [_weighted_percentiles(centres_local[furniture, axis], weights) for axis in range(3)]
+        target_low = np.maximum([bounds[0][0], bounds[1][0]], inner_low)
+        target_high = np.minimum([bounds[0][1], bounds[1][1]], inner_high)
+        z_top = min(max(bounds[2][1], floor + 0.5), floor + o.target_high)
+    else:
+        target_low, target_high, z_top = inner_low, inner_high, floor + o.target_high
+    target = _box(target_low, target_high, floor + 0.1, z_top, rotation, yaw, "furnished region (proposed)")
+    annotation = Annotation(scene_file, sha256, metres_per_unit, (camera,), (target,),
+                            notes="volumes proposed by demon-data annotate; check the preview and adjust")
+    return Proposal(annotation, floor, ceiling, share)
+
+
+def _box(low_xy, high_xy, low_z, high_z, rotation, yaw, name) -> Box:
+    centre_local = np.array([(low_xy[0] + high_xy[0]) / 2, (low_xy[1] + high_xy[1]) / 2, (low_z + high_z) / 2])
+    size = (float(high_xy[0] - low_xy[0]), float(high_xy[1] - low_xy[1]), float(high_z - low_z))
+    return Box(tuple(float(v) for v in rotation @ centre_local), size, yaw, name)
+
+
+def _strip_walls(free_any: np.ndarray, wall_free: float) -> tuple[int, int, int, int]:
+    """Cell range ``(x0, x1, y0, y1)`` inside the walls: edge rows and columns with fewer than
+    ``wall_free`` free cells (at any height) are walls (or outside), furniture rows are not."""
+    x0, x1, y0, y1 = 0, free_any.shape[0], 0, free_any.shape[1]
+    changed = True
+    while changed and x1 - x0 > 1 and y1 - y0 > 1:
+        changed = False
+        if free_any[x0, y0:y1].mean() < wall_free:
+            x0, changed = x0 + 1, True
+        if free_any[x1 - 1, y0:y1].mean() < wall_free:
+            x1, changed = x1 - 1, True
+        if free_any[x0:x1, y0].mean() < wall_free:
+            y0, changed = y0 + 1, True
+        if free_any[x0:x1, y1 - 1].mean() < wall_free:
+            y1, changed = y1 - 1, True
+    return x0, x1, y0, y1
+
+
+def _free_rectangle(free: np.ndarray, min_free: float, start) -> tuple[int, int, int, int]:
+    """Cell range ``(x0, x1, y0, y1)`` shrunk edge by edge from ``start`` until ``min_free`` is reached."""
+    x0, x1, y0, y1 = start
+    while x1 - x0 > 1 and y1 - y0 > 1 and free[x0:x1, y0:y1].mean() < min_free:
+        edges = {
+            "x0": free[x0, y0:y1].mean(), "x1": free[x1 - 1, y0:y1].mean(),
+            "y0": free[x0:x1, y0].mean(), "y1": free[x0:x1, y1 - 1].mean(),
+        }
+        worst = min(edges, key=edges.get)
+        if worst == "x0":
+            x0 += 1
+        elif worst == "x1":
+            x1 -= 1
+        elif worst == "y0":
+            y0 += 1
+        else:
+            y1 -= 1
+    return x0, x1, y0, y1

@@ -1,0 +1,179 @@
+"""Camera pairs in an annotated scene, sampled the way DeMoN's Blendswap set was.
+
+Paper (supplementary): "We sample camera positions and targets uniformly over the annotated
+volumes. When sampling a camera pair we use the same target point but add individual uniform
+noise to its position. The noise level depends on the distance of each camera to this target
+point." Here camera ``i`` at distance ``d_i`` from the shared target ``T`` looks at
+``T + u_i``, ``u_i`` uniform in the cube of half-width ``noise_factor * d_i``.
+
+Both camera positions are uniform in the camera volumes. A camera is rejected (and the reason
+counted) inside geometry, too close to a surface, too close to its target, looking almost
+straight up or down, or seeing mostly sky; a pair is rejected when less than ``min_visible``
+of view 1 is visible in view 2. A rejected camera is drawn again with the same target; after
+``retries_per_target`` rejections the target is drawn again too.
+
+The paper gives no limit on how far apart the two cameras may be; in room-sized volumes
+unlimited pairs turn by 40 degrees on average (sd 37), far more than its Table 1 (23.1 /
+17.1 deg for Blendswap). So pairs whose baseline exceeds ``max_baseline_ratio`` times the
+cameras' mean distance to the target are rejected too; with the defaults the demo rooms
+give about 27 / 15 deg rotation and 20 / 11 deg triangulation angle (Table 1: 20.1 / 13.6).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..annotations.format import Annotation
+from ..geometry import np as geometry
+from ..scenes import raycast
+from ..scenes.description import Camera
+from .space import SceneSpace
+from .volumes import Region
+
+
+@dataclass
+class PairOptions:
+    """How pairs are drawn and checked (lengths in scene units)."""
+
+    noise_factor: float = 0.05  # target noise half-width per unit of camera-target distance
+    clearance: float = 0.2  # minimum distance of a camera centre to any surface
+    min_target_distance: float = 0.5  # a camera nearer its target than this is rejected
+    max_vertical: float = 0.97  # reject a view whose optical axis has |z| above this (roll undefined)
+    max_sky: float = 0.5  # reject views with a larger share of sky (rays that escape)
+    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
+    min_visible: float = 0.5  # share of view 1 visible in view 2
+    max_baseline_ratio: float = 0.9  # reject pairs whose baseline exceeds this times the mean target distance (0: off)
+    check_width: int = 64  # ray-cast resolution of the checks
+    check_height: int = 48
+    retries_per_target: int = 20
+    max_attempts: int = 400  # camera proposals per pair before the pair is given up
+
+
+@dataclass
+class SampledPair:
+    camera1: Camera
+    camera2: Camera
+    target: np.ndarray  # the shared target before noise
+    aims: tuple[np.ndarray, np.ndarray]  # the noisy targets the two cameras look at
+    rotation_deg: float
+    triangulation_deg: float  # at the check resolution
+    visible: float  # share of view 1 visible in view 2 (check resolution)
+    sky1: float
+    sky2: float
+
+
+@dataclass
+class PairSampler:
+    """Draws checked camera pairs for one annotated scene; ``rejections`` counts reasons."""
+
+    space: SceneSpace
+    annotation: Annotation
+    width: int
+    height: int
+    options: PairOptions = field(default_factory=PairOptions)
+    rejections: Counter = field(default_factory=Counter)
+
+    def __post_init__(self):
+        a = self.annotation
+        self.cameras = Region(a.camera_volumes, a.exclusion_volumes)
+        self.targets = Region(a.look_at_volumes, a.exclusion_volumes)
+        self.K = geometry.demon_intrinsics(self.width, self.height)
+        self.check_K = geometry.demon_intrinsics(self.options.check_width, self.options.check_height)
+        if self.annotation.overrides.noise_factor is not None:
+            self.noise_factor = self.annotation.overrides.noise_factor
+        else:
+            self.noise_factor = self.options.noise_factor
+
+    def sample_pairs(self, rng, count: int) -> list[SampledPair]:
+        """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
+        pairs = []
+        for _ in range(count):
+            pair = self.sample_pair(rng)
+            if pair is None:
+                self.rejections["pair_given_up"] += 1
+            else:
+                pairs.append(pair)
+        return pairs
+
+    def sample_pair(self, rng) -> SampledPair | None:
+        attempts = 0
+        while attempts < self.options.max_attempts:
+            target = self.targets.sample(rng)
+            if target is None:
+                self.rejections["target_excluded"] += 1
+                attempts += 1
+                continue
+            first = None
+            for _ in range(self.options.retries_per_target):
+                attempts += 1
+                view = self.propose(rng, target)
+                if view is None:
+                    continue
+                if first is None:
+                    first = view
+                    continue
+                pair = self._pair(target, first, view)
+                if pair is not None:
+                    return pair
+        return None
+
+    def propose(self, rng, target) -> tuple[Camera, raycast.RayCast, np.ndarray] | None:
+        """One camera in the camera volumes looking at the noisy target, with its check ray cast."""
+        o = self.options
+        centre = self.cameras.sample(rng)
+        if centre is None:
+            self.rejections["camera_excluded"] += 1
+            return None
+        distance = float(np.linalg.norm(target - centre))
+        if distance < o.min_target_distance:
+            self.rejections["near_target"] += 1
+            return None
+        aim = target + rng.uniform(-1.0, 1.0, 3) * self.noise_factor * distance
+        forward = (aim - centre) / np.linalg.norm(aim - centre)
+        if abs(forward[2]) > o.max_vertical:
+            self.rejections["vertical"] += 1
+            return None
+        if self.space.clearance(centre)[0] < o.clearance:
+            self.rejections["too_close"] += 1
+            return None
+        r, t = geometry.look_at(centre, aim)
+        camera = Camera(r, t, self.K, self.width, self.height)
+        cast = raycast.cast(self.space.caster, camera, o.check_width, o.check_height)
+        hit = np.isfinite(cast.depth)
+        if hit.any() and cast.back_facing[hit].mean() > o.max_back_facing:
+            self.rejections["inside_geometry"] += 1
+            return None
+        if 1 - hit.mean() > o.max_sky:
+            self.rejections["mostly_sky"] += 1
+            return None
+        return camera, cast, aim
+
+    def _pair(self, target, first, second) -> SampledPair | None:
+        (camera1, view1, aim1), (camera2, view2, aim2) = first, second
+        if self.options.max_baseline_ratio > 0:
+            c1 = geometry.camera_center(camera1.R, camera1.t)
+            c2 = geometry.camera_center(camera2.R, camera2.t)
+            reach = np.linalg.norm(c1 - target) + np.linalg.norm(c2 - target)
+            if np.linalg.norm(c2 - c1) > self.options.max_baseline_ratio * reach / 2:
+                self.rejections["wide_baseline"] += 1
+                return None
+        r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
+        size = (self.options.check_height, self.options.check_width)
+        visible = float(geometry.visible_fraction(view1.depth, self.check_K, r12, t12, size))
+        if visible < self.options.min_visible:
+            self.rejections["low_visibility"] += 1
+            return None
+        return SampledPair(
+            camera1,
+            camera2,
+            np.asarray(target, float),
+            (aim1, aim2),
+            float(np.degrees(geometry.rotation_angle(r12))),
+            float(np.degrees(geometry.median_triangulation_angle(view1.depth, self.check_K, r12, t12))),
+            visible,
+            float(np.isinf(view1.depth).mean()),
+            float(np.isinf(view2.depth).mean()),
+        )

@@ -1,0 +1,165 @@
+"""``demon-data render-blendswap``: pairs rendered in your own .blend scenes, sampled from annotated volumes.
+
+Every annotation in --annotations names a .blend in --scenes (with its sha256) and the boxes
+where cameras may stand and what they may look at. Camera positions and a shared look-at
+target are drawn uniformly in those boxes; each camera adds uniform noise to the target
+that grows with its distance to it (DeMoN's Blendswap recipe). Cameras inside geometry, too
+close to a surface, too close to the target or seeing mostly sky, and pairs with less than
+half of view 1 visible in view 2, are rejected and counted. Each work unit is one scene and
+a block of its pairs, rendered with the scene's own materials and lights. A scene whose
+annotation or file is bad is skipped with its reason (a run of one scene stops with it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+from pathlib import Path
+
+from ..errors import InputError
+from ..scenes.description import RenderSettings
+from . import common
+
+#: Restart a worker process after this many units so Blender's memory stays flat.
+UNITS_PER_WORKER = 20
+#: Pairs of a scene when neither --n nor the annotation says (the paper: 34,320 pairs from 150 scenes).
+DEFAULT_PAIRS_PER_SCENE = 228
+
+
+def register(subparsers) -> None:
+    from ..blendswap.sampling import PairOptions
+
+    parser = subparsers.add_parser(
+        "render-blendswap",
+        help="render pairs in annotated .blend scenes (camera and look-at volumes), DeMoN's Blendswap recipe",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    parser.add_argument("--scenes", type=Path, required=True, help="directory holding the .blend files")
+    parser.add_argument("--annotations", type=Path, required=True, help="directory of annotation files (*.json)")
+    parser.add_argument("--n", type=int, default=None,
+                        help="pairs in all, split evenly over the scenes (default: each scene's "
+                             f"overrides.pairs, else --pairs-per-scene)")
+    parser.add_argument("--pairs-per-scene", type=int, default=DEFAULT_PAIRS_PER_SCENE,
+                        help=f"pairs of a scene without overrides.pairs when --n is not given (default {DEFAULT_PAIRS_PER_SCENE})")
+    parser.add_argument("--pairs-per-unit", type=int, default=12,
+                        help="pairs rendered per work unit (one scene load; default 12)")
+    common.add_output_arguments(parser)
+    parser.add_argument("--seed", type=int, default=0, help="seed of cameras and Cycles' sampling (default 0)")
+    common.add_size_argument(parser)
+    parser.add_argument("--depth2", action="store_true", help="also store depth of view 2")
+    parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1")
+    render = parser.add_argument_group("rendering")
+    defaults = RenderSettings()
+    render.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel (default 16)")
+    render.add_argument("--bounces", type=int, default=3, help="Cycles maximum light bounces (default 3)")
+    render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on the renders")
+    render.add_argument("--scene-settings", action="store_true",
+                        help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
+                             "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")
+    render.add_argument("--clip-start", type=float, default=defaults.clip_start,
+                        help=f"camera near clipping distance, scene units (default {defaults.clip_start})")
+    group = parser.add_argument_group("camera sampling and checks (scene units)")
+    for field in dataclasses.fields(PairOptions):
+        group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
+                           metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+    common.add_executor_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+@dataclasses.dataclass
+class Plan:
+    scenes: list[dict]  # file, annotation_file, annotation (JSON), pairs
+    skipped: list[str]  # one line per skipped annotation
+
+
+def plan_scenes(args) -> Plan:
+    """Load every annotation, check its scene file; decide each good scene's number of pairs."""
+    from ..annotations.checks import file_problems
+    from ..annotations.format import AnnotationError, find_annotations, load_annotation
+
+    if not args.scenes.is_dir():
+        raise InputError(f"{args.scenes}: --scenes is not a directory")
+    scenes, skipped = [], []
+    for path in find_annotations(args.annotations):
+        try:
+            annotation = load_annotation(path)
+        except AnnotationError as error:
+            skipped.append(str(error))
+            continue
+        problems = file_problems(annotation, str(path), args.scenes)
+        if problems:
+            skipped.append(problems[0].message)
+            continue
+        scenes.append({"file": str((args.scenes / annotation.scene_file).resolve()), "annotation_file": str(path),
+                       "annotation": annotation.to_json(), "pairs": annotation.overrides.pairs or args.pairs_per_scene})
+    names = [s["annotation"]["name"] for s in scenes]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise InputError(f"{args.annotations}: two annotations name the scene {duplicates[0]!r} (sample keys would clash)")
+    if not scenes:
+        raise InputError(skipped[0] if len(skipped) == 1 else f"no usable annotation in {args.annotations}; first: {skipped[0]}")
+    if args.n is not None:
+        if args.n < 1:
+            raise InputError(f"--n must be >= 1, not {args.n}")
+        for index, scene in enumerate(scenes):
+            scene["pairs"] = args.n // len(scenes) + (index < args.n % len(scenes))
+    return Plan(scenes, skipped)
+
+
+def job_params(args, plan: Plan) -> dict:
+    from ..blendswap.sampling import PairOptions
+
+    if args.pairs_per_unit < 1 or args.pairs_per_scene < 1:
+        raise InputError(f"--pairs-per-unit ({args.pairs_per_unit}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
+    try:
+        render = RenderSettings(samples=args.samples, max_bounces=args.bounces,
+                                diffuse_bounces=min(args.bounces, 2), glossy_bounces=min(args.bounces, 2),
+                                denoise=args.denoise, normals=args.normals, clip_start=args.clip_start)
+        cameras = {field.name: getattr(args, field.name) for field in dataclasses.fields(PairOptions)}
+        PairOptions(**cameras)
+    except (TypeError, ValueError) as error:
+        raise InputError(f"bad option: {error}") from error
+    blocks = [{"scene": index, "first": first, "pairs": min(args.pairs_per_unit, scene["pairs"] - first)}
+              for index, scene in enumerate(plan.scenes) for first in range(0, scene["pairs"], args.pairs_per_unit)]
+    return {
+        "seed": args.seed,
+        "size": list(args.size),
+        "depth2": args.depth2,
+        "keep_scene_settings": args.scene_settings,
+        "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
+        "cameras": cameras,
+        "scenes": [{key: s[key] for key in ("file", "annotation_file", "annotation")} for s in plan.scenes],
+        "blocks": blocks,
+    }
+
+
+def job(params: dict, samples_per_shard: int, pairs_per_unit: int):
+    from render.blendswap import blendswap_unit
+
+    from ..executors import Job
+
+    names = [params["scenes"][b["scene"]]["annotation"]["name"] for b in params["blocks"]]
+    return Job(
+        name="blendswap",
+        split="train",
+        num_units=len(params["blocks"]),
+        units_per_shard=common.units_per_shard(samples_per_shard, pairs_per_unit),
+        unit_fn=blendswap_unit,
+        params=params,
+        unit_names=[f"{name}:{block['first']}" for name, block in zip(names, params["blocks"])],
+        progress_counters=("pairs",),
+    )
+
+
+def run(args) -> int:
+    if importlib.util.find_spec("bpy") is None:
+        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
+    plan = plan_scenes(args)
+    params = job_params(args, plan)
+    print(f"{len(plan.scenes)} scenes, {sum(b['pairs'] for b in params['blocks'])} pairs in {len(params['blocks'])} units"
+          + (f"; {len(plan.skipped)} annotations skipped" if plan.skipped else ""))
+    report = common.run_with_executor(job(params, args.samples_per_shard, args.pairs_per_unit), args,
+                                      units_per_worker=UNITS_PER_WORKER)
+    for line in plan.skipped:
+        print(f"  skipped: {line}")
+    return 1 if report.failed_units else 0

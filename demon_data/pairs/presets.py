@@ -2,10 +2,20 @@
 
 ``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2,
 photo-consistency error (after a per-pair gain correction for auto-exposure) below a
-threshold; candidates within a frame window of each reference frame. Added here: view 1 needs valid depth on at least half its pixels
-(visibility is measured over pixels with depth, so a nearly empty depth map would
-otherwise pass), and at most ``max_partners`` pairs per reference, drawn at random among
-the survivors so that a reference does not flood the set with near-duplicates.
+threshold; candidates within a frame window of each reference frame. Added here: view 1
+needs valid depth on at least half its pixels (visibility is measured over pixels with
+depth, so a nearly empty depth map would otherwise pass), and at most ``max_partners``
+pairs per reference, drawn at random among the survivors so that a reference does not
+flood the set with near-duplicates.
+
+Both presets measure the depth and image criteria on the centre pixel of every 3 x 3 block
+of view 1 (``check_stride``), each projected exactly into the full view 2: on 640 x 480
+videos this is 7 times faster and changes visibility by at most 0.002 and the photo error
+by at most 0.0004 against every pixel (``check_stride=1``).
+
+The released script divides its consistent-ratio count by all pixels (70 % of all pixels
+consistent), which this preset follows; its nearest-pixel lookup rounds coordinates whose
+pixel centres lie at +0.5, half a pixel off, which the shared geometry does not copy.
 
 ``released-code`` (lmb-freiburg/demon, ``generate_sun3d_train_datasets.py``): sharp frames
 only (variance of the Laplacian, non-maximum suppression over 30 frames); for each sharp

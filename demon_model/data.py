@@ -17,6 +17,7 @@ import torch
 from webdataset import tariterators
 
 from demon_data import geometry
+from demon_data.errors import InputError
 from demon_data.sample import PairSample
 from demon_data.shards import reader
 
@@ -188,8 +189,12 @@ def train_loader(stream: TrainStream, workers: int) -> torch.utils.data.DataLoad
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    w, h = (int(v) for v in text.lower().split("x"))
-    if w % 32 or h % 32:
-        raise ValueError(f"size {text}: width and height must be multiples of 32")
+    """``WxH`` with both multiples of 32 (the encoders halve the size five times)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size {text}: expected WxH, e.g. 256x192") from None
+    if w <= 0 or h <= 0 or w % 32 or h % 32:
+        raise InputError(f"--size {text}: width and height must be positive multiples of 32")
     return w, h
 

@@ -24,6 +24,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from demon_data import geometry
+from demon_data.errors import InputError
 from demon_data.shards import reader
 from demon_model import baseline, checkpoint, data, metrics, targets
 from demon_model.networks import DeMoN, Inputs
@@ -155,6 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
+    try:
+        run(args)
+    except InputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+
+
+def run(args) -> None:
     if not Path(args.checkpoint).is_file():
         sys.exit(f"error: {args.checkpoint}: no such checkpoint")
     device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available() else

@@ -21,6 +21,7 @@ import torch
 from PIL import Image
 
 from demon_data import codecs, geometry
+from demon_data.errors import InputError
 from demon_data.geometry import np as gnp
 from demon_model import checkpoint, data
 from demon_model.networks import Inputs
@@ -107,7 +108,11 @@ def main(argv: list[str] | None = None) -> None:
     if image1.shape != image2.shape:
         sys.exit(f"error: {args.image2}: size {image2.shape[1]}x{image2.shape[0]} differs from {args.image1}")
     K = parse_K(args.K, image1.shape[1], image1.shape[0])
-    result = run_pair(model, image1, image2, K, data.parse_size(args.size or config["size"]), args.iterations)
+    try:
+        size = data.parse_size(args.size or config["size"])
+    except InputError as error:
+        sys.exit(f"error: {error}")
+    result = run_pair(model, image1, image2, K, size, args.iterations)
     write_outputs(result, Path(args.out))
     print(f"wrote depth.exr, depth.png, motion.json, points.ply to {args.out}", file=sys.stderr)
 

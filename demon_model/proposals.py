@@ -3,10 +3,13 @@
 Adapters between the network's parametrisation (inverse depth, normalised flow,
 angle-axis rotation, normalised intrinsics) and the shared camera math in
 ``demon_data.geometry``, which does the actual warping, flow-from-depth and triangulation.
-Everything returned here is detached: no gradient flows back into earlier predictions.
+Everything returned here is detached: no gradient flows back into earlier predictions,
+and computed in float32 even inside a mixed-precision region (pixel coordinates need it).
 """
 
 from __future__ import annotations
+
+import functools
 
 import torch
 
@@ -46,7 +49,18 @@ def warp_normalized(image, flow) -> torch.Tensor:
     return geometry.warp(image, geometry.denormalize_flow(flow))
 
 
-@torch.no_grad()
+def _exact(fn):
+    """Run without gradients and without autocast."""
+
+    @functools.wraps(fn)
+    def wrapper(x, *args):
+        with torch.no_grad(), torch.autocast(x.image1.device.type, enabled=False):
+            return fn(x, *args)
+
+    return wrapper
+
+
+@_exact
 def flow_extra(x, prev: dict) -> torch.Tensor:
     """Iterative flow net inputs: image 2 warped by the flow from the previous depth and
     motion, that flow, the previous inverse depth and normals (B,9,h,w)."""
@@ -56,7 +70,7 @@ def flow_extra(x, prev: dict) -> torch.Tensor:
     return torch.cat([warp_normalized(image2, flow.to(image2.dtype)), flow, inv_depth[:, None], prev["normals"].float()], 1)
 
 
-@torch.no_grad()
+@_exact
 def depth_motion_extra(x, flow_out: dict, prev: dict | None = None) -> torch.Tensor:
     """Depth-motion net inputs: image 2 warped by the flow, flow and confidence, and for
     the iterative net the inverse depth from that flow and the previous motion."""

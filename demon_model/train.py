@@ -21,6 +21,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from demon_data.errors import InputError
 from demon_model import checkpoint, data
 from demon_model.networks import DeMoN, Inputs, count_parameters
 from demon_model.runlog import RunLog
@@ -54,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shuffle-buffer", type=int, default=64)
     p.add_argument("--no-augment", action="store_true", help="no 180-degree rotation / mirroring")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--log-every", type=int, default=10)
+    p.add_argument("--log-every", type=int, default=10, help="log the mean losses of every N steps")
     p.add_argument("--checkpoint-every", type=int, default=500)
     p.add_argument("--val-every", type=int, default=0, help="validate every N steps (0: only at the end)")
     p.add_argument("--val-samples", type=int, default=64)
@@ -167,13 +168,13 @@ class Trainer:
         if mine is not None:  # same world size: every rank continues exactly where it stopped
             checkpoint.set_rng_state(mine["rng"])
             self.positions = mine["positions"]
-            self.step_module.feedback.load_state_dict(mine["feedback"])
+            self.step_module.feedback.load_state_dict(_move(mine["feedback"], self.device))
         else:
             print(f"note: {path} was written by {len(ranks)} processes; data streams restart", file=sys.stderr)
 
     def save(self) -> None:
         mine = {"rng": checkpoint.rng_state(), "positions": dict(self.positions),
-                "feedback": _to_cpu(self.step_module.feedback.state_dict())}
+                "feedback": _move(self.step_module.feedback.state_dict(), torch.device("cpu"))}
         ranks = gather(mine, self.world)
         if self.rank == 0:
             checkpoint.save(self.out / "last.pt", {
@@ -210,20 +211,21 @@ class Trainer:
             print(f"DeMoN width {args.width}: {count_parameters(self.model):,} parameters; stage {args.stage}; "
                   f"{self.world} process(es) x batch {args.batch_size} on {self.device}", file=sys.stderr)
         bar = tqdm(total=args.steps, initial=self.step, unit="step", disable=self.rank != 0, dynamic_ncols=True)
-        window_start, window_steps = time.perf_counter(), 0
+        window_start, window_steps, sums = time.perf_counter(), 0, {}
         for batch in loader if self.step < args.steps else ():
             sid, consumed = batch.pop("stream")
             self.positions[sid] = consumed
             losses = self.train_step(batch)
+            sums = {k: sums.get(k, 0.0) + v.detach() for k, v in losses.items()}
             self.step += 1
             window_steps += 1
             bar.update(1)
             last = self.step >= args.steps
             if self.step % args.log_every == 0 or last:
-                values = mean_over_ranks(losses, self.world)
+                values = mean_over_ranks({k: v / window_steps for k, v in sums.items()}, self.world)
                 elapsed = time.perf_counter() - window_start
                 rate = window_steps * args.batch_size * self.world / max(elapsed, 1e-9)
-                window_start, window_steps = time.perf_counter(), 0
+                window_start, window_steps, sums = time.perf_counter(), 0, {}
                 if self.rank == 0:
                     self.log.write("train", self.step, {**values, "lr": self.scheduler.get_last_lr()[0],
                                                         "samples_per_s": rate})
@@ -253,24 +255,30 @@ class Trainer:
         self.log.write("val", self.step, summary)
 
 
-def _to_cpu(tree):
+def _move(tree, device):
+    """Tensors (also inside Inputs, dicts, lists and tuples) moved to ``device``."""
     if isinstance(tree, dict):
-        return {k: _to_cpu(v) for k, v in tree.items()}
+        return {k: _move(v, device) for k, v in tree.items()}
     if isinstance(tree, (list, tuple)):
-        return type(tree)(_to_cpu(v) for v in tree)
-    if hasattr(tree, "image1") and hasattr(tree, "K"):  # Inputs
-        return type(tree)(*(t.cpu() for t in (tree.image1, tree.image2, tree.K)))
-    return tree.cpu() if torch.is_tensor(tree) else tree
+        return type(tree)(_move(v, device) for v in tree)
+    if isinstance(tree, Inputs):
+        return Inputs(*(t.to(device) for t in (tree.image1, tree.image2, tree.K)))
+    return tree.to(device) if torch.is_tensor(tree) else tree
 
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
-    trainer = Trainer(args)
     try:
-        trainer.run()
-    finally:
-        if trainer.world > 1:
-            dist.destroy_process_group()
+        data.parse_size(args.size)
+        trainer = Trainer(args)
+        try:
+            trainer.run()
+        finally:
+            if trainer.world > 1:
+                dist.destroy_process_group()
+    except InputError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
 
 
 if __name__ == "__main__":

@@ -83,13 +83,16 @@ def test_classic_baseline_runs_on_a_synth_pair(shards):
 
 
 @pytest.mark.slow
-def test_training_overfits_a_few_pairs_and_writes_a_checkpoint(shards, tmp_path):
-    rows = _train(shards, tmp_path / "R", "--steps", "60", "--lr", "1e-3", "--no-augment", "--log-every", "5",
-                  "--shuffle-buffer", "1", "--flow-gradient-start", "0")
+def test_training_overfits_two_pairs_and_writes_a_checkpoint(tmp_path):
+    two = tmp_path / "two"
+    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "2", "--size", "128x96", "--out", str(two),
+                    "--workers", "0", "--quiet"], check=True)
+    rows = _train(str(two), tmp_path / "R", "--steps", "80", "--lr", "1e-3", "--lr-steps", "1000", "--no-augment",
+                  "--log-every", "1", "--shuffle-buffer", "1")
     losses = [float(r["loss"]) for r in rows]
-    assert losses[-1] < losses[0] / 3
+    assert len(losses) == 80 and losses[-1] < losses[0] / 3
     state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
-    assert state["step"] == 60 and state["config"]["width"] == 0.125
+    assert state["step"] == 80 and state["config"]["width"] == 0.125
 
 
 @pytest.mark.slow

@@ -5,7 +5,6 @@ import os
 import cv2
 import numpy as np
 import pytest
-import torch
 
 from demon_data import geometry
 from demon_data.geometry import np as gnp

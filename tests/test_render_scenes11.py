@@ -52,6 +52,26 @@ def test_tiny_run_writes_samples_and_resumes(tmp_path):
     assert _shards(out)[0] == shards
 
 
+def test_assets_and_image_textures_render(tmp_path):
+    import trimesh
+    from PIL import Image
+
+    assets = tmp_path / "shapenet" / "02691156" / "plane1" / "models"
+    assets.mkdir(parents=True)
+    trimesh.creation.annulus(0.3, 1.0, 0.4).export(assets / "model_normalized.obj")
+    textures = tmp_path / "textures"
+    textures.mkdir()
+    checker = (np.indices((32, 32)).sum(0) // 8 % 2 * 200 + 30).astype(np.uint8)
+    Image.fromarray(np.stack([checker, checker[::-1], checker.T], -1)).save(textures / "checker.png")
+    out = tmp_path / "assets"
+    assert _run(out, "--n", "2", "--assets", str(tmp_path / "shapenet"), "--textures", str(textures),
+                "--asset-fraction", "1", "--image-fraction", "1", "--workers", "0", *TINY) == 0
+    samples = list(iter_pair_samples(str(out)))
+    assert len(samples) == 2 and all(s.image1.std() > 5 for s in samples)
+    scene = samples[0].generator["scene"]
+    assert all(name.endswith("02691156-plane1") for name in scene["objects"][1:])
+
+
 def test_bad_inputs_exit_with_one_line(tmp_path, capsys):
     assert _run(tmp_path / "x", "--n", "2", "--assets", str(tmp_path / "missing"), *TINY) == 2
     assert "missing" in capsys.readouterr().err

@@ -48,6 +48,6 @@ def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[Sample
 
     view = None
     if pairs:
-        view = render_view(scene.state, pairs[0].camera1, RenderSettings(samples=samples, max_bounces=3,
+        view = render_view(scene.state, pairs[0].camera1, RenderSettings(samples=samples, max_bounces=3, denoise=True,
                                                                           diffuse_bounces=2), annotation.overrides)
     return write_preview(path, scene.space, annotation, pairs, view)

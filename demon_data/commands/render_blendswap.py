@@ -12,6 +12,7 @@ annotation or file is bad is skipped with its reason (a run of one scene stops w
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import importlib.util
 from pathlib import Path
@@ -52,7 +53,8 @@ def register(subparsers) -> None:
     defaults = RenderSettings()
     render.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel (default 16)")
     render.add_argument("--bounces", type=int, default=3, help="Cycles maximum light bounces (default 3)")
-    render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on the renders")
+    render.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=True,
+                        help="run OpenImageDenoise on the renders (default: on; interiors lit by lamps are noisy at 16 samples)")
     render.add_argument("--scene-settings", action="store_true",
                         help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
                              "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")

@@ -101,6 +101,14 @@ def test_sun3d_bad_input(tmp_path):
         handle.write(b"not a png")
     with pytest.raises(FrameError, match=os.path.basename(depth_file)):
         seq.load(seq.frames[1])
+    jpeg = seq.frames[3].image_path  # OpenCV alone would decode the first half silently
+    with open(jpeg, "rb") as handle:
+        data = handle.read()
+    with open(jpeg, "wb") as handle:
+        handle.write(data[: len(data) // 2])
+    with pytest.raises(FrameError, match=os.path.basename(jpeg)) as error:
+        seq.load(seq.frames[3])
+    assert error.value.reason == "image unreadable"
     np.savetxt(ext, rows[:-3])
     with pytest.raises(SequenceError, match="5 poses for 6 images") as error:
         sun3d.read_sequence(str(tmp_path), "x/y")

@@ -201,6 +201,9 @@ def choose_sequences(args, source: str) -> list[str]:
         raise InputError(f"{args.root}: not a folder")
     found = module.list_sequences(str(args.root))
     names = _names_from(args.sequences) or found
+    if not names:
+        layout = "{location}/{sequence}/image/" if source == "sun3d" else "{sequence}/rgb.txt"
+        raise InputError(f"{args.root}: no sequences found ({layout})")
     if source == "tum":  # lists may use the short names (fr1_desk) of the folders
         folders = {tum.short_name(folder): folder for folder in found}
         names = [folders.get(name, name) for name in names]

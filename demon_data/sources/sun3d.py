@@ -135,7 +135,7 @@ def read_sequence(root: str, name: str, depth_dir: str | None = None,
     depth_times = np.array([parse_name(f)[1] for f in depths], dtype=np.float64) * TIMESTAMP_UNIT
     order = np.argsort(depth_times, kind="stable")
     nearest = order[nearest_index(depth_times[order], image_times)]
-    first = cv2.imread(os.path.join(image_dir, images[0]), cv2.IMREAD_COLOR)
+    first = read_jpeg(os.path.join(image_dir, images[0]))
     if first is None:
         raise _sequence_error("image unreadable", os.path.join(image_dir, images[0]), "cannot decode")
     size = (first.shape[1], first.shape[0])
@@ -164,6 +164,22 @@ def _frames(image_dir, depth_folder, images, depths, image_times, depth_times, n
     return frames
 
 
+def read_jpeg(path: str) -> np.ndarray | None:
+    """BGR pixels of a complete JPEG, None if unreadable or truncated.
+
+    OpenCV decodes a truncated JPEG partially (grey below the cut) without an error, so the
+    end-of-image marker is checked first.
+    """
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except OSError:
+        return None
+    if data.rstrip(b"\x00")[-2:] != b"\xff\xd9":
+        return None
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+
+
 class _Loader:
     """Picklable frame decoder: JPEG to RGB, depth PNG to metres."""
 
@@ -171,7 +187,7 @@ class _Loader:
         self.size = size
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        bgr = cv2.imread(frame.image_path, cv2.IMREAD_COLOR)
+        bgr = read_jpeg(frame.image_path)
         if bgr is None or (bgr.shape[1], bgr.shape[0]) != self.size:
             raise FrameError("image unreadable", f"{frame.image_path}: cannot decode a "
                              f"{self.size[0]}x{self.size[1]} image")

@@ -19,7 +19,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
+import scipy.optimize
 
 from demon_data.geometry import np as geometry
 
@@ -74,7 +74,7 @@ class CameraSampler:
     def __post_init__(self):
         self.mesh = self.scene.world_mesh()
         self.caster = raycast.intersector(self.mesh)
-        self.proximity = trimesh.proximity.ProximityQuery(self.mesh)
+        self.directions = raycast.sphere_directions()
         self.K = geometry.demon_intrinsics(self.width, self.height)
         self.check_K = geometry.demon_intrinsics(self.options.check_width, self.options.check_height)
         objects = self.scene.face_objects()
@@ -135,7 +135,7 @@ class CameraSampler:
         """The check-resolution ray cast of a valid view, or None (reason counted)."""
         o = self.options
         centre = geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
-        if self.proximity.on_surface(centre[None])[1][0] < o.clearance:
+        if raycast.clearance(self.caster, centre, self.directions) < o.clearance:
             self.rejections["too_close"] += 1
             return None
         cast = raycast.cast(self.caster, camera, o.check_width, o.check_height)
@@ -180,22 +180,22 @@ class CameraSampler:
             float(np.isinf(view2.depth).mean()),
         )
 
-    def _baseline_for(self, depth1, camera1, r2, centre1, direction, angle, steps=24):
-        """The baseline along ``direction`` whose median triangulation angle is ``angle`` (bisection)."""
+    def _baseline_for(self, depth1, camera1, r2, centre1, direction, angle):
+        """The baseline along ``direction`` whose median triangulation angle is ``angle``.
 
-        def triangulation(baseline):
+        The angle grows with the baseline until the camera passes the points, so a root
+        bracketed in ``[0, 2 * median depth]`` is found with Brent's method.
+        """
+
+        def excess(baseline):
             t2 = -r2 @ (centre1 + baseline * direction)
             r12, t12 = geometry.relative_motion(camera1.R, camera1.t, r2, t2)
-            return float(geometry.median_triangulation_angle(depth1, self.check_K, r12, t12))
+            return float(geometry.median_triangulation_angle(depth1, self.check_K, r12, t12)) - angle
 
-        finite = depth1[np.isfinite(depth1)]
-        low, high = 0.0, 2.0 * float(np.median(finite))
-        if triangulation(high) < angle:
+        high = 2.0 * float(np.median(depth1[np.isfinite(depth1)]))
+        if excess(high) < 0:
             return None
-        for _ in range(steps):
-            middle = (low + high) / 2
-            low, high = (middle, high) if triangulation(middle) < angle else (low, middle)
-        return (low + high) / 2
+        return scipy.optimize.brentq(excess, 0.0, high, xtol=1e-6 * high)
 
 
 def _gamma(rng, mean, sd):

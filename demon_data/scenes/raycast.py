@@ -63,3 +63,26 @@ def cast(caster, camera: Camera, width: int | None = None, height: int | None = 
     triangle[ray_index] = triangle_index
     shape = (height, width)
     return RayCast(depth.reshape(shape), back.reshape(shape), distance.reshape(shape), triangle.reshape(shape))
+
+
+def sphere_directions(count: int = 256) -> np.ndarray:
+    """``count`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    index = np.arange(count) + 0.5
+    z = 1 - 2 * index / count
+    angle = np.pi * (1 + 5**0.5) * index
+    radius = np.sqrt(1 - z * z)
+    return np.stack([radius * np.cos(angle), radius * np.sin(angle), z], 1)
+
+
+def clearance(caster, point, directions: np.ndarray) -> float:
+    """Distance from ``point`` to the nearest surface hit along ``directions`` (+inf if none).
+
+    With 256 directions a surface is missed only if it is smaller than about a seventh of
+    its distance, which is what a camera-placement check needs, at a fraction of the cost
+    of an exact closest-point query.
+    """
+    origins = np.broadcast_to(np.asarray(point, float), directions.shape)
+    locations, _, _ = caster.intersects_location(origins, directions, multiple_hits=False)
+    if len(locations) == 0:
+        return float("inf")
+    return float(np.linalg.norm(locations - point, axis=1).min())

@@ -1,7 +1,13 @@
-"""What the fault tests compare: shard bytes, manifest entries, leftovers."""
+"""The fault tests' inputs and what they compare: shard bytes, manifest entries, leftovers."""
 
 import json
 from pathlib import Path
+
+import numpy as np
+
+from demon_data.cli import main
+
+SMALL = ["--workers", "0", "--quiet"]
 
 
 def tars(directory: Path) -> dict[str, bytes]:
@@ -23,3 +29,25 @@ def same_output(a: Path, b: Path) -> bool:
     """Byte-identical shards and manifest shard entries, complete manifests, no leftovers."""
     complete = all(json.loads((Path(d) / "manifest.json").read_text())["complete"] for d in (a, b))
     return complete and tars(a) == tars(b) and shard_entries(a) == shard_entries(b) and not leftovers(a) + leftovers(b)
+
+
+def make_inputs(base: Path) -> Path:
+    """Small valid inputs under ``base``: synth shards (2 shards), a SUN3D root and a TUM root
+    with two 12-frame 64x48 room videos each, two DeMoN h5 files of three groups."""
+    from demon_data.sources import sun3d, synthetic, tum
+    from test_h5_format import make_view, write_demon_file
+
+    assert main(["synth", "--n", "8", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
+                 "--out", str(base / "shards"), *SMALL]) == 0
+    for seed, name in enumerate(("room/take", "hall/take")):
+        K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=seed)
+        sun3d.write_sequence(str(base / "sun3d"), name, images, depths, K, R, t)
+    K_fr3 = tum.camera_matrix("fr3", (64, 48))
+    for seed, name in enumerate(("rgbd_dataset_freiburg3_office", "rgbd_dataset_freiburg3_desk"), start=2):
+        K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=seed, K=K_fr3)
+        tum.write_sequence(str(base / "tum"), name, images, depths, R, t)
+    rng = np.random.default_rng(0)
+    for name in ("sun3d_train.h5", "rgbd_train.h5"):
+        write_demon_file(str(base / name), {
+            f"scene_{k}-000{k}": ([make_view(rng), make_view(rng)], [0, 1, 1, 0], "camera_z") for k in range(3)})
+    return base

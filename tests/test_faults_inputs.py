@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 from demon_data.cli import main
+from faults import SMALL, make_inputs
 
-SMALL = ["--workers", "0", "--quiet"]
 FILTER = [*SMALL, "--size", "64x48", "--stride", "3", "--window", "8"]
 
 
@@ -41,18 +41,7 @@ def _run(argv) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    """One small valid input per reader."""
-    from demon_data.sources import sun3d, synthetic, tum
-
-    base = tmp_path_factory.mktemp("inputs")
-    assert main(["synth", "--n", "8", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
-                 "--out", str(base / "shards"), *SMALL]) == 0
-    K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=0)
-    sun3d.write_sequence(str(base / "sun3d"), "room/take", images, depths, K, R, t)
-    K_fr3 = tum.camera_matrix("fr3", (64, 48))
-    K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=1, K=K_fr3)
-    tum.write_sequence(str(base / "tum"), "rgbd_dataset_freiburg3_office", images, depths, R, t)
-    return base
+    return make_inputs(tmp_path_factory.mktemp("inputs"))
 
 
 def _copy(inputs: Path, tmp_path: Path, name: str) -> Path:

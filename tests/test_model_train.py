@@ -121,7 +121,10 @@ def test_two_process_gloo_ddp_takes_two_steps(shards, tmp_path):
 
 @pytest.mark.slow
 def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
-    _train(shards, tmp_path / "R", "--steps", "2")
+    _train(shards, tmp_path / "R", "--steps", "2", "--val-shards", shards, "--val-samples", "2")
+    with open(tmp_path / "R" / "val.csv") as f:
+        val = list(csv.DictReader(f))
+    assert val[0]["step"] == "2" and float(val[0]["pairs"]) == 2 and float(val[0]["l1_inv"]) >= 0
     ckpt = tmp_path / "R" / "last.pt"
     out = subprocess.run([PY, "-m", "demon_model.evaluate", "--checkpoint", str(ckpt), "--shards", shards,
                           "--limit", "3", "--csv", str(tmp_path / "eval.csv")], check=True, capture_output=True,
@@ -151,3 +154,12 @@ def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
 
     cloud = trimesh.load(tmp_path / "P" / "points.ply")
     assert len(cloud.vertices) > 0 and np.isfinite(cloud.vertices).all()
+
+
+@pytest.mark.slow
+def test_mixed_precision_and_later_stages_run(shards, tmp_path):
+    _train(shards, tmp_path / "J", "--steps", "1", "--amp", "bf16")
+    rows = _train(shards, tmp_path / "I", "--steps", "2", "--stage", "iterative", "--init", str(tmp_path / "J" / "last.pt"))
+    assert "dm2/depth" in rows[0] and "dm1/depth" not in rows[0]
+    state = torch.load(tmp_path / "I" / "last.pt", weights_only=False)
+    assert len(state["ranks"][0]["feedback"]["chunks"]) == 2

@@ -35,8 +35,14 @@ def _timed(timings: dict, stage: str):
 
 
 def worker_threads() -> int:
-    """Render threads: the executor's per-worker count, else every core (in-process runs)."""
-    return int(os.environ.get("DEMON_WORKER_THREADS", 0)) or len(os.sched_getaffinity(0))
+    """Render threads: the executor's per-worker count, else every core (in-process runs).
+
+    Mesa's software OpenGL (Workbench) reads its own thread count when Blender first opens
+    a context; it gets the same number.
+    """
+    threads = int(os.environ.get("DEMON_WORKER_THREADS", 0)) or len(os.sched_getaffinity(0))
+    os.environ.setdefault("LP_NUM_THREADS", str(threads))
+    return threads
 
 
 def pairs_in_unit(params: dict, unit: int) -> int:

@@ -142,7 +142,7 @@ def render_views(
         path = directory / f"view{index:03d}.exr"
         scene.render.filepath = str(path)
         start = time.perf_counter()
-        with _silenced():
+        with silenced():
             bpy.ops.render.render(write_still=True)
         if timings is not None:
             timings["render"] = timings.get("render", 0.0) + time.perf_counter() - start
@@ -151,7 +151,7 @@ def render_views(
 
 
 @contextmanager
-def _silenced():
+def silenced():
     """Keep Blender's per-render log lines (and Mesa's EGL chatter) off the terminal.
 
     Errors still arrive as Python exceptions from ``bpy.ops``.

@@ -28,7 +28,8 @@ if "bpy" not in sys.modules:
 
 
 @contextmanager
-def _timed(timings: dict, stage: str):
+def timed(timings: dict, stage: str):
+    """Add the seconds spent in the block to ``timings[stage]``."""
     start = time.perf_counter()
     yield
     timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - start
@@ -71,13 +72,13 @@ def scenes11_unit(params: dict, unit: int):
     from demon_data.scenes import RenderSettings
 
     timings: dict[str, float] = {}
-    with _timed(timings, "sample"):
+    with timed(timings, "sample"):
         scene, sampler, pairs = sample_unit(params, unit)
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
     cameras = [c for p in pairs for c in (p.camera1, p.camera2)]
     views = render_description(scene, cameras, settings, timings) if cameras else []
     records = []
-    with _timed(timings, "encode"):
+    with timed(timings, "encode"):
         for index, pair in enumerate(pairs):
             sample = pair_sample(params, unit, index, scene, pair, views[2 * index], views[2 * index + 1])
             records.append(sample.encode())
@@ -89,13 +90,13 @@ def render_description(scene, cameras, settings, timings: dict) -> list:
     """Build ``scene`` in Blender, render ``cameras`` and read the views back."""
     from render import blender_render, blender_state, exr
 
-    with _timed(timings, "build"):
+    with timed(timings, "build"):
         state = blender_state.build_scene(scene)
         blender_render.configure(state, settings, cameras[0].width, cameras[0].height)
     scratch = "/dev/shm" if Path("/dev/shm").is_dir() else None
     with tempfile.TemporaryDirectory(prefix="demon-render-", dir=scratch) as directory:
         paths = blender_render.render_views(state, cameras, settings, directory, timings)
-        with _timed(timings, "readback"):
+        with timed(timings, "readback"):
             return [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
 
 

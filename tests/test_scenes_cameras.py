@@ -35,6 +35,7 @@ def _within(values, mean, sd, sigmas=4.0):
     assert abs(s - sd) < sigmas * error_sd, (s, sd, error_sd)
 
 
+@pytest.mark.slow
 def test_default_pairs_reproduce_table_1_for_scenes11():
     """300 pairs in 25 scenes, re-measured with a finer, independent ray cast (128 x 96).
 

@@ -7,7 +7,7 @@ from PIL import Image
 
 from demon_data.errors import InputError
 from demon_data.scenes.assets import find_assets, load_asset
-from demon_data.scenes.scenes11 import SceneOptions, find_textures, sample_scene
+from demon_data.scenes.scenes11 import SceneOptions, check_textures, find_textures, sample_scene
 from demon_data.scenes.shapes import SHAPES
 
 
@@ -74,3 +74,6 @@ def test_bad_asset_input_names_the_file(tmp_path):
         load_asset(str(broken))
     with pytest.raises(InputError, match="not a directory"):
         find_textures(tmp_path / "missing")
+    (tmp_path / "wood.jpg").write_bytes(b"\xff\xd8\xff garbage")
+    with pytest.raises(InputError, match="wood.jpg"):
+        check_textures(find_textures(tmp_path))

@@ -117,8 +117,10 @@ def run(args) -> int:
 
         print(f"assets: {len(find_assets(params['assets']))} meshes under {params['assets']}")
     if params["textures"]:
-        from ..scenes.scenes11 import find_textures
+        from ..scenes.scenes11 import check_textures, find_textures
 
-        print(f"textures: {len(find_textures(params['textures']))} images under {params['textures']}")
+        textures = find_textures(params["textures"])
+        check_textures(textures)
+        print(f"textures: {len(textures)} images under {params['textures']}")
     report = common.run_with_executor(job(params, args.samples_per_shard), args, units_per_worker=SCENES_PER_WORKER)
     return 1 if report.failed_units else 0

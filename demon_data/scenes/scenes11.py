@@ -19,7 +19,7 @@ from .description import Material, MeshObject, SceneDescription, Sun, World
 from .shapes import SHAPES
 
 PROCEDURAL_PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".bmp")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 
 @dataclass
@@ -59,6 +59,23 @@ def find_textures(directory) -> list[Path]:
     if not files:
         raise InputError(f"{root}: no image files ({', '.join(IMAGE_SUFFIXES)}) found")
     return files
+
+
+def check_textures(files) -> None:
+    """Decode every texture once, so that a broken file stops the run with its name.
+
+    (Blender would otherwise render it as a placeholder and carry on.)
+    """
+    from PIL import Image
+
+    from demon_data.errors import InputError
+
+    for path in files:
+        try:
+            with Image.open(path) as image:
+                image.load()
+        except Exception as error:  # Pillow raises several types for broken files
+            raise InputError(f"{path}: cannot decode texture image ({error})") from error
 
 
 def _colour(rng) -> tuple[float, float, float]:

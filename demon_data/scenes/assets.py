@@ -22,8 +22,12 @@ SHAPENET_MODEL = "models/model_normalized.obj"
 _Y_UP_TO_Z_UP = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
 
 
-def find_assets(directory) -> list[Path]:
-    """Sorted mesh files under ``directory`` (ShapeNet's normalised models where present)."""
+@functools.lru_cache(maxsize=4)
+def find_assets(directory) -> tuple[Path, ...]:
+    """Sorted mesh files under ``directory`` (ShapeNet's normalised models where present).
+
+    Cached per process: every scene of a worker draws from the same listing.
+    """
     root = Path(directory)
     if not root.is_dir():
         raise InputError(f"{root}: --assets is not a directory")
@@ -31,7 +35,7 @@ def find_assets(directory) -> list[Path]:
     files = shapenet or sorted(p for p in root.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file())
     if not files:
         raise InputError(f"{root}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
-    return files
+    return tuple(files)
 
 
 def asset_name(path: Path, root) -> str:

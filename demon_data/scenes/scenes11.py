@@ -8,6 +8,7 @@ Every distribution here is a field of :class:`SceneOptions`, recorded with each 
 from __future__ import annotations
 
 import colorsys
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +49,9 @@ class SceneOptions:
     sky_strength_max: float = 1.0
 
 
-def find_textures(directory) -> list[Path]:
-    """Sorted image files under ``directory``."""
+@functools.lru_cache(maxsize=4)
+def find_textures(directory) -> tuple[Path, ...]:
+    """Sorted image files under ``directory`` (cached per process)."""
     from demon_data.errors import InputError
 
     root = Path(directory)
@@ -58,7 +60,7 @@ def find_textures(directory) -> list[Path]:
     files = sorted(p for p in root.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
     if not files:
         raise InputError(f"{root}: no image files ({', '.join(IMAGE_SUFFIXES)}) found")
-    return files
+    return tuple(files)
 
 
 def check_textures(files) -> None:

@@ -34,10 +34,6 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     render.use_persistent_data = False
     render.film_transparent = False
     render.filter_size = settings.pixel_filter_width
-    scene.view_settings.view_transform = settings.view_transform
-    scene.view_settings.look = "None"
-    scene.view_settings.exposure = 0.0
-    scene.view_settings.gamma = 1.0
     if settings.engine == "cycles":
         cycles = scene.cycles
         cycles.device = "CPU"

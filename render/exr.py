@@ -1,7 +1,7 @@
 """Read a rendered multilayer EXR back in the sample conventions (numpy, no bpy).
 
-- colour: linear ``Combined`` encoded with the sRGB transfer function to 8 bits (the
-  backend renders with the "Standard" view transform, which is exactly that);
+- colour: the scene-linear ``Combined`` pass (EXR files skip Blender's view transform)
+  encoded with the sRGB transfer function to 8 bits, as Blender's "Standard" view would;
 - depth: the planar Z pass; the background sentinel (about 1e10) becomes +inf;
 - normals: world-space ``Normal`` rotated into the OpenCV camera frame, unit length,
   flipped to face the camera.

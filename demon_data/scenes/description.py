@@ -135,7 +135,6 @@ class RenderSettings:
     seed: int = 0
     threads: int = 1
     normals: bool = False
-    view_transform: str = "Standard"
     # Camera clipping range (scene units). Nearer than clip_start is invisible; a larger
     # clip_start makes Workbench's depth buffer (but not Cycles' Z) more precise.
     clip_start: float = 0.05

@@ -146,3 +146,17 @@ def test_task_index_defaults_to_the_schedulers_variables():
         resolve_task(None, None, {"JOB_COMPLETION_INDEX": "1"})
     with pytest.raises(InputError, match="outside"):
         resolve_task(4, 4, {})
+
+
+def bad_input_unit(params, unit):
+    if unit == 3:
+        raise InputError(f"{params['file']}: unreadable")
+    return UnitResult(records=[_record(unit, 0)])
+
+
+def test_bad_input_inside_a_unit_stops_the_run_at_once_with_its_error(tmp_path):
+    job = Job("toy", "train", 6, 2, bad_input_unit, {"file": "scene.blend"})
+    with pytest.raises(InputError, match="scene.blend: unreadable"):
+        run_job(job, tmp_path / "out", workers=0, progress=False)
+    assert (tmp_path / "out" / "toy-train-000000.tar").exists()  # finished shards stay
+    assert not list((tmp_path / "out").glob("*.part"))

@@ -3,7 +3,8 @@
 Units are submitted in order to a backend, a bounded number ahead; results are buffered per
 shard, and a shard is written (atomically) as soon as all its units have finished, then the
 manifest is rewritten. A unit that fails is retried once; if it fails again the shard is
-written without it and the hole is recorded, so no later sample moves.
+written without it and the hole is recorded, so no later sample moves. A unit that raises
+:class:`InputError` stops the run at once (shards already written stay valid).
 """
 
 from __future__ import annotations
@@ -168,6 +169,8 @@ def _run_units(backend, job: Job, units: list[int], retries: int):
             unit = pending.pop(future)
             try:
                 yield unit, future.result(), None
+            except InputError:
+                raise  # bad input is the same on every attempt: stop the run with its one-line error
             except Exception as error:
                 attempts[unit] = attempts.get(unit, 0) + 1
                 if attempts[unit] <= retries:

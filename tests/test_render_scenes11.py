@@ -1,5 +1,6 @@
 """The render-scenes11 command: shards, manifest, determinism, resume and input errors."""
 
+import hashlib
 import json
 import pkgutil
 
@@ -79,11 +80,21 @@ def test_bad_inputs_exit_with_one_line(tmp_path, capsys):
     assert "normal" in capsys.readouterr().err
 
 
+def _tar_hashes(out):
+    return {path.name: hashlib.sha256(path.read_bytes()).hexdigest() for path in sorted(out.glob("*.tar"))}
+
+
 @pytest.mark.slow
-def test_worker_count_does_not_change_the_output(tmp_path):
+def test_worker_and_task_counts_do_not_change_the_output(tmp_path):
     assert _run(tmp_path / "inline", "--n", "4", "--seed", "4", "--workers", "0", *TINY) == 0
     assert _run(tmp_path / "pool", "--n", "4", "--seed", "4", "--workers", "2", *TINY) == 0
-    assert _shards(tmp_path / "inline")[0] == _shards(tmp_path / "pool")[0]
+    for task in ("0", "1"):
+        assert _run(tmp_path / "tasks", "--n", "4", "--seed", "4", "--workers", "0", "--num-tasks", "2",
+                    "--task-index", task, *TINY) == 0
+    expected = _tar_hashes(tmp_path / "inline")
+    assert len(expected) == 2
+    assert _tar_hashes(tmp_path / "pool") == expected
+    assert _tar_hashes(tmp_path / "tasks") == expected
 
 
 @pytest.mark.slow

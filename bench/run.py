@@ -1,0 +1,115 @@
+"""The benchmark suite: every stage's benchmark at a size that fits a few minutes, one table.
+
+    .venv/bin/python bench/run.py [--only read,train] [--full] [--markdown]
+
+Each bench/<area>.py has ``measure(quick: bool) -> list[dict]`` returning rows
+``{"stage", "ours", "baseline"}`` (and ``"higher_is_better": False`` where lower wins), the
+baseline measured in the same call. Each module runs in its own process (Blender and torch
+keep global state), and a module that fails or is missing gives a row saying why instead of
+stopping the table. The ratio is ours / baseline, inverted where lower is better, so a ratio
+above 1 always means ours is better.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+#: In table order: data generation, filtering, importing, reading, training.
+MODULES = ("render", "blendswap", "synth", "filter", "import_h5", "read", "train")
+MODULE_SECONDS = 900
+
+
+def _measure_in_this_process(name: str, quick: bool) -> list[dict]:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if not hasattr(module, "measure"):
+        return [{"stage": f"{name}: bench/{name}.py has no measure(quick) yet", "error": True}]
+    return module.measure(quick=quick)
+
+
+def measure(name: str, quick: bool) -> list[dict]:
+    """The rows of bench/<name>.py, measured in a child process."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--child", name] + ([] if quick else ["--full"])
+    start = time.monotonic()
+    try:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=MODULE_SECONDS,
+                                cwd=HERE.parent, env={**os.environ, "PYTHONPATH": str(HERE.parent)})
+    except subprocess.TimeoutExpired:
+        return [{"stage": f"{name}: over {MODULE_SECONDS} s, stopped", "error": True}]
+    lines = [line for line in result.stdout.splitlines() if line.startswith("ROWS ")]
+    if result.returncode or not lines:
+        reason = (result.stderr.strip().splitlines() or ["no output"])[-1][:150]
+        return [{"stage": f"{name}: failed ({reason})", "error": True}]
+    rows = json.loads(lines[-1][5:])
+    print(f"  {name}: {len(rows)} rows in {time.monotonic() - start:.0f} s", file=sys.stderr)
+    return rows
+
+
+def ratio(row: dict) -> float | None:
+    ours, baseline = row.get("ours"), row.get("baseline")
+    if not ours or not baseline:
+        return None
+    return ours / baseline if row.get("higher_is_better", True) else baseline / ours
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{cpu}, {cores} cores, Python {platform.python_version()}, {time.strftime('%Y-%m-%d', time.gmtime())}"
+
+
+def print_table(rows: list[dict], markdown: bool = False) -> None:
+    def cell(value):
+        return "" if value is None else f"{value:.3g}" if abs(value) < 100 else f"{value:.0f}"
+
+    table = [(row["stage"], cell(row.get("ours")), cell(row.get("baseline")),
+              "" if ratio(row) is None else f"{ratio(row):.2f}x") for row in rows]
+    header = ("stage", "ours", "baseline", "ratio")
+    if markdown:
+        print("| " + " | ".join(header) + " |\n|---|---:|---:|---:|")
+        for line in table:
+            print("| " + " | ".join(line) + " |")
+        return
+    width = max(len(header[0]), *(len(line[0]) for line in table))
+    print(f"{header[0]:<{width}}  {header[1]:>9}  {header[2]:>9}  {header[3]:>8}")
+    for line in table:
+        print(f"{line[0]:<{width}}  {line[1]:>9}  {line[2]:>9}  {line[3]:>8}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", default=",".join(MODULES), help=f"comma-separated subset of {', '.join(MODULES)}")
+    parser.add_argument("--full", action="store_true", help="each benchmark's full size (much longer)")
+    parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print("ROWS " + json.dumps(_measure_in_this_process(args.child, quick=not args.full)))
+        return
+    names = [name for name in args.only.split(",") if name]
+    unknown = sorted(set(names) - set(MODULES))
+    if unknown:
+        parser.error(f"unknown benchmark(s): {', '.join(unknown)}")
+    start = time.monotonic()
+    rows = [row for name in names for row in measure(name, quick=not args.full)]
+    print(f"machine: {machine()}; total {time.monotonic() - start:.0f} s")
+    print_table(rows, markdown=args.markdown)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,50 @@
+"""bench/read.py's three layouts hold the same pairs, and bench/run.py's table and ratios."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from conftest import run_cli
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
+    from demon_data.shards.reader import iter_pair_samples
+    from demon_data.sources import demon_h5
+
+    read = _load("read")
+    assert run_cli("synth", "--n", 4, "--size", "64x48", "--pairs-per-scene", 2, "--out", tmp_path / "s",
+                   "--workers", 0, "--quiet") == 0
+    samples = list(iter_pair_samples(str(tmp_path / "s")))
+    read.write_h5(samples, tmp_path / "scenes11_x.h5")
+    read.write_folder(samples, tmp_path / "folder")
+    assert read.read_shards(tmp_path / "s") == read.read_h5(tmp_path / "scenes11_x.h5") == \
+        read.read_folder(tmp_path / "folder") == 4
+    with demon_h5.open_file(str(tmp_path / "scenes11_x.h5")) as h5:
+        from_h5 = [s for g in demon_h5.list_groups(h5) for s in demon_h5.group_samples(h5, "scenes11_x.h5", g)]
+    for ours, theirs, folder in zip(samples, from_h5, sorted((tmp_path / "folder").iterdir())):
+        np.testing.assert_array_equal(ours.image1, theirs.image1)  # lossless WebP
+        np.testing.assert_allclose(ours.depth1, theirs.depth1, rtol=1e-3)  # float16
+        np.testing.assert_array_equal(ours.depth1, np.load(folder / "depth1.npy"))
+        np.testing.assert_allclose(ours.t, theirs.t, atol=1e-9)
+
+
+def test_table_ratios_favour_the_better_figure(capsys):
+    run = _load("run")
+    rows = [{"stage": "rate", "ours": 30.0, "baseline": 10.0},
+            {"stage": "memory", "ours": 50.0, "baseline": 200.0, "higher_is_better": False},
+            {"stage": "broken: no measure()", "error": True}]
+    assert [run.ratio(row) for row in rows] == [3.0, 4.0, None]
+    run.print_table(rows, markdown=True)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2] == "| rate | 30 | 10 | 3.00x |" and lines[3] == "| memory | 50 | 200 | 4.00x |"
+    assert lines[4] == "| broken: no measure() |  |  |  |"

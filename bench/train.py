@@ -4,7 +4,8 @@ and the shard loader against what the compact model consumes.
     .venv/bin/python bench/train.py [--shards D] [--size 256x192] [--batch 8] [--steps 3]
 
 Without --shards it writes 16 synth pairs to a temporary directory first. Each model runs
-in its own process so that its peak memory (max RSS) is its own.
+in its own process so that its peak memory (max RSS) is its own. On a shared machine the
+wall-clock rate depends on the other load; samples per CPU-second (all threads) less so.
 """
 
 from __future__ import annotations
@@ -54,11 +55,12 @@ def _train_rate(shards, size, batch, steps, width, queue):
         opt.step()
 
     one()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for _ in range(steps):
         one()
     rate = steps * batch / (time.perf_counter() - start)
-    queue.put((rate, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, count_parameters(model)))
+    cpu_rate = steps * batch / (time.process_time() - cpu_start)
+    queue.put((rate, cpu_rate, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, count_parameters(model)))
 
 
 def train_rate(*args):
@@ -69,6 +71,12 @@ def train_rate(*args):
     result = queue.get()
     proc.join()
     return result
+
+
+def torch_threads() -> int:
+    import torch
+
+    return torch.get_num_threads()
 
 
 def main() -> None:
@@ -91,14 +99,14 @@ def main() -> None:
         subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", "16", "--size", args.size,
                         "--out", shards, "--quiet"], check=True)
     loader = loader_rate(shards, size, args.batch, 4)
-    compact, compact_mem, compact_params = train_rate(shards, size, args.batch, args.steps, args.width)
-    full, full_mem, full_params = train_rate(shards, size, args.batch, args.steps, args.baseline_width)
-    print(f"input {args.size}, batch {args.batch}, joint stage, CPU")
+    compact, compact_cpu, compact_mem, compact_params = train_rate(shards, size, args.batch, args.steps, args.width)
+    full, full_cpu, full_mem, full_params = train_rate(shards, size, args.batch, args.steps, args.baseline_width)
+    print(f"input {args.size}, batch {args.batch}, joint stage, CPU ({torch_threads()} torch threads)")
     print(f"compact DeMoN (width {args.width}, {compact_params:,} parameters): {compact:.2f} samples/s, "
-          f"peak RSS {compact_mem:.0f} MiB")
+          f"{compact_cpu:.2f} samples per CPU-second, peak RSS {compact_mem:.0f} MiB")
     print(f"baseline: paper-size DeMoN (width {args.baseline_width}, {full_params:,} parameters): {full:.2f} samples/s, "
-          f"peak RSS {full_mem:.0f} MiB")
-    print(f"ratio compact / paper-size: {compact / full:.1f}x")
+          f"{full_cpu:.2f} samples per CPU-second, peak RSS {full_mem:.0f} MiB")
+    print(f"ratio compact / paper-size: {compact / full:.1f}x wall-clock, {compact_cpu / full_cpu:.1f}x CPU time")
     print(f"loader (1 process): {loader:.1f} samples/s; ratio loader / compact model: {loader / compact:.1f}x")
     if tmp is not None:
         tmp.cleanup()

@@ -31,12 +31,6 @@ TRAINED = {
 STATE_KEYS = ("depth", "normals", "rotation", "translation")
 
 
-def tree_map(fn, tree):
-    if isinstance(tree, dict):
-        return {k: tree_map(fn, v) for k, v in tree.items()}
-    return fn(tree)
-
-
 def tree_cat(trees: list):
     first = trees[0]
     if isinstance(first, dict):

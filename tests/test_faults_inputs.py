@@ -8,6 +8,7 @@ and runs the command in process. Expected outcomes:
   naming the broken file (the needle);
 - ``skip``: exit status 0, the run goes on, and the manifest counts the skip (a counter
   whose name contains the needle is >= 1);
+- ``reported``: exit status 0, and the summary names the skipped file and why;
 - ``problem``: ``verify`` exits 1 and its report names the broken file.
 """
 
@@ -279,14 +280,65 @@ def corrupt_mesh_asset(inputs, tmp_path):
             "--assets", tmp_path / "assets", "--out", tmp_path / "o", *SMALL], "error", "chair.obj"
 
 
+def _demo_scenes(inputs, tmp_path) -> Path:
+    """A copy of two demo rooms (.blend and annotations), made once per module."""
+    scenes = inputs / "scenes"
+    if not scenes.exists():
+        assert main(["make-demo-scenes", "--out", str(scenes), "--rooms", "kitchen", "bedroom", "--quiet"]) == 0
+    return _copy(inputs, tmp_path, "scenes")
+
+
+def _blendswap(scenes, tmp_path):
+    return ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", 2, "--size",
+            "64x48", "--samples", 1, "--out", tmp_path / "o", *SMALL]
+
+
+def _drop_room(scenes, room):
+    (scenes / "annotations" / f"{room}.json").unlink()
+    (scenes / f"{room}.blend").unlink()
+
+
+def truncated_blend(inputs, tmp_path):
+    """A .blend cut in half (its header still says BLENDER), annotated with its new sha256."""
+    from demon_data.annotations.format import file_sha256
+
+    scenes = _demo_scenes(inputs, tmp_path)
+    _drop_room(scenes, "bedroom")
+    blend = _truncate(scenes / "kitchen.blend")
+    notes = json.loads((scenes / "annotations" / "kitchen.json").read_text())
+    notes["scene"]["sha256"] = file_sha256(blend)
+    (scenes / "annotations" / "kitchen.json").write_text(json.dumps(notes))
+    return _blendswap(scenes, tmp_path), "skip", "skipped_unreadable_blend"
+
+
+def annotation_not_json(inputs, tmp_path):
+    scenes = _demo_scenes(inputs, tmp_path)
+    _drop_room(scenes, "bedroom")
+    (scenes / "annotations" / "kitchen.json").write_text('{"format": "demon-data-scene-annotation", ')
+    return _blendswap(scenes, tmp_path), "error", "kitchen.json"
+
+
+def bad_annotation_among_good_ones(inputs, tmp_path):
+    scenes = _demo_scenes(inputs, tmp_path)
+    notes = json.loads((scenes / "annotations" / "bedroom.json").read_text())
+    notes["camera_volumes"][0]["size"] = [1.0, -2.0, 1.0]
+    (scenes / "annotations" / "bedroom.json").write_text(json.dumps(notes))
+    argv = _blendswap(scenes, tmp_path)
+    argv[argv.index("--n") + 1] = 4
+    return argv, "reported", "bedroom.json: camera_volumes[0].size[1]: must be > 0"
+
+
 CASES = [
     truncated_shard_verify, truncated_shard_stats, truncated_shard_preview, corrupt_png_in_shard,
     corrupt_png_in_shard_export_h5, unreadable_manifest, empty_directory_stats, corrupt_partial_manifest_merge,
     out_is_a_file, full_disk, truncated_jpeg, garbage_jpeg, garbage_jpeg_strict, missing_depth_folder,
     missing_depth_file, wrong_size_depth_strict, nan_pose, bad_intrinsics_strict, empty_video_root,
     bad_groundtruth_line_strict, nan_quaternion, corrupt_depth_png, truncated_h5, h5_group_without_depth_strict,
-    unreadable_nyu_labeled, colmap_without_images_bin, corrupt_texture_image, corrupt_mesh_asset,
+    unreadable_nyu_labeled, colmap_without_images_bin, corrupt_texture_image, corrupt_mesh_asset, truncated_blend,
+    annotation_not_json, bad_annotation_among_good_ones,
 ]
+NEEDS_BPY = {corrupt_texture_image, corrupt_mesh_asset, truncated_blend, annotation_not_json,
+             bad_annotation_among_good_ones}
 
 # Cases a command still mishandles (a traceback, two lines, or a silent pass), with the fix asked for.
 KNOWN = {
@@ -295,19 +347,13 @@ KNOWN = {
     corrupt_png_in_shard_export_h5: "reader: a corrupt member gives a DecodingError traceback",
     out_is_a_file: "run_job: FileExistsError traceback",
     full_disk: "writer: OSError ENOSPC traceback, the .part stays",
-    wrong_size_depth_strict: "run_job retries a unit's InputError and prints it twice",
-    h5_group_without_depth_strict: "run_job retries a unit's InputError and prints it twice",
-    corrupt_mesh_asset: "run_job retries a unit's InputError, exit 1",
-    truncated_jpeg: "the SUN3D reader takes OpenCV's partial decode of a truncated JPEG",
-    empty_video_root: "filter-sun3d on a folder without sequences writes nothing and exits 0",
-    corrupt_texture_image: "render-scenes11 renders with an undecodable texture and exits 0",
 }
 
 
 def _params():
     for case in CASES:
         marks = [pytest.mark.xfail(reason=KNOWN[case], strict=False)] if case in KNOWN else []
-        if case in (corrupt_texture_image, corrupt_mesh_asset):
+        if case in NEEDS_BPY:
             marks += [pytest.mark.blender,
                       pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")]
         yield pytest.param(case, id=case.__name__, marks=marks)
@@ -329,5 +375,7 @@ def test_bad_input(case, inputs, tmp_path):
         assert status == 0, (status, err[-2000:])
         counters = json.loads((Path(argv[argv.index("--out") + 1]) / "manifest.json").read_text())["counters"]
         assert any(needle in key and value >= 1 for key, value in counters.items()), counters
+    elif expected == "reported":
+        assert status == 0 and needle in out, (status, out[-2000:])
     else:
         assert status == 1 and needle in out + err, (status, out[-2000:])

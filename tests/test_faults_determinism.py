@@ -28,6 +28,16 @@ def _render_scenes11(inputs, tmp_path, request):
             "--samples-per-shard", 2]
 
 
+def _render_blendswap(inputs, tmp_path, request):
+    if importlib.util.find_spec("bpy") is None:
+        pytest.skip("needs bpy")
+    scenes = tmp_path / "scenes"
+    assert run_cli("make-demo-scenes", "--out", scenes, "--rooms", "kitchen", "--quiet") == 0
+    return ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", 4,
+            "--pairs-per-scene", 4, "--pairs-per-unit", 2, "--samples-per-shard", 2, "--size", "64x48",
+            "--samples", 1, "--seed", 3]
+
+
 def _filter_sun3d(inputs, tmp_path, request):
     return ["filter-sun3d", "--root", inputs / "sun3d", "--size", "64x48", "--stride", 3, "--window", 8, "--seed", 1]
 
@@ -53,7 +63,7 @@ def _filter_colmap(inputs, tmp_path, request):
             dense / "stereo" / "depth_maps", "--size", "64x48"]
 
 
-WRITERS = [_synth, _render_scenes11, _filter_sun3d, _filter_rgbd, _import_h5, _select_nyu, _filter_colmap]
+WRITERS = [_synth, _render_scenes11, _render_blendswap, _filter_sun3d, _filter_rgbd, _import_h5, _select_nyu, _filter_colmap]
 SINGLE_UNIT = {_filter_colmap}  # the test reconstruction is one camera group, one unit
 
 

@@ -67,17 +67,9 @@ def straightforward(sequence, settings, candidates):
         _ = [bool(s <= settings.max_photo_error) for s in scores[-1:]]
 
 
-def speed(args):
-    torch.set_num_threads(1)
-    root = args.data or tempfile.mkdtemp(prefix="bench_filter_")
-    names = ["bench/seq_a", "bench/seq_b"]
-    started = time.perf_counter()
-    for k, name in enumerate(names):
-        if not os.path.isdir(os.path.join(root, name)):
-            make_video(root, name, args.frames, seed=k)
-    print(f"data: {root} ({len(names)} x {args.frames} frames at {SIZE[0]}x{SIZE[1]}, "
-          f"{time.perf_counter() - started:.0f} s to make)")
-    sequence = sun3d.read_sequence(root, names[0])
+def engine_rates(sequence, baseline_candidates: int):
+    """``(label, candidates/s, frames/s)`` of the engine in both modes and of the straightforward
+    filter (timed on an even sample of the same candidates), one core, this process."""
     paper = settings_for("paper")
     rows = []
     for label, settings in (("ours, paper preset", paper),
@@ -91,16 +83,44 @@ def speed(args):
         print(f"{label}: {c['candidates']} candidates ({c['measured: images']} through the image stage), "
               f"{result.cache.decodes} decodes, {len(result.pairs)} kept, {seconds:.2f} s")
     candidates = [(i, j) for i, j, _ in engine.decisions]
-    subset = candidates[:: max(1, len(candidates) // args.baseline_candidates)]
+    subset = candidates[:: max(1, len(candidates) // baseline_candidates)]
     t0 = time.perf_counter()
     straightforward(sequence, paper, subset)
     seconds = time.perf_counter() - t0
-    base_rate = len(subset) / seconds
     print(f"straightforward: {len(subset)} of the {len(candidates)} candidates, {seconds:.2f} s")
+    rate = len(subset) / seconds
+    rows.append(("straightforward", rate, rate * len(sequence.frames) / len(candidates)))
+    return rows
+
+
+def measure(quick: bool = True) -> list[dict]:
+    """Rows for bench/run.py: one 640 x 480 video (24 frames quick, 60 full), one core."""
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as root:
+        make_video(root, "bench/seq", 24 if quick else 60, seed=0)
+        rows = engine_rates(sun3d.read_sequence(root, "bench/seq"), 20 if quick else 40)
+    base = rows[-1]
+    return [{"stage": f"filter 640x480, {label[6:]}, candidates/s, 1 core (vs straightforward)",
+             "ours": rate, "baseline": base[1]} for label, rate, _ in rows[:2]] + [
+            {"stage": "filter 640x480, paper preset, frames/s, 1 core (vs straightforward)",
+             "ours": rows[0][2], "baseline": base[2]}]
+
+
+def speed(args):
+    torch.set_num_threads(1)
+    root = args.data or tempfile.mkdtemp(prefix="bench_filter_")
+    names = ["bench/seq_a", "bench/seq_b"]
+    started = time.perf_counter()
+    for k, name in enumerate(names):
+        if not os.path.isdir(os.path.join(root, name)):
+            make_video(root, name, args.frames, seed=k)
+    print(f"data: {root} ({len(names)} x {args.frames} frames at {SIZE[0]}x{SIZE[1]}, "
+          f"{time.perf_counter() - started:.0f} s to make)")
+    rows = engine_rates(sun3d.read_sequence(root, names[0]), args.baseline_candidates)
+    base_rate = rows[-1][1]
     print(f"\n{'one core (torch 1 thread)':<34} {'candidates/s':>13} {'frames/s':>9} {'x straightforward':>18}")
     for label, rate, fps in rows:
         print(f"{label:<34} {rate:>13.1f} {fps:>9.1f} {rate / base_rate:>18.1f}")
-    print(f"{'straightforward':<34} {base_rate:>13.1f} {'':>9} {1.0:>18.1f}")
     out = tempfile.mkdtemp(prefix="bench_filter_out_")
     t0 = time.perf_counter()
     command = [sys.executable, "-m", "demon_data.cli", "filter-sun3d", "--root", root, "--out", out,

@@ -128,8 +128,7 @@ def test_unreadable_depth_is_counted_or_fatal(roots, tmp_path, capsys):
         assert victim[:-4] not in sample.frames
     status, _, stderr = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(tmp_path / "b"),
                              "--strict", *COMMON)
-    last = stderr.strip().splitlines()[-1]
-    assert status == 2 and last.startswith("demon-data: error: ") and victim in last
+    assert status == 2 and victim in stderr and len(stderr.strip().splitlines()) == 1
 
 
 def test_filter_rgbd_train_and_default_test_sequences(roots, tmp_path, capsys):

@@ -278,9 +278,6 @@ def run_filter(args, source: str):
               progress_counters=("frames", "candidates", "pairs kept"))
     report = run_with_executor(job, args)
     print(rejection_table(report.counters))
-    if args.strict and report.failed_units:
-        error = report.failed_units[0]["error"]
-        raise InputError(error.split(": ", 1)[1] if error.startswith("InputError: ") else error)
     return report
 
 

@@ -94,6 +94,7 @@ def test_batches_have_training_layout_and_mixture_weights_apply(tmp_path):
     assert batch["depth1"].shape == (3, 48, 64) and batch["K"].shape == (3, 3, 3)
     assert batch["R"].shape == (3, 3, 3) and batch["t"].shape == (3, 3)
     assert 0.0 <= batch["image1"].min() and batch["image1"].max() <= 1.0
+    assert torch.allclose(batch["K"][:, 0, 2], torch.tensor(32 + 3.3))  # set a's own K: weight 0 never drew b
     only_b = next(iter(data.TrainStream(data.shard_sets([[spec_a, "0"], [spec_b, "1"]]), 2, (64, 48))))
     assert only_b["depth1"].shape == (2, 48, 64)
     assert torch.allclose(only_b["K"][0], torch.from_numpy(gnp.demon_intrinsics(64, 48)).float(), atol=1e-4)

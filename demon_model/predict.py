@@ -38,7 +38,10 @@ def load_image(path: str) -> np.ndarray:
 def parse_K(text: str | None, width: int, height: int) -> np.ndarray:
     if text is None:
         return gnp.demon_intrinsics(width, height)
-    fx, fy, cx, cy = (float(v) for v in text.split(","))
+    try:
+        fx, fy, cx, cy = (float(v) for v in text.split(","))
+    except ValueError:
+        sys.exit(f"error: --K {text}: expected fx,fy,cx,cy in pixels")
     return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
 
 

@@ -21,7 +21,7 @@ def test_script_parses():
 
 @pytest.mark.slow
 def test_run_sh_writes_the_local_runs_shards(tmp_path):
-    env = {key: value for key, value in os.environ.items() if key != "RAY_ADDRESS"}
+    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
     env.update(PATH=os.pathsep.join([str(Path(sys.executable).parent), env["PATH"]]), COMMAND="synth", N="8",
                OUT=str(tmp_path / "ray"))
     subprocess.run(["bash", str(RUN), *SYNTH], check=True, capture_output=True, env=env, timeout=300)

@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import logging
+import os
 import subprocess
 import sys
 
@@ -12,8 +13,9 @@ import test_faults_units
 from demon_data.executors import run_job
 from conftest import run_cli
 from faults import same_output, tars
-from test_faults_units import toy_job
+from test_faults_units import attempts, toy_job
 
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # local instances on 127.0.0.1 only
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow
 
@@ -24,7 +26,9 @@ SYNTH = ["synth", "--n", "16", "--seed", "3", "--size", "64x48", "--pairs-per-sc
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray instance for the module; the executor joins it instead of starting its own."""
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+             logging_level=logging.WARNING)
+    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
     # Ray's workers cannot import the test modules: their unit functions travel by value.
     ray.cloudpickle.register_pickle_by_value(test_faults_units)
     yield
@@ -32,10 +36,12 @@ def local_ray():
 
 
 def test_synth_on_a_fresh_local_ray_instance_equals_a_local_run(tmp_path):
-    """The command as a user types it: the executor starts Ray itself and shuts it down."""
+    """The command as a user types it: the executor starts a private Ray instance (on
+    loopback) itself and shuts it down."""
     command = [sys.executable, "-m", "demon_data", *SYNTH]
+    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
     subprocess.run(command + ["--out", str(tmp_path / "ray"), "--executor", "ray"], check=True, capture_output=True,
-                   timeout=300)
+                   timeout=300, env=env)
     assert run_cli(*SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
     assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(4)]
     assert same_output(tmp_path / "ray", tmp_path / "local")
@@ -57,9 +63,23 @@ def test_a_hung_task_is_cancelled_retried_once_then_reported(tmp_path, local_ray
                      unit_timeout=10, progress=False)
     assert [failure["unit"] for failure in report.failed_units] == [2]
     assert "ran past --unit-timeout 10 s" in report.failed_units[0]["error"]
-    assert [(tmp_path / "markers" / f"unit-{unit}").read_text() for unit in range(4)] == ["1", "2", "2", "1"]
+    assert attempts(tmp_path) == ["1", "2", "2", "1"]
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert [shard["samples"] for shard in manifest["shards"]] == [2, 1] and manifest["complete"]
+
+
+def test_a_crashed_worker_is_replaced_and_its_unit_retried_once(tmp_path, local_ray):
+    report = run_job(toy_job(tmp_path, crashes={"0": 1, "3": 9}), tmp_path / "out", executor="ray", progress=False)
+    assert [failure["unit"] for failure in report.failed_units] == [3]
+    assert report.samples == 3 and attempts(tmp_path) == ["2", "1", "1", "2"]
+
+
+def test_a_private_instance_listens_on_loopback():
+    script = ("from demon_data.executors.ray_backend import RayBackend; backend = RayBackend(); import ray; "
+              "print(ray.get_runtime_context().gcs_address); backend.close()")
+    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
+    assert result.stdout.strip().startswith("127.0.0.1:"), result.stdout + result.stderr[-2000:]
 
 
 def test_a_failing_task_reports_its_own_error_not_rays_wrapper(tmp_path, local_ray):

@@ -9,8 +9,10 @@ from demon_data.executors import Job, UnitResult, run_job
 
 
 def sleepy_unit(params, unit):
-    """Hangs on unit u for its first params['hangs'][u] attempts, raises on params['raise'] units
-    (attempts are counted in files, so they survive the worker process)."""
+    """Hangs on unit u for its first params['hangs'][u] attempts, kills its worker process for
+    the first params['crashes'][u], raises on params['raise'] units (attempts are counted in
+    files, so they survive the worker process)."""
+    import os
     import time
 
     marker = Path(params["markers"]) / f"unit-{unit}"
@@ -18,6 +20,8 @@ def sleepy_unit(params, unit):
     marker.write_text(str(attempts))
     if attempts <= params["hangs"].get(str(unit), 0):
         time.sleep(3600)
+    if attempts <= params.get("crashes", {}).get(str(unit), 0):
+        os._exit(3)
     if unit in params.get("raise", []):
         raise ValueError(f"unit {unit}: bad scene")
     return UnitResult(records=[{"__key__": f"u{unit}", "txt": str(unit).encode()}], counters={"ok": 1})

@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import logging
+import os
 import threading
 import time
 
@@ -23,6 +24,9 @@ from ..errors import InputError
 from .backends import _limit_threads
 
 _POLL_SECONDS = 0.2
+#: "0": Ray gives a local instance 127.0.0.1 addresses; read when ray is first imported, so a
+#: process that imported ray before creating the backend keeps the network address.
+_LOOPBACK_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
 def _run_unit(fn, params, unit):
@@ -31,11 +35,16 @@ def _run_unit(fn, params, unit):
 
 
 class RayBackend:
-    """Submits units to Ray; joins ``address`` (or ``$RAY_ADDRESS``, or a running local
-    instance), otherwise starts a local instance that :meth:`close` shuts down again.
-    If this process already called ``ray.init``, that connection is used as it is."""
+    """Submits units to Ray: joins ``address`` or ``$RAY_ADDRESS`` (``auto``: the cluster this
+    node belongs to), and without either starts a private local instance that :meth:`close`
+    shuts down again. If this process already called ``ray.init``, that connection is used."""
 
     def __init__(self, address: str | None = None, timeout: float | None = None):
+        address = address or os.environ.get("RAY_ADDRESS")
+        if address is None:
+            # Ray announces a local instance on the machine's network address unless told that
+            # it runs without a cluster; a private instance needs loopback only.
+            os.environ.setdefault(_LOOPBACK_ONLY, "0")
         try:
             import ray
         except ImportError:
@@ -44,9 +53,13 @@ class RayBackend:
         self.timeout = timeout
         self._owns_connection = not ray.is_initialized()
         if self._owns_connection:
+            options = {"logging_level": logging.WARNING, "log_to_driver": False}
+            if address is None:
+                options.update(address="local", include_dashboard=False)
+            else:
+                options["address"] = address
             try:
-                ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False,
-                         include_dashboard=False)
+                ray.init(**options)
             except ConnectionError as error:
                 raise InputError(f"--ray-address {address}: cannot connect to Ray ({error})") from None
         self.parallelism = max(1, int(ray.cluster_resources().get("CPU", 1)))

@@ -122,6 +122,7 @@ def memory_over_scenes(count: int) -> list[tuple[int, float]]:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=int, default=24)
+    parser.add_argument("--workbench-pairs", type=int, default=96, help="more pairs: worker start-up is a larger share")
     parser.add_argument("--pairs-per-scene", type=int, default=12)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--reference-samples", type=int, default=256)
@@ -136,7 +137,8 @@ def main():
         params, report, seconds, cpu = run_command(Path(directory) / "cycles", *common)
         cycles_rate, cycles_cpu = print_run("cycles (defaults)", report, seconds, cpu, args.workers)
         ours = [s for s in iter_pair_samples(str(Path(directory) / "cycles"))][:1]
-        _, report, seconds, cpu = run_command(Path(directory) / "workbench", *common, "--engine", "workbench")
+        workbench = (args.workbench_pairs, *common[1:])
+        _, report, seconds, cpu = run_command(Path(directory) / "workbench", *workbench, "--engine", "workbench")
         print_run("workbench", report, seconds, cpu, args.workers)
 
     scene, _, pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it

@@ -130,7 +130,7 @@ class RenderSettings:
     glossy_bounces: int = 1
     denoise: bool = False
     clamp_indirect: float = 5.0
-    workbench_aa: str = "5"  # Workbench anti-aliasing samples: OFF, FXAA, 5, 8, 11, 16 or 32
+    workbench_aa: str = "FXAA"  # Workbench anti-aliasing: OFF, FXAA (one sample, filtered), 5, 8, 11, 16, 32
     pixel_filter_width: float = 1.5
     seed: int = 0
     threads: int = 1

@@ -55,7 +55,8 @@ def add_executor_arguments(parser):
                        help="tasks in the job array (default: $SLURM_ARRAY_TASK_COUNT); join them with 'demon-data merge'")
     group.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="'local' process pool (default) or 'ray' (pip install demon-data[ray])")
-    group.add_argument("--ray-address", default=None, help="Ray cluster address (default: start or join a local one)")
+    group.add_argument("--ray-address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else a private local Ray instance on this "
+                       "machine; 'auto': the cluster this node joined with `ray start`)")
     group.add_argument("--unit-timeout", type=float, default=None, metavar="S",
                        help="give up on a work unit after S seconds (it is retried once, then reported)")
     group.add_argument("--quiet", action="store_true", help="no progress bar")

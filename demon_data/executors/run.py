@@ -64,7 +64,20 @@ class _ShardBuffer:
         return [record for unit in self.units if unit in self.results for record in self.results[unit].records]
 
 
+def _output_directory(out) -> Path:
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{out}: not a directory") from None
+    except OSError as error:
+        raise InputError(f"{out}: cannot create the output directory ({error.strerror or error})") from None
+    return out
+
+
 def _describe(error: BaseException) -> str:
+    if isinstance(error, TimeoutError) and error.args[:1] == ("Task timeout",):  # pebble's wording
+        return f"TimeoutError: ran past --unit-timeout {error.args[1]:g} s"
     text = f"{type(error).__name__}: {error}".strip()
     return text.splitlines()[0][:500] if text else type(error).__name__
 
@@ -86,8 +99,7 @@ def run_job(
 ) -> RunReport:
     """Write this task's shards of ``job`` into ``out`` and its (partial) manifest."""
     start = time.monotonic()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(out)
     manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
     mine = task_shards(job.num_shards, task_index, num_tasks)
     finished = _finished_shards(manifest_path, out, job)

@@ -37,12 +37,16 @@ def package_versions() -> dict[str, str]:
 def write_json_atomically(path: Path, value) -> None:
     """Write JSON to ``path`` through a temporary file and a rename."""
     temporary = path.with_name(path.name + ".tmp")
-    with open(temporary, "w") as file:
-        json.dump(value, file, indent=1, sort_keys=True)
-        file.write("\n")
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(temporary, path)
+    try:
+        with open(temporary, "w") as file:
+            json.dump(value, file, indent=1, sort_keys=True)
+            file.write("\n")
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    except OSError as error:
+        temporary.unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({error.strerror or error})") from error
 
 
 def read_manifest(path: Path) -> dict:

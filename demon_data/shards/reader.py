@@ -38,6 +38,31 @@ def decode_member(key: str, data: bytes):
     return None if decoder is None else decoder(data)
 
 
+def decode_record(record: dict) -> dict:
+    """Decode every member of a raw WebDataset record; a member that fails to decode is an
+    :class:`InputError` naming the shard, the sample key and the member."""
+    decoded = {}
+    for name, value in record.items():
+        if name.startswith("__"):
+            decoded[name] = value
+            continue
+        try:
+            result = decode_member(name, value)
+        except Exception as error:
+            raise InputError(
+                f"{record.get('__url__', '?')} [{record.get('__key__', '?')}]: cannot decode {name} ({error})"
+            ) from None
+        decoded[name] = value if result is None else result
+    return decoded
+
+
+def _corrupt_shard(error: Exception) -> bool:
+    """WebDataset's handler for tar-level errors (it appends the stream and URL to the args)."""
+    url = error.args[-1] if len(error.args) >= 2 else "?"
+    detail = error.args[0] if error.args else type(error).__name__
+    raise InputError(f"{url}: truncated or corrupt shard ({detail})") from None
+
+
 def resolve_shards(spec) -> list[str]:
     """The shard files a spec names, in order; an error naming the spec when there are none."""
     if isinstance(spec, (list, tuple)):
@@ -74,7 +99,8 @@ def pair_dataset(spec, **webdataset_options) -> wds.WebDataset:
     """
     webdataset_options.setdefault("shardshuffle", False)
     webdataset_options.setdefault("empty_check", False)
-    return wds.WebDataset(resolve_shards(spec), **webdataset_options).decode(decode_member)
+    webdataset_options.setdefault("handler", _corrupt_shard)
+    return wds.WebDataset(resolve_shards(spec), **webdataset_options).map(decode_record)
 
 
 def iter_pair_samples(spec):

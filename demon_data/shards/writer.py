@@ -12,6 +12,8 @@ from pathlib import Path
 
 import webdataset as wds
 
+from ..errors import InputError
+
 FIXED_MTIME = 0
 OWNER = "demon"
 PART_SUFFIX = ".part"
@@ -37,14 +39,18 @@ def write_shard(path: Path, records: list[dict]) -> dict:
     """
     path = Path(path)
     part = path.with_name(path.name + PART_SUFFIX)
-    with open(part, "wb") as file:
-        sink = wds.TarWriter(file, user=OWNER, group=OWNER, mtime=FIXED_MTIME, format="PAX_FORMAT", encoder=False)
-        for record in records:
-            sink.write(record)
-        sink.close()
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(part, path)
+    try:
+        with open(part, "wb") as file:
+            sink = wds.TarWriter(file, user=OWNER, group=OWNER, mtime=FIXED_MTIME, format="PAX_FORMAT", encoder=False)
+            for record in records:
+                sink.write(record)
+            sink.close()
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(part, path)
+    except OSError as error:
+        part.unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({error.strerror or error})") from error
     return {"samples": len(records), "bytes": path.stat().st_size, "sha256": sha256_of(path)}
 
 

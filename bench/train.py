@@ -11,7 +11,7 @@ wall-clock rate depends on the other load; samples per CPU-second (all threads) 
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
+import json
 import resource
 import subprocess
 import sys
@@ -32,7 +32,7 @@ def loader_rate(shards: str, size, batch: int, batches: int) -> float:
     return batches * batch / (time.perf_counter() - start)
 
 
-def _train_rate(shards, size, batch, steps, width, queue):
+def _train_rate(shards, size, batch, steps, width) -> dict:
     import torch
 
     from demon_model import data, train
@@ -58,25 +58,54 @@ def _train_rate(shards, size, batch, steps, width, queue):
     start, cpu_start = time.perf_counter(), time.process_time()
     for _ in range(steps):
         one()
-    rate = steps * batch / (time.perf_counter() - start)
-    cpu_rate = steps * batch / (time.process_time() - cpu_start)
-    queue.put((rate, cpu_rate, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, count_parameters(model)))
+    return {"rate": steps * batch / (time.perf_counter() - start),
+            "cpu_rate": steps * batch / (time.process_time() - cpu_start),
+            "rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "params": count_parameters(model)}
 
 
-def train_rate(*args):
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_train_rate, args=(*args, queue))
-    proc.start()
-    result = queue.get()
-    proc.join()
-    return result
+def train_rate(shards, size, batch, steps, width) -> tuple:
+    """(samples/s, samples per CPU-second, peak RSS MiB, parameters) from a fresh process."""
+    cmd = [sys.executable, __file__, "--child", json.dumps([shards, list(size), batch, steps, width])]
+    out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
+    return out["rate"], out["cpu_rate"], out["rss_mib"], out["params"]
 
 
 def torch_threads() -> int:
     import torch
 
     return torch.get_num_threads()
+
+
+def run(shards, size_text: str, batch: int, steps: int, width: float, baseline_width: float, n_synth: int) -> dict:
+    """All figures; writes ``n_synth`` synth pairs first when ``shards`` is None."""
+    from demon_model.data import parse_size
+
+    size = parse_size(size_text)
+    with tempfile.TemporaryDirectory() as tmp:
+        if shards is None:
+            shards = str(Path(tmp) / "synth")
+            subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", str(n_synth), "--size", size_text,
+                            "--out", shards, "--quiet"], check=True, capture_output=True)
+        loader = loader_rate(shards, size, batch, 4)
+        compact = train_rate(shards, size, batch, steps, width)
+        full = train_rate(shards, size, batch, steps, baseline_width)
+    return {"loader": loader, "compact": compact, "full": full}
+
+
+def measure(quick: bool = True) -> list[dict]:
+    """Rows for bench/run.py: ours vs a baseline measured in the same call."""
+    size, batch, steps = ("128x96", 4, 2) if quick else ("256x192", 8, 3)
+    r = run(None, size, batch, steps, 0.25, 1.0, 8 if quick else 16)
+    (compact, _, compact_mem, _), (full, _, full_mem, _) = r["compact"], r["full"]
+    return [
+        {"stage": f"training {size} batch {batch}, compact DeMoN samples/s (vs paper-size DeMoN)",
+         "ours": compact, "baseline": full},
+        {"stage": f"training {size}, compact DeMoN peak RSS MiB (vs paper-size DeMoN)",
+         "ours": compact_mem, "baseline": full_mem, "higher_is_better": False},
+        {"stage": f"shard loader {size} samples/s, 1 process (vs what the compact model consumes)",
+         "ours": r["loader"], "baseline": compact},
+    ]
 
 
 def main() -> None:
@@ -87,29 +116,22 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=3)
     p.add_argument("--width", type=float, default=0.25)
     p.add_argument("--baseline-width", type=float, default=1.0)
+    p.add_argument("--child", help=argparse.SUPPRESS)
     args = p.parse_args()
-    from demon_model.data import parse_size
-
-    size = parse_size(args.size)
-    tmp = None
-    shards = args.shards
-    if shards is None:
-        tmp = tempfile.TemporaryDirectory()
-        shards = str(Path(tmp.name) / "synth")
-        subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", "16", "--size", args.size,
-                        "--out", shards, "--quiet"], check=True)
-    loader = loader_rate(shards, size, args.batch, 4)
-    compact, compact_cpu, compact_mem, compact_params = train_rate(shards, size, args.batch, args.steps, args.width)
-    full, full_cpu, full_mem, full_params = train_rate(shards, size, args.batch, args.steps, args.baseline_width)
+    if args.child:
+        shards, size, batch, steps, width = json.loads(args.child)
+        print(json.dumps(_train_rate(shards, tuple(size), batch, steps, width)))
+        return
+    r = run(args.shards, args.size, args.batch, args.steps, args.width, args.baseline_width, 16)
+    compact, compact_cpu, compact_mem, compact_params = r["compact"]
+    full, full_cpu, full_mem, full_params = r["full"]
     print(f"input {args.size}, batch {args.batch}, joint stage, CPU ({torch_threads()} torch threads)")
     print(f"compact DeMoN (width {args.width}, {compact_params:,} parameters): {compact:.2f} samples/s, "
           f"{compact_cpu:.2f} samples per CPU-second, peak RSS {compact_mem:.0f} MiB")
     print(f"baseline: paper-size DeMoN (width {args.baseline_width}, {full_params:,} parameters): {full:.2f} samples/s, "
           f"{full_cpu:.2f} samples per CPU-second, peak RSS {full_mem:.0f} MiB")
     print(f"ratio compact / paper-size: {compact / full:.1f}x wall-clock, {compact_cpu / full_cpu:.1f}x CPU time")
-    print(f"loader (1 process): {loader:.1f} samples/s; ratio loader / compact model: {loader / compact:.1f}x")
-    if tmp is not None:
-        tmp.cleanup()
+    print(f"loader (1 process): {r['loader']:.1f} samples/s; ratio loader / compact model: {r['loader'] / compact:.1f}x")
 
 
 if __name__ == "__main__":

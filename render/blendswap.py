@@ -94,7 +94,9 @@ def apply_overrides(scene, overrides) -> None:
     import bpy
 
     if overrides.exposure is not None:
-        scene.view_settings.exposure = overrides.exposure
+        # Film exposure scales the rendered radiance itself; the view transform's exposure would
+        # not reach the linear EXR that the views are read from.
+        scene.cycles.film_exposure = 2.0 ** overrides.exposure
     if overrides.light_scale is not None:
         for light in bpy.data.lights:
             light.energy *= overrides.light_scale

@@ -12,6 +12,7 @@ from PIL import Image
 from demon_data import geometry
 from demon_data.annotations.format import file_sha256, load_annotation
 from demon_data.blendswap.demo import description, rooms
+from demon_data.geometry import np as geometry_np
 from demon_data.cli import build_parser, main
 from demon_data.commands.render_blendswap import job_params, plan_scenes
 from demon_data.sample import PairSample
@@ -195,13 +196,36 @@ def test_check_annotations_reports_problems(scenes, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_make_render_verify_end_to_end(tmp_path):
+def test_make_render_verify_end_to_end(tmp_path, capsys):
     scenes, out = tmp_path / "S", tmp_path / "X"
     assert run_cli("make-demo-scenes", "--out", scenes, "--quiet") == 0
-    assert run_cli("render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", "12",
-                   "--out", out, "--size", "64x48", "--samples", "4", "--pairs-per-unit", "2", "--workers", "2",
-                   "--quiet") == 0
+    command = ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", "12",
+               "--out", out, "--size", "64x48", "--samples", "4", "--pairs-per-unit", "2", "--samples-per-shard", "4",
+               "--workers", "2", "--quiet"]
+    assert run_cli(*command) == 0
     assert run_cli("verify", out, "--quiet") == 0
+    capsys.readouterr()
+    assert run_cli(*command) == 0  # a rerun resumes: every shard is complete already
+    assert "0 new shards (3 already complete)" in capsys.readouterr().out
     samples = list(iter_pair_samples(str(out)))
     assert len(samples) == 12 and {s.scene for s in samples} == {room.name for room in rooms()}
     assert len({s.key for s in samples}) == 12
+
+
+def test_light_and_exposure_overrides_change_the_image(scenes):
+    from demon_data.annotations.format import Overrides
+    from demon_data.blendswap.inspection import open_scene, sample_preview_pairs
+    from demon_data.scenes import RenderSettings
+    from render.blendswap import render_view
+
+    annotation = load_annotation(scenes / "annotations" / "kitchen.json")
+    settings = RenderSettings(samples=4)
+    brightness = {}
+    for label, overrides in (("plain", Overrides()), ("exposure", Overrides(exposure=1.0)),
+                             ("dim", Overrides(light_scale=0.25, world_scale=0.25))):
+        scene = open_scene(scenes / "kitchen.blend")  # fresh: overrides multiply the file's values
+        pairs, _ = sample_preview_pairs(scene, annotation, 1, seed=1)
+        camera = Camera(pairs[0].camera1.R, pairs[0].camera1.t, geometry_np.demon_intrinsics(64, 48), 64, 48)
+        brightness[label] = float(render_view(scene.state, camera, settings, overrides).mean())
+    assert brightness["exposure"] > 1.15 * brightness["plain"]
+    assert brightness["plain"] > 1.15 * brightness["dim"]

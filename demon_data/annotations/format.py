@@ -85,7 +85,7 @@ class Overrides:
 
     noise_factor: float | None = None  # target noise half-width per unit of camera-target distance
     pairs: int | None = None  # pairs of this scene when the run gives no --n
-    exposure: float | None = None  # colour-management exposure in stops
+    exposure: float | None = None  # exposure in stops (Cycles' film exposure 2**exposure)
     light_scale: float | None = None  # multiplies the energy of every lamp
     world_scale: float | None = None  # multiplies the strength of the world (sky) light
 

@@ -22,18 +22,18 @@ WALL = 0.12  # wall, floor and ceiling thickness (metres)
 
 # Materials by role, shared by every room (linear RGB).
 MATERIALS = {
-    "floor_wood": Material("wave", (0.30, 0.17, 0.08), (0.45, 0.27, 0.12), scale=3.0, roughness=0.6, specular=0.3),
+    "floor_wood": Material("wave", (0.22, 0.11, 0.05), (0.55, 0.33, 0.15), scale=4.0, roughness=0.6, specular=0.3),
     "floor_tiles": Material("checker", (0.70, 0.68, 0.62), (0.25, 0.24, 0.22), scale=1.5, roughness=0.5, specular=0.3),
-    "plaster": Material("noise", (0.75, 0.72, 0.65), (0.62, 0.60, 0.55), scale=4.0, roughness=0.9, specular=0.1),
+    "plaster": Material("noise", (0.80, 0.76, 0.68), (0.45, 0.43, 0.40), scale=5.0, roughness=0.9, specular=0.1),
     "brick": Material("brick", (0.45, 0.16, 0.10), (0.60, 0.30, 0.20), scale=1.5, roughness=0.9, specular=0.1),
-    "ceiling": Material("plain", (0.80, 0.80, 0.78), (0.80, 0.80, 0.78), roughness=0.9, specular=0.1),
-    "wood": Material("wave", (0.35, 0.20, 0.10), (0.20, 0.10, 0.05), scale=6.0, roughness=0.5, specular=0.3),
+    "ceiling": Material("noise", (0.82, 0.82, 0.80), (0.60, 0.60, 0.58), scale=3.0, roughness=0.9, specular=0.1),
+    "wood": Material("wave", (0.45, 0.26, 0.12), (0.14, 0.07, 0.03), scale=6.0, roughness=0.5, specular=0.3),
     "fabric_blue": Material("noise", (0.08, 0.12, 0.35), (0.15, 0.22, 0.50), scale=12.0, roughness=1.0, specular=0.05),
     "fabric_red": Material("voronoi", (0.45, 0.06, 0.05), (0.25, 0.03, 0.03), scale=8.0, roughness=1.0, specular=0.05),
     "rug": Material("checker", (0.55, 0.45, 0.10), (0.10, 0.25, 0.20), scale=4.0, roughness=1.0, specular=0.05),
     "metal": Material("noise", (0.55, 0.55, 0.58), (0.40, 0.40, 0.42), scale=20.0, roughness=0.3, specular=0.6),
     "marble": Material("magic", (0.85, 0.85, 0.82), (0.55, 0.55, 0.58), scale=2.0, roughness=0.3, specular=0.5),
-    "paint_green": Material("noise", (0.12, 0.30, 0.12), (0.18, 0.38, 0.16), scale=6.0, roughness=0.7, specular=0.2),
+    "paint_green": Material("voronoi", (0.08, 0.22, 0.08), (0.25, 0.45, 0.22), scale=5.0, roughness=0.7, specular=0.2),
     "dark": Material("plain", (0.03, 0.03, 0.03), (0.03, 0.03, 0.03), roughness=0.4, specular=0.5),
 }
 _ROLES = list(MATERIALS)

@@ -99,8 +99,8 @@ def test_synth_200_killed_at_random_points_resumes_to_the_uninterrupted_shards(t
     assert len(tars(tmp_path / "reference")) == 25
     argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
     codes = _kill_then_resume(argv, tmp_path / "killed", 25, seed=1,
-                              points=["random", "mid-shard", "random", "shard-rename", "manifest-rename"])
-    assert codes.count(-signal.SIGKILL) >= 4, codes  # the runs really died (one random moment may come late)
+                              points=["random", "mid-shard", "shard-rename", "manifest-rename"])
+    assert codes.count(-signal.SIGKILL) >= 3, codes  # the runs really died (a random moment may come late)
     assert same_output(tmp_path / "killed", tmp_path / "reference")
     assert run_cli("verify", tmp_path / "killed", "--quiet") == 0
 

@@ -79,31 +79,45 @@ class RayBackend:
         return future
 
     def _serve(self) -> None:
-        """Hand units to Ray, collect finished ones, cancel those past their time."""
-        while True:
+        """Hand units to Ray, collect finished ones, cancel those past their time; if Ray
+        itself fails (the cluster is gone), fail every unit not finished yet with its error."""
+        try:
+            while self._step():
+                pass
+        except Exception as error:
             with self._wake:
-                while not self._stopping and not self._waiting and not self._running:
-                    self._wake.wait()
-                if self._stopping:
-                    return
-                while self._waiting and len(self._running) < self.parallelism:
-                    future, fn, params, unit = self._waiting.popleft()
-                    deadline = None if self.timeout is None else time.monotonic() + self.timeout
-                    self._running[self._task.remote(fn, params, unit)] = (future, unit, deadline)
-                refs = list(self._running)
-            ready, rest = self._ray.wait(refs, num_returns=1, timeout=_POLL_SECONDS)
-            if ready and rest:
-                more, rest = self._ray.wait(rest, num_returns=len(rest), timeout=0)
-                ready += more
-            for ref in ready:
-                self._settle(ref)
-            now = time.monotonic()
-            for ref in rest:
-                future, unit, deadline = self._running[ref]
-                if deadline is not None and now > deadline:
-                    self._ray.cancel(ref, force=True)
-                    self._pop(ref)
-                    future.set_exception(TimeoutError(f"unit {unit} ran past --unit-timeout {self.timeout:g} s"))
+                left = [future for future, *_ in self._running.values()] + [item[0] for item in self._waiting]
+                self._running.clear()
+                self._waiting.clear()
+            for future in left:
+                future.set_exception(error)
+
+    def _step(self) -> bool:
+        """One round: hand over, wait up to a poll interval, settle; False once closing."""
+        with self._wake:
+            while not self._stopping and not self._waiting and not self._running:
+                self._wake.wait()
+            if self._stopping:
+                return False
+            while self._waiting and len(self._running) < self.parallelism:
+                future, fn, params, unit = self._waiting.popleft()
+                deadline = None if self.timeout is None else time.monotonic() + self.timeout
+                self._running[self._task.remote(fn, params, unit)] = (future, unit, deadline)
+            refs = list(self._running)
+        ready, rest = self._ray.wait(refs, num_returns=1, timeout=_POLL_SECONDS)
+        if ready and rest:
+            more, rest = self._ray.wait(rest, num_returns=len(rest), timeout=0)
+            ready += more
+        for ref in ready:
+            self._settle(ref)
+        now = time.monotonic()
+        for ref in rest:
+            future, unit, deadline = self._running[ref]
+            if deadline is not None and now > deadline:
+                self._ray.cancel(ref, force=True)
+                self._pop(ref)
+                future.set_exception(TimeoutError(f"unit {unit} ran past --unit-timeout {self.timeout:g} s"))
+        return True
 
     def _pop(self, ref):
         with self._wake:

@@ -101,7 +101,7 @@ def corrupt_png_in_shard_export_h5(inputs, tmp_path):
     shards = _copy(inputs, tmp_path, "shards")
     shard = _first(shards, "*.tar")
     _garble_member(shard, ".image2.png")
-    return ["export-h5", shards, "--out", tmp_path / "x.h5"], "error", shard.name
+    return ["export-h5", shards, "--out", tmp_path / "x.h5", "--quiet"], "error", shard.name
 
 
 def unreadable_manifest(inputs, tmp_path):
@@ -340,22 +340,11 @@ CASES = [
 NEEDS_BPY = {corrupt_texture_image, corrupt_mesh_asset, truncated_blend, annotation_not_json,
              bad_annotation_among_good_ones}
 
-# Cases a command still mishandles (a traceback, two lines, or a silent pass), with the fix asked for.
-KNOWN = {
-    truncated_shard_stats: "reader: a truncated tar gives a tarfile.ReadError traceback",
-    truncated_shard_preview: "reader: a truncated tar gives a tarfile.ReadError traceback",
-    corrupt_png_in_shard_export_h5: "reader: a corrupt member gives a DecodingError traceback",
-    out_is_a_file: "run_job: FileExistsError traceback",
-    full_disk: "writer: OSError ENOSPC traceback, the .part stays",
-}
-
-
 def _params():
     for case in CASES:
-        marks = [pytest.mark.xfail(reason=KNOWN[case], strict=False)] if case in KNOWN else []
+        marks = []
         if case in NEEDS_BPY:
-            marks += [pytest.mark.blender,
-                      pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")]
+            marks = [pytest.mark.blender, pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")]
         yield pytest.param(case, id=case.__name__, marks=marks)
 
 

@@ -348,7 +348,7 @@ def _params():
         yield pytest.param(case, id=case.__name__, marks=marks)
 
 
-@pytest.mark.parametrize("case", _params())
+@pytest.mark.parametrize("case", list(_params()))
 def test_bad_input(case, inputs, tmp_path):
     argv, expected, needle = case(inputs, tmp_path)
     try:

@@ -1,15 +1,22 @@
 """Benchmark of ``render-scenes11``: pairs per minute, time per stage, image quality, baseline.
 
-Run: ``.venv/bin/python bench/render.py`` (about 10 minutes on 2 cores). It prints
+    .venv/bin/python bench/render.py [--pairs 24] [--workers 2] [--memory-scenes 500]
+
+about 8 minutes on 2 cores. It prints
 
 - pairs/min at 256 x 192 with Cycles (default settings) and Workbench, through the real
-  executor (``--workers`` processes, one render thread each), with the time per stage;
+  executor (``--workers`` processes, one render thread each), with the time per stage. The
+  wall-clock rate depends on what else runs on the machine, so the CPU seconds per pair
+  (workers included, their start-up too) and the rate they give on idle cores are printed
+  beside it;
 - the fixed cost per Cycles render (scene sync, BVH, EXR write), measured as a 1-sample
   render of the same view, so that "path tracing" = render - fixed;
 - PSNR of the Cycles images against a ``--reference-samples`` render of the same views;
 - a straightforward baseline on ``--baseline-pairs`` pairs: one fresh Blender scene per pair,
   Blender's default render settings at the same size (Cycles), and the ratio to it;
-- with ``--memory-scenes N``: a worker's resident memory over N tiny scenes (64 x 48, 1 sample).
+- with ``--memory-scenes N``: resident memory of one process over N tiny scenes (64 x 48, 1 sample).
+
+``measure(quick)`` gives the same figures as rows for ``bench/run.py``.
 """
 
 from __future__ import annotations
@@ -35,24 +42,11 @@ from demon_data.scenes import RenderSettings  # noqa: E402
 from demon_data.scenes.cameras import CameraSampler  # noqa: E402
 from demon_data.scenes.scenes11 import SceneOptions, sample_scene  # noqa: E402
 from demon_data.shards.reader import iter_pair_samples  # noqa: E402
-from render.worker import sample_unit  # noqa: E402
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
     mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
     return float(10 * np.log10(255.0**2 / mse))
-
-
-def run_command(out: Path, pairs: int, pairs_per_scene: int, workers: int, *options):
-    args = build_parser().parse_args(
-        ["render-scenes11", "--n", str(pairs), "--out", str(out), "--pairs-per-scene", str(pairs_per_scene), *options]
-    )
-    params = job_params(args)
-    cpu_before = _cpu_seconds()
-    start = time.perf_counter()
-    report = run_job(job(params, 256), out, workers=workers, progress=False)
-    seconds = time.perf_counter() - start
-    return params, report, seconds, _cpu_seconds() - cpu_before
 
 
 def _cpu_seconds() -> float:
@@ -62,17 +56,39 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def print_run(name, report, seconds, cpu, cores):
-    rate = 60 * report.samples / seconds
+def throughput(out: Path, pairs: int, pairs_per_scene: int, workers: int, *options) -> dict:
+    """Run the command's job on the executor; rates, stage timings and the first sample."""
+    args = build_parser().parse_args(
+        ["render-scenes11", "--n", str(pairs), "--out", str(out), "--pairs-per-scene", str(pairs_per_scene), *options]
+    )
+    params = job_params(args)
+    cpu_before = _cpu_seconds()
+    start = time.perf_counter()
+    report = run_job(job(params, 256), out, workers=workers, progress=False)
+    seconds = time.perf_counter() - start
+    cpu = (_cpu_seconds() - cpu_before) / report.samples
+    return {
+        "params": params,
+        "report": report,
+        "wall_rate": 60 * report.samples / seconds,
+        "cpu_per_pair": cpu,
+        "idle_rate": 60 * workers / cpu,
+        "seconds": seconds,
+        "load": os.getloadavg()[0],
+        "first": next(iter(iter_pair_samples(str(out)))),
+    }
+
+
+def print_run(name: str, run: dict, workers: int) -> None:
+    report = run["report"]
     worker = sum(report.timings.values())
     render = report.timings.get("render", 0.0)
-    print(f"{name}: {report.samples} pairs in {seconds:.1f} s wall = {rate:.1f} pairs/min "
-          f"(load average {os.getloadavg()[0]:.1f}); {cpu / report.samples:.2f} CPU s per pair, "
-          f"i.e. {60 * cores * report.samples / cpu:.1f} pairs/min on {cores} idle cores")
+    print(f"{name}: {report.samples} pairs in {run['seconds']:.1f} s wall = {run['wall_rate']:.1f} pairs/min "
+          f"(load average {run['load']:.1f}); {run['cpu_per_pair']:.2f} CPU s per pair, "
+          f"i.e. {run['idle_rate']:.1f} pairs/min on {workers} idle cores")
     print("  worker seconds per stage: " + ", ".join(f"{k} {v:.1f}" for k, v in report.timings.items()))
     print(f"  outside Blender's rendering: {100 * (1 - render / max(worker, 1e-9)):.1f} % of worker time")
     print("  " + ", ".join(f"{k} {v}" for k, v in report.counters.items()))
-    return rate, cpu / report.samples
 
 
 def render_in_process(scene, cameras, settings):
@@ -87,6 +103,7 @@ def baseline(scene, pairs, width, height, threads):
     """One fresh Blender scene per pair with Blender's default render settings (Cycles)."""
     from render import blender_render, blender_state, exr
 
+    cpu_before = time.process_time()
     start = time.perf_counter()
     views = []
     with tempfile.TemporaryDirectory() as directory:
@@ -98,7 +115,10 @@ def baseline(scene, pairs, width, height, threads):
             cameras = [pair.camera1, pair.camera2]
             paths = blender_render.render_views(state, cameras, RenderSettings(), directory)
             views += [exr.read_render(p, c) for p, c in zip(paths, cameras)]
-    return views, time.perf_counter() - start
+    seconds = time.perf_counter() - start
+    cpu = (time.process_time() - cpu_before) / len(pairs)
+    return {"views": views, "wall_rate": 60 * len(pairs) / seconds, "cpu_per_pair": cpu,
+            "idle_rate": 60 * threads / cpu, "seconds": seconds}
 
 
 def memory_over_scenes(count: int) -> list[tuple[int, float]]:
@@ -119,55 +139,83 @@ def memory_over_scenes(count: int) -> list[tuple[int, float]]:
     return readings
 
 
+def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, reference_samples=256,
+            baseline_pairs=2, seed=0, report=print) -> dict:
+    """Every measurement of the benchmark; ``report`` prints as it goes."""
+    from render.worker import sample_unit
+
+    torch.set_num_threads(1)
+    threads = workers  # in-process renders use as many threads as the pool had workers
+    common = (pairs_per_scene, workers, "--seed", str(seed))
+    with tempfile.TemporaryDirectory() as directory:
+        cycles = throughput(Path(directory) / "cycles", pairs, *common)
+        print_run("cycles (defaults)", cycles, workers)
+        workbench = throughput(Path(directory) / "workbench", workbench_pairs, *common, "--engine", "workbench")
+        print_run("workbench", workbench, workers)
+    params = cycles["params"]
+    scene, _, scene_pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
+    cameras = [scene_pairs[0].camera1, scene_pairs[0].camera2]
+    width, height = params["size"]
+    settings = RenderSettings(**params["render"], seed=seed, threads=threads)
+    _, default_seconds = render_in_process(scene, cameras, settings)
+    one = RenderSettings(**{**params["render"], "samples": 1}, seed=seed, threads=threads)
+    _, fixed_seconds = render_in_process(scene, cameras, one)
+    report(f"per view ({threads} threads): render {default_seconds / 2:.2f} s, of which fixed "
+           f"(sync, BVH, 1 sample, EXR write) {fixed_seconds / 2:.2f} s")
+    reference_settings = RenderSettings(samples=reference_samples, max_bounces=4, diffuse_bounces=4,
+                                        glossy_bounces=4, seed=seed, threads=threads)
+    reference, reference_seconds = render_in_process(scene, cameras, reference_settings)
+    ours = [cycles["first"].image1, cycles["first"].image2]
+    quality = [psnr(a, r.image) for a, r in zip(ours, reference)]
+    report(f"PSNR of our views vs {reference_samples} samples, 4 bounces "
+           f"({reference_seconds / 2:.1f} s/view): " + ", ".join(f"{q:.2f} dB" for q in quality))
+    base = baseline(scene, scene_pairs[:baseline_pairs], width, height, threads)
+    base_quality = [psnr(v.image, r.image) for v, r in zip(base["views"][:2], reference)]
+    report(f"baseline (fresh scene per pair, Blender's default Cycles settings, {threads} threads): "
+           f"{baseline_pairs} pairs in {base['seconds']:.1f} s = {base['wall_rate']:.2f} pairs/min, "
+           f"{base['cpu_per_pair']:.1f} CPU s per pair; PSNR vs reference "
+           + ", ".join(f"{q:.2f} dB" for q in base_quality))
+    report(f"ratio ours / baseline (cycles): {cycles['wall_rate'] / base['wall_rate']:.1f}x in wall-clock "
+           f"pairs/min, {base['cpu_per_pair'] / cycles['cpu_per_pair']:.1f}x in CPU seconds per pair")
+    return {"cycles": cycles, "workbench": workbench, "baseline": base, "psnr": quality, "baseline_psnr": base_quality,
+            "reference_samples": reference_samples, "workers": workers}
+
+
+def measure(quick: bool = True) -> list[dict]:
+    """Rows for ``bench/run.py`` (quick: 4 Cycles pairs, 8 Workbench pairs, 1 baseline pair)."""
+    import importlib.util
+
+    if importlib.util.find_spec("bpy") is None:
+        raise ImportError("bench/render.py needs bpy")
+    sizes = dict(pairs=4, pairs_per_scene=2, workbench_pairs=8, reference_samples=64, baseline_pairs=1) if quick else {}
+    result = run_all(**sizes, report=lambda line: print(line, file=sys.stderr))
+    cycles, workbench, base = result["cycles"], result["workbench"], result["baseline"]
+    cores = result["workers"]
+    return [
+        {"stage": f"render-scenes11 cycles 256x192, pairs/min on {cores} idle cores from CPU s (vs fresh scene "
+                  "per pair, Blender defaults)", "ours": cycles["idle_rate"], "baseline": base["idle_rate"]},
+        {"stage": "render-scenes11 cycles, wall-clock pairs/min on this loaded machine (same baseline)",
+         "ours": cycles["wall_rate"], "baseline": base["wall_rate"]},
+        {"stage": f"render-scenes11 workbench, pairs/min on {cores} idle cores (vs the same baseline)",
+         "ours": workbench["idle_rate"], "baseline": base["idle_rate"]},
+        {"stage": f"render-scenes11 cycles PSNR dB vs {result['reference_samples']} samples (vs Blender defaults)",
+         "ours": float(np.mean(result["psnr"])), "baseline": float(np.mean(result["baseline_psnr"]))},
+    ]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=int, default=24)
-    parser.add_argument("--workbench-pairs", type=int, default=96, help="more pairs: worker start-up is a larger share")
     parser.add_argument("--pairs-per-scene", type=int, default=12)
+    parser.add_argument("--workbench-pairs", type=int, default=96, help="more pairs: worker start-up is a smaller share")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--reference-samples", type=int, default=256)
     parser.add_argument("--baseline-pairs", type=int, default=2)
     parser.add_argument("--memory-scenes", type=int, default=0)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    threads = args.workers  # in-process renders below use as many threads as the pool had workers
-    with tempfile.TemporaryDirectory() as directory:
-        common = (args.pairs, args.pairs_per_scene, args.workers, "--seed", str(args.seed))
-        params, report, seconds, cpu = run_command(Path(directory) / "cycles", *common)
-        cycles_rate, cycles_cpu = print_run("cycles (defaults)", report, seconds, cpu, args.workers)
-        ours = [s for s in iter_pair_samples(str(Path(directory) / "cycles"))][:1]
-        workbench = (args.workbench_pairs, *common[1:])
-        _, report, seconds, cpu = run_command(Path(directory) / "workbench", *workbench, "--engine", "workbench")
-        print_run("workbench", report, seconds, cpu, args.workers)
-
-    scene, _, pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
-    cameras = [pairs[0].camera1, pairs[0].camera2]
-    width, height = params["size"]
-    settings = RenderSettings(**params["render"], seed=params["seed"], threads=threads)
-    _, default_seconds = render_in_process(scene, cameras, settings)
-    one = RenderSettings(**{**params["render"], "samples": 1}, seed=params["seed"], threads=threads)
-    _, fixed_seconds = render_in_process(scene, cameras, one)
-    print(f"per view ({threads} threads): render {default_seconds / 2:.2f} s, of which fixed "
-          f"(sync, BVH, 1 sample, EXR write) {fixed_seconds / 2:.2f} s")
-    reference_settings = RenderSettings(samples=args.reference_samples, max_bounces=4, diffuse_bounces=4,
-                                        glossy_bounces=4, seed=params["seed"], threads=threads)
-    reference, reference_seconds = render_in_process(scene, cameras, reference_settings)
-    images = [ours[0].image1, ours[0].image2]
-    quality = [psnr(a, r.image) for a, r in zip(images, reference)]
-    print(f"PSNR of our views vs {args.reference_samples} samples, 4 bounces "
-          f"({reference_seconds / 2:.1f} s/view): " + ", ".join(f"{q:.2f} dB" for q in quality))
-
-    cpu_before = time.process_time()
-    base_views, base_seconds = baseline(scene, pairs[: args.baseline_pairs], width, height, threads)
-    base_cpu = (time.process_time() - cpu_before) / args.baseline_pairs
-    base_rate = 60 * args.baseline_pairs / base_seconds
-    base_quality = [psnr(v.image, r.image) for v, r in zip(base_views[:2], reference)]
-    print(f"baseline (fresh scene per pair, Blender's default Cycles settings, {threads} threads): "
-          f"{args.baseline_pairs} pairs in {base_seconds:.1f} s = {base_rate:.2f} pairs/min, {base_cpu:.1f} CPU s per pair; "
-          "PSNR vs reference " + ", ".join(f"{q:.2f} dB" for q in base_quality))
-    print(f"ratio ours / baseline (cycles): {cycles_rate / base_rate:.1f}x in wall-clock pairs/min, "
-          f"{base_cpu / cycles_cpu:.1f}x in CPU seconds per pair")
+    run_all(args.pairs, args.pairs_per_scene, args.workbench_pairs, args.workers, args.reference_samples,
+            args.baseline_pairs, args.seed)
     if args.memory_scenes:
         print(f"memory over {args.memory_scenes} tiny scenes (64 x 48, 1 sample), one process:")
         memory_over_scenes(args.memory_scenes)

@@ -29,20 +29,30 @@ def timed_run(scenes: Path, out: Path, pairs: int, size: str, *extra) -> float:
     return time.perf_counter() - start
 
 
+def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list[dict]:
+    """Pairs per minute, ours and the baseline, in one call (quick: 64 x 48; else 128 x 96)."""
+    import importlib.util
+
+    if importlib.util.find_spec("bpy") is None:
+        raise ImportError("bpy is not installed")
+    size = size or ("64x48" if quick else "128x96")
+    with tempfile.TemporaryDirectory() as directory:
+        scenes = Path(directory) / "scenes"
+        assert main(["make-demo-scenes", "--out", str(scenes), "--rooms", "kitchen", "--quiet"]) == 0
+        ours = timed_run(scenes, Path(directory) / "ours", pairs, size)
+        baseline = timed_run(scenes, Path(directory) / "baseline", pairs, size, "--scene-settings")
+    return [{"stage": f"render-blendswap pairs/min at {size} (vs Blender's default Cycles settings)",
+             "ours": 60 * pairs / ours, "baseline": 60 * pairs / baseline}]
+
+
 def run() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=int, default=1)
     parser.add_argument("--size", default="128x96")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as directory:
-        scenes = Path(directory) / "scenes"
-        assert main(["make-demo-scenes", "--out", str(scenes), "--rooms", "kitchen", "--quiet"]) == 0
-        ours = timed_run(scenes, Path(directory) / "ours", args.pairs, args.size)
-        baseline = timed_run(scenes, Path(directory) / "baseline", args.pairs, args.size, "--scene-settings")
-    ours_rate, baseline_rate = 60 * args.pairs / ours, 60 * args.pairs / baseline
-    print(f"render-blendswap defaults: {ours_rate:.2f} pairs/min ({ours:.1f} s for {args.pairs} pairs at {args.size})")
-    print(f"Blender's default Cycles settings (--scene-settings): {baseline_rate:.2f} pairs/min ({baseline:.1f} s)")
-    print(f"ratio: {ours_rate / baseline_rate:.1f}x")
+    row = measure(quick=False, pairs=args.pairs, size=args.size)[0]
+    print(f"{row['stage']}: ours {row['ours']:.2f}, baseline {row['baseline']:.2f}, "
+          f"ratio {row['ours'] / row['baseline']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,9 @@ of view 1 is visible in view 2. A rejected camera is drawn again with the same t
 The paper gives no limit on how far apart the two cameras may be; in room-sized volumes
 unlimited pairs turn by 40 degrees on average (sd 37), far more than its Table 1 (23.1 /
 17.1 deg for Blendswap). So pairs whose baseline exceeds ``max_baseline_ratio`` times the
-cameras' mean distance to the target are rejected too; with the defaults the demo rooms
-give about 27 / 15 deg rotation and 20 / 11 deg triangulation angle (Table 1: 20.1 / 13.6).
+cameras' mean distance to the target are rejected too. With the defaults, 150 rendered pairs
+of the three demo rooms measure (``demon-data stats``) rotation 28.2 / 17.8 deg and
+triangulation angle 20.2 / 10.3 deg (Table 1: 23.1 / 17.1 and 20.1 / 13.6).
 """
 
 from __future__ import annotations

@@ -35,8 +35,17 @@ def shard_sets(specs: list[list[str]]) -> list[ShardSet]:
     """``--shards SPEC [WEIGHT]`` arguments to shard sets (directory, brace pattern or glob)."""
     sets = []
     for spec in specs:
-        weight = float(spec[1]) if len(spec) > 1 else 1.0
+        try:
+            if len(spec) > 2:
+                raise ValueError
+            weight = float(spec[1]) if len(spec) > 1 else 1.0
+        except ValueError:
+            raise InputError(f"--shards {' '.join(spec)}: expected SPEC [WEIGHT]") from None
+        if weight < 0:
+            raise InputError(f"--shards {' '.join(spec)}: the weight must not be negative")
         sets.append(ShardSet(reader.resolve_shards(spec[0]), weight))
+    if not sum(s.weight for s in sets) > 0:
+        raise InputError("--shards: all mixture weights are 0")
     return sets
 
 

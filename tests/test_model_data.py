@@ -98,3 +98,14 @@ def test_batches_have_training_layout_and_mixture_weights_apply(tmp_path):
     only_b = next(iter(data.TrainStream(data.shard_sets([[spec_a, "0"], [spec_b, "1"]]), 2, (64, 48))))
     assert only_b["depth1"].shape == (2, 48, 64)
     assert torch.allclose(only_b["K"][0], torch.from_numpy(gnp.demon_intrinsics(64, 48)).float(), atol=1e-4)
+
+
+def test_bad_shard_arguments_are_input_errors(tmp_path):
+    from demon_data.errors import InputError
+
+    spec = _write_shards(tmp_path, 1, 1)
+    for bad in ([[spec, "x"]], [[spec, "1", "2"]], [[spec, "-1"]], [[spec, "0"]], [[str(tmp_path / "none")]]):
+        with pytest.raises(InputError):
+            data.shard_sets(bad)
+    with pytest.raises(InputError):
+        data.parse_size("256x190")

@@ -86,8 +86,8 @@ def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[
         done = len(list(out.glob("*.tar"))) if out.exists() else 0
         if point == "random":
             codes.append(_kill_at_random_moment(argv, out, rng.randint(done, max(done, num_shards - 2)), rng))
-        else:
-            codes.append(_kill_at_point(argv, point, rng.randint(1, 3)))
+        else:  # the k-th arrival, k at most the shards still to write (each gives one arrival at least)
+            codes.append(_kill_at_point(argv, point, rng.randint(1, max(1, min(3, num_shards - done)))))
     assert run_cli(*argv) == 0
     return codes
 

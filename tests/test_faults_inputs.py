@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from demon_data.cli import main
-from faults import SMALL, make_inputs
+from faults import SMALL, leftovers, make_inputs
 
 FILTER = [*SMALL, "--size", "64x48", "--stride", "3", "--window", "8"]
 
@@ -353,6 +353,8 @@ def test_bad_input(case, inputs, tmp_path):
     argv, expected, needle = case(inputs, tmp_path)
     try:
         status, out, err = _run(argv)
+        if case is full_disk:  # nothing half-written stays behind
+            assert not leftovers(tmp_path / "tiny" / "out")
     finally:
         if case is full_disk:
             subprocess.run(["umount", str(tmp_path / "tiny")], check=False)

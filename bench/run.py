@@ -23,7 +23,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: In table order: data generation, filtering, importing, reading, training.
-MODULES = ("render", "blendswap", "synth", "filter", "import_h5", "read", "train")
+MODULES = ("render", "blendswap", "synth", "ray_executor", "filter", "import_h5", "read", "train")
 MODULE_SECONDS = 900
 
 
@@ -99,6 +99,8 @@ def main() -> None:
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
+        # bench/ itself off the path: bench/render.py must not shadow the render package.
+        sys.path[:] = [path for path in sys.path if Path(path or ".").resolve() != HERE]
         print("ROWS " + json.dumps(_measure_in_this_process(args.child, quick=not args.full)))
         return
     names = [name for name in args.only.split(",") if name]

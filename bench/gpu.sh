@@ -7,13 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 exec "$PYTHON" - "$@" <<'PY'
-import importlib.util, os, sys, time, types
+import os, sys, time
 
-if importlib.util.find_spec("cv2") is None:
-    # demon_data.geometry's resampling imports OpenCV; the networks never call it.
-    sys.modules["cv2"] = types.ModuleType("cv2")
-
-import numpy as np
 import torch
 
 from demon_data import geometry

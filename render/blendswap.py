@@ -10,12 +10,11 @@ them back (:mod:`render.exr`). Importing this module does not import bpy.
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from . import worker  # noqa: F401  (clears Blender's script folders from a spawned worker's path first)
+from . import worker  # first: it clears Blender's script folders from a spawned worker's path
 
 #: Object types whose evaluated geometry Blender can turn into a mesh.
 _GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT"}
@@ -27,10 +26,11 @@ class SceneLoadError(Exception):
 
 def open_scene(path):
     """Open ``path`` (replacing Blender's state) and return its active scene."""
-    from . import blender_state
+    from . import blender_render, blender_state
 
     try:
-        return blender_state.load_blend(path)
+        with blender_render.silenced():  # "Read blend: ..." would break the progress bars
+            return blender_state.load_blend(path)
     except RuntimeError as error:
         raise SceneLoadError(f"{path}: Blender cannot open it: {str(error).strip().splitlines()[-1]}") from None
 
@@ -113,10 +113,8 @@ def render_cameras(scene, cameras, settings, timings: dict) -> list:
     scratch = "/dev/shm" if Path("/dev/shm").is_dir() else None
     with tempfile.TemporaryDirectory(prefix="demon-blendswap-", dir=scratch) as directory:
         paths = blender_render.render_views(scene, cameras, settings, directory, timings)
-        start = time.perf_counter()
-        views = [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
-        timings["readback"] = timings.get("readback", 0.0) + time.perf_counter() - start
-    return views
+        with worker.timed(timings, "readback"):
+            return [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
 
 
 def blendswap_unit(params: dict, unit: int):
@@ -133,35 +131,32 @@ def blendswap_unit(params: dict, unit: int):
     entry = params["scenes"][block["scene"]]
     annotation = parse_annotation(entry["annotation"], entry["annotation_file"])
     timings: dict[str, float] = {}
-    start = time.perf_counter()
-    if file_sha256(entry["file"]) != annotation.sha256:
-        return _skipped("scene_changed")
-    try:
-        state = open_scene(entry["file"])
-    except SceneLoadError:
-        return _skipped("unreadable_blend")
-    mesh, _, _ = scene_triangles(state)
-    timings["load"] = time.perf_counter() - start
-    start = time.perf_counter()
-    space = SceneSpace(mesh) if len(mesh.faces) else None
-    problems = scene_problems(annotation, space, mesh.bounds if space else None)
-    if problems:
-        return _skipped(problems[0].reason)
-    width, height = params["size"]
-    sampler = PairSampler(space, annotation, width, height, PairOptions(**params["cameras"]))
-    pairs = sampler.sample_pairs(unit_rng(params["seed"], unit), block["pairs"])
-    timings["sample"] = time.perf_counter() - start
+    with worker.timed(timings, "load"):
+        if file_sha256(entry["file"]) != annotation.sha256:
+            return _skipped("scene_changed")
+        try:
+            state = open_scene(entry["file"])
+        except SceneLoadError:
+            return _skipped("unreadable_blend")
+        mesh, _, _ = scene_triangles(state)
+    with worker.timed(timings, "sample"):
+        space = SceneSpace(mesh) if len(mesh.faces) else None
+        problems = scene_problems(annotation, space, mesh.bounds if space else None)
+        if problems:
+            return _skipped(problems[0].reason)
+        width, height = params["size"]
+        sampler = PairSampler(space, annotation, width, height, PairOptions(**params["cameras"]))
+        pairs = sampler.sample_pairs(unit_rng(params["seed"], unit), block["pairs"])
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker.worker_threads())
     records = []
     if pairs:
         configure(state, settings, width, height, annotation.overrides, params["keep_scene_settings"])
         views = render_cameras(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
-        start = time.perf_counter()
-        for index, pair in enumerate(pairs):
-            sample = pair_sample(params, unit, block["first"] + index, annotation, pair, views[2 * index],
-                                 views[2 * index + 1])
-            records.append(sample.encode())
-        timings["encode"] = time.perf_counter() - start
+        with worker.timed(timings, "encode"):
+            for index, pair in enumerate(pairs):
+                sample = pair_sample(params, unit, block["first"] + index, annotation, pair, views[2 * index],
+                                     views[2 * index + 1])
+                records.append(sample.encode())
     counters = {"pairs": len(records), **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
     return UnitResult(records=records, counters=counters, timings=timings)
 

@@ -8,7 +8,7 @@ import bpy
 
 from demon_data.blendswap.demo import DemoRoom, description, world_lamps
 
-from . import blender_state
+from . import blender_render, blender_state
 
 
 def build_room(room: DemoRoom) -> bpy.types.Scene:
@@ -30,5 +30,6 @@ def save_room(room: DemoRoom, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     build_room(room)
-    bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=False, check_existing=False)
+    with blender_render.silenced():  # "Info: Saved as ..." would break the progress bar
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=False, check_existing=False)
     return path

@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch first, so nothing pulls a multi-GB CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[render,train,dev]'
+	$(BIN)/pip install --quiet -e '.[render,train,ray,dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -23,7 +23,7 @@ demo: venv
 	$(BIN)/demon-data stats $(DEMO)/scenes11
 	$(BIN)/demon-data preview $(DEMO)/scenes11 --out $(DEMO)/scenes11-sheet.png
 	$(BIN)/demon-data synth --n 64 --out $(DEMO)/synth --seed 1 --size 128x96
-	$(BIN)/python -m demon_model.train --shards $(DEMO)/synth --steps 50 --out $(DEMO)/run
+	$(BIN)/python -m demon_model.train --shards $(DEMO)/synth --size 128x96 --batch-size 4 --steps 50 --out $(DEMO)/run
 	$(BIN)/python -m demon_model.evaluate --checkpoint $(DEMO)/run/last.pt --shards $(DEMO)/synth
 
 test: venv

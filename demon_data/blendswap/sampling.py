@@ -30,6 +30,7 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
+from ..scenes.cameras import draw_pairs, relative_visibility
 from ..scenes.description import Camera
 from .space import SceneSpace
 from .volumes import Region
@@ -90,14 +91,7 @@ class PairSampler:
 
     def sample_pairs(self, rng, count: int) -> list[SampledPair]:
         """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
-        pairs = []
-        for _ in range(count):
-            pair = self.sample_pair(rng)
-            if pair is None:
-                self.rejections["pair_given_up"] += 1
-            else:
-                pairs.append(pair)
-        return pairs
+        return draw_pairs(self.sample_pair, rng, count, self.rejections)
 
     def sample_pair(self, rng) -> SampledPair | None:
         attempts = 0
@@ -143,12 +137,9 @@ class PairSampler:
         r, t = geometry.look_at(centre, aim)
         camera = Camera(r, t, self.K, self.width, self.height)
         cast = raycast.cast(self.space.caster, camera, o.check_width, o.check_height)
-        hit = np.isfinite(cast.depth)
-        if hit.any() and cast.back_facing[hit].mean() > o.max_back_facing:
-            self.rejections["inside_geometry"] += 1
-            return None
-        if 1 - hit.mean() > o.max_sky:
-            self.rejections["mostly_sky"] += 1
+        reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
+        if reason is not None:
+            self.rejections[reason] += 1
             return None
         return camera, cast, aim
 
@@ -161,9 +152,7 @@ class PairSampler:
             if np.linalg.norm(c2 - c1) > self.options.max_baseline_ratio * reach / 2:
                 self.rejections["wide_baseline"] += 1
                 return None
-        r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
-        size = (self.options.check_height, self.options.check_width)
-        visible = float(geometry.visible_fraction(view1.depth, self.check_K, r12, t12, size))
+        r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, self.check_K)
         if visible < self.options.min_visible:
             self.rejections["low_visibility"] += 1
             return None
@@ -175,6 +164,6 @@ class PairSampler:
             float(np.degrees(geometry.rotation_angle(r12))),
             float(np.degrees(geometry.median_triangulation_angle(view1.depth, self.check_K, r12, t12))),
             visible,
-            float(np.isinf(view1.depth).mean()),
-            float(np.isinf(view2.depth).mean()),
+            raycast.sky_fraction(view1),
+            raycast.sky_fraction(view2),
         )

@@ -84,14 +84,7 @@ class CameraSampler:
 
     def sample_pairs(self, rng, count: int) -> list[CameraPair]:
         """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
-        pairs = []
-        for _ in range(count):
-            pair = self.sample_pair(rng)
-            if pair is None:
-                self.rejections["pair_given_up"] += 1
-            else:
-                pairs.append(pair)
-        return pairs
+        return draw_pairs(self.sample_pair, rng, count, self.rejections)
 
     def sample_pair(self, rng) -> CameraPair | None:
         o = self.options
@@ -139,12 +132,9 @@ class CameraSampler:
             self.rejections["too_close"] += 1
             return None
         cast = raycast.cast(self.caster, camera, o.check_width, o.check_height)
-        hit = np.isfinite(cast.depth)
-        if hit.any() and cast.back_facing[hit].mean() > o.max_back_facing:
-            self.rejections["inside_geometry"] += 1
-            return None
-        if 1 - hit.mean() > o.max_sky:
-            self.rejections["mostly_sky"] += 1
+        reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
+        if reason is not None:
+            self.rejections[reason] += 1
             return None
         return cast
 
@@ -163,9 +153,7 @@ class CameraSampler:
         view2 = self._check_view(camera2)
         if view2 is None:
             return None
-        r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
-        size = (o.check_height, o.check_width)
-        visible = float(geometry.visible_fraction(view1.depth, self.check_K, r12, t12, size))
+        r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, self.check_K)
         if visible < o.min_visible:
             self.rejections["low_visibility"] += 1
             return None
@@ -176,8 +164,8 @@ class CameraSampler:
             float(np.degrees(rotation)),
             float(np.degrees(measured)),
             visible,
-            float(np.isinf(view1.depth).mean()),
-            float(np.isinf(view2.depth).mean()),
+            raycast.sky_fraction(view1),
+            raycast.sky_fraction(view2),
         )
 
     def _baseline_for(self, depth1, camera1, r2, centre1, direction, angle):
@@ -196,6 +184,26 @@ class CameraSampler:
         if excess(high) < 0:
             return None
         return scipy.optimize.brentq(excess, 0.0, high, xtol=1e-6 * high)
+
+
+def draw_pairs(sample_pair, rng, count: int, rejections: Counter) -> list:
+    """Up to ``count`` results of ``sample_pair(rng)``; each None counts as ``pair_given_up``."""
+    pairs = []
+    for _ in range(count):
+        pair = sample_pair(rng)
+        if pair is None:
+            rejections["pair_given_up"] += 1
+        else:
+            pairs.append(pair)
+    return pairs
+
+
+def relative_visibility(camera1: Camera, camera2: Camera, view1: raycast.RayCast, view2: raycast.RayCast,
+                        check_K: np.ndarray):
+    """``(R12, t12, visible)``: the motion from camera 1 to camera 2 and the share of view 1
+    visible in view 2 (both views cast at the check resolution, whose intrinsics are ``check_K``)."""
+    r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
+    return r12, t12, float(geometry.visible_fraction(view1.depth, check_K, r12, t12, view2.depth.shape))
 
 
 def _gamma(rng, mean, sd):

@@ -86,3 +86,22 @@ def clearance(caster, point, directions: np.ndarray) -> float:
     if len(locations) == 0:
         return float("inf")
     return float(np.linalg.norm(locations - point, axis=1).min())
+
+
+def view_rejection(view: RayCast, max_back_facing: float, max_sky: float) -> str | None:
+    """Why a camera's check view is unusable, or None.
+
+    ``inside_geometry``: more than ``max_back_facing`` of its hits are back faces;
+    ``mostly_sky``: more than ``max_sky`` of its rays escape.
+    """
+    hit = np.isfinite(view.depth)
+    if hit.any() and view.back_facing[hit].mean() > max_back_facing:
+        return "inside_geometry"
+    if 1 - hit.mean() > max_sky:
+        return "mostly_sky"
+    return None
+
+
+def sky_fraction(view: RayCast) -> float:
+    """Share of the view's rays that escape to the sky."""
+    return float(np.isinf(view.depth).mean())

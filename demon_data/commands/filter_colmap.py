@@ -29,7 +29,7 @@ CACHE_BYTES = 2 << 30
 
 def register(subparsers) -> None:
     from demon_data.commands.common import add_executor_arguments, add_size_argument
-    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT
+    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, number_or_off
 
     parser = subparsers.add_parser("filter-colmap", help="COLMAP reconstruction -> filtered pair shards",
                                    description=DESCRIPTION)
@@ -51,10 +51,10 @@ def register(subparsers) -> None:
                                     "(default off: all)"),
         ("--stride", int, "every N-th image is a reference (default 1)"),
         ("--max-partners", int, "pairs kept per reference, chosen at random (paper preset: 3)"),
-        ("--min-baseline", _number_or_off, f"model units (default {BASELINE_FRACTION:g} x median point depth)"),
-        ("--min-valid-depth", _number_or_off, f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})"),
-        ("--min-visibility", _number_or_off, "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)"),
-        ("--max-photo-error", _number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
+        ("--min-baseline", number_or_off, f"model units (default {BASELINE_FRACTION:g} x median point depth)"),
+        ("--min-valid-depth", number_or_off, f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})"),
+        ("--min-visibility", number_or_off, "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)"),
+        ("--max-photo-error", number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
     ]
     for flag, kind, text in options:
         group.add_argument(flag, type=kind, default=None, help=text)
@@ -62,21 +62,10 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _number_or_off(text: str):
-    import argparse
-
-    from demon_data.pairs.presets import OFF
-
-    if text.lower() == OFF:
-        return OFF
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'off', not {text!r}") from None
-
-
 def _count_or_off(text: str):
-    value = _number_or_off(text)
+    from demon_data.pairs.presets import number_or_off
+
+    value = number_or_off(text)
     return value if isinstance(value, str) else int(value)
 
 

@@ -40,6 +40,18 @@ from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
 #: Marks a threshold given as "off" on the command line (None there means "the preset's").
 OFF = "off"
 
+
+def number_or_off(text: str):
+    """Command-line type of a threshold: a number, or :data:`OFF` to disable the criterion."""
+    import argparse
+
+    if text.lower() == OFF:
+        return OFF
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'off', not {text!r}") from None
+
 #: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
 #: Measured (``bench/filter.py --photo-study``: three 320 x 240 synthetic videos with sensor
 #: noise, exposure changes, JPEG, Kinect-like depth noise and 0.2 degree pose noise, about 170

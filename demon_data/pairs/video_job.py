@@ -112,22 +112,10 @@ def filter_unit(params: dict, unit: int):
 
 # -- the command ----------------------------------------------------------------------------------
 
-def _threshold(text: str):
-    """A number, or 'off' to disable the criterion."""
-    from demon_data.pairs.presets import OFF
-
-    if text.lower() == OFF:
-        return OFF
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'off', not {text!r}") from None
-
-
 def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by both filter commands (criteria, splits, output)."""
     from demon_data.commands.common import add_executor_arguments, add_size_argument
-    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT
+    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, number_or_off
 
     parser.add_argument("--root", type=Path, required=True, help="dataset root folder")
     parser.add_argument("--sequences", default=None, metavar="LIST",
@@ -156,13 +144,13 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
         ("--min-offset", int, "smallest frame offset (default 1)"),
         ("--stride", int, "every N-th usable frame is a reference (paper: 10)"),
         ("--max-partners", int, "pairs kept per reference (paper: 3, chosen at random; released-code: 10)"),
-        ("--min-baseline", _threshold, "metres (paper: 0.05)"),
-        ("--max-baseline", _threshold, "metres (default off)"),
-        ("--max-axis-angle", _threshold, "degrees between the optical axes (released-code: 70)"),
-        ("--min-valid-depth", _threshold, "fraction of pixels with depth (0.5)"),
-        ("--min-visibility", _threshold, "fraction of view 1 visible in view 2 (paper: 0.5)"),
-        ("--max-photo-error", _threshold, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
-        ("--depth-ratio", _threshold, "depth-consistency ratio (released-code: 0.9)"),
+        ("--min-baseline", number_or_off, "metres (paper: 0.05)"),
+        ("--max-baseline", number_or_off, "metres (default off)"),
+        ("--max-axis-angle", number_or_off, "degrees between the optical axes (released-code: 70)"),
+        ("--min-valid-depth", number_or_off, "fraction of pixels with depth (0.5)"),
+        ("--min-visibility", number_or_off, "fraction of view 1 visible in view 2 (paper: 0.5)"),
+        ("--max-photo-error", number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
+        ("--depth-ratio", number_or_off, "depth-consistency ratio (released-code: 0.9)"),
         ("--min-depth-finite", float, "released-code: 0.4"),
         ("--min-depth-consistent", float, "released-code: 0.7"),
         ("--sharpness-window", int, "non-maximum suppression window in frames (released-code: 30)"),

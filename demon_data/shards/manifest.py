@@ -8,12 +8,12 @@ atomically after every finished shard, which is what makes a killed run resumabl
 from __future__ import annotations
 
 import json
-import os
 import platform
 from importlib import metadata
 from pathlib import Path
 
 from ..errors import InputError
+from .atomic import atomic_file
 
 MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
@@ -36,17 +36,9 @@ def package_versions() -> dict[str, str]:
 
 def write_json_atomically(path: Path, value) -> None:
     """Write JSON to ``path`` through a temporary file and a rename."""
-    temporary = path.with_name(path.name + ".tmp")
-    try:
-        with open(temporary, "w") as file:
-            json.dump(value, file, indent=1, sort_keys=True)
-            file.write("\n")
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temporary, path)
-    except OSError as error:
-        temporary.unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({error.strerror or error})") from error
+    with atomic_file(path, ".tmp", "w") as file:
+        json.dump(value, file, indent=1, sort_keys=True)
+        file.write("\n")
 
 
 def read_manifest(path: Path) -> dict:

@@ -7,12 +7,11 @@ mtime, owner and order, so the same records always give the same bytes.
 from __future__ import annotations
 
 import hashlib
-import os
 from pathlib import Path
 
 import webdataset as wds
 
-from ..errors import InputError
+from .atomic import atomic_file
 
 FIXED_MTIME = 0
 OWNER = "demon"
@@ -38,19 +37,11 @@ def write_shard(path: Path, records: list[dict]) -> dict:
     exists under its final name is always complete.
     """
     path = Path(path)
-    part = path.with_name(path.name + PART_SUFFIX)
-    try:
-        with open(part, "wb") as file:
-            sink = wds.TarWriter(file, user=OWNER, group=OWNER, mtime=FIXED_MTIME, format="PAX_FORMAT", encoder=False)
-            for record in records:
-                sink.write(record)
-            sink.close()
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(part, path)
-    except OSError as error:
-        part.unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({error.strerror or error})") from error
+    with atomic_file(path, PART_SUFFIX, "wb") as file:
+        sink = wds.TarWriter(file, user=OWNER, group=OWNER, mtime=FIXED_MTIME, format="PAX_FORMAT", encoder=False)
+        for record in records:
+            sink.write(record)
+        sink.close()
     return {"samples": len(records), "bytes": path.stat().st_size, "sha256": sha256_of(path)}
 
 

@@ -19,3 +19,14 @@ def tiny_synth(tmp_path_factory):
                      "--samples-per-shard", 2, "--depth2", "--normals", "--workers", 0, "--quiet")
     assert status == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Small tensors: torch's thread pool costs more than it gains on a busy machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

@@ -5,7 +5,6 @@ import os
 
 import numpy as np
 import pytest
-import torch
 
 from demon_data import cli, geometry
 from demon_data.geometry import np as gnp
@@ -17,12 +16,7 @@ FRAMES = 40
 COMMON = ["--workers", "0", "--quiet", "--size", "64x48", "--stride", "3", "--window", "20"]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _render(seed, K=None):

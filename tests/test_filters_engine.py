@@ -3,7 +3,6 @@ rejected candidate is rejected for the right reason."""
 
 import numpy as np
 import pytest
-import torch
 
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import settings_for
@@ -13,13 +12,7 @@ SIZE = (80, 60)
 PERTURBED, WRONG_DEPTH, AWAY = 20, 10, 45  # frame 10 carries frame 45's depth map
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """Small tensors: torch's thread pool costs more than it gains on a busy machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

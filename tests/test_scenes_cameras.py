@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import torch
 import trimesh
 
 from demon_data.geometry import np as geometry
@@ -11,12 +10,7 @@ from demon_data.scenes.cameras import CameraOptions, CameraSampler
 from demon_data.scenes.scenes11 import SceneOptions, sample_scene
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)  # tiny tensors: threads only add overhead
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _within(values, mean, sd, sigmas=4.0):

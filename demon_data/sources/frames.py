@@ -120,6 +120,23 @@ def check_depth(depth: np.ndarray, size: tuple[int, int], path: str) -> np.ndarr
     return depth
 
 
+def check_image(bgr: np.ndarray | None, size: tuple[int, int], path: str) -> np.ndarray:
+    """Raise :class:`FrameError` unless ``bgr`` is a decoded image of the sequence's size."""
+    if bgr is None or (bgr.shape[1], bgr.shape[0]) != size:
+        raise FrameError("image unreadable", f"{path}: cannot decode a {size[0]}x{size[1]} image")
+    return bgr
+
+
+def read_depth_png(path: str) -> np.ndarray:
+    """The raw uint16 values of a 16-bit depth PNG; raises :class:`FrameError`."""
+    import cv2
+
+    raw = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.dtype != np.uint16:
+        raise FrameError("depth unreadable", f"{path}: not a 16-bit PNG")
+    return raw
+
+
 def camera_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """World-to-camera poses (N,3,3), (N,3) -> camera-to-world (N,3,4), float64."""
     import torch

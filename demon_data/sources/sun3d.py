@@ -23,13 +23,14 @@ import numpy as np
 
 from demon_data.sources.frames import (
     Frame,
-    FrameError,
     Sequence,
     SequenceError,
     camera_to_world,
     check_depth,
+    check_image,
     nearest_index,
     pose_problem,
+    read_depth_png,
     world_to_camera,
 )
 
@@ -187,13 +188,8 @@ class _Loader:
         self.size = size
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        bgr = read_jpeg(frame.image_path)
-        if bgr is None or (bgr.shape[1], bgr.shape[0]) != self.size:
-            raise FrameError("image unreadable", f"{frame.image_path}: cannot decode a "
-                             f"{self.size[0]}x{self.size[1]} image")
-        raw = cv2.imread(frame.depth_path, cv2.IMREAD_UNCHANGED)
-        if raw is None or raw.dtype != np.uint16:
-            raise FrameError("depth unreadable", f"{frame.depth_path}: not a 16-bit PNG")
+        bgr = check_image(read_jpeg(frame.image_path), self.size, frame.image_path)
+        raw = read_depth_png(frame.depth_path)
         depth = check_depth(decode_depth(raw), self.size, frame.depth_path)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth
 

@@ -31,13 +31,14 @@ import numpy as np
 
 from demon_data.sources.frames import (
     Frame,
-    FrameError,
     Sequence,
     SequenceError,
     camera_to_world,
     check_depth,
+    check_image,
     nearest_index,
     pose_problem,
+    read_depth_png,
     world_to_camera,
 )
 
@@ -206,13 +207,8 @@ class _Loader:
         self.size, self.maps, self.depth_scale = size, maps, depth_scale
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        bgr = cv2.imread(frame.image_path, cv2.IMREAD_COLOR)
-        if bgr is None or (bgr.shape[1], bgr.shape[0]) != self.size:
-            raise FrameError("image unreadable", f"{frame.image_path}: cannot decode a "
-                             f"{self.size[0]}x{self.size[1]} image")
-        raw = cv2.imread(frame.depth_path, cv2.IMREAD_UNCHANGED)
-        if raw is None or raw.dtype != np.uint16:
-            raise FrameError("depth unreadable", f"{frame.depth_path}: not a 16-bit PNG")
+        bgr = check_image(cv2.imread(frame.image_path, cv2.IMREAD_COLOR), self.size, frame.image_path)
+        raw = read_depth_png(frame.depth_path)
         check_depth(raw, self.size, frame.depth_path)
         if self.maps is not None:
             bgr = cv2.remap(bgr, *self.maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)

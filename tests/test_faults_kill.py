@@ -79,7 +79,8 @@ def _kill_at_point(argv, point: str, when: int) -> int:
 
 
 def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[str]) -> list[int]:
-    """Kill runs of ``argv`` (writing ``out``) at random moments and at ``points``, then finish it."""
+    """Kill runs of ``argv`` (writing ``out``) at ``points``, then finish it. A random moment may
+    fall after the last shard (the run then died finishing, or finished): put those last."""
     rng = random.Random(seed)
     codes = []
     for point in points:
@@ -99,8 +100,8 @@ def test_synth_200_killed_at_random_points_resumes_to_the_uninterrupted_shards(t
     assert len(tars(tmp_path / "reference")) == 25
     argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
     codes = _kill_then_resume(argv, tmp_path / "killed", 25, seed=1,
-                              points=["random", "mid-shard", "shard-rename", "manifest-rename"])
-    assert codes.count(-signal.SIGKILL) >= 3, codes  # the runs really died (a random moment may come late)
+                              points=["mid-shard", "shard-rename", "manifest-rename", "random"])
+    assert codes[:3] == [-signal.SIGKILL] * 3, codes  # the runs really died there
     assert same_output(tmp_path / "killed", tmp_path / "reference")
     assert run_cli("verify", tmp_path / "killed", "--quiet") == 0
 
@@ -126,8 +127,8 @@ def test_render_scenes11_killed_mid_render_and_mid_shard_resumes_identically(tmp
               "--samples-per-shard", 2, "--quiet"]
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
     argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
-    codes = _kill_then_resume(argv, tmp_path / "killed", 4, seed=2, points=["random", "mid-shard"])
-    assert codes[1] == -signal.SIGKILL, codes
+    codes = _kill_then_resume(argv, tmp_path / "killed", 4, seed=2, points=["mid-shard", "random"])
+    assert codes[0] == -signal.SIGKILL, codes
     assert same_output(tmp_path / "killed", tmp_path / "reference")
 
 
@@ -148,6 +149,6 @@ def test_filter_sun3d_killed_at_random_points_resumes_identically(tmp_path, sun3
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
     assert len(tars(tmp_path / "reference")) == 6
     argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
-    codes = _kill_then_resume(argv, tmp_path / "killed", 6, seed=3, points=["random", "shard-rename"])
-    assert codes[1] == -signal.SIGKILL, codes
+    codes = _kill_then_resume(argv, tmp_path / "killed", 6, seed=3, points=["shard-rename", "random"])
+    assert codes[0] == -signal.SIGKILL, codes
     assert same_output(tmp_path / "killed", tmp_path / "reference")

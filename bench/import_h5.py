@@ -81,22 +81,43 @@ def decode_only(path: str) -> tuple[int, float]:
     return count, time.perf_counter() - start
 
 
+def _measure_files(groups: int):
+    """Rows (groups, file MB, import peak MB, load-all peak MB, import samples/s) for a file and
+    one six times as large, and the decode-only views/s of the larger one."""
+    pairs_per_group = VIEWS * (VIEWS - 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = []
+        for count in (groups, 6 * groups):
+            path = os.path.join(tmp, f"sun3d_train_{count}.h5")
+            write_file(path, count)
+            size_mb = os.path.getsize(path) / 1e6
+            (ours_kb, status), seconds = run(_IMPORT, path, os.path.join(tmp, f"out{count}"))
+            assert status == "0"
+            (naive_kb,), _ = run(_LOAD_ALL, path)
+            rows.append((count, size_mb, int(ours_kb) / 1024, int(naive_kb) / 1024, count * pairs_per_group / seconds))
+        views, decode_seconds = decode_only(path)
+    return rows, views / decode_seconds
+
+
+def measure(quick: bool = True) -> list[dict]:
+    """Rows for bench/run.py: memory growth with the file size, and samples/s."""
+    rows, decode_rate = _measure_files(15 if quick else 40)
+    (_, small_mb, ours_small, naive_small, _), (_, large_mb, ours_large, naive_large, rate) = rows
+    pairs_per_group = VIEWS * (VIEWS - 1)
+    return [
+        {"stage": f"import-h5 peak memory growth, MB, for {large_mb - small_mb:.0f} MB more file (vs load-all)",
+         "ours": ours_large - ours_small, "baseline": naive_large - naive_small, "higher_is_better": False},
+        {"stage": "import-h5 views/s, resampled + encoded (vs decode only)",
+         "ours": rate * VIEWS / pairs_per_group, "baseline": decode_rate},
+    ]
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--groups", type=int, default=20)
     args = parser.parse_args()
     pairs_per_group = VIEWS * (VIEWS - 1)
-    with tempfile.TemporaryDirectory() as tmp:
-        rows = []
-        for groups in (args.groups, 6 * args.groups):
-            path = os.path.join(tmp, f"sun3d_train_{groups}.h5")
-            write_file(path, groups)
-            size_mb = os.path.getsize(path) / 1e6
-            (ours_kb, status), seconds = run(_IMPORT, path, os.path.join(tmp, f"out{groups}"))
-            assert status == "0"
-            (naive_kb,), _ = run(_LOAD_ALL, path)
-            rows.append((groups, size_mb, int(ours_kb) / 1024, int(naive_kb) / 1024, groups * pairs_per_group / seconds))
-        views, decode_seconds = decode_only(path)
+    rows, decode_rate = _measure_files(args.groups)
     print("groups  file MB  import peak MB  load-all peak MB  ratio  import samples/s (incl. start-up)")
     for groups, size_mb, ours, naive, rate in rows:
         print(f"{groups:6d}  {size_mb:7.1f}  {ours:14.0f}  {naive:16.0f}  {ours / naive:5.2f}  {rate:8.1f}")
@@ -105,9 +126,10 @@ def main():
     print(f"peak memory growth for {rows[1][1] - rows[0][1]:.0f} MB more file: import {growth_ours:.0f} MB, "
           f"load-all {growth_naive:.0f} MB")
     import_views = rows[1][4] * VIEWS / pairs_per_group
-    print(f"decode only (baseline): {views / decode_seconds:.1f} views/s; import: {import_views:.1f} views/s "
-          f"(ratio {import_views / (views / decode_seconds):.2f}; {VIEWS} views give {pairs_per_group} samples, "
+    print(f"decode only (baseline): {decode_rate:.1f} views/s; import: {import_views:.1f} views/s "
+          f"(ratio {import_views / decode_rate:.2f}; {VIEWS} views give {pairs_per_group} samples, "
           f"each resampled to 256x192 and encoded as PNG + EXR)")
+
 
 if __name__ == "__main__":
     main()

@@ -13,7 +13,7 @@ def run_cli(*argv) -> int:
 
 @pytest.fixture(scope="session")
 def tiny_synth(tmp_path_factory):
-    """8 synth pairs at 64x48 in 4 shards (2 scenes of 2 pairs... see options), run in process."""
+    """8 synth pairs at 64x48 with depth 2 and normals: 4 scenes of 2 pairs, one scene per shard."""
     out = tmp_path_factory.mktemp("synth") / "tiny"
     status = run_cli("synth", "--n", 8, "--out", out, "--seed", 7, "--size", "64x48", "--pairs-per-scene", 2,
                      "--samples-per-shard", 2, "--depth2", "--normals", "--workers", 0, "--quiet")

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# Ray reads this when first imported: "0" keeps local instances on 127.0.0.1 (as the Ray
+# executor does for its private instance), whichever test module imports ray first.
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
 from demon_data.cli import main
 

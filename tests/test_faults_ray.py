@@ -15,7 +15,6 @@ from conftest import run_cli
 from faults import same_output, tars
 from test_faults_units import attempts, toy_job
 
-os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # local instances on 127.0.0.1 only
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow
 

@@ -119,9 +119,8 @@ def run_job(
     shards = {shard: finished[shard] for shard in mine if shard in finished}
 
     def save(complete: bool):
-        body = dict(header, shards=[shards[index] for index in sorted(shards)], complete=complete)
-        body["counters"] = manifests.sum_counters(shard.get("counters", {}) for shard in body["shards"])
-        body["timings"] = manifests.sum_counters(shard.get("timings", {}) for shard in body["shards"])
+        entries = [shards[index] for index in sorted(shards)]
+        body = dict(header, shards=entries, complete=complete, **_totals(entries))
         manifests.write_json_atomically(manifest_path, body)
 
     units = [unit for shard in todo for unit in job.shard_units(shard)]
@@ -134,7 +133,8 @@ def run_job(
     running = {name: 0 for name in job.progress_counters}
     try:
         for unit, result, error in _run_units(backend, job, units, retries):
-            buffer = buffers[shard_of[unit]]
+            shard = shard_of[unit]
+            buffer = buffers[shard]
             if error is None:
                 buffer.results[unit] = result
                 report.samples += len(result.records)
@@ -143,11 +143,10 @@ def run_job(
             else:
                 buffer.failures[unit] = error
                 report.failed_units.append({"unit": unit, "error": error})
-                bar.write(f"unit {unit} failed twice and is left out: {error}", file=sys.stderr)
+                bar.write(f"unit {unit} failed {retries + 1} times and is left out: {error}", file=sys.stderr)
             bar.update(1)
             rate = 60 * report.samples / max(time.monotonic() - start, 1e-9)
             bar.set_postfix(running, samples=report.samples, per_min=f"{rate:.1f}")
-            shard = shard_of[unit]
             if buffer.done():
                 shards[shard] = _write(out, job, shard, buffer)
                 del buffers[shard]
@@ -160,15 +159,21 @@ def run_job(
         bar.close()
     backend.close()
     save(complete=True)
-    report.counters = manifests.sum_counters(shard.get("counters", {}) for shard in shards.values())
-    report.timings = manifests.sum_counters(shard.get("timings", {}) for shard in shards.values())
+    totals = _totals(shards.values())
+    report.counters, report.timings = totals["counters"], totals["timings"]
     report.seconds = time.monotonic() - start
     return report
 
 
+def _totals(entries) -> dict:
+    """Counters and timings summed over shard entries (what a manifest and a report show)."""
+    entries = list(entries)
+    return {key: manifests.sum_counters(entry.get(key, {}) for entry in entries) for key in ("counters", "timings")}
+
+
 def _run_units(backend, job: Job, units: list[int], retries: int):
     """Yield ``(unit, result, error)`` as units finish, keeping a bounded number in flight."""
-    window = max(4, 2 * getattr(backend, "parallelism", 2))
+    window = max(4, 2 * backend.parallelism)
     queue = list(reversed(units))
     attempts: dict[int, int] = {}
     pending: dict[concurrent.futures.Future, int] = {}

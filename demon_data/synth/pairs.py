@@ -29,30 +29,29 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
     result = UnitResult(counters={"scenes": 1})
     for pair in range(count):
         started = time.perf_counter()
-        pose = _accepted_pose(rng, scene, cameras, preview_k, result.counters)
-        result.timings["camera_sampling"] = result.timings.get("camera_sampling", 0) + time.perf_counter() - started
+        pose = _accepted_pose(rng, scene, cameras, preview_k, result)
+        result.add_time("camera_sampling", time.perf_counter() - started)
         if pose is None:
-            result.counters["pairs_given_up"] = result.counters.get("pairs_given_up", 0) + 1
+            result.count("pairs_given_up")
             continue
         started = time.perf_counter()
         sample = _render_pair(scene, pose, k, size, params, unit, pair)
         rendered = time.perf_counter()
         result.records.append(sample.encode())
-        result.timings["raycast"] = result.timings.get("raycast", 0) + rendered - started
-        result.timings["encode"] = result.timings.get("encode", 0) + time.perf_counter() - rendered
-        result.counters["pairs"] = result.counters.get("pairs", 0) + 1
+        result.add_time("raycast", rendered - started)
+        result.add_time("encode", time.perf_counter() - rendered)
+        result.count("pairs")
     return result
 
 
-def _accepted_pose(rng, scene, options, preview_k, counters):
+def _accepted_pose(rng, scene, options, preview_k, result: UnitResult):
     for _ in range(options.max_attempts):
         pose = propose_pair(rng, scene, options)
         preview, _ = render_depth(scene, pose[0], pose[1], preview_k, PREVIEW_SIZE)
         reason = rejection_reason(scene, pose, preview, preview_k, PREVIEW_SIZE, options)
         if reason is None:
             return pose
-        key = f"rejected_{reason}"
-        counters[key] = counters.get(key, 0) + 1
+        result.count(f"rejected_{reason}")
     return None
 
 

@@ -112,7 +112,7 @@ def test_released_code_preset_groups(video):
         lo, hi = settings_for("released-code").baseline_bins[pair.scores["baseline_bin"]]
         assert lo <= pair.scores["baseline"] < hi
         assert pair.scores["axis_angle"] <= 70
-        assert min(pair.scores[f"depth_consistent_{d}"] for d in ("12", "21")) >= 0.7
+        assert min(pair.scores[f"depth_consistent_{d}"] for d in ("12", "21")) >= 0.7 - 1e-6  # float32
     # Every ordered pair inside a group is emitted, partner-to-partner ones untested.
     emitted = {(p.i, p.j, p.scores["baseline_bin"]) for p in result.pairs}
     for pair in tested:
@@ -134,3 +134,31 @@ def test_subgrid_measurement_agrees_with_every_pixel(tmp_path):
     for key, full in scores[1].items():
         assert scores[3][key]["visibility"] == pytest.approx(full["visibility"], abs=0.01)
         assert scores[3][key]["photo_error"] == pytest.approx(full["photo_error"], abs=0.003)
+
+
+def test_released_code_keeps_partial_depth_when_the_finite_ratios_agree(tmp_path):
+    """The released script at its latest revision: finite ratios on >= 40 % of the pixels and
+    >= 70 % of *those* consistent. A pair with about 60 % finite ratios, all consistent, passes
+    (dividing the consistent count by all pixels, as an older revision did, would reject it)."""
+    K = synthetic.geometry.demon_intrinsics(*SIZE).numpy()
+    R, t = synthetic.orbit_trajectory(4, step=0.03)
+    images, depths = synthetic.render_video(K, R, t, SIZE)
+    blank = int(0.36 * SIZE[0])
+    for depth in depths:
+        depth[:, :blank] = 0.0  # the sensor saw nothing on the left
+    sun3d.write_sequence(str(tmp_path), "room/partial", images, depths, K, R, t)
+    sequence = sun3d.read_sequence(str(tmp_path), "room/partial")
+    settings = settings_for("released-code", sharpness_window=1)
+    engine = SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
+    result = engine.run()
+    tested = [p for p in result.pairs if p.scores["tested"] == "reference-partner"]
+    assert tested, engine.decisions
+    for pair in tested:
+        for d in ("12", "21"):
+            assert 0.4 <= pair.scores[f"depth_finite_{d}"] < 0.7
+            assert pair.scores[f"depth_consistent_{d}"] > 0.85  # edges of the boxes differ
+            assert pair.scores[f"depth_consistent_{d}"] * pair.scores[f"depth_finite_{d}"] < 0.7
+    # Below 40 % finite ratios the pair goes.
+    strict = settings.replace(min_depth_finite=0.7)
+    rejected = SequenceFilter(sequence, strict, np.random.SeedSequence(0)).run()
+    assert rejected.counters["rejected: depth consistency"] > 0 and not rejected.pairs

@@ -210,3 +210,106 @@ def test_tum_bad_input(tmp_path):
     with pytest.raises(SequenceError, match="no image has both") as error:
         tum.read_sequence(str(tmp_path), name)
     assert error.value.reason == "timestamps do not associate"
+
+
+# -- real-data tolerances ---------------------------------------------------------------------
+
+def _rounded_rotation_error(R, rng, size=2e-4):
+    """World-to-camera rotations with entries off by up to ``size`` (as rounded exports are)."""
+    return R + rng.uniform(-size, size, R.shape)
+
+
+def test_nearly_orthonormal_rotations_are_projected_and_reported(tmp_path):
+    K, R, t, images, depths = _video()
+    rng = np.random.default_rng(3)
+    noisy = _rounded_rotation_error(R, rng)
+    noisy[4] = R[4] * 1.05  # 10 % off orthonormal: not a rounded rotation
+    sun3d.write_sequence(str(tmp_path), "loc/rounded", images, depths, K, noisy, t)
+    seq = sun3d.read_sequence(str(tmp_path), "loc/rounded")
+    assert seq.usable == [0, 1, 2, 3, 5]
+    assert seq.frames[4].problem[0] == "pose rotation not orthonormal"
+    for i in seq.usable:
+        frame = seq.frames[i]
+        np.testing.assert_allclose(frame.R @ frame.R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(frame.R) == pytest.approx(1.0)
+        # The nearest rotation of R + noise is back within the noise of R, the centre kept.
+        np.testing.assert_allclose(frame.R, R[i], atol=4e-4)
+        np.testing.assert_allclose(gnp.camera_center(frame.R, frame.t),
+                                   gnp.camera_center(R[i], t[i]), atol=1e-3)
+        assert 1e-5 < frame.rotation_correction < 4e-4
+    from demon_data.pairs.engine import SequenceFilter
+    from demon_data.pairs.presets import settings_for
+
+    counters = SequenceFilter(seq, settings_for("paper")).run().counters
+    assert counters["frames with rotation projected onto SO(3)"] == 5
+    assert counters["largest rotation correction"] == pytest.approx(
+        max(seq.frames[i].rotation_correction for i in seq.usable))
+    assert counters["frames skipped: pose rotation not orthonormal"] == 1
+
+
+def test_largest_correction_is_merged_by_maximum():
+    from demon_data.shards.manifest import sum_counters
+
+    merged = sum_counters([{"frames": 3, "largest rotation correction": 2e-4},
+                           {"frames": 4, "largest rotation correction": 5e-5}])
+    assert merged == {"frames": 7, "largest rotation correction": 2e-4}
+
+
+def _tum_folder(tmp_path, name, image_times, gt_times, positions=None):
+    """A TUM sequence of grey images whose ground-truth camera moves along +x at 1 m/s."""
+    seq_dir = tmp_path / name
+    (seq_dir / "rgb").mkdir(parents=True)
+    (seq_dir / "depth").mkdir()
+    cv2.imwrite(str(seq_dir / "rgb/a.png"), np.zeros((48, 64, 3), np.uint8))
+    cv2.imwrite(str(seq_dir / "depth/a.png"), np.full((48, 64), 5000, np.uint16))
+    (seq_dir / "rgb.txt").write_text("".join(f"{s:.6f} rgb/a.png\n" for s in image_times))
+    (seq_dir / "depth.txt").write_text("".join(f"{s:.6f} depth/a.png\n" for s in image_times))
+    xs = gt_times - gt_times[0] if positions is None else positions
+    (seq_dir / "groundtruth.txt").write_text(
+        "# timestamp tx ty tz qx qy qz qw\n" + "".join(f"{s:.6f} {x:.6f} 0 0 0 0 0 1\n" for s, x in zip(gt_times, xs)))
+    return seq_dir
+
+
+def _centre_x(frame):
+    return gnp.camera_center(frame.R, frame.t)[0]
+
+
+def test_tum_frame_rate_ground_truth_equal_and_offset_timestamps(tmp_path):
+    images = 100.0 + np.arange(10) / 30.0
+    # One pose per image at the image times (ICL-NUIM, ETH3D style).
+    equal = _tum_folder(tmp_path, "rgbd_dataset_freiburg3_equal", images, images)
+    seq = tum.read_sequence(str(tmp_path), equal.name)
+    assert seq.usable == list(range(10))
+    np.testing.assert_allclose([_centre_x(f) for f in seq.frames], images - images[0], atol=1e-6)
+    # Ground truth 4 ms after each image: interpolated across the 33 ms frame interval.
+    offset = _tum_folder(tmp_path, "rgbd_dataset_freiburg3_offset", images, images + 0.004)
+    seq = tum.read_sequence(str(tmp_path), offset.name)
+    assert seq.usable == list(range(10))
+    np.testing.assert_allclose([_centre_x(f) for f in seq.frames[1:]], images[1:] - images[0] - 0.004,
+                               atol=1e-6)
+    # Image 0 precedes the first sample by 4 ms: it takes that nearest sample (within 0.01 s) ...
+    assert _centre_x(seq.frames[0]) == pytest.approx(0.0, abs=1e-9)
+    # ... or has no pose when --max-pose-dt is tighter.
+    seq = tum.read_sequence(str(tmp_path), offset.name, max_pose_dt=0.003)
+    assert seq.usable == list(range(1, 10)) and seq.frames[0].problem[0] == "no pose within dt"
+    # With a gap limit below the frame interval, every image takes its nearest sample.
+    seq = tum.read_sequence(str(tmp_path), offset.name, max_pose_dt=0.005, max_pose_gap=0.02)
+    np.testing.assert_allclose([_centre_x(f) for f in seq.frames], images - images[0], atol=1e-6)
+    with pytest.raises(SequenceError, match="no image has both"):
+        tum.read_sequence(str(tmp_path), offset.name, max_pose_dt=0.001, max_pose_gap=0.02)
+
+
+def test_tum_motion_capture_starting_late_and_with_a_gap(tmp_path):
+    images = 50.0 + np.arange(30) / 30.0
+    gt = np.arange(50.5, 51.0, 0.01)  # 100 Hz, the first half second has none
+    gt = gt[(gt < 50.7) | (gt > 50.8)]  # and a 0.11 s gap
+    folder = _tum_folder(tmp_path, "rgbd_dataset_freiburg3_late", images, gt, positions=gt - 50.0)
+    seq = tum.read_sequence(str(tmp_path), folder.name)
+    posed = [i for i in range(30) if seq.frames[i].usable]
+    inside_gap = [i for i in range(30) if 50.7 + 0.01 < images[i] < 50.8 - 0.01]
+    assert inside_gap and not set(inside_gap) & set(posed)
+    assert all(images[i] >= 50.5 - 0.01 for i in posed) and len(posed) >= 8
+    for i in posed:
+        assert _centre_x(seq.frames[i]) == pytest.approx(images[i] - 50.0, abs=1e-6)
+    reasons = {f.problem[0] for f in seq.frames if f.problem}
+    assert reasons == {"no pose within dt"}

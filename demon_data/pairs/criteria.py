@@ -95,16 +95,19 @@ def depth_consistency_two_way(views1, views2, R12, t12, ratio=0.9) -> dict[str, 
 
     ``views1``, ``views2``: ``(measured depth, its K, full depth, its K)`` of each view (the
     measured one may be a :func:`subgrid`). Returns, per direction (``12``: view 1 against
-    view 2, ``21`` back), the fraction of finite depth ratios among the measured pixels and
-    the fraction of consistent ratios among them (the released script divides both counts by
-    the pixel count).
+    view 2, ``21`` back), ``depth_finite``: the fraction of the measured pixels with a finite
+    depth ratio, and ``depth_consistent``: the fraction of those finite ratios that lie in
+    ``(ratio, 1 / ratio)``. These are the two fractions ``check_depth_consistency`` compares
+    in the released code at its latest revision (finite / all pixels >= 0.4 in its SUN3D
+    script, consistent / finite >= 0.7); an older revision divided the consistent count by
+    all pixels.
     """
     R21, t21 = geometry.inverse_motion(R12, t12)
     scores = {}
     for tag, (a, b, r, t) in {"12": (views1, views2, R12, t12), "21": (views2, views1, R21, t21)}.items():
         consistent_of_finite, finite = geometry.depth_consistency(a[0], b[2], a[1], r, t, b[3], ratio)
         scores[f"depth_finite_{tag}"] = finite
-        scores[f"depth_consistent_{tag}"] = consistent_of_finite * finite
+        scores[f"depth_consistent_{tag}"] = consistent_of_finite
     return scores
 
 

@@ -22,6 +22,11 @@ from demon_data.pairs import criteria
 from demon_data.pairs.presets import FilterSettings
 from demon_data.sources.frames import FrameCache, FrameError, Sequence
 
+#: Rotation corrections below this are floating-point rounding, not a stored error.
+ROTATION_CORRECTION_REPORTED = 1e-9
+#: Counter of the largest ``max |R_stored - R|`` over frames (merged by maximum).
+LARGEST_CORRECTION = "largest rotation correction"
+
 
 @dataclass
 class Pair:
@@ -98,6 +103,10 @@ class SequenceFilter:
         usable = []
         for index, frame in enumerate(self.sequence.frames):
             self.counters["frames"] += 1
+            if frame.rotation_correction > ROTATION_CORRECTION_REPORTED:
+                self.counters["frames with rotation projected onto SO(3)"] += 1
+                self.counters[LARGEST_CORRECTION] = max(self.counters[LARGEST_CORRECTION],
+                                                        frame.rotation_correction)
             if frame.problem is None:
                 usable.append(index)
                 continue

@@ -13,9 +13,13 @@ of view 1 (``check_stride``), each projected exactly into the full view 2: on 64
 videos this is 7 times faster and changes visibility by at most 0.002 and the photo error
 by at most 0.0004 against every pixel (``check_stride=1``).
 
-The released script divides its consistent-ratio count by all pixels (70 % of all pixels
-consistent), which this preset follows; its nearest-pixel lookup rounds coordinates whose
-pixel centres lie at +0.5, half a pixel off, which the shared geometry does not copy.
+The depth-consistency check follows the released code at its latest revision
+(``check_depth_consistency`` in ``python/depthmotionnet/dataset_tools/view_tools.py``): per
+direction, finite depth ratios on at least 40 % of the pixels (``min_depth_finite``, the
+SUN3D script's ``min_valid_threshold``) and at least 70 % of those finite ratios consistent
+(``min_depth_consistent``); an older revision divided the consistent count by all pixels.
+Its nearest-pixel lookup rounds coordinates whose pixel centres lie at +0.5, half a pixel
+off, which the shared geometry does not copy.
 
 ``released-code`` (lmb-freiburg/demon, ``generate_sun3d_train_datasets.py``): sharp frames
 only (variance of the Laplacian, non-maximum suppression over 30 frames); for each sharp

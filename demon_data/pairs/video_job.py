@@ -151,8 +151,10 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
         ("--min-visibility", number_or_off, "fraction of view 1 visible in view 2 (paper: 0.5)"),
         ("--max-photo-error", number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
         ("--depth-ratio", number_or_off, "depth-consistency ratio (released-code: 0.9)"),
-        ("--min-depth-finite", float, "released-code: 0.4"),
-        ("--min-depth-consistent", float, "released-code: 0.7"),
+        ("--min-depth-finite", float, "fraction of pixels with a finite depth ratio, each way "
+                                      "(released-code: 0.4)"),
+        ("--min-depth-consistent", float, "fraction of the finite depth ratios within the ratio, "
+                                          "each way (released-code: 0.7)"),
         ("--sharpness-window", int, "non-maximum suppression window in frames (released-code: 30)"),
         ("--check-stride", int, "measure depth and image criteria on every N-th pixel of view 1 in "
                                 "each direction, N odd (default 3; 1 measures every pixel)"),
@@ -216,6 +218,7 @@ def reader_options(args, source: str) -> dict:
     if source == "sun3d":
         return {"depth_dir": args.depth_dir, "max_depth_dt": args.max_depth_dt}
     return {"max_depth_dt": args.max_depth_dt, "max_pose_dt": args.max_pose_dt,
+            "max_pose_gap": args.max_pose_gap,
             "depth_scale": args.depth_scale, "undistort": not args.no_undistort}
 
 
@@ -274,6 +277,8 @@ def rejection_table(counters: dict) -> str:
     rows = [("sequences", counters.get("sequences", 0))]
     rows += sorted((k, v) for k, v in counters.items() if k.startswith("sequences skipped"))
     rows += [("frames", counters.get("frames", 0)), ("frames decoded", counters.get("frames decoded", 0))]
+    if "largest rotation correction" in counters:
+        rows.append(("largest rotation correction", f"{counters['largest rotation correction']:.1e}"))
     rows += sorted((k, v) for k, v in counters.items() if k.startswith("frames ") and k not in
                    ("frames decoded",))
     rows += [("candidates tested", counters.get("candidates", 0)),

@@ -106,9 +106,17 @@ def merge(directory: Path) -> dict:
     return merged
 
 
+#: Counters whose name starts so are merged by their maximum, not summed.
+MAXIMUM_PREFIX = "largest "
+
+
 def sum_counters(dicts) -> dict:
+    """Counters of many units or tasks added up (``largest ...`` ones: their maximum)."""
     total: dict = {}
     for counters in dicts:
         for key, value in counters.items():
-            total[key] = total.get(key, 0) + value
+            if key.startswith(MAXIMUM_PREFIX):
+                total[key] = max(total.get(key, value), value)
+            else:
+                total[key] = total.get(key, 0) + value
     return dict(sorted(total.items()))

@@ -17,8 +17,10 @@ import numpy as np
 
 from demon_data.errors import InputError
 
-#: How far a rotation matrix may be from orthonormal (max |R R^T - I|) and still be accepted.
-ORTHONORMAL_TOLERANCE = 1e-4
+#: How far a stored rotation may be from orthonormal (max |R R^T - I|) and still be used after
+#: projection onto SO(3). Poses written with 7-8 significant digits (SUN3D-style exports,
+#: 7-Scenes) are about 2e-4 off; a matrix 1e-2 off is no longer a rounded rotation.
+ORTHONORMAL_TOLERANCE = 1e-2
 
 
 class SequenceError(InputError):
@@ -55,6 +57,8 @@ class Frame:
     R: np.ndarray | None = None
     t: np.ndarray | None = None
     problem: tuple[str, str] | None = None
+    #: Largest entry of ``|R_stored - R|`` where the stored rotation was projected onto SO(3).
+    rotation_correction: float = 0.0
 
     @property
     def usable(self) -> bool:
@@ -92,13 +96,37 @@ def world_to_camera(cam_to_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return R.numpy(), t.numpy()
 
 
-def pose_problem(R: np.ndarray, t: np.ndarray) -> str | None:
-    """Why a world-to-camera pose is unusable (NaN, not a rotation), or None."""
+def nearest_rotation(R: np.ndarray) -> tuple[np.ndarray, float]:
+    """The rotation nearest to ``R`` in the Frobenius norm (polar decomposition by SVD), and the
+    correction ``max |R - rotation|``. ``R`` must have a positive determinant."""
+    u, _, vt = np.linalg.svd(R)
+    rotation = u @ vt
+    return rotation, float(np.abs(R - rotation).max())
+
+
+def checked_pose(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, str | None, float]:
+    """``(R on SO(3), t, problem or None, correction)`` of a stored world-to-camera pose.
+
+    Rotations within :data:`ORTHONORMAL_TOLERANCE` of orthonormal are projected onto SO(3)
+    and ``t`` is recomputed so that the camera centre stays where it was stored; NaN poses,
+    reflections and matrices further off are problems (the frame is skipped).
+    """
     if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
-        return "pose not finite"
+        return R, t, "pose not finite", 0.0
     if np.abs(R @ R.T - np.eye(3)).max() > ORTHONORMAL_TOLERANCE or np.linalg.det(R) < 0:
-        return "pose rotation not orthonormal"
-    return None
+        return R, t, "pose rotation not orthonormal", 0.0
+    rotation, correction = nearest_rotation(R)
+    centre = -np.linalg.solve(R, t)
+    return rotation, -rotation @ centre, None, correction
+
+
+def posed_frame(frame: Frame, R: np.ndarray, t: np.ndarray, where: str) -> Frame:
+    """``frame`` with the checked pose ``R, t`` set, or its problem recorded (``where`` names
+    the file and entry the pose came from)."""
+    frame.R, frame.t, problem, frame.rotation_correction = checked_pose(R, t)
+    if problem:
+        frame.problem = (problem, f"{where}: {problem}")
+    return frame
 
 
 def nearest_index(sorted_times: np.ndarray, query: np.ndarray) -> np.ndarray:

@@ -29,7 +29,7 @@ from demon_data.sources.frames import (
     check_depth,
     check_image,
     nearest_index,
-    pose_problem,
+    posed_frame,
     read_depth_png,
     world_to_camera,
 )
@@ -152,15 +152,12 @@ def _frames(image_dir, depth_folder, images, depths, image_times, depth_times, n
     frames = []
     for i, image in enumerate(images):
         j = int(nearest[i])
-        frame = Frame(os.path.splitext(image)[0], os.path.join(image_dir, image),
-                      os.path.join(depth_folder, depths[j]), float(image_times[i]), Rs[i], ts[i])
+        frame = posed_frame(Frame(os.path.splitext(image)[0], os.path.join(image_dir, image),
+                                  os.path.join(depth_folder, depths[j]), float(image_times[i])),
+                            Rs[i], ts[i], f"{extrinsics_path}: pose {i} of {image}")
         if abs(depth_times[j] - image_times[i]) > max_depth_dt:
             frame.problem = ("no depth within dt", f"{frame.image_path}: nearest depth "
                              f"{depths[j]} is {abs(depth_times[j] - image_times[i]):.3f} s away")
-        else:
-            problem = pose_problem(Rs[i], ts[i])
-            if problem:
-                frame.problem = (problem, f"{extrinsics_path}: pose {i} of {image}: {problem}")
         frames.append(frame)
     return frames
 

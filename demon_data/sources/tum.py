@@ -8,10 +8,14 @@ Layout (``{root}/{sequence}/``, e.g. ``rgbd_dataset_freiburg1_desk``)::
 
 Association: each colour image takes the depth map with the nearest timestamp within
 ``max_depth_dt`` (0.02 s). Its pose is **interpolated** at the image time (positions linearly,
-rotations along the geodesic, i.e. slerp) between the two ground-truth samples around it, provided both lie within
-``max_pose_dt`` (0.01 s) of the image; otherwise the frame has no pose and is skipped.
-The motion capture runs at 100 Hz, so nearest-sample poses would be off by up to 5 ms of
-motion, which at the sequences' speeds is several millimetres.
+rotations along the geodesic, i.e. slerp) between the two ground-truth samples around it when
+they are less than ``max_pose_gap`` (0.05 s) apart; otherwise it is the **nearest** sample
+when one lies within ``max_pose_dt`` (0.01 s); otherwise the frame has no pose and is
+skipped. TUM's motion capture runs at 100 Hz, so nearest-sample poses would be off by up to
+5 ms of motion (several millimetres at the sequences' speeds); exports with one pose per
+image (ICL-NUIM, ETH3D SLAM) interpolate across one frame interval, or take their own sample
+where the time stamps are equal; images before the first sample or in a gap of the motion
+capture are skipped and counted.
 
 Cameras: fr1 and fr2 images are distorted; the calibrations (OpenCV model, integer pixel
 centres) are those ORB-SLAM2 lists for the dataset. Image and registered depth are
@@ -37,12 +41,15 @@ from demon_data.sources.frames import (
     check_depth,
     check_image,
     nearest_index,
-    pose_problem,
+    posed_frame,
     read_depth_png,
     world_to_camera,
 )
 
 DEPTH_SCALE = 5000.0
+#: Largest gap between two ground-truth samples that an image time is interpolated across,
+#: seconds: 100 Hz motion capture with a few dropped samples, or ground truth at frame rate.
+MAX_POSE_GAP = 0.05
 
 #: fx, fy, cx, cy (OpenCV pixel centres) and k1, k2, p1, p2, k3 per camera.
 CALIBRATIONS = {
@@ -128,26 +135,33 @@ def read_list(path: str, columns: int) -> tuple[np.ndarray, list[list[str]]]:
     return np.asarray(stamps)[order], [rows[i] for i in order]
 
 
-def interpolate_poses(gt_times: np.ndarray, gt_values: np.ndarray, times: np.ndarray,
-                      max_dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-to-world 3x4 at ``times`` (N,3,4), and where both neighbours lie within ``max_dt``.
+def associate_poses(gt_times: np.ndarray, gt_values: np.ndarray, times: np.ndarray,
+                    max_dt: float, max_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world 3x4 at ``times`` (N,3,4), and how each was found (N, str).
 
-    ``gt_values`` rows are ``tx ty tz qx qy qz qw``. Rotations follow the geodesic between the
-    neighbours (slerp): ``R_a exp(alpha log(R_a^T R_b))``. Non-finite samples give NaN poses.
+    ``gt_values`` rows are ``tx ty tz qx qy qz qw``. An image that falls between two
+    ground-truth samples less than ``max_gap`` apart takes their **interpolation** at its time
+    (positions linearly, rotations along the geodesic, i.e. slerp: ``R_a exp(alpha log(R_a^T
+    R_b))``); otherwise the **nearest** sample when one lies within ``max_dt``; otherwise it
+    has no pose (``"none"``). An image at a sample's own time takes that sample either way.
+    Non-finite samples give NaN poses.
     """
     import torch
 
     from demon_data import geometry
 
-    if len(gt_times) == 1:
-        left = right = np.zeros(len(times), dtype=int)
-        ok = np.abs(times - gt_times[0]) <= 1e-9
-    else:
-        right = np.clip(np.searchsorted(gt_times, times), 1, len(gt_times) - 1)
-        left = right - 1
-        ok = (np.abs(times - gt_times[left]) <= max_dt) & (np.abs(gt_times[right] - times) <= max_dt)
+    right = np.clip(np.searchsorted(gt_times, times), 1, max(1, len(gt_times) - 1))
+    right = np.minimum(right, len(gt_times) - 1)
+    left = np.maximum(right - 1, 0)
+    between = (gt_times[left] <= times) & (times <= gt_times[right])
+    interpolate = between & (gt_times[right] - gt_times[left] <= max_gap)
+    nearest = np.where(np.abs(gt_times[right] - times) < np.abs(times - gt_times[left]), right, left)
+    use_nearest = ~interpolate & (np.abs(gt_times[nearest] - times) <= max_dt)
+    left = np.where(use_nearest, nearest, left)
+    right = np.where(use_nearest, nearest, right)
     span = np.maximum(gt_times[right] - gt_times[left], 1e-12)
     alpha = torch.as_tensor(np.clip((times - gt_times[left]) / span, 0.0, 1.0))[:, None]
+    alpha = torch.where(torch.as_tensor(interpolate)[:, None], alpha, torch.zeros_like(alpha))
     values = torch.as_tensor(gt_values, dtype=torch.float64)
     rotations = geometry.quaternion_to_matrix(values[:, [6, 3, 4, 5]])  # to (w, x, y, z)
     left_t, right_t = torch.as_tensor(left), torch.as_tensor(right)
@@ -155,13 +169,17 @@ def interpolate_poses(gt_times: np.ndarray, gt_values: np.ndarray, times: np.nda
     delta = geometry.matrix_to_angle_axis(r_left.transpose(-1, -2) @ rotations[right_t])
     rotation = r_left @ geometry.angle_axis_to_matrix(alpha * delta)
     position = (1 - alpha) * values[left_t, :3] + alpha * values[right_t, :3]
-    return torch.cat([rotation, position[:, :, None]], 2).numpy(), ok
+    how = np.where(interpolate, "interpolated", np.where(use_nearest, "nearest", "none"))
+    return torch.cat([rotation, position[:, :, None]], 2).numpy(), how
 
 
 def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt: float = 0.01,
-                  camera: str | None = None, depth_scale: float = DEPTH_SCALE,
-                  undistort: bool = True) -> Sequence:
-    """Read one TUM RGB-D sequence ``{root}/{name}``; raises :class:`SequenceError`."""
+                  max_pose_gap: float = MAX_POSE_GAP, camera: str | None = None,
+                  depth_scale: float = DEPTH_SCALE, undistort: bool = True) -> Sequence:
+    """Read one TUM RGB-D sequence ``{root}/{name}``; raises :class:`SequenceError`.
+
+    Poses: see :func:`associate_poses` (``max_pose_dt``, ``max_pose_gap``, seconds).
+    """
     seq_dir = os.path.join(root, name)
     rgb_times, rgb_rows = read_list(os.path.join(seq_dir, "rgb.txt"), 1)
     depth_times, depth_rows = read_list(os.path.join(seq_dir, "depth.txt"), 1)
@@ -176,26 +194,25 @@ def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt:
     if undistort and np.any(distortion != 0):
         maps = cv2.initUndistortRectifyMap(K_cv, distortion, None, K_cv, size, cv2.CV_32FC1)
     nearest_depth = nearest_index(depth_times, rgb_times)
-    cam_to_world, pose_ok = interpolate_poses(gt_times, gt_values, rgb_times, max_pose_dt)
+    cam_to_world, how = associate_poses(gt_times, gt_values, rgb_times, max_pose_dt, max_pose_gap)
     Rs, ts = world_to_camera(cam_to_world)
     frames = []
     for i, (stamp, row) in enumerate(zip(rgb_times, rgb_rows)):
         j = int(nearest_depth[i])
-        frame = Frame(os.path.splitext(os.path.basename(row[0]))[0],
-                      os.path.join(seq_dir, row[0]), os.path.join(seq_dir, depth_rows[j][0]),
-                      float(stamp), Rs[i], ts[i])
+        frame = posed_frame(Frame(os.path.splitext(os.path.basename(row[0]))[0],
+                                  os.path.join(seq_dir, row[0]), os.path.join(seq_dir, depth_rows[j][0]),
+                                  float(stamp)), Rs[i], ts[i], f"{gt_path}: pose at {stamp:.6f}")
         if abs(depth_times[j] - stamp) > max_depth_dt:
             frame.problem = ("no depth within dt", f"{frame.image_path}: nearest depth is "
                              f"{abs(depth_times[j] - stamp):.3f} s away")
-        elif not pose_ok[i]:
-            frame.problem = ("no pose within dt", f"{gt_path}: no ground truth within "
-                             f"{max_pose_dt} s on both sides of {row[0]}")
-        elif problem := pose_problem(Rs[i], ts[i]):
-            frame.problem = (problem, f"{gt_path}: pose at {stamp:.6f}: {problem}")
+        elif how[i] == "none":
+            frame.problem = ("no pose within dt", f"{gt_path}: no ground truth within {max_pose_dt} s "
+                             f"of {row[0]}, nor around it less than {max_pose_gap} s apart")
         frames.append(frame)
     if not any(f.usable for f in frames):
         raise SequenceError("timestamps do not associate", f"{seq_dir}: no image has both a "
-                            f"depth map within {max_depth_dt} s and a pose within {max_pose_dt} s")
+                            f"depth map within {max_depth_dt} s and a pose (ground truth within "
+                            f"{max_pose_dt} s, or around it less than {max_pose_gap} s apart)")
     return Sequence("tum", short_name(name), to_pixel_centres(K_cv), size, frames,
                     load=_Loader(size, maps, depth_scale))
 

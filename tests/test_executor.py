@@ -160,3 +160,21 @@ def test_bad_input_inside_a_unit_stops_the_run_at_once_with_its_error(tmp_path):
         run_job(job, tmp_path / "out", workers=0, progress=False)
     assert (tmp_path / "out" / "toy-train-000000.tar").exists()  # finished shards stay
     assert not list((tmp_path / "out").glob("*.part"))
+
+
+def test_a_directory_written_before_stable_unit_ids_resumes_and_skips_its_finished_shards(tmp_path, capsys):
+    out = tmp_path / "old"
+    assert run_cli(*SYNTH, "--out", out, "--workers", 0) == 0
+    before = _tars(out)
+    manifest_path = out / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    job = manifest["job"]
+    assert job.pop("unit") == "synth"
+    job["unit_fn"] = "demon_data.synth.pairs.synth_unit"  # how manifests named the unit before
+    manifest_path.write_text(json.dumps(manifest))
+    (out / sorted(before)[-1]).unlink()
+    capsys.readouterr()
+    assert run_cli(*SYNTH, "--out", out, "--workers", 0) == 0
+    assert "1 new shards (2 already complete)" in capsys.readouterr().out
+    assert _tars(out) == before
+    assert json.loads(manifest_path.read_text())["job"]["unit"] == "synth"

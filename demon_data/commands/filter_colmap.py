@@ -162,7 +162,7 @@ def run(args) -> int:
               "depth": os.path.abspath(args.depth), "depth_type": args.depth_type, "scene": scene,
               "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
               "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
-    job = Job(name="mvs", split=args.split, num_units=len(groups), units_per_shard=1, unit_fn=colmap_unit,
+    job = Job(name="mvs", split=args.split, num_units=len(groups), units_per_shard=1, unit_fn=colmap_unit, unit_id="colmap",
               params=params, progress_counters=("candidates", "pairs kept"),
               unit_names=[f"{scene} camera group {i}" for i in range(len(groups))])
     report = run_with_executor(job, args)

@@ -153,7 +153,7 @@ def run(args) -> int:
               "pairs": args.pairs, "size": None if args.size is None else list(args.size), "strict": args.strict}
     job = Job(name=args.name, split=args.split or default_split(files), num_units=len(units),
               units_per_shard=units_per_shard(args.samples_per_shard, SAMPLES_PER_UNIT),
-              unit_fn=import_unit, params=params, progress_counters=("groups", "samples"),
+              unit_fn=import_unit, unit_id="h5-import", params=params, progress_counters=("groups", "samples"),
               unit_names=[f"{os.path.basename(files[f])}:{s}-{e}" for f, s, e in units])
     report = run_with_executor(job, args)
     if args.strict and report.failed_units:

@@ -147,6 +147,7 @@ def job(params: dict, samples_per_shard: int, pairs_per_unit: int):
         num_units=len(params["blocks"]),
         units_per_shard=common.units_per_shard(samples_per_shard, pairs_per_unit),
         unit_fn=blendswap_unit,
+        unit_id="blendswap",
         params=params,
         unit_names=[f"{name}:{block['first']}" for name, block in zip(names, params["blocks"])],
         progress_counters=("pairs",),

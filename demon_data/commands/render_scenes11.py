@@ -104,6 +104,7 @@ def job(params: dict, samples_per_shard: int):
         num_units=scenes,
         units_per_shard=common.units_per_shard(samples_per_shard, params["pairs_per_scene"]),
         unit_fn=scenes11_unit,
+        unit_id="scenes11",
         params=params,
     )
 

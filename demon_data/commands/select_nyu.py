@@ -116,7 +116,7 @@ def run(args) -> int:
               "threshold": args.threshold, "max_offset": args.max_offset, "depth": args.depth,
               "size": None if args.size is None else list(args.size)}
     job = Job(name="nyu", split="test", num_units=len(indices),
-              units_per_shard=units_per_shard(args.samples_per_shard, 1), unit_fn=select_unit, params=params,
+              units_per_shard=units_per_shard(args.samples_per_shard, 1), unit_fn=select_unit, unit_id="nyu", params=params,
               progress_counters=("pairs",),
               unit_names=[f"labeled {i + 1}" for i in indices])
     report = run_with_executor(job, args)

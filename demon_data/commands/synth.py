@@ -53,6 +53,7 @@ def run(args) -> int:
         num_units=math.ceil(args.n / args.pairs_per_scene),
         units_per_shard=common.units_per_shard(args.samples_per_shard, args.pairs_per_scene),
         unit_fn=synth_unit,
+        unit_id="synth",
         params=params,
     )
     report = common.run_with_executor(job, args)

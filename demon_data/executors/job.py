@@ -29,7 +29,12 @@ class UnitResult:
 class Job:
     """``unit_fn(params, unit) -> UnitResult`` must be a picklable top-level function that is
     deterministic in ``(params, unit)``; ``params`` must be JSON-serialisable (it is recorded in
-    the manifest and decides, with the unit index, every sample)."""
+    the manifest and decides, with the unit index, every sample).
+
+    ``unit_id`` names what the unit function does (``"scenes11"``), independently of where
+    the function lives, so that moving the code does not orphan existing output directories;
+    every writer gives one.
+    """
 
     name: str
     split: str
@@ -39,6 +44,11 @@ class Job:
     params: dict[str, Any]
     unit_names: list[str] | None = None
     progress_counters: tuple[str, ...] = ()  # counters whose running sums the progress bar shows
+    unit_id: str | None = None
+
+    def __post_init__(self):
+        if self.unit_id is None:  # ad-hoc jobs: the import path, which moving the function changes
+            self.unit_id = f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}"
 
     @property
     def num_shards(self) -> int:
@@ -56,7 +66,7 @@ class Job:
             "num_units": self.num_units,
             "units_per_shard": self.units_per_shard,
             "num_shards": self.num_shards,
-            "unit_fn": f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}",
+            "unit": self.unit_id,
             "params": self.params,
             "unit_names": self.unit_names,
         }))

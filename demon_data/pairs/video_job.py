@@ -265,7 +265,7 @@ def run_filter(args, source: str):
         "test_quota": quotas(args.test_pairs, len(names)) if args.split == "test" else None,
     }
     job = Job(name=SOURCES[source], split=args.split, num_units=len(names), units_per_shard=1,
-              unit_fn=filter_unit, params=params, unit_names=names,
+              unit_fn=filter_unit, unit_id="video-filter", params=params, unit_names=names,
               progress_counters=("frames", "candidates", "pairs kept"))
     report = run_with_executor(job, args)
     print(rejection_table(report.counters))

@@ -55,9 +55,31 @@ def read_manifest(path: Path) -> dict:
     return manifest
 
 
+#: The unit functions' import paths in manifests written before stable unit ids, and their ids.
+LEGACY_UNIT_IDS = {
+    "render.worker.scenes11_unit": "scenes11",
+    "render.blendswap.blendswap_unit": "blendswap",
+    "demon_data.pairs.video_job.filter_unit": "video-filter",
+    "demon_data.commands.filter_colmap.colmap_unit": "colmap",
+    "demon_data.commands.select_nyu.select_unit": "nyu",
+    "demon_data.commands.import_h5.import_unit": "h5-import",
+    "demon_data.synth.pairs.synth_unit": "synth",
+}
+
+
 def job_signature(manifest: dict) -> dict:
-    """The part of a manifest that must agree for two runs to share an output directory."""
-    return manifest["job"]
+    """The part of a manifest that must agree for two runs to share an output directory.
+
+    Manifests written before work units had stable ids name the unit by its function's
+    import path (``unit_fn``); that becomes the id it stood for, so they still resume.
+    """
+    job = manifest["job"]
+    if "unit_fn" not in job:
+        return job
+    job = dict(job)
+    path = job.pop("unit_fn")
+    job["unit"] = LEGACY_UNIT_IDS.get(path, path)
+    return job
 
 
 def merge(directory: Path) -> dict:

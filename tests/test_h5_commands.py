@@ -10,7 +10,7 @@ import pytest
 from test_h5_format import make_view, ray_length, relative, write_demon_file
 
 from demon_data.cli import main
-from demon_data.commands import import_h5
+from demon_data.jobs import h5_import as import_h5
 from demon_data.shards.reader import iter_pair_samples
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import os
 
 DESCRIPTION = """\
@@ -22,9 +21,6 @@ candidate partner of every other (--window off, --stride 1)."""
 #: Default smallest baseline as a fraction of the median point depth of the model.
 BASELINE_FRACTION = 0.02
 MIN_VALID_DEPTH = 0.1
-#: Memory for decoded frames (numpy arrays and tensors, about 23 bytes a pixel); every image
-#: is a candidate of every other, so the cache should hold the whole model where it can.
-CACHE_BYTES = 2 << 30
 
 
 def register(subparsers) -> None:
@@ -69,55 +65,6 @@ def _count_or_off(text: str):
     return value if isinstance(value, str) else int(value)
 
 
-# ---------------------------------------------------------------- the work unit
-
-
-def cache_frames(sequence) -> int:
-    """Decoded frames to keep: the whole sequence if it fits in :data:`CACHE_BYTES`."""
-    width, height = sequence.size
-    return max(8, min(len(sequence.frames), CACHE_BYTES // (23 * width * height)))
-
-
-def colmap_unit(params: dict, unit: int):
-    """Work unit: filter one group of images of the model into encoded samples."""
-    import collections
-    import time
-
-    import numpy as np
-
-    from demon_data.executors import UnitResult
-    from demon_data.pairs.engine import filter_sequence
-    from demon_data.pairs.presets import FilterSettings
-    from demon_data.pairs.video_job import make_sample
-    from demon_data.sources import colmap
-
-    start = time.perf_counter()
-    model = colmap.read_model(params["model"])
-    size = None if params["size"] is None else tuple(params["size"])
-    sequence = colmap.colmap_sequence(model, params["units"][unit], params["images"], params["depth"],
-                                      params["scene"], size, params["depth_type"])
-    read = time.perf_counter()
-    result = filter_sequence(sequence, FilterSettings.from_dict(params["settings"]),
-                             np.random.SeedSequence([params["seed"], unit]), strict=params["strict"],
-                             device=params["device"], cache_frames=cache_frames(sequence))
-    filtered = time.perf_counter()
-    counters = collections.Counter(result.counters, sequences=1)
-    generator = {"filter": params["settings"], "size": params["size"], "split": params["split"],
-                 "seed": params["seed"], "depth_type": params["depth_type"]}
-    records = []
-    for pair in result.pairs:
-        # Frames are resampled when decoded, so the sample keeps them as they are.
-        sample = make_sample(sequence, pair, result.cache, dict(params, size=None))
-        records.append(dataclasses.replace(sample, metric_scale=False, generator=generator).encode())
-    counters["samples"] += len(records)
-    counters["frames decoded"] = result.cache.decodes
-    return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
-                                                "encode": time.perf_counter() - filtered})
-
-
-# ---------------------------------------------------------------- the command
-
-
 def scene_name(model_dir: str) -> str:
     """``south-building/dense/sparse`` -> ``south-building``: the first folder above the
     model that is not one of COLMAP's own (sparse, dense, numbered sub-models)."""
@@ -131,7 +78,7 @@ def scene_name(model_dir: str) -> str:
 def run(args) -> int:
     from demon_data.commands.common import run_with_executor
     from demon_data.errors import InputError
-    from demon_data.executors import Job
+    from demon_data.jobs import colmap as colmap_job
     from demon_data.pairs.video_job import rejection_table
     from demon_data.pairs.presets import settings_for
     from demon_data.sources import colmap
@@ -162,9 +109,7 @@ def run(args) -> int:
               "depth": os.path.abspath(args.depth), "depth_type": args.depth_type, "scene": scene,
               "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
               "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
-    job = Job(name="mvs", split=args.split, num_units=len(groups), units_per_shard=1, unit_fn=colmap_unit, unit_id="colmap",
-              params=params, progress_counters=("candidates", "pairs kept"),
-              unit_names=[f"{scene} camera group {i}" for i in range(len(groups))])
+    job = colmap_job.job(params)
     report = run_with_executor(job, args)
     print(rejection_table(report.counters))
     if args.strict and report.failed_units:

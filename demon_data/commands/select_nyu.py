@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import collections
 import os
-import sys
 
 DESCRIPTION = """\
 Make NYU Depth v2 test pairs the way DeMoN's authors describe: image 1 and depth 1 are a
@@ -43,59 +41,10 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-_LABELED: dict = {}
-
-
-def _labeled(path: str, depth: str):
-    """The labeled file, opened once per worker process."""
-    from demon_data.sources import nyu
-
-    key = (path, depth)
-    if key not in _LABELED:
-        _LABELED[key] = nyu.LabeledFile(path, depth)
-    return _LABELED[key]
-
-
-def select_unit(params: dict, unit: int):
-    """Work unit: the test pair of one labeled frame."""
-    import time
-
-    from demon_data.executors import UnitResult
-    from demon_data.sources import nyu
-
-    start = time.perf_counter()
-    index = params["indices"][unit]
-    counters = collections.Counter(frames=1)
-    size = None if params["size"] is None else tuple(params["size"])
-    try:
-        sample, selection = nyu.select_pair(_labeled(params["labeled"], params["depth"]), index, params["raw"],
-                                            params["threshold"], params["max_offset"], size)
-    except nyu.PairSkipped as error:
-        counters[f"pairs skipped: {error.reason}"] += 1
-        print(f"demon-data: skipped {error}", file=sys.stderr)
-        return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
-    sample.generator = {key: params[key] for key in ("threshold", "max_offset", "depth", "size")}
-    counters.update({f"raw frames skipped: {k}": v for k, v in selection.skipped.items() if v})
-    counters[f"offset {selection.offset:03d}"] += 1
-    counters["pairs"] += 1
-    chosen = time.perf_counter()
-    return UnitResult([sample.encode()], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
-
-
-def offset_summary(counters: dict) -> str:
-    """The distribution of chosen frame offsets: count per offset and the median."""
-    offsets = sorted((int(k.split()[1]), v) for k, v in counters.items() if k.startswith("offset "))
-    if not offsets:
-        return "  chosen frame offsets: none"
-    flat = [o for o, v in offsets for _ in range(v)]
-    table = ", ".join(f"{o}: {v}" for o, v in offsets)
-    return f"  chosen frame offsets (raw frames ahead: pairs): {table}; median {flat[len(flat) // 2]}, max {flat[-1]}"
-
-
 def run(args) -> int:
     from demon_data.commands.common import run_with_executor, units_per_shard
     from demon_data.errors import InputError
-    from demon_data.executors import Job
+    from demon_data.jobs import nyu as nyu_job
     from demon_data.sources import nyu
 
     labeled_path = os.path.abspath(args.labeled)
@@ -115,10 +64,7 @@ def run(args) -> int:
     params = {"labeled": labeled_path, "raw": os.path.abspath(args.raw), "indices": indices,
               "threshold": args.threshold, "max_offset": args.max_offset, "depth": args.depth,
               "size": None if args.size is None else list(args.size)}
-    job = Job(name="nyu", split="test", num_units=len(indices),
-              units_per_shard=units_per_shard(args.samples_per_shard, 1), unit_fn=select_unit, unit_id="nyu", params=params,
-              progress_counters=("pairs",),
-              unit_names=[f"labeled {i + 1}" for i in indices])
+    job = nyu_job.job(params, units_per_shard(args.samples_per_shard, 1))
     report = run_with_executor(job, args)
-    print(offset_summary(report.counters))
+    print(nyu_job.offset_summary(report.counters))
     return 1 if report.failed_units else 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from . import common
 
@@ -29,9 +28,8 @@ def register(subparsers):
 
 def run(args) -> int:
     from ..errors import InputError
-    from ..executors import Job
+    from ..jobs import synth
     from ..synth.cameras import CameraOptions
-    from ..synth.pairs import synth_unit
     from ..synth.scene import SceneOptions
 
     if args.n < 1 or args.pairs_per_scene < 1 or args.supersample < 1:
@@ -47,14 +45,6 @@ def run(args) -> int:
         "scene": dataclasses.asdict(SceneOptions()),
         "cameras": dataclasses.asdict(CameraOptions()),
     }
-    job = Job(
-        name="synth",
-        split="train",
-        num_units=math.ceil(args.n / args.pairs_per_scene),
-        units_per_shard=common.units_per_shard(args.samples_per_shard, args.pairs_per_scene),
-        unit_fn=synth_unit,
-        unit_id="synth",
-        params=params,
-    )
+    job = synth.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_scene))
     report = common.run_with_executor(job, args)
     return 1 if report.failed_units else 0

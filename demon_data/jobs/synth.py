@@ -1,19 +1,33 @@
-"""The synth work unit: one scene and its pairs, as encoded samples."""
+"""The ``synth`` job: a unit is one procedural scene and its pairs, ray-cast and encoded."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
-from ..executors import UnitResult, unit_rng
+from ..executors import Job, UnitResult, unit_rng
 from ..geometry import np as gn
 from ..sample import PairSample, pose_matrix
-from .cameras import CameraOptions, propose_pair, rejection_reason
-from .raycast import render_depth, render_image
-from .scene import SceneOptions, sample_scene
+from ..synth.cameras import CameraOptions, propose_pair, rejection_reason
+from ..synth.raycast import render_depth, render_image
+from ..synth.scene import SceneOptions, sample_scene
 
 PREVIEW_SIZE = (32, 24)
+
+
+def job(params: dict, units_per_shard: int) -> Job:
+    """``params``: seed, n, pairs_per_scene, size, supersample, depth2, normals, scene, cameras."""
+    return Job(
+        name="synth",
+        split="train",
+        num_units=math.ceil(params["n"] / params["pairs_per_scene"]),
+        units_per_shard=units_per_shard,
+        unit_fn=synth_unit,
+        unit_id="synth",
+        params=params,
+    )
 
 
 def synth_unit(params: dict, unit: int) -> UnitResult:

@@ -1,0 +1,14 @@
+"""The writers' jobs: one module per writer with its work unit and the :class:`Job` around it.
+
+A command parses its options into JSON ``params`` and calls its module's ``job(...)``; the
+executor (:mod:`demon_data.executors`) runs the unit function on any backend. Every module
+here imports without Blender; the rendering units import :mod:`render` inside.
+
+- :mod:`.synth`: ``synth``, one procedural scene per unit, ray-cast in torch;
+- :mod:`.scenes11`: ``render-scenes11``, one sampled scene per unit, rendered in Blender;
+- :mod:`.blendswap`: ``render-blendswap``, a block of pairs of one annotated .blend per unit;
+- :mod:`.video`: ``filter-sun3d``, ``filter-rgbd`` (any registered video source), one sequence per unit;
+- :mod:`.colmap`: ``filter-colmap``, one camera group of a COLMAP model per unit;
+- :mod:`.nyu`: ``select-nyu``, one labeled frame per unit;
+- :mod:`.h5_import`: ``import-h5``, a run of groups of one DeMoN h5 file per unit.
+"""

@@ -1,0 +1,101 @@
+"""The ``import-h5`` job: a unit is a run of consecutive groups of one DeMoN h5 file."""
+
+from __future__ import annotations
+
+import collections
+import os
+import sys
+import time
+
+from ..errors import InputError
+from ..executors import Job, UnitResult
+from ..sources import demon_h5
+
+#: Upper bound on the samples one work unit decodes and holds.
+SAMPLES_PER_UNIT = 32
+
+
+def job(params: dict, name: str, split: str, units_per_shard: int) -> Job:
+    """``params``: files, bytes (their sizes), units (from :func:`plan_units`), pairs, size, strict."""
+    files, units = params["files"], params["units"]
+    return Job(name=name, split=split, num_units=len(units), units_per_shard=units_per_shard,
+               unit_fn=import_unit, unit_id="h5-import", params=params, progress_counters=("groups", "samples"),
+               unit_names=[f"{os.path.basename(files[f])}:{s}-{e}" for f, s, e in units])
+
+
+def _group_pair_count(h5, group: str, mode: str) -> int:
+    """Samples a group will give (1 where it is malformed: the unit reports it)."""
+    if mode == "first":
+        return 1
+    try:
+        return max(1, len(demon_h5.viewpoint_pairs(h5, group, "")))
+    except demon_h5.GroupError:
+        return 1
+
+
+def plan_units(files: list[str], mode: str, limit: int = SAMPLES_PER_UNIT) -> list[list[int]]:
+    """Work units ``[file index, first group, end group]``: runs of consecutive groups of one
+    file holding at most ``limit`` samples (a larger group is a unit of its own)."""
+    units = []
+    for index, path in enumerate(files):
+        with demon_h5.open_file(path) as h5:
+            groups = demon_h5.list_groups(h5)
+            start, total = 0, 0
+            for position, group in enumerate(groups):
+                count = _group_pair_count(h5, group, mode)
+                if position > start and total + count > limit:
+                    units.append([index, start, position])
+                    start, total = position, 0
+                total += count
+            if groups:
+                units.append([index, start, len(groups)])
+    return units
+
+
+_OPEN: dict[str, tuple] = {}
+
+
+def _open(path: str):
+    """The open file and its group list, kept per worker process."""
+    if path not in _OPEN:
+        for old, _ in _OPEN.values():
+            old.close()
+        _OPEN.clear()
+        h5 = demon_h5.open_file(path)
+        _OPEN[path] = (h5, demon_h5.list_groups(h5))
+    return _OPEN[path]
+
+
+def import_unit(params: dict, unit: int):
+    """Work unit: the groups ``[start, end)`` of one file as encoded samples."""
+    file_index, start, end = params["units"][unit]
+    path = params["files"][file_index]
+    h5, groups = _open(path)
+    size = None if params["size"] is None else tuple(params["size"])
+    counters = collections.Counter()
+    records, decode, encode = [], 0.0, 0.0
+    for group in groups[start:end]:
+        counters["groups"] += 1
+        began = time.perf_counter()
+        try:
+            samples = demon_h5.group_samples(h5, path, group, params["pairs"], size)
+        except demon_h5.GroupError as error:
+            if params["strict"]:
+                raise InputError(str(error)) from None
+            counters[f"groups skipped: {error.reason}"] += 1
+            print(f"demon-data: skipped {error}", file=sys.stderr)
+            continue
+        middle = time.perf_counter()
+        for sample in samples:
+            sample.generator = sample.generator or {"pairs": params["pairs"], "size": params["size"]}
+            records.append(sample.encode())
+        counters["samples"] += len(samples)
+        counters["samples without motion"] += sum(not s.motion_known for s in samples)
+        decode += middle - began
+        encode += time.perf_counter() - middle
+    return UnitResult(records, dict(counters), {"decode": decode, "encode": encode})
+
+
+def default_split(files: list[str]) -> str:
+    stems = [os.path.splitext(os.path.basename(f))[0] for f in files]
+    return "test" if all(stem.endswith("_test") for stem in stems) else "train"

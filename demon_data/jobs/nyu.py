@@ -1,0 +1,59 @@
+"""The ``select-nyu`` job: a unit is one labeled frame and the next sufficiently different raw frame."""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+
+from ..executors import Job, UnitResult
+from ..sources import nyu
+
+
+def job(params: dict, units_per_shard: int) -> Job:
+    """``params``: labeled, raw, indices (0-based labeled frames), threshold, max_offset, depth, size."""
+    return Job(name="nyu", split="test", num_units=len(params["indices"]), units_per_shard=units_per_shard,
+               unit_fn=select_unit, unit_id="nyu", params=params, progress_counters=("pairs",),
+               unit_names=[f"labeled {i + 1}" for i in params["indices"]])
+
+
+_LABELED: dict = {}
+
+
+def _labeled(path: str, depth: str):
+    """The labeled file, opened once per worker process."""
+    key = (path, depth)
+    if key not in _LABELED:
+        _LABELED[key] = nyu.LabeledFile(path, depth)
+    return _LABELED[key]
+
+
+def select_unit(params: dict, unit: int):
+    """Work unit: the test pair of one labeled frame."""
+    start = time.perf_counter()
+    index = params["indices"][unit]
+    counters = collections.Counter(frames=1)
+    size = None if params["size"] is None else tuple(params["size"])
+    try:
+        sample, selection = nyu.select_pair(_labeled(params["labeled"], params["depth"]), index, params["raw"],
+                                            params["threshold"], params["max_offset"], size)
+    except nyu.PairSkipped as error:
+        counters[f"pairs skipped: {error.reason}"] += 1
+        print(f"demon-data: skipped {error}", file=sys.stderr)
+        return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
+    sample.generator = {key: params[key] for key in ("threshold", "max_offset", "depth", "size")}
+    counters.update({f"raw frames skipped: {k}": v for k, v in selection.skipped.items() if v})
+    counters[f"offset {selection.offset:03d}"] += 1
+    counters["pairs"] += 1
+    chosen = time.perf_counter()
+    return UnitResult([sample.encode()], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
+
+
+def offset_summary(counters: dict) -> str:
+    """The distribution of chosen frame offsets: count per offset and the median."""
+    offsets = sorted((int(k.split()[1]), v) for k, v in counters.items() if k.startswith("offset "))
+    if not offsets:
+        return "  chosen frame offsets: none"
+    flat = [o for o, v in offsets for _ in range(v)]
+    table = ", ".join(f"{o}: {v}" for o, v in offsets)
+    return f"  chosen frame offsets (raw frames ahead: pairs): {table}; median {flat[len(flat) // 2]}, max {flat[-1]}"

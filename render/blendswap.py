@@ -44,11 +44,12 @@ def scene_triangles(scene):
     import bpy
     import trimesh
 
+    hidden_from_render = _show_render_visible(bpy.context.view_layer)
     depsgraph = bpy.context.evaluated_depsgraph_get()
     vertices, faces, face_objects, names, offset = [], [], [], [], 0
     for instance in depsgraph.object_instances:
         obj = instance.object
-        if obj.type not in _GEOMETRY_TYPES or obj.original.hide_render:
+        if obj.type not in _GEOMETRY_TYPES or obj.original.name in hidden_from_render:
             continue
         mesh = obj.to_mesh()
         try:
@@ -73,6 +74,31 @@ def scene_triangles(scene):
         return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)), np.zeros(0, int), names
     mesh = trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=False)
     return mesh, np.concatenate(face_objects), names
+
+
+def _show_render_visible(view_layer) -> set[str]:
+    """Show in the viewport every object the render sees, so that the (viewport) depsgraph
+    exports it: authors often hide a ceiling or a wall while they work. Returns the names of
+    the objects the render does not see (their own or a collection's render switch is off)."""
+    hidden = set()
+
+    def walk(layer_collection, render_off):
+        render_off = render_off or layer_collection.collection.hide_render
+        if layer_collection.exclude:
+            return
+        layer_collection.hide_viewport = False
+        layer_collection.collection.hide_viewport = False
+        for obj in layer_collection.collection.objects:
+            if render_off or obj.hide_render:
+                hidden.add(obj.name)
+            else:
+                obj.hide_viewport = False
+                obj.hide_set(False, view_layer=view_layer)
+        for child in layer_collection.children:
+            walk(child, render_off)
+
+    walk(view_layer.layer_collection, False)
+    return hidden
 
 
 def configure(scene, settings, width: int, height: int, overrides, keep_scene_settings: bool = False) -> None:

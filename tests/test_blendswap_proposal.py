@@ -42,8 +42,8 @@ def test_volumes_lie_inside_the_room(proposed):
         corners = box.corners()
         assert np.all(np.abs(_room_frame(room, corners)) <= half + 1e-6)
         assert corners[:, 2].min() >= 0.0 and corners[:, 2].max() <= room.height
-    camera = result.annotation.camera_volumes[0]
-    assert camera.size[0] * camera.size[1] > 0.4 * room.length * room.width  # not shrunk to a corner
+    area = sum(box.size[0] * box.size[1] for box in result.annotation.camera_volumes)  # disjoint boxes
+    assert area > 0.4 * room.length * room.width  # not shrunk to a corner
     assert result.free_share >= 0.9
 
 

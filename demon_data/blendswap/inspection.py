@@ -39,15 +39,25 @@ def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int,
     return sampler.sample_pairs(np.random.default_rng(seed), count), sampler
 
 
-def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16):
-    """Write the preview PNG; the view is rendered with Cycles at ``samples`` samples per pixel."""
+def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16,
+            rooms=()):
+    """Write the preview PNG; the views are rendered with Cycles at ``samples`` samples per pixel.
+
+    ``rooms`` (``(label, annotation)`` pairs, the other proposed rooms) are drawn in the top view,
+    each with one view rendered from a pair sampled in it.
+    """
     from render.blendswap import render_view
 
     from ..scenes.description import RenderSettings
     from .preview import write_preview
 
-    view = None
-    if pairs:
-        view = render_view(scene.state, pairs[0].camera1, RenderSettings(samples=samples, max_bounces=3, denoise=True,
-                                                                          diffuse_bounces=2), annotation.overrides)
-    return write_preview(path, scene.space, annotation, pairs, view)
+    settings = RenderSettings(samples=samples, max_bounces=3, denoise=True, diffuse_bounces=2)
+    view = render_view(scene.state, pairs[0].camera1, settings, annotation.overrides) if pairs else None
+    room_views = []
+    for label, room in rooms:
+        room_pairs, _ = sample_preview_pairs(scene, room, 1)
+        if room_pairs:
+            room_views.append((f"a view from {label}", render_view(scene.state, room_pairs[0].camera1, settings,
+                                                                    room.overrides)))
+    return write_preview(path, scene.space, annotation, pairs, view,
+                         other_rooms=[(label, room.camera_volumes) for label, room in rooms], room_views=room_views)

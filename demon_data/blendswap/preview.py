@@ -16,9 +16,10 @@ from ..annotations.format import Annotation
 COLOURS = {"camera_volumes": "white", "look_at_volumes": "orange", "exclusion_volumes": "red"}
 
 
-def height_map(space, annotation: Annotation, resolution: int = 320):
-    """``(heights [H, W], extent (x0, x1, y0, y1))``: the first surface below the volumes' top."""
-    boxes = [*annotation.camera_volumes, *annotation.look_at_volumes]
+def height_map(space, annotation: Annotation, resolution: int = 320, others=()):
+    """``(heights [H, W], extent (x0, x1, y0, y1))``: the first surface below the volumes' top
+    (the annotation's and the boxes in ``others``)."""
+    boxes = [*annotation.camera_volumes, *annotation.look_at_volumes, *others]
     corners = np.concatenate([box.corners() for box in boxes])
     bounds = space.mesh.bounds
     low = np.minimum(corners.min(0), bounds[0])[:2]
@@ -29,7 +30,7 @@ def height_map(space, annotation: Annotation, resolution: int = 320):
     xs = np.arange(low[0], high[0], step) + step / 2
     ys = np.arange(low[1], high[1], step) + step / 2
     gx, gy = np.meshgrid(xs, ys)
-    top = float(max(box.corners()[:, 2].max() for box in annotation.camera_volumes)) + 0.05
+    top = float(max(box.corners()[:, 2].max() for box in (*annotation.camera_volumes, *others))) + 0.05
     origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)], 1)
     directions = np.broadcast_to([0.0, 0.0, -1.0], origins.shape)
     locations, rays, _ = space.caster.intersects_location(origins, directions, multiple_hits=False)
@@ -38,8 +39,13 @@ def height_map(space, annotation: Annotation, resolution: int = 320):
     return heights.reshape(gx.shape), (low[0], low[0] + step * len(xs), low[1], low[1] + step * len(ys))
 
 
-def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarray | None = None, title: str = "") -> Path:
-    """Write the preview PNG: top view (+ ``pairs``' cameras and targets), and ``view`` when given."""
+def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarray | None = None, title: str = "",
+                  other_rooms=(), room_views=()) -> Path:
+    """Write the preview PNG: top view (+ ``pairs``' cameras and targets), and ``view`` when given.
+
+    ``other_rooms`` (``(label, boxes)`` pairs) are drawn dashed with their label; ``room_views``
+    (``(title, image)`` pairs) add one panel each beside ``view``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -48,10 +54,11 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
 
     from ..geometry import np as geometry
 
-    columns = 2 if view is not None else 1
+    views = ([("a sampled view (camera 1 of the first pair)", view)] if view is not None else []) + list(room_views)
+    columns = 1 + len(views)
     figure, axes = plt.subplots(1, columns, figsize=(6.5 * columns, 6), squeeze=False)
     top = axes[0, 0]
-    heights, extent = height_map(space, annotation)
+    heights, extent = height_map(space, annotation, others=[box for _, boxes in other_rooms for box in boxes])
     image = top.imshow(heights, origin="lower", extent=extent, cmap="viridis")
     figure.colorbar(image, ax=top, fraction=0.04, label="surface height")
     for key, colour in COLOURS.items():
@@ -59,6 +66,12 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
             outline = box.corners()[[0, 2, 6, 4], :2]  # the bottom rectangle, in order
             top.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour, linewidth=2,
                                   label=key.replace("_", " ") if index == 0 else None))
+    for label, boxes in other_rooms:
+        for box in boxes:
+            outline = box.corners()[[0, 2, 6, 4], :2]
+            top.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="white", linewidth=1.2, linestyle="--"))
+        centre = np.mean([box.center for box in boxes], 0)
+        top.text(centre[0], centre[1], label, color="white", fontsize=8, ha="center", va="center")
     for pair in pairs:
         for camera in (pair.camera1, pair.camera2):
             centre = geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
@@ -70,10 +83,10 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
     top.set_ylabel("y")
     top.set_title(title or f"{annotation.scene_name}: top view")
     top.legend(loc="upper right", fontsize=7, facecolor="grey")
-    if view is not None:
-        axes[0, 1].imshow(view)
-        axes[0, 1].set_title("a sampled view (camera 1 of the first pair)")
-        axes[0, 1].axis("off")
+    for axis, (view_title, image) in zip(axes[0, 1:], views):
+        axis.imshow(image)
+        axis.set_title(view_title, fontsize=9)
+        axis.axis("off")
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -13,6 +13,13 @@
    between floor and ceiling (furniture, not walls, floor or ceiling); the box spans their
    area-weighted 2nd to 98th percentiles, from just above the floor to at most
    ``target_high``.
+
+Where the scene has rooms (:mod:`demon_data.blendswap.rooms`: enclosed free space, split at
+doors) steps 3 and 4 are done per room instead: the room's free cells at the camera heights
+are covered by up to ``max_boxes`` rectangles (a room that is not a box gets several), and
+the look-at box spans the furnished part of that room. Rooms are ranked by area; the
+annotation holds one of them (``room``, the largest by default). Scenes without an enclosed
+cell (outdoors), or ``outdoor=True``, get the open-space proposal of steps 3 and 4.
 """
 
 from __future__ import annotations
@@ -22,8 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy import ndimage
 
 from ..annotations.format import Annotation, Box
+from .rooms import Room, RoomOptions, cover_with_rectangles, find_rooms
 from .space import SceneSpace
 
 
@@ -38,6 +47,8 @@ class ProposalOptions:
     grid: int = 28  # cells along the floor's longer side
     target_high: float = 1.6  # top of the look-at box above the floor, at most
     level_step: float = 0.05  # height resolution of the floor and ceiling search
+    max_boxes: int = 3  # camera boxes per room at most
+    min_box_share: float = 0.15  # a further camera box must cover this share of the room's free cells
 
 
 def _level(heights, areas, step, share=0.3):
@@ -61,15 +72,30 @@ def _weighted_percentiles(values, weights, low=2.0, high=98.0):
 
 
 @dataclass
+class RoomProposal:
+    """The volumes proposed for one room."""
+
+    room: Room
+    camera_volumes: tuple[Box, ...]
+    look_at: Box
+    coverage: float  # share of the room's free cells (free at every camera height) inside the camera boxes
+
+
+@dataclass
 class Proposal:
     annotation: Annotation
     floor: float
     ceiling: float | None
-    free_share: float  # share of free grid cells inside the camera box
+    free_share: float  # share of free grid cells inside the camera box (1 in rooms: boxes hold free cells only)
+    rooms: tuple[RoomProposal, ...] = ()  # every room found, largest first (empty: open space)
+    room: int | None = None  # the room the annotation holds
 
 
 def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_per_unit: float | None = None,
-            options: ProposalOptions | None = None, space: SceneSpace | None = None) -> Proposal:
+            options: ProposalOptions | None = None, space: SceneSpace | None = None, room: int = 0,
+            outdoor: bool = False, room_options: RoomOptions | None = None) -> Proposal:
+    """Volumes for the scene in ``mesh``: of its ``room``-th largest room, or of the open space
+    above its floor when it has no room or ``outdoor`` is set."""
     o = options or ProposalOptions()
     space = space or SceneSpace(mesh)
     normals, areas, centres = mesh.face_normals, mesh.area_faces, mesh.triangles_center
@@ -91,6 +117,17 @@ def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_p
         high = min(high, ceiling - o.ceiling_margin)
     if high <= low:
         raise ValueError(f"no room for cameras between floor {floor:.2f} and ceiling {ceiling:.2f}")
+    rooms = () if outdoor else tuple(
+        proposal for found in find_rooms(space, floor, rotation, o.clearance, room_options)
+        if (proposal := _room_proposal(space, found, floor, yaw, o)) is not None)
+    if rooms:
+        if not 0 <= room < len(rooms):
+            raise ValueError(f"room {room} asked for, the scene has {len(rooms)} (0 to {len(rooms) - 1})")
+        chosen = rooms[room]
+        annotation = Annotation(scene_file, sha256, metres_per_unit, chosen.camera_volumes, (chosen.look_at,),
+                                notes=f"volumes proposed by demon-data annotate for room {room} of {len(rooms)} "
+                                      f"({chosen.room.area:.1f} square units); check the preview and adjust")
+        return Proposal(annotation, floor, chosen.room.ceiling, 1.0, rooms, room)
 
     extent = local.max(0) - local.min(0)
     step = float(extent.max()) / o.grid
@@ -131,6 +168,51 @@ def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_p
     annotation = Annotation(scene_file, sha256, metres_per_unit, (camera,), (target,),
                             notes="volumes proposed by demon-data annotate; check the preview and adjust")
     return Proposal(annotation, floor, ceiling, share)
+
+
+def _room_proposal(space, room: Room, floor: float, yaw: float, o: ProposalOptions) -> RoomProposal | None:
+    """Camera boxes over the room's cells free at every camera height, look-at box over its furniture."""
+    grid = room.grid
+    low, high = floor + o.camera_low, min(floor + o.camera_high, room.ceiling - o.ceiling_margin)
+    if high <= low:
+        return None
+    free = room.cells.copy()
+    for z in np.linspace(low, high, 3):
+        free[free] = space.free(grid.points(free, z), o.clearance)
+    if not free.any():
+        return None
+    cameras = []
+    covered = 0
+    for x0, x1, y0, y1 in cover_with_rectangles(free, o.max_boxes, o.min_box_share):
+        corner_low = grid.origin + np.array([x0, y0]) * grid.step
+        corner_high = grid.origin + np.array([x1, y1]) * grid.step
+        cameras.append(_box(corner_low, corner_high, low, high, grid.rotation, yaw, f"room free space {len(cameras)} (proposed)"))
+        covered += (x1 - x0) * (y1 - y0)
+    return RoomProposal(room, tuple(cameras), _room_look_at(space.mesh, room, floor, yaw, o), covered / int(free.sum()))
+
+
+def _room_look_at(mesh, room: Room, floor: float, yaw: float, o: ProposalOptions) -> Box:
+    """The box over the furnished part of ``room``: triangles above its cells (and one cell beyond,
+    where furniture meets the walls), off the floor and the ceiling."""
+    grid = room.grid
+    reach = ndimage.binary_dilation(ndimage.binary_fill_holes(room.cells), iterations=1)
+    centres = mesh.triangles_center
+    local = centres @ grid.rotation
+    index, on_grid = grid.cells_of(local[:, :2])
+    furniture = on_grid & reach[index[:, 0], index[:, 1]]
+    furniture &= (centres[:, 2] > floor + 0.01) & (centres[:, 2] < room.ceiling - 0.01)
+    cells = np.argwhere(reach)
+    inner_low = grid.origin + cells.min(0) * grid.step
+    inner_high = grid.origin + (cells.max(0) + 1) * grid.step
+    if furniture.sum() >= 4:
+        weights = mesh.area_faces[furniture]
+        bounds = [_weighted_percentiles(local[furniture, axis], weights) for axis in range(3)]
+        target_low = np.maximum([bounds[0][0], bounds[1][0]], inner_low)
+        target_high = np.minimum([bounds[0][1], bounds[1][1]], inner_high)
+        z_top = min(max(bounds[2][1], floor + 0.5), floor + o.target_high)
+    else:
+        target_low, target_high, z_top = inner_low, inner_high, floor + o.target_high
+    return _box(target_low, target_high, floor + 0.1, z_top, grid.rotation, yaw, "furnished region (proposed)")
 
 
 def _box(low_xy, high_xy, low_z, high_z, rotation, yaw, name) -> Box:

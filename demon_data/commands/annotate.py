@@ -1,10 +1,13 @@
 """``demon-data annotate``: propose camera and look-at volumes for a .blend scene, with a preview.
 
-Opens the scene in Blender, finds its floor, ceiling and orientation, and proposes one
-camera volume (free space above the floor, away from every surface) and one look-at volume
-(the furnished region), then writes the annotation (with the file's sha256) and a preview
-PNG: a top view with the volumes and a few sampled camera pairs drawn, and one sampled view
-rendered. Check the preview, adjust the boxes in the JSON if needed, and validate the
+Opens the scene in Blender, finds its floor, ceiling and orientation, and its rooms
+(enclosed free space: covered above and walled around, split at doors), ranked by area. It
+proposes camera volumes in the chosen room (--room, the largest by default; several boxes
+where the room is not a box) and a look-at volume over the room's furnished part. A scene
+without rooms (or with --outdoor) gets one camera volume over the free space above its
+floor. It writes the annotation (with the file's sha256) and a preview PNG: a top view with
+the volumes (other rooms dashed), a few sampled camera pairs, and one rendered view from
+each room. Check the preview, adjust the boxes in the JSON if needed, and validate the
 result with ``demon-data check-annotations``.
 """
 
@@ -18,8 +21,13 @@ from pathlib import Path
 from ..errors import InputError
 
 
+#: Rooms besides the chosen one that the preview renders a view from.
+PREVIEW_ROOMS = 3
+
+
 def register(subparsers) -> None:
     from ..blendswap.proposal import ProposalOptions
+    from ..blendswap.rooms import RoomOptions
 
     parser = subparsers.add_parser(
         "annotate",
@@ -37,10 +45,15 @@ def register(subparsers) -> None:
     parser.add_argument("--force", action="store_true", help="overwrite an existing annotation")
     parser.add_argument("--preview-pairs", type=int, default=8, help="camera pairs drawn in the preview (default 8)")
     parser.add_argument("--samples", type=int, default=16, help="Cycles samples of the preview view (default 16)")
-    group = parser.add_argument_group("proposal (scene units)")
-    for field in dataclasses.fields(ProposalOptions):
-        group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
-                           metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+    parser.add_argument("--room", type=int, default=0,
+                        help="which room to annotate, 0 = the largest (default 0; the summary lists them)")
+    parser.add_argument("--outdoor", action="store_true",
+                        help="ignore rooms: one camera volume over the free space above the floor")
+    for title, options in (("proposal (scene units)", ProposalOptions), ("room finding (scene units)", RoomOptions)):
+        group = parser.add_argument_group(title)
+        for field in dataclasses.fields(options):
+            group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
+                               metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
     parser.set_defaults(func=run)
 
 
@@ -51,6 +64,7 @@ def run(args) -> int:
     from ..annotations.format import file_sha256
     from ..blendswap.inspection import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
+    from ..blendswap.rooms import RoomOptions
 
     if not args.scene.is_file():
         raise InputError(f"{args.scene}: scene file not found")
@@ -58,13 +72,14 @@ def run(args) -> int:
         raise InputError(f"{args.scene}: not a .blend file")
     if args.out.exists() and not args.force:
         raise InputError(f"{args.out}: exists (it may hold your adjustments); pass --force to overwrite")
-    options = ProposalOptions(**{field.name: getattr(args, field.name) for field in dataclasses.fields(ProposalOptions)})
+    options, room_options = (kind(**{field.name: getattr(args, field.name) for field in dataclasses.fields(kind)})
+                             for kind in (ProposalOptions, RoomOptions))
     scene = open_scene(args.scene)
     if scene.space is None:
         raise InputError(f"{args.scene}: the scene has no render-visible geometry")
     try:
         proposal = propose(scene.space.mesh, args.scene_file or args.scene.name, file_sha256(args.scene),
-                           args.metres_per_unit or None, options, scene.space)
+                           args.metres_per_unit or None, options, scene.space, args.room, args.outdoor, room_options)
     except ValueError as error:
         raise InputError(f"{args.scene}: no volumes proposed: {error}") from None
     annotation = dataclasses.replace(proposal.annotation, name=args.name or args.scene.stem)
@@ -73,11 +88,22 @@ def run(args) -> int:
     partial.write_text(annotation.dumps())
     os.replace(partial, args.out)
     pairs, sampler = sample_preview_pairs(scene, annotation, args.preview_pairs)
-    preview_path = preview(args.preview or args.out.with_suffix(".png"), scene, annotation, pairs, args.samples)
+    others = [(f"room {index}", dataclasses.replace(annotation, camera_volumes=room.camera_volumes,
+                                                    look_at_volumes=(room.look_at,)))
+              for index, room in enumerate(proposal.rooms) if index != proposal.room][:PREVIEW_ROOMS]
+    preview_path = preview(args.preview or args.out.with_suffix(".png"), scene, annotation, pairs, args.samples, others)
     ceiling = "none" if proposal.ceiling is None else f"{proposal.ceiling:.2f}"
-    print(f"{args.out}: floor at {proposal.floor:.2f}, ceiling {ceiling}, yaw {annotation.camera_volumes[0].yaw_deg:.1f} deg; "
-          f"camera box {_size(annotation.camera_volumes[0])} ({100 * proposal.free_share:.0f}% free), "
+    where = (f"room {proposal.room} of {len(proposal.rooms)}" if proposal.rooms
+             else "open space (outdoor mode)" if args.outdoor else "open space (no enclosed room found)")
+    print(f"{args.out}: {where}; floor at {proposal.floor:.2f}, ceiling {ceiling}, "
+          f"yaw {annotation.camera_volumes[0].yaw_deg:.1f} deg; camera boxes "
+          f"{', '.join(_size(box) for box in annotation.camera_volumes)} ({100 * proposal.free_share:.0f}% free), "
           f"look-at box {_size(annotation.look_at_volumes[0])}")
+    for index, room in enumerate(proposal.rooms):
+        centre = ", ".join(f"{v:.2f}" for v in room.room.centre)
+        print(f"  room {index}: {room.room.area:.1f} square units of free floor around ({centre}), "
+              f"ceiling {room.room.ceiling:.2f}, {len(room.camera_volumes)} camera boxes cover "
+              f"{100 * room.coverage:.0f}% of it" + ("  <- annotated" if index == proposal.room else ""))
     rejected = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items())) or "none"
     print(f"  {len(pairs)} of {args.preview_pairs} preview pairs sampled (rejections: {rejected}); preview: {preview_path}")
     return 0

@@ -111,7 +111,7 @@ def pair_sample(params, unit, index, scene, pair, view1, view2):
     scores = {
         "rotation_deg": float(np.degrees(geometry.rotation_angle(r12))),
         "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(view1.depth, c1.K, r12, t12))),
-        "visible": float(geometry.visible_fraction(view1.depth, c1.K, r12, t12, size)),
+        "visible": float(geometry.visible_fraction(view1.depth, c1.K, r12, t12, size, depth2=view2.depth)),
         "sky1": float(np.isinf(view1.depth).mean()),
         "sky2": float(np.isinf(view2.depth).mean()),
     }

@@ -116,10 +116,7 @@ def test_image2_warped_with_ground_truth_matches_image1(rendered):
         image1 = torch.as_tensor(sample.image1 / 255.0).permute(2, 0, 1)[None]
         image2 = torch.as_tensor(sample.image2 / 255.0).permute(2, 0, 1)[None]
         flow = geometry.depth_to_flow(depth1, k, r, t)
-        visible = geometry.visibility_mask(depth1, k, r, t, (48, 64), margin=1.0)
-        z2 = geometry.transform_points(geometry.backproject(depth1, k), r, t)[..., 2]
-        seen = geometry.warp(depth2.nan_to_num(posinf=1e6)[:, None], flow)[:, 0]
-        mask = visible & ((seen - z2).abs() < 0.01 * z2)
+        mask = geometry.visibility_mask(depth1, k, r, t, (48, 64), margin=1.0, depth2=depth2)  # not occluded
         assert mask.float().mean() > 0.2
         warped = geometry.warp(image2, flow)
         error = (image1 - warped).abs().mean(1)[mask]

@@ -280,3 +280,42 @@ def test_quaternion_of_a_quarter_turn_about_z_matches_angle_axis():
     q = torch.tensor([[math.cos(half), 0, 0, math.sin(half)], [2.0, 0, 0, 0]], dtype=torch.float64)
     expected = g.angle_axis_to_matrix(torch.tensor([[0, 0, math.pi / 2], [0, 0, 0]], dtype=torch.float64))
     assert torch.allclose(g.quaternion_to_matrix(q), expected, atol=1e-12)
+
+
+def test_an_object_only_camera_2_sees_hides_what_it_covers():
+    k = g.demon_intrinsics(40, 30)[None]
+    r = torch.eye(3, dtype=torch.float64)[None]
+    depth1 = torch.full((1, 30, 40), 2.0, dtype=torch.float64)
+    depth1[:, :, :4] = 0  # no measurement: not counted
+    shift = 10.25 * 2.0 / k[0, 0, 0].item()  # view-1 pixel centre c + 0.5 lands at x = c - 9.75
+    t = torch.tensor([[-shift, 0.0, 0.0]], dtype=torch.float64)
+    depth2 = torch.full((1, 30, 40), 2.0, dtype=torch.float64)
+    depth2[:, :, 20:] = 0.5  # a slab right in front of camera 2, outside view 1
+    assert g.visible_fraction(depth1, k, r, t, (30, 40)).item() == pytest.approx(30 / 36)
+    # Visible: columns 10..30, whose projections have a plane pixel among the two view-2 columns
+    # around them (c - 11 and c - 10): an occluding edge is resolved to one pixel.
+    assert g.visible_fraction(depth1, k, r, t, (30, 40), depth2=depth2).item() == pytest.approx(21 / 36)
+    depth2[:, :, 20:] = 0  # unknown depth 2 never occludes
+    assert g.visible_fraction(depth1, k, r, t, (30, 40), depth2=depth2).item() == pytest.approx(30 / 36)
+    depth2[:, :, 20:] = 2.0 * (1 - g.OCCLUSION_TOLERANCE / 2)  # nearer by less than the tolerance
+    assert g.visible_fraction(depth1, k, r, t, (30, 40), depth2=depth2).item() == pytest.approx(30 / 36)
+
+
+def test_a_surface_at_grazing_angles_does_not_occlude_itself():
+    # A ground plane 1.5 below both cameras, seen almost edge-on towards the horizon.
+    k = g.demon_intrinsics(64, 48)[None]
+    r = g.angle_axis_to_matrix(torch.tensor([[0.04, -0.03, 0.02]], dtype=torch.float64))
+    t = torch.tensor([[0.4, -0.1, -0.3]], dtype=torch.float64)
+    normal, offset = torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64), 1.5  # y down: n . X = 1.5
+
+    def plane_depth(normal_cam, offset_cam):
+        along = g.pixel_rays(k, 48, 64) @ normal_cam
+        return torch.where(along > 0, offset_cam / along.clamp_min(1e-12), torch.full_like(along, math.inf))
+
+    depth1 = plane_depth(normal, offset)
+    normal2 = r[0] @ normal
+    depth2 = plane_depth(normal2, offset + float(normal2 @ t[0]))
+    inside = g.visibility_mask(depth1, k, r, t, (48, 64))
+    assert inside.sum() > 1000 and (depth1[inside] > 20).any()  # far, grazing ground is included
+    exact = g.visibility_mask(depth1, k, r, t, (48, 64), depth2=depth2, tolerance=1e-9)
+    assert torch.equal(exact, inside)

@@ -56,14 +56,10 @@ def test_image2_warped_with_ground_truth_matches_image1():
         image1 = _torch(sample.image1).permute(0, 3, 1, 2) / 255
         image2 = _torch(sample.image2).permute(0, 3, 1, 2) / 255
         flow = geometry.depth_to_flow(depth1, k, r, t)
-        visible = geometry.visibility_mask(depth1, k, r, t, depth2.shape[-2:], margin=1.0)
-        # Not occluded in view 2: view 2's own depth at the projection equals the point's z there.
-        points2 = geometry.transform_points(geometry.backproject(depth1, k), r, t)
-        z2 = points2[..., 2]
-        seen_depth2 = geometry.warp(depth2.nan_to_num(posinf=1e6)[:, None], flow)[:, 0]
-        unoccluded = (seen_depth2 - z2).abs() < 0.01 * z2
+        # Inside image 2 and not occluded there (view 2's depth), away from depth edges in both views.
+        visible = geometry.visibility_mask(depth1, k, r, t, depth2.shape[-2:], margin=1.0, depth2=depth2)
         warped_smooth = geometry.warp(_smooth(depth2).to(torch.float64)[:, None], flow)[:, 0] > 0.999
-        mask = visible & unoccluded & _smooth(depth1) & warped_smooth
+        mask = visible & _smooth(depth1) & warped_smooth
         assert mask.float().mean() > 0.2
         difference = (image1 - geometry.warp(image2, flow)).abs().mean(1)[mask]
         errors.append(float(difference.mean()))

@@ -6,7 +6,7 @@ import trimesh
 
 from demon_data.geometry import np as geometry
 from demon_data.scenes import Camera, MeshObject, SceneDescription, raycast
-from demon_data.scenes.cameras import CameraOptions, CameraSampler
+from demon_data.scenes.cameras import CameraOptions, CameraSampler, relative_visibility
 from demon_data.scenes.scenes11 import SceneOptions, sample_scene
 
 
@@ -100,3 +100,27 @@ def test_pairs_are_deterministic_in_the_seed():
     for a, b in zip(draw(), draw()):
         np.testing.assert_array_equal(a.camera2.R, b.camera2.R)
         np.testing.assert_array_equal(a.camera2.t, b.camera2.t)
+
+
+def test_an_object_only_camera_2_sees_makes_the_pair_rejected():
+    """Camera 2 stands behind camera 1 with a box right in front of it, out of camera 1's view:
+    every view-1 point projects into image 2, but the box hides most of them."""
+    wall = trimesh.creation.box((40.0, 1.0, 8.0))
+    wall_pose = np.eye(4)
+    wall_pose[:3, 3] = [0, 20.5, 4]
+    blocker = trimesh.creation.box((0.6, 0.6, 0.6))
+    blocker_pose = np.eye(4)
+    blocker_pose[:3, 3] = [0, -0.8, 2]
+    scene = _box_scene()
+    scene.objects[1:] = [MeshObject("wall", wall.vertices, wall.faces, wall_pose),
+                         MeshObject("blocker", blocker.vertices, blocker.faces, blocker_pose)]
+    sampler = CameraSampler(scene, 64, 48)
+    camera1 = _camera(sampler, [0, 0, 2], [0, 20, 2])
+    camera2 = _camera(sampler, [0.05, -1.5, 2], [0, 20, 2])
+    view1, view2 = sampler._check_view(camera1), sampler._check_view(camera2)
+    assert view1 is not None and view2 is not None
+    assert not np.isin(view1.triangle, np.flatnonzero(scene.face_objects() == 2)).any()  # camera 1 misses it
+    r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, sampler.check_K)
+    in_image = geometry.visible_fraction(view1.depth, sampler.check_K, r12, t12, view2.depth.shape)
+    assert in_image > 0.95
+    assert visible < 0.3 < CameraOptions().min_visible

@@ -117,3 +117,30 @@ def test_default_camera_motion_is_scenes11_like(tmp_path):
     # a standard error of the mean of about 0.3 and 0.6 degrees.
     assert abs(summary["rotation_deg"]["mean"] - 3.3) < 1.2
     assert abs(summary["triangulation_deg"]["mean"] - 5.3) < 2.0
+
+
+def test_warp_error_of_a_pair_with_occlusion_is_small_once_occluded_pixels_are_masked():
+    """A textured wall seen by camera 1, and by camera 2 from behind a box camera 1 cannot see."""
+    rng = np.random.default_rng(4)
+    scene = sample_scene(rng, SceneOptions(min_objects=2, max_objects=2))
+    scene.box_centres = np.array([[0.0, 6.0, 3.0], [0.35, -1.0, 1.6]])  # the wall, the blocker
+    scene.box_half_sizes = np.array([[20.0, 0.5, 3.0], [0.15, 0.1, 0.15]])
+    scene.box_yaws = np.zeros(2)
+    scene.sphere_centres, scene.sphere_radii = np.zeros((0, 3)), np.zeros(0)
+    scene.sun = np.array([0.0, -0.6, 0.8])
+    scene.texture.waves *= 0.3  # smooth enough not to alias at 64 x 48
+    size, k = (64, 48), gn.demon_intrinsics(64, 48)
+    r1, t1 = gn.look_at(np.array([0.0, 0.0, 1.6]), np.array([0.0, 12.0, 1.6]))
+    r2, t2 = gn.look_at(np.array([0.3, -1.8, 1.6]), np.array([0.0, 12.0, 1.6]))
+    depth1, depth2 = render_depth(scene, r1, t1, k, size)[0], render_depth(scene, r2, t2, k, size)[0]
+    image1, image2 = (torch.from_numpy(render_image(scene, r, t, k, size) / 255.0).permute(2, 0, 1)[None]
+                      for r, t in ((r1, t1), (r2, t2)))
+    r12, t12 = gn.relative_motion(r1, t1, r2, t2)
+    d1, d2, kt, rt, tt = (torch.from_numpy(np.asarray(a, np.float64))[None] for a in (depth1, depth2, k, r12, t12))
+    inside = g.visibility_mask(d1, kt, rt, tt, (48, 64), margin=1.0)
+    seen = g.visibility_mask(d1, kt, rt, tt, (48, 64), margin=1.0, depth2=d2)
+    assert inside.float().mean() > 0.9 and 0.2 < (inside & ~seen).float().mean() < 0.7
+    error = (g.warp(image2, g.depth_to_flow(d1, kt, rt, tt)) - image1).abs().mean(1)
+    assert error[seen].mean() < 0.015
+    assert error[inside].mean() > 3 * error[seen].mean()  # occluded pixels counted as errors
+    assert g.photo_consistency_error(image1, image2, d1, kt, rt, tt, depth2=d2).item() < 0.015

@@ -27,7 +27,7 @@ def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pai
     scores = {
         "rotation_deg": float(np.degrees(geometry.rotation_angle(r12))),
         "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(depth1, k, r12, t12))),
-        "visible": float(geometry.visible_fraction(depth1, k, r12, t12, depth2.shape)),
+        "visible": float(geometry.visible_fraction(depth1, k, r12, t12, depth2.shape, depth2=depth2)),
         "sky1": float(np.isinf(depth1).mean()),
         "sky2": float(np.isinf(depth2).mean()),
     }

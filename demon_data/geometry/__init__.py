@@ -18,12 +18,14 @@ from .camera import (
     valid_depth,
 )
 from .checks import (
+    OCCLUSION_TOLERANCE,
     baseline,
     depth_consistency,
     median_triangulation_angle,
     optical_axis_angle,
     photo_consistency_error,
     triangulation_angles,
+    unoccluded,
     visibility_mask,
     visible_fraction,
 )

@@ -16,8 +16,41 @@ from .flow import depth_to_flow, warp
 from .poses import camera_center
 
 
-def visibility_mask(depth1, k1, r12, t12, size2, k2=None, margin=0.0, flow=None):
-    """View-1 pixels with valid depth whose point lies in front of camera 2 and inside image 2.
+#: Relative depth tolerance of the occlusion test: a view-1 point is hidden in view 2 when view 2
+#: sees a surface nearer than ``(1 - OCCLUSION_TOLERANCE)`` times the point's own depth there.
+#: Rendered and ray-cast depth is exact to far better than this; the margin absorbs float32
+#: storage and the depth change across a pixel on steep surfaces (see :func:`unoccluded`).
+OCCLUSION_TOLERANCE = 0.02
+
+
+def unoccluded(depth1, depth2, k1, r12, t12, k2=None, tolerance=OCCLUSION_TOLERANCE):
+    """View-1 pixels ``[B, H, W]`` whose 3-D point is not hidden behind nearer geometry in view 2.
+
+    The point's depth ``z2`` in view 2 is compared with view 2's depth at the four pixel centres
+    around its projection: it is hidden only when all four are nearer than
+    ``(1 - tolerance) * z2``. On a plane the depth between pixel centres lies between the
+    four corner depths, so surfaces seen at grazing angles are not mistaken for occluders,
+    and an occluding edge is resolved to one pixel. Unknown depth 2 (``0``) never occludes;
+    points that do not project into image 2 count as unoccluded (other tests decide those).
+    """
+    k2 = k1 if k2 is None else k2
+    height2, width2 = depth2.shape[-2:]
+    pixels2, z2 = project(transform_points(backproject(depth1, k1), r12, t12), k2)
+    corner = (pixels2 - 0.5).nan_to_num(0.0, posinf=0.0, neginf=0.0).floor().long()
+    batch = torch.arange(depth1.shape[0], device=depth1.device)[:, None, None]
+    seen = torch.where(depth2 > 0, depth2, torch.full_like(depth2, math.inf))
+    farthest = torch.full_like(z2, -math.inf)
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        column = (corner[..., 0] + dx).clamp(0, width2 - 1)
+        row = (corner[..., 1] + dy).clamp(0, height2 - 1)
+        farthest = torch.maximum(farthest, seen[batch, row, column].to(z2.dtype))
+    return ~(farthest < (1 - tolerance) * z2)
+
+
+def visibility_mask(depth1, k1, r12, t12, size2, k2=None, margin=0.0, flow=None, depth2=None,
+                    tolerance=OCCLUSION_TOLERANCE):
+    """View-1 pixels with valid depth whose point lies in front of camera 2 and inside image 2,
+    and, when view 2's depth ``depth2`` is given, is not occluded there (:func:`unoccluded`).
 
     ``size2`` is ``(H2, W2)``; ``margin`` (pixels) shrinks image 2, e.g. 0.5 so that bilinear
     sampling touches only pixels inside it. ``flow``, when given, must be
@@ -26,26 +59,31 @@ def visibility_mask(depth1, k1, r12, t12, size2, k2=None, margin=0.0, flow=None)
     height2, width2 = size2
     flow = depth_to_flow(depth1, k1, r12, t12, k2) if flow is None else flow
     pixels2 = pixel_grid(*depth1.shape[-2:], flow.dtype, flow.device) + flow.permute(0, 2, 3, 1)
-    return valid_depth(depth1) & inside_image(pixels2, height2, width2, margin)
+    mask = valid_depth(depth1) & inside_image(pixels2, height2, width2, margin)
+    if depth2 is not None:
+        mask &= unoccluded(depth1, depth2, k1, r12, t12, k2, tolerance)
+    return mask
 
 
-def visible_fraction(depth1, k1, r12, t12, size2, k2=None, flow=None):
-    """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2."""
-    visible = visibility_mask(depth1, k1, r12, t12, size2, k2, flow=flow).flatten(1).sum(1).to(depth1.dtype)
-    return visible / valid_depth(depth1).flatten(1).sum(1).clamp_min(1)
+def visible_fraction(depth1, k1, r12, t12, size2, k2=None, flow=None, depth2=None, tolerance=OCCLUSION_TOLERANCE):
+    """Fraction ``[B]`` of view-1 pixels with valid depth that are visible in view 2
+    (occlusion tested where ``depth2`` is given)."""
+    visible = visibility_mask(depth1, k1, r12, t12, size2, k2, flow=flow, depth2=depth2, tolerance=tolerance)
+    return visible.flatten(1).sum(1).to(depth1.dtype) / valid_depth(depth1).flatten(1).sum(1).clamp_min(1)
 
 
-def photo_consistency_error(image1, image2, depth1, k1, r12, t12, k2=None, gain_correction=False, flow=None):
+def photo_consistency_error(image1, image2, depth1, k1, r12, t12, k2=None, gain_correction=False, flow=None,
+                            depth2=None):
     """Mean absolute difference ``[B]`` between image 1 and image 2 warped into view 1.
 
     Averaged over channels and over the pixels visible in both views (NaN where there are
-    none). With ``gain_correction`` the warped image is first scaled by the least-squares
+    none; occluded ones left out too where ``depth2`` is given). With ``gain_correction`` the warped image is first scaled by the least-squares
     gain per pair, which absorbs a global exposure change between the frames. ``flow`` as in
     :func:`visibility_mask`.
     """
     flow = depth_to_flow(depth1, k1, r12, t12, k2) if flow is None else flow
     warped = warp(image2, flow)
-    visible = visibility_mask(depth1, k1, r12, t12, image2.shape[-2:], k2, margin=0.5, flow=flow)[:, None]
+    visible = visibility_mask(depth1, k1, r12, t12, image2.shape[-2:], k2, margin=0.5, flow=flow, depth2=depth2)[:, None]
     weight = visible.to(image1.dtype).expand_as(image1)
     if gain_correction:
         gain = (image1 * warped * weight).flatten(1).sum(1) / (warped * warped * weight).flatten(1).sum(1)

@@ -1,5 +1,8 @@
 """A contact sheet: per sample both images, depth, ground-truth flow, image 2 warped into
-view 1 and the difference to image 1 (the visual form of the warping proof)."""
+view 1 and the difference to image 1 (the visual form of the warping proof).
+
+The difference is shown on the pixels view 2 sees: inside image 2 and, where the sample
+stores ``depth2.exr``, not occluded in view 2 (occluded pixels are black, not errors)."""
 
 from __future__ import annotations
 
@@ -47,7 +50,8 @@ def preview_row(sample: PairSample) -> list[np.ndarray]:
     flow = g.depth_to_flow(depth, k, r, t)
     image2 = torch.from_numpy(sample.image2.astype(np.float64) / 255).permute(2, 0, 1)[None]
     warped = g.warp(image2, flow)[0].permute(1, 2, 0).numpy()
-    visible = g.visibility_mask(depth, k, r, t, (height, width))[0].numpy()
+    depth2 = None if sample.depth2 is None else torch.from_numpy(sample.depth2.astype(np.float64))[None]
+    visible = g.visibility_mask(depth, k, r, t, (height, width), depth2=depth2)[0].numpy()
     difference = np.abs(warped - sample.image1 / 255.0) * visible[..., None]
     return tiles + [colour_flow(flow[0].numpy()), (warped * 255).astype(np.uint8),
                     (np.clip(difference * 4, 0, 1) * 255).astype(np.uint8)]

@@ -37,8 +37,13 @@ def sample_statistics(sample: PairSample) -> dict[str, float]:
         "baseline": float(g.baseline(t)),
         "rotation_deg": math.degrees(float(g.rotation_angle(r))),
         "triangulation_deg": math.degrees(float(g.median_triangulation_angle(depth, k, r, t))),
-        "visible_fraction": float(g.visible_fraction(depth, k, r, t, (height, width))),
+        "visible_fraction": float(g.visible_fraction(depth, k, r, t, (height, width), depth2=_depth2(sample))),
     }
+
+
+def _depth2(sample: PairSample):
+    """View 2's depth as a batched tensor (occlusion is then tested), or None."""
+    return None if sample.depth2 is None else torch.from_numpy(sample.depth2.astype(np.float64))[None]
 
 
 def summarise(rows: list[dict[str, float]]) -> dict[str, dict[str, float]]:

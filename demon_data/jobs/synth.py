@@ -61,8 +61,9 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
 def _accepted_pose(rng, scene, options, preview_k, result: UnitResult):
     for _ in range(options.max_attempts):
         pose = propose_pair(rng, scene, options)
-        preview, _ = render_depth(scene, pose[0], pose[1], preview_k, PREVIEW_SIZE)
-        reason = rejection_reason(scene, pose, preview, preview_k, PREVIEW_SIZE, options)
+        preview1, _ = render_depth(scene, pose[0], pose[1], preview_k, PREVIEW_SIZE)
+        preview2, _ = render_depth(scene, pose[2], pose[3], preview_k, PREVIEW_SIZE)
+        reason = rejection_reason(scene, pose, preview1, preview2, preview_k, PREVIEW_SIZE, options)
         if reason is None:
             return pose
         result.count(f"rejected_{reason}")

@@ -10,7 +10,9 @@ proposal is rejected, so rejections do not bias the distributions.
 
 A proposal is rejected, and the reason counted, when a camera is inside geometry (most
 rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
-the triangulation angle, or when less than ``min_visible`` of view 1 is visible in view 2.
+the triangulation angle, or when view 2 sees less than ``min_visible`` of view 1: occlusion
+is tested against view 2's ray-cast depth (:func:`demon_data.geometry.unoccluded`), first at
+the check resolution, then, for proposals that pass, at the output size.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ class CameraPair:
     camera2: Camera
     rotation_deg: float  # drawn rotation angle
     triangulation_deg: float  # measured at the check resolution
-    visible: float  # fraction of view 1 visible in view 2 (check resolution)
+    visible: float  # share of view 1 that view 2 sees (occlusion tested, at the output size)
     sky1: float
     sky2: float
 
@@ -154,6 +156,8 @@ class CameraSampler:
         if view2 is None:
             return None
         r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, self.check_K)
+        if visible >= o.min_visible:
+            visible = self._visible_at_output_size(camera1, camera2)
         if visible < o.min_visible:
             self.rejections["low_visibility"] += 1
             return None
@@ -167,6 +171,13 @@ class CameraSampler:
             raycast.sky_fraction(view1),
             raycast.sky_fraction(view2),
         )
+
+    def _visible_at_output_size(self, camera1, camera2) -> float:
+        """Visibility re-measured on ray casts at the rendered size, so that the stored pair's
+        own score (from the rendered depths) meets ``min_visible`` too: a coarse check grid
+        moves the share by a few per cent near occluding edges."""
+        view1, view2 = raycast.cast(self.caster, camera1), raycast.cast(self.caster, camera2)
+        return relative_visibility(camera1, camera2, view1, view2, self.K)[2]
 
     def _baseline_for(self, depth1, camera1, r2, centre1, direction, angle):
         """The baseline along ``direction`` whose median triangulation angle is ``angle``.
@@ -201,9 +212,11 @@ def draw_pairs(sample_pair, rng, count: int, rejections: Counter) -> list:
 def relative_visibility(camera1: Camera, camera2: Camera, view1: raycast.RayCast, view2: raycast.RayCast,
                         check_K: np.ndarray):
     """``(R12, t12, visible)``: the motion from camera 1 to camera 2 and the share of view 1
-    visible in view 2 (both views cast at the check resolution, whose intrinsics are ``check_K``)."""
+    that view 2 sees: inside image 2 and not hidden behind nearer geometry in view 2's depth
+    (both views cast at the check resolution, whose intrinsics are ``check_K``)."""
     r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
-    return r12, t12, float(geometry.visible_fraction(view1.depth, check_K, r12, t12, view2.depth.shape))
+    visible = geometry.visible_fraction(view1.depth, check_K, r12, t12, view2.depth.shape, depth2=view2.depth)
+    return r12, t12, float(visible)
 
 
 def _gamma(rng, mean, sd):

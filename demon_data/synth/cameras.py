@@ -65,8 +65,9 @@ def propose_pair(rng: np.random.Generator, scene: SynthScene, options: CameraOpt
     return r1, t1, r2, -r2 @ eye2
 
 
-def rejection_reason(scene, pose, depth1, k, size, options: CameraOptions) -> str | None:
-    """Why a proposal is rejected (None when it is kept), from a preview depth of view 1."""
+def rejection_reason(scene, pose, depth1, depth2, k, size, options: CameraOptions) -> str | None:
+    """Why a proposal is rejected (None when it is kept), from preview depths of both views
+    (visibility counts only the view-1 points view 2 is not occluded from)."""
     r1, t1, r2, t2 = pose
     for r, t in ((r1, t1), (r2, t2)):
         if clearance(scene, gn.camera_center(r, t)) < options.min_clearance:
@@ -75,6 +76,6 @@ def rejection_reason(scene, pose, depth1, k, size, options: CameraOptions) -> st
         return "mostly_sky"
     r12, t12 = gn.relative_motion(r1, t1, r2, t2)
     width, height = size
-    if gn.visible_fraction(depth1, k, r12, t12, (height, width)) < options.min_visible_fraction:
+    if gn.visible_fraction(depth1, k, r12, t12, (height, width), depth2=depth2) < options.min_visible_fraction:
         return "low_visibility"
     return None

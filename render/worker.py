@@ -58,7 +58,7 @@ def sample_unit(params: dict, unit: int):
     from demon_data.scenes.scenes11 import SceneOptions, find_textures, sample_scene
 
     width, height = params["size"]
-    rng = unit_rng(params["seed"], unit)
+    rng = unit_rng(params["seed"], unit, *params.get("seed_stream", ()))
     assets = find_assets(params["assets"]) if params.get("assets") else ()
     textures = find_textures(params["textures"]) if params.get("textures") else ()
     scene = sample_scene(rng, SceneOptions(**params["scene"]), f"{unit:06d}", assets, params.get("assets"), textures)

@@ -46,11 +46,32 @@ def test_tiny_run_writes_samples_and_resumes(tmp_path):
         finite = np.isfinite(sample.depth1)
         assert finite.mean() > 0.5 and (sample.depth1[finite] > 0).all()
         assert sample.depth2 is not None and sample.generator["seed"] == 2
-        assert sample.scores["visible"] >= 0.45
+        assert sample.scores["visible"] >= 0.5  # occlusion tested, at the output size
     # Remove one shard: a rerun writes exactly it again, byte for byte.
     (out / "scenes11-train-000001.tar").unlink()
     assert _run(out, "--n", "3", "--seed", "2", "--workers", "0", "--depth2", *TINY) == 0
     assert _shards(out)[0] == shards
+
+
+def test_test_split_draws_other_scenes_one_pair_each(tmp_path):
+    from demon_data.cli import build_parser
+    from demon_data.commands.render_scenes11 import job_params
+    from render.worker import sample_unit
+
+    def params(*split):
+        return job_params(build_parser().parse_args(["render-scenes11", "--n", "2", "--out", "x", "--size", "64x48", *split]))
+
+    train, test = params(), params("--split", "test")
+    assert train["pairs_per_scene"] == 12 and test["pairs_per_scene"] == 1
+    for unit in range(2):
+        train_scene, test_scene = sample_unit(train, unit)[0], sample_unit(test, unit)[0]
+        assert not np.allclose(train_scene.sun.direction, test_scene.sun.direction)
+    out = tmp_path / "test"
+    assert _run(out, "--n", "2", "--split", "test", "--workers", "0", "--size", "64x48", "--samples", "1", "--quiet") == 0
+    shards, manifest = _shards(out)
+    assert sorted(shards) == ["scenes11-test-000000.tar"]
+    assert manifest["job"]["params"]["split"] == "test" and manifest["job"]["params"]["seed_stream"] == [1]
+    assert [s.scene for s in iter_pair_samples(str(out))] == ["000000", "000001"]
 
 
 def test_assets_and_image_textures_render(tmp_path):

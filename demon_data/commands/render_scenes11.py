@@ -4,7 +4,9 @@ Each work unit is one random scene (primitives and optional mesh assets on a gro
 procedural or image textures, sun and sky) with several camera pairs, rendered in a
 worker process that builds the scene once. Scene and camera distributions default to the
 DeMoN paper's Scenes11 (Table 1: rotation 3.3 / 2.1 deg, triangulation angle 5.3 / 4.4
-deg); every one of them is an option and is recorded in the manifest.
+deg); every one of them is an option and is recorded in the manifest. ``--split test``
+draws its scenes from a random stream disjoint from training's (recorded in the manifest as
+``seed_stream``), one pair per scene by default, so test scenes are never training scenes.
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ from . import common
 
 #: Restart a worker process after this many scenes so Blender's memory stays flat.
 SCENES_PER_WORKER = 50
+#: Extra words of each split's random stream (``unit_rng(seed, unit, *stream)``): a test scene
+#: never shares its generator state with a training scene of the same seed and unit.
+SPLIT_STREAMS = {"train": (), "test": (1,)}
+PAIRS_PER_SCENE = {"train": 12, "test": 1}
 _OPTION_GROUPS = (("scene distributions", SceneOptions, "scene"), ("camera distributions", CameraOptions, "cameras"))
 
 
@@ -35,7 +41,11 @@ def register(subparsers) -> None:
     common.add_output_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed of scenes, cameras and Cycles' sampling (default 0)")
     common.add_size_argument(parser)
-    parser.add_argument("--pairs-per-scene", type=int, default=12, help="camera pairs rendered per scene (default 12)")
+    parser.add_argument("--split", choices=tuple(SPLIT_STREAMS), default="train",
+                        help="train (default), or test: scenes from a random stream disjoint from training's for "
+                             "the same --seed, one pair per scene unless --pairs-per-scene says otherwise")
+    parser.add_argument("--pairs-per-scene", type=int, default=None,
+                        help="camera pairs rendered per scene (default 12 for train, 1 for test)")
     parser.add_argument("--assets", default=None, metavar="DIR",
                         help="mesh files (OBJ/PLY/GLB/STL/OFF, ShapeNet layout recognised) mixed with the primitives")
     parser.add_argument("--textures", default=None, metavar="DIR", help="image textures used instead of most procedural ones")
@@ -61,8 +71,9 @@ def register(subparsers) -> None:
 
 def job_params(args) -> dict:
     """The options that decide every sample (recorded in the manifest and in each sample)."""
-    if args.n < 1 or args.pairs_per_scene < 1:
-        raise InputError(f"--n ({args.n}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
+    pairs_per_scene = PAIRS_PER_SCENE[args.split] if args.pairs_per_scene is None else args.pairs_per_scene
+    if args.n < 1 or pairs_per_scene < 1:
+        raise InputError(f"--n ({args.n}) and --pairs-per-scene ({pairs_per_scene}) must be >= 1")
     try:
         render = RenderSettings(engine=args.engine, samples=args.samples, max_bounces=args.bounces,
                                 diffuse_bounces=min(args.bounces, RenderSettings.diffuse_bounces),
@@ -73,7 +84,9 @@ def job_params(args) -> dict:
         "seed": args.seed,
         "size": list(args.size),
         "pairs": args.n,
-        "pairs_per_scene": args.pairs_per_scene,
+        "pairs_per_scene": pairs_per_scene,
+        "split": args.split,
+        "seed_stream": list(SPLIT_STREAMS[args.split]),
         "assets": _directory(args.assets),
         "textures": _directory(args.textures),
         "depth2": args.depth2,
@@ -100,7 +113,7 @@ def job(params: dict, samples_per_shard: int):
     scenes = math.ceil(params["pairs"] / params["pairs_per_scene"])
     return Job(
         name="scenes11",
-        split="train",
+        split=params.get("split", "train"),
         num_units=scenes,
         units_per_shard=common.units_per_shard(samples_per_shard, params["pairs_per_scene"]),
         unit_fn=scenes11_unit,

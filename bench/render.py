@@ -92,10 +92,10 @@ def print_run(name: str, run: dict, workers: int) -> None:
 
 
 def render_in_process(scene, cameras, settings):
-    from render.worker import render_description
+    from demon_data.jobs.scenes11 import render_scene
 
     timings = {}
-    views = render_description(scene, cameras, settings, timings)
+    views = render_scene(scene, cameras, settings, timings)
     return views, timings["render"]
 
 
@@ -123,7 +123,7 @@ def baseline(scene, pairs, width, height, threads):
 
 def memory_over_scenes(count: int) -> list[tuple[int, float]]:
     """Resident memory (MB) of this process while it builds and renders ``count`` tiny scenes."""
-    from render.worker import render_description
+    from demon_data.jobs.scenes11 import render_scene
 
     settings = RenderSettings(samples=1, threads=1)
     readings = []
@@ -131,7 +131,7 @@ def memory_over_scenes(count: int) -> list[tuple[int, float]]:
         rng = unit_rng(1, index)
         scene = sample_scene(rng, SceneOptions(), f"m{index}")
         pairs = CameraSampler(scene, 64, 48).sample_pairs(rng, 1)
-        render_description(scene, [pairs[0].camera1, pairs[0].camera2], settings, {})
+        render_scene(scene, [pairs[0].camera1, pairs[0].camera2], settings, {})
         if index % 50 == 0 or index == count - 1:
             rss = int(Path("/proc/self/statm").read_text().split()[1]) * resource.getpagesize() / 2**20
             readings.append((index + 1, rss))
@@ -142,7 +142,7 @@ def memory_over_scenes(count: int) -> list[tuple[int, float]]:
 def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, reference_samples=256,
             baseline_pairs=2, seed=0, report=print) -> dict:
     """Every measurement of the benchmark; ``report`` prints as it goes."""
-    from render.worker import sample_unit
+    from demon_data.jobs.scenes11 import sample_unit
 
     torch.set_num_threads(1)
     threads = workers  # in-process renders use as many threads as the pool had workers

@@ -1,20 +1,16 @@
-"""Blender side of ``render-blendswap``: open a .blend, hand its triangles to trimesh, render cameras.
+"""Blender side of ``render-blendswap``: open a .blend, hand its triangles to trimesh, configure it.
 
-A unit of ``render-blendswap`` is one scene and a block of its pairs: open the scene with its
-own materials and lights, export its render-visible triangles (world coordinates) for the
-camera checks, sample the pairs with :class:`demon_data.blendswap.sampling.PairSampler`,
-render both views of each with the shared backend (:mod:`render.blender_render`) and read
-them back (:mod:`render.exr`). Importing this module does not import bpy.
+The unit (:mod:`demon_data.jobs.blendswap`) opens the scene with its own materials and
+lights, exports its render-visible triangles (world coordinates) for the camera checks,
+configures output and the annotation's overrides here, and renders with
+:func:`render.views.render_and_read`. Importing this module does not import bpy.
 """
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
 import numpy as np
 
-from . import worker  # first: it clears Blender's script folders from a spawned worker's path
+from .views import render_and_read
 
 #: Object types whose evaluated geometry Blender can turn into a mesh.
 _GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT"}
@@ -132,68 +128,7 @@ def apply_overrides(scene, overrides) -> None:
                 node.inputs["Strength"].default_value *= overrides.world_scale
 
 
-def render_cameras(scene, cameras, settings, timings: dict) -> list:
-    """Render ``cameras`` in the configured ``scene`` and read the views back."""
-    from . import blender_render, exr
-
-    scratch = "/dev/shm" if Path("/dev/shm").is_dir() else None
-    with tempfile.TemporaryDirectory(prefix="demon-blendswap-", dir=scratch) as directory:
-        paths = blender_render.render_views(scene, cameras, settings, directory, timings)
-        with worker.timed(timings, "readback"):
-            return [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
-
-
-def blendswap_unit(params: dict, unit: int):
-    """Render the pair block ``unit``; see :func:`demon_data.commands.render_blendswap.job`."""
-    from demon_data.annotations.checks import scene_problems
-    from demon_data.annotations.format import file_sha256, parse_annotation
-    from demon_data.blendswap.records import pair_sample
-    from demon_data.blendswap.sampling import PairOptions, PairSampler
-    from demon_data.blendswap.space import SceneSpace
-    from demon_data.executors import UnitResult, unit_rng
-    from demon_data.scenes import RenderSettings
-
-    block = params["blocks"][unit]
-    entry = params["scenes"][block["scene"]]
-    annotation = parse_annotation(entry["annotation"], entry["annotation_file"])
-    timings: dict[str, float] = {}
-    with worker.timed(timings, "load"):
-        if file_sha256(entry["file"]) != annotation.sha256:
-            return _skipped("scene_changed")
-        try:
-            state = open_scene(entry["file"])
-        except SceneLoadError:
-            return _skipped("unreadable_blend")
-        mesh, _, _ = scene_triangles(state)
-    with worker.timed(timings, "sample"):
-        space = SceneSpace(mesh) if len(mesh.faces) else None
-        problems = scene_problems(annotation, space, mesh.bounds if space else None)
-        if problems:
-            return _skipped(problems[0].reason)
-        width, height = params["size"]
-        sampler = PairSampler(space, annotation, width, height, PairOptions(**params["cameras"]))
-        pairs = sampler.sample_pairs(unit_rng(params["seed"], unit), block["pairs"])
-    settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker.worker_threads())
-    records = []
-    if pairs:
-        configure(state, settings, width, height, annotation.overrides, params["keep_scene_settings"])
-        views = render_cameras(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
-        with worker.timed(timings, "encode"):
-            for index, pair in enumerate(pairs):
-                sample = pair_sample(params, unit, block["first"] + index, annotation, pair, views[2 * index],
-                                     views[2 * index + 1])
-                records.append(sample.encode())
-    counters = {"pairs": len(records), **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
-    return UnitResult(records=records, counters=counters, timings=timings)
-
-
-def _skipped(reason: str):
-    from demon_data.executors import UnitResult
-
-    return UnitResult(counters={"skipped_blocks": 1, f"skipped_{reason}": 1})
-
-
 def render_view(scene, camera, settings, overrides) -> np.ndarray:
     """One 8-bit view of the loaded ``scene`` (for previews)."""
     configure(scene, settings, camera.width, camera.height, overrides)
-    return render_cameras(scene, [camera], settings, {})[0].image
+    return render_and_read(scene, [camera], settings)[0].image

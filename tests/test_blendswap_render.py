@@ -72,7 +72,7 @@ def test_exported_triangles_are_the_described_room(scenes):
 
 @pytest.fixture(scope="module")
 def rendered(scenes):
-    from render.blendswap import blendswap_unit
+    from demon_data.jobs.blendswap import blendswap_unit
 
     params = _params(scenes, "--n", "2", "--size", "64x48", "--samples", "32", "--depth2", "--seed", "3")
     result = blendswap_unit(params, 0)
@@ -211,7 +211,7 @@ def test_make_render_verify_end_to_end(tmp_path, capsys):
 
 def test_light_and_exposure_overrides_change_the_image(scenes):
     from demon_data.annotations.format import Overrides
-    from demon_data.blendswap.inspection import open_scene, sample_preview_pairs
+    from render.blendswap_inspection import open_scene, sample_preview_pairs
     from demon_data.scenes import RenderSettings
     from render.blendswap import render_view
 

@@ -40,7 +40,7 @@ def _smooth(depth):
 
 
 def test_image2_warped_with_ground_truth_matches_image1():
-    from render.worker import scenes11_unit
+    from demon_data.jobs.scenes11 import scenes11_unit
 
     # Lambertian surfaces, textures coarse enough not to alias at 64 x 48, enough samples that
     # path-tracing noise stays well under the threshold.

@@ -14,9 +14,10 @@ result with ``demon-data check-annotations``.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import os
 from pathlib import Path
+
+from render import require_bpy
 
 from ..errors import InputError
 
@@ -58,14 +59,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
+    from render.blendswap_inspection import open_scene, preview, sample_preview_pairs
+
     from ..annotations.checks import looks_like_blend
     from ..annotations.format import file_sha256
-    from ..blendswap.inspection import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
     from ..blendswap.rooms import RoomOptions
 
+    require_bpy()
     if not args.scene.is_file():
         raise InputError(f"{args.scene}: scene file not found")
     if not looks_like_blend(args.scene):

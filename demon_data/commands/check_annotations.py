@@ -9,10 +9,11 @@ and one rendered view). Exit status 1 when any annotation has a problem.
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 from tqdm import tqdm
+
+from render import require_bpy
 
 from ..errors import InputError
 
@@ -36,9 +37,10 @@ def register(subparsers) -> None:
 
 def check_one(path: Path, args) -> list[str]:
     """The problems of one annotation (empty when it is good); writes its preview."""
+    from render.blendswap_inspection import open_scene, preview, sample_preview_pairs
+
     from ..annotations.checks import file_problems, scene_problems
     from ..annotations.format import AnnotationError, load_annotation
-    from ..blendswap.inspection import open_scene, preview, sample_preview_pairs
 
     try:
         annotation = load_annotation(path)
@@ -67,10 +69,9 @@ def check_one(path: Path, args) -> list[str]:
 
 
 def run(args) -> int:
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
     from ..annotations.format import find_annotations
 
+    require_bpy()
     if not args.scenes.is_dir():
         raise InputError(f"{args.scenes}: --scenes is not a directory")
     files = find_annotations(args.annotations)

@@ -9,12 +9,13 @@ always that of the file just written).
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import tempfile
 from pathlib import Path
 
 from tqdm import tqdm
+
+from render import require_bpy
 
 from ..errors import InputError
 
@@ -32,12 +33,11 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
-    from render.demo_scenes import save_room
-
     from ..annotations.format import file_sha256
     from ..blendswap.demo import annotation, rooms
+
+    require_bpy()
+    from render.demo_scenes import save_room  # imports bpy
 
     selected = rooms()
     if args.rooms:

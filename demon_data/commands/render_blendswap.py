@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 from pathlib import Path
+
+from render import require_bpy
 
 from ..errors import InputError
 from ..scenes.description import RenderSettings
@@ -135,34 +136,16 @@ def job_params(args, plan: Plan) -> dict:
     }
 
 
-def job(params: dict, samples_per_shard: int, pairs_per_unit: int):
-    from render.blendswap import blendswap_unit
-
-    from ..executors import Job
-
-    names = [params["scenes"][b["scene"]]["annotation"]["name"] for b in params["blocks"]]
-    return Job(
-        name="blendswap",
-        split="train",
-        num_units=len(params["blocks"]),
-        units_per_shard=common.units_per_shard(samples_per_shard, pairs_per_unit),
-        unit_fn=blendswap_unit,
-        unit_id="blendswap",
-        params=params,
-        unit_names=[f"{name}:{block['first']}" for name, block in zip(names, params["blocks"])],
-        progress_counters=("pairs",),
-    )
-
-
 def run(args) -> int:
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
+    from ..jobs import blendswap
+
+    require_bpy()
     plan = plan_scenes(args)
     params = job_params(args, plan)
     print(f"{len(plan.scenes)} scenes, {sum(b['pairs'] for b in params['blocks'])} pairs in {len(params['blocks'])} units"
           + (f"; {len(plan.skipped)} annotations skipped" if plan.skipped else ""))
-    report = common.run_with_executor(job(params, args.samples_per_shard, args.pairs_per_unit), args,
-                                      units_per_worker=UNITS_PER_WORKER)
+    job = blendswap.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_unit))
+    report = common.run_with_executor(job, args, units_per_worker=UNITS_PER_WORKER)
     for line in plan.skipped:
         print(f"  skipped: {line}")
     return 1 if report.failed_units else 0

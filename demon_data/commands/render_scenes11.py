@@ -12,9 +12,9 @@ draws its scenes from a random stream disjoint from training's (recorded in the 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import math
 from pathlib import Path
+
+from render import require_bpy
 
 from ..errors import InputError
 from ..scenes.cameras import CameraOptions
@@ -105,26 +105,10 @@ def _directory(path):
     return None if path is None else str(Path(path).resolve())
 
 
-def job(params: dict, samples_per_shard: int):
-    from render.worker import scenes11_unit
-
-    from ..executors import Job
-
-    scenes = math.ceil(params["pairs"] / params["pairs_per_scene"])
-    return Job(
-        name="scenes11",
-        split=params.get("split", "train"),
-        num_units=scenes,
-        units_per_shard=common.units_per_shard(samples_per_shard, params["pairs_per_scene"]),
-        unit_fn=scenes11_unit,
-        unit_id="scenes11",
-        params=params,
-    )
-
-
 def run(args) -> int:
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("bpy is not installed (Python 3.11: pip install 'demon-data[render]')")
+    from ..jobs import scenes11
+
+    require_bpy()
     params = job_params(args)
     if params["assets"]:
         from ..scenes.assets import find_assets
@@ -136,5 +120,6 @@ def run(args) -> int:
         textures = find_textures(params["textures"])
         check_textures(textures)
         print(f"textures: {len(textures)} images under {params['textures']}")
-    report = common.run_with_executor(job(params, args.samples_per_shard), args, units_per_worker=SCENES_PER_WORKER)
+    job = scenes11.job(params, common.units_per_shard(args.samples_per_shard, params["pairs_per_scene"]))
+    report = common.run_with_executor(job, args, units_per_worker=SCENES_PER_WORKER)
     return 1 if report.failed_units else 0

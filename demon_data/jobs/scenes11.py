@@ -1,49 +1,39 @@
-"""Executor unit functions of the rendering commands (bpy is imported inside, on first use).
+"""The ``render-scenes11`` job: a unit is one sampled Scenes11 scene and its camera pairs.
 
-A unit of ``render-scenes11`` is one scene: sample it and its camera pairs (no Blender),
-build it in Blender once, render both views of every pair, read them back and encode
-PairSample records. Everything random comes from ``unit_rng(seed, unit)``, so a unit's
-output depends only on ``(params, unit)``.
+The unit samples the scene and its checked camera pairs (no Blender), builds the scene in
+Blender once, renders both views of every pair, reads them back and encodes PairSample
+records. Everything random comes from ``unit_rng(seed, unit)``, so a unit's output depends
+only on ``(params, unit)``. Blender is imported inside :func:`render_scene` only.
 """
 
 from __future__ import annotations
 
-import os
-import re
-import sys
-import tempfile
-import time
-from contextlib import contextmanager
-from pathlib import Path
+import math
 
 import numpy as np
 
+from ..executors import Job, UnitResult, timed, unit_rng
+from ..geometry import np as geometry
+from ..sample import PairSample, pose_matrix
+from ..scenes.assets import find_assets
+from ..scenes.cameras import CameraOptions, CameraSampler
+from ..scenes.description import RenderSettings
+from ..scenes.scenes11 import SceneOptions, find_textures, sample_scene
+
 SOURCE = "scenes11"
 
-if "bpy" not in sys.modules:
-    # A spawned worker inherits its parent's sys.path. Where the parent had imported bpy, that
-    # path holds Blender's bundled script folders, whose pure-Python "bpy" package would
-    # shadow the compiled module and fail on "import _bpy"; drop them until bpy loads.
-    sys.path[:] = [p for p in sys.path if not re.search(r"[/\\]bpy[/\\][0-9.]+[/\\]scripts", p)]
 
-
-@contextmanager
-def timed(timings: dict, stage: str):
-    """Add the seconds spent in the block to ``timings[stage]``."""
-    start = time.perf_counter()
-    yield
-    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - start
-
-
-def worker_threads() -> int:
-    """Render threads: the executor's per-worker count, else every core (in-process runs).
-
-    Mesa's software OpenGL (Workbench) reads its own thread count when Blender first opens
-    a context; it gets the same number.
-    """
-    threads = int(os.environ.get("DEMON_WORKER_THREADS", 0)) or len(os.sched_getaffinity(0))
-    os.environ.setdefault("LP_NUM_THREADS", str(threads))
-    return threads
+def job(params: dict, units_per_shard: int) -> Job:
+    """``params``: from :func:`demon_data.commands.render_scenes11.job_params`."""
+    return Job(
+        name="scenes11",
+        split=params.get("split", "train"),
+        num_units=math.ceil(params["pairs"] / params["pairs_per_scene"]),
+        units_per_shard=units_per_shard,
+        unit_fn=scenes11_unit,
+        unit_id="scenes11",
+        params=params,
+    )
 
 
 def pairs_in_unit(params: dict, unit: int) -> int:
@@ -52,11 +42,6 @@ def pairs_in_unit(params: dict, unit: int) -> int:
 
 def sample_unit(params: dict, unit: int):
     """Scene ``unit`` and its checked camera pairs (no Blender): ``(scene, sampler, pairs)``."""
-    from demon_data.executors import unit_rng
-    from demon_data.scenes.assets import find_assets
-    from demon_data.scenes.cameras import CameraOptions, CameraSampler
-    from demon_data.scenes.scenes11 import SceneOptions, find_textures, sample_scene
-
     width, height = params["size"]
     rng = unit_rng(params["seed"], unit, *params.get("seed_stream", ()))
     assets = find_assets(params["assets"]) if params.get("assets") else ()
@@ -66,17 +51,16 @@ def sample_unit(params: dict, unit: int):
     return scene, sampler, sampler.sample_pairs(rng, pairs_in_unit(params, unit))
 
 
-def scenes11_unit(params: dict, unit: int):
-    """Render the pairs of Scenes11 scene ``unit``; see :func:`demon_data.commands.render_scenes11.job`."""
-    from demon_data.executors import UnitResult
-    from demon_data.scenes import RenderSettings
+def scenes11_unit(params: dict, unit: int) -> UnitResult:
+    """Render the pairs of Scenes11 scene ``unit``."""
+    from render.views import worker_threads
 
     timings: dict[str, float] = {}
     with timed(timings, "sample"):
         scene, sampler, pairs = sample_unit(params, unit)
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
     cameras = [c for p in pairs for c in (p.camera1, p.camera2)]
-    views = render_description(scene, cameras, settings, timings) if cameras else []
+    views = render_scene(scene, cameras, settings, timings) if cameras else []
     records = []
     with timed(timings, "encode"):
         for index, pair in enumerate(pairs):
@@ -86,25 +70,19 @@ def scenes11_unit(params: dict, unit: int):
     return UnitResult(records=records, counters=counters, timings=timings)
 
 
-def render_description(scene, cameras, settings, timings: dict) -> list:
-    """Build ``scene`` in Blender, render ``cameras`` and read the views back."""
-    from render import blender_render, blender_state, exr
+def render_scene(scene, cameras, settings, timings: dict) -> list:
+    """Build the scene description ``scene`` in Blender, render ``cameras`` and read the views back."""
+    from render import blender_render, blender_state
+    from render.views import render_and_read
 
     with timed(timings, "build"):
         state = blender_state.build_scene(scene)
         blender_render.configure(state, settings, cameras[0].width, cameras[0].height)
-    scratch = "/dev/shm" if Path("/dev/shm").is_dir() else None
-    with tempfile.TemporaryDirectory(prefix="demon-render-", dir=scratch) as directory:
-        paths = blender_render.render_views(state, cameras, settings, directory, timings)
-        with timed(timings, "readback"):
-            return [exr.read_render(path, camera, settings.normals) for path, camera in zip(paths, cameras)]
+    return render_and_read(state, cameras, settings, timings)
 
 
 def pair_sample(params, unit, index, scene, pair, view1, view2):
     """One PairSample with the motion, the filter scores and the generating options."""
-    from demon_data.geometry import np as geometry
-    from demon_data.sample import PairSample, pose_matrix
-
     c1, c2 = pair.camera1, pair.camera2
     r12, t12 = geometry.relative_motion(c1.R, c1.t, c2.R, c2.t)
     size = view2.depth.shape

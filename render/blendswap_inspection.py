@@ -7,10 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..annotations.format import Annotation
-from ..errors import InputError
-from .sampling import PairOptions, PairSampler, SampledPair
-from .space import SceneSpace
+from demon_data.annotations.format import Annotation
+from demon_data.blendswap.preview import write_preview
+from demon_data.blendswap.sampling import PairOptions, PairSampler, SampledPair
+from demon_data.blendswap.space import SceneSpace
+from demon_data.errors import InputError
+from demon_data.scenes.description import RenderSettings
+
+from .blendswap import SceneLoadError, open_scene as blender_open, render_view, scene_triangles
 
 PREVIEW_SIZE = (256, 192)
 
@@ -23,8 +27,6 @@ class OpenedScene:
 
 def open_scene(path) -> OpenedScene:
     """Open ``path`` in Blender (InputError when it does not open) and export its triangles."""
-    from render.blendswap import SceneLoadError, open_scene as blender_open, scene_triangles
-
     try:
         state = blender_open(path)
     except SceneLoadError as error:
@@ -46,11 +48,6 @@ def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[Sample
     ``rooms`` (``(label, annotation)`` pairs, the other proposed rooms) are drawn in the top view,
     each with one view rendered from a pair sampled in it.
     """
-    from render.blendswap import render_view
-
-    from ..scenes.description import RenderSettings
-    from .preview import write_preview
-
     settings = RenderSettings(samples=samples, max_bounces=3, denoise=True, diffuse_bounces=2)
     view = render_view(scene.state, pairs[0].camera1, settings, annotation.overrides) if pairs else None
     room_views = []

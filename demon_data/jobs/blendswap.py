@@ -1,0 +1,131 @@
+"""The ``render-blendswap`` job: a unit is one annotated .blend scene and a block of its pairs.
+
+The unit checks the scene file against its annotation (sha256), opens it in Blender with its
+own materials and lights, exports its render-visible triangles for the camera checks,
+samples the pairs with :class:`demon_data.blendswap.sampling.PairSampler`, renders both
+views of each and encodes them. A scene that changed, does not open or fails its
+annotation's checks is skipped with its reason.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..annotations.checks import scene_problems
+from ..annotations.format import Annotation, file_sha256, parse_annotation
+from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
+from ..blendswap.space import SceneSpace
+from ..executors import Job, UnitResult, timed, unit_rng
+from ..geometry import np as geometry
+from ..sample import PairSample, pose_matrix
+from ..scenes.description import RenderSettings
+
+SOURCE = "blendswap"
+
+
+def job(params: dict, units_per_shard: int) -> Job:
+    """``params``: from :func:`demon_data.commands.render_blendswap.job_params`."""
+    names = [params["scenes"][b["scene"]]["annotation"]["name"] for b in params["blocks"]]
+    return Job(
+        name="blendswap",
+        split="train",
+        num_units=len(params["blocks"]),
+        units_per_shard=units_per_shard,
+        unit_fn=blendswap_unit,
+        unit_id="blendswap",
+        params=params,
+        unit_names=[f"{name}:{block['first']}" for name, block in zip(names, params["blocks"])],
+        progress_counters=("pairs",),
+    )
+
+
+def blendswap_unit(params: dict, unit: int) -> UnitResult:
+    """Render the pair block ``unit``."""
+    from render import blendswap as blender
+    from render.views import render_and_read, worker_threads
+
+    block = params["blocks"][unit]
+    entry = params["scenes"][block["scene"]]
+    annotation = parse_annotation(entry["annotation"], entry["annotation_file"])
+    timings: dict[str, float] = {}
+    with timed(timings, "load"):
+        if file_sha256(entry["file"]) != annotation.sha256:
+            return _skipped("scene_changed")
+        try:
+            state = blender.open_scene(entry["file"])
+        except blender.SceneLoadError:
+            return _skipped("unreadable_blend")
+        mesh, _, _ = blender.scene_triangles(state)
+    with timed(timings, "sample"):
+        space = SceneSpace(mesh) if len(mesh.faces) else None
+        problems = scene_problems(annotation, space, mesh.bounds if space else None)
+        if problems:
+            return _skipped(problems[0].reason)
+        width, height = params["size"]
+        sampler = PairSampler(space, annotation, width, height, PairOptions(**params["cameras"]))
+        pairs = sampler.sample_pairs(unit_rng(params["seed"], unit), block["pairs"])
+    settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
+    records = []
+    if pairs:
+        blender.configure(state, settings, width, height, annotation.overrides, params["keep_scene_settings"])
+        views = render_and_read(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
+        with timed(timings, "encode"):
+            for index, pair in enumerate(pairs):
+                sample = pair_sample(params, unit, block["first"] + index, annotation, pair, views[2 * index],
+                                     views[2 * index + 1])
+                records.append(sample.encode())
+    counters = {"pairs": len(records), **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
+    return UnitResult(records=records, counters=counters, timings=timings)
+
+
+def _skipped(reason: str) -> UnitResult:
+    return UnitResult(counters={"skipped_blocks": 1, f"skipped_{reason}": 1})
+
+
+def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2) -> PairSample:
+    """The pair with its motion and scores; lengths in metres when the annotation gives the unit.
+
+    ``index`` numbers the pair within its scene (the frame names), ``unit`` is the work unit.
+    """
+    scale = annotation.metres_per_unit or 1.0
+    c1, c2 = pair.camera1, pair.camera2
+    t1, t2 = np.asarray(c1.t) * scale, np.asarray(c2.t) * scale
+    depth1 = (view1.depth * scale).astype(np.float32)
+    depth2 = (view2.depth * scale).astype(np.float32)
+    r12, t12 = geometry.relative_motion(c1.R, t1, c2.R, t2)
+    k = np.asarray(c1.K)
+    scores = {
+        "rotation_deg": float(np.degrees(geometry.rotation_angle(r12))),
+        "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(depth1, k, r12, t12))),
+        "visible": float(geometry.visible_fraction(depth1, k, r12, t12, depth2.shape, depth2=depth2)),
+        "sky1": float(np.isinf(depth1).mean()),
+        "sky2": float(np.isinf(depth2).mean()),
+    }
+    generator = {
+        "seed": params["seed"],
+        "unit": unit,
+        "pair": index,
+        "target": [round(float(v), 6) for v in pair.target],
+        "aims": [[round(float(v), 6) for v in aim] for aim in pair.aims],
+        "options": {key: params[key] for key in ("cameras", "render", "keep_scene_settings")},
+        "annotation": annotation.to_json(),
+    }
+    return PairSample(
+        image1=view1.image,
+        image2=view2.image,
+        depth1=depth1,
+        K=k,
+        R=r12,
+        t=t12,
+        source=SOURCE,
+        scene=annotation.scene_name,
+        frames=(f"{index:04d}a", f"{index:04d}b"),
+        pose1=pose_matrix(c1.R, t1),
+        pose2=pose_matrix(c2.R, t2),
+        metric_scale=annotation.metres_per_unit is not None,
+        motion_known=True,
+        depth2=depth2 if params.get("depth2") else None,
+        normals1=view1.normals if params["render"].get("normals") else None,
+        scores={key: round(value, 6) for key, value in scores.items()},
+        generator=generator,
+    )

@@ -15,8 +15,16 @@ from . import __version__, commands
 from .errors import InputError
 
 
+class OneLineErrorParser(argparse.ArgumentParser):
+    """Reports a bad option as one line (``demon-data: error: ...``), like every other error,
+    instead of argparse's usage block; ``--help`` still shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"demon-data: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="demon-data",
         description="Make, check and inspect training pairs for DeMoN-style depth-and-motion networks.",
     )

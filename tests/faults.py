@@ -1,6 +1,8 @@
 """The fault tests' inputs and what they compare: shard bytes, manifest entries, leftovers."""
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +10,48 @@ import numpy as np
 from demon_data.cli import main
 
 SMALL = ["--workers", "0", "--quiet"]
+
+
+# Runs the command and SIGKILLs its own process group at the k-th arrival at a point.
+_SELF_KILLING = r"""
+import os, signal, sys
+import webdataset
+from demon_data.cli import main
+
+point, when, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+arrivals = 0
+
+def arrive():
+    global arrivals
+    arrivals += 1
+    if arrivals == when:
+        os.killpg(0, signal.SIGKILL)
+
+if point == "mid-shard":
+    write = webdataset.TarWriter.write
+    def patched_write(self, record):
+        written = write(self, record)
+        arrive()
+        return written
+    webdataset.TarWriter.write = patched_write
+else:
+    replace = os.replace
+    suffix = {"shard-rename": ".tar", "manifest-rename": "manifest.json"}[point]
+    def patched_replace(source, target):
+        if str(target).endswith(suffix):
+            arrive()
+        return replace(source, target)
+    os.replace = patched_replace
+sys.exit(main(argv))
+"""
+
+
+def kill_at_point(argv, point: str, when: int) -> int:
+    """Run the command in a new process group that SIGKILLs itself at the ``when``-th arrival at
+    ``point`` (``mid-shard``, ``shard-rename`` or ``manifest-rename``); its exit status."""
+    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, point, str(when), *argv],
+                             capture_output=True, start_new_session=True, timeout=300)
+    return process.returncode
 
 
 def tars(directory: Path) -> dict[str, bytes]:

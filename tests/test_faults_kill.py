@@ -22,43 +22,9 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from faults import leftovers, same_output, shard_entries, tars
+from faults import kill_at_point, leftovers, same_output, shard_entries, tars
 
 pytestmark = pytest.mark.slow
-
-# Runs the command and SIGKILLs its own process group at the k-th arrival at a point.
-_SELF_KILLING = r"""
-import os, signal, sys
-import webdataset
-from demon_data.cli import main
-
-point, when, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
-arrivals = 0
-
-def arrive():
-    global arrivals
-    arrivals += 1
-    if arrivals == when:
-        os.killpg(0, signal.SIGKILL)
-
-if point == "mid-shard":
-    write = webdataset.TarWriter.write
-    def patched_write(self, record):
-        written = write(self, record)
-        arrive()
-        return written
-    webdataset.TarWriter.write = patched_write
-else:
-    replace = os.replace
-    suffix = {"shard-rename": ".tar", "manifest-rename": "manifest.json"}[point]
-    def patched_replace(source, target):
-        if str(target).endswith(suffix):
-            arrive()
-        return replace(source, target)
-    os.replace = patched_replace
-sys.exit(main(argv))
-"""
-
 
 def _kill_at_random_moment(argv, out: Path, shards_first: int, rng: random.Random) -> int:
     process = subprocess.Popen([sys.executable, "-m", "demon_data", *argv], stdout=subprocess.DEVNULL,
@@ -72,12 +38,6 @@ def _kill_at_random_moment(argv, out: Path, shards_first: int, rng: random.Rando
     return process.wait()
 
 
-def _kill_at_point(argv, point: str, when: int) -> int:
-    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, point, str(when), *argv],
-                             capture_output=True, start_new_session=True, timeout=300)
-    return process.returncode
-
-
 def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[str]) -> list[int]:
     """Kill runs of ``argv`` (writing ``out``) at ``points``, then finish it. A random moment may
     fall after the last shard (the run then died finishing, or finished): put those last."""
@@ -88,7 +48,7 @@ def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[
         if point == "random":
             codes.append(_kill_at_random_moment(argv, out, rng.randint(done, max(done, num_shards - 2)), rng))
         else:  # the k-th arrival, k at most the shards still to write (each gives one arrival at least)
-            codes.append(_kill_at_point(argv, point, rng.randint(1, max(1, min(3, num_shards - done)))))
+            codes.append(kill_at_point(argv, point, rng.randint(1, max(1, min(3, num_shards - done)))))
     assert run_cli(*argv) == 0
     return codes
 
@@ -110,12 +70,14 @@ def test_a_kill_leaves_only_complete_shards_and_temporaries_the_rerun_removes(tm
     """The state right after a kill: every *.tar is complete, a .part or .tmp may remain."""
     argv = ["synth", "--n", "24", "--seed", "2", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
             "--workers", "0", "--quiet", "--out", str(tmp_path / "out")]
-    assert _kill_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
+    assert kill_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
     assert sorted(tars(tmp_path / "out")) == ["synth-train-000000.tar", "synth-train-000001.tar"]
-    assert leftovers(tmp_path / "out") == ["synth-train-000002.tar.part"]
+    assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
+        ["synth-train-000002", "tar", "part"]]
     assert [shard["index"] for shard in shard_entries(tmp_path / "out")] == [0, 1]
-    assert _kill_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
-    assert leftovers(tmp_path / "out") == ["manifest.json.tmp"]
+    assert kill_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
+    assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
+        ["manifest", "json", "tmp"]]
     assert run_cli(*argv) == 0 and not leftovers(tmp_path / "out")
     assert len(tars(tmp_path / "out")) == 6
 

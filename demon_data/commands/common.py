@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 from pathlib import Path
@@ -13,6 +14,32 @@ from ..executors import resolve_task, run_job
 DEFAULT_SIZE = (256, 192)
 
 
+def bounded(kind=int, minimum=None, maximum=None, *, above=None):
+    """An argparse type: a finite ``kind`` (int or float) in ``[minimum, maximum]`` (or
+    ``> above``), so a bad count or threshold is a one-line error before any work starts."""
+    limits = [f">= {minimum}" if minimum is not None else "", f"> {above}" if above is not None else "",
+              f"<= {maximum}" if maximum is not None else ""]
+    wanted = f"{'an integer' if kind is int else 'a number'} {' and '.join(text for text in limits if text)}".strip()
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if (value is None or not math.isfinite(value) or (minimum is not None and value < minimum)
+                or (above is not None and value <= above) or (maximum is not None and value > maximum)):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, not {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+count = bounded(int, 1)            #: an argparse type: an integer >= 1
+non_negative = bounded(int, 0)     #: an argparse type: an integer >= 0
+fraction = bounded(float, 0, 1)    #: an argparse type: a number in [0, 1]
+
+
 def parse_size(text: str) -> tuple[int, int] | None:
     """``WxH`` (4:3, as DeMoN's intrinsics need) or ``native`` (None)."""
     if text == "native":
@@ -21,6 +48,8 @@ def parse_size(text: str) -> tuple[int, int] | None:
     if not match:
         raise argparse.ArgumentTypeError(f"size must be WxH or 'native', not {text!r}")
     width, height = int(match[1]), int(match[2])
+    if width < 4 or height < 3:
+        raise argparse.ArgumentTypeError(f"size {text} is too small (at least 4x3)")
     if width * 3 != height * 4:
         raise argparse.ArgumentTypeError(f"size {text} is not 4:3 (DeMoN's intrinsics have fx = fy only at 4:3)")
     return width, height
@@ -41,23 +70,23 @@ def _parse_fixed_size(text):
 
 def add_output_arguments(parser, samples_per_shard=256):
     parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
-    parser.add_argument("--samples-per-shard", type=int, default=samples_per_shard, metavar="N",
+    parser.add_argument("--samples-per-shard", type=count, default=samples_per_shard, metavar="N",
                         help=f"about this many samples per shard (a shard holds a fixed block of work units; default {samples_per_shard})")
 
 
 def add_executor_arguments(parser):
     group = parser.add_argument_group("execution (never changes the output)")
-    group.add_argument("--workers", type=int, default=None, metavar="W",
+    group.add_argument("--workers", type=non_negative, default=None, metavar="W",
                        help="worker processes on this machine (default: one per core; 0 runs in this process)")
-    group.add_argument("--task-index", type=int, default=None, metavar="I",
+    group.add_argument("--task-index", type=non_negative, default=None, metavar="I",
                        help="this task's index in a job array (default: $SLURM_ARRAY_TASK_ID - $SLURM_ARRAY_TASK_MIN or $JOB_COMPLETION_INDEX)")
-    group.add_argument("--num-tasks", type=int, default=None, metavar="N",
+    group.add_argument("--num-tasks", type=count, default=None, metavar="N",
                        help="tasks in the job array (default: $SLURM_ARRAY_TASK_COUNT); join them with 'demon-data merge'")
     group.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="'local' process pool (default) or 'ray' (pip install demon-data[ray])")
     group.add_argument("--ray-address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else a private local Ray instance on this "
                        "machine; 'auto': the cluster this node joined with `ray start`)")
-    group.add_argument("--unit-timeout", type=float, default=None, metavar="S",
+    group.add_argument("--unit-timeout", type=bounded(float, above=0), default=None, metavar="S",
                        help="give up on a work unit after S seconds (it is retried once, then reported)")
     group.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -65,8 +94,6 @@ def add_executor_arguments(parser):
 def run_with_executor(job, args, units_per_worker: int = 0):
     """Run ``job`` with the command's execution options and print the summary."""
     task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
-    if args.workers is not None and args.workers < 0:
-        raise InputError(f"--workers must be >= 0, not {args.workers}")
     report = run_job(
         job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
         ray_address=args.ray_address, unit_timeout=args.unit_timeout, units_per_worker=units_per_worker,

@@ -16,11 +16,13 @@ back (depth rounded to float16). The file is written as FILE.h5.part and renamed
 
 
 def register(subparsers) -> None:
+    from demon_data.commands.common import bounded
+
     parser = subparsers.add_parser("export-h5", help="pair shards -> a DeMoN-layout h5 file", description=DESCRIPTION)
     parser.add_argument("shards", nargs="+", metavar="SHARDS",
                         help="shard directory (through its manifest.json), brace pattern or glob")
     parser.add_argument("--out", required=True, metavar="FILE.h5", help="h5 file to write")
-    parser.add_argument("--webp-quality", type=int, default=None, metavar="Q",
+    parser.add_argument("--webp-quality", type=bounded(int, 0, 100), default=None, metavar="Q",
                         help="lossy WebP at quality Q (0-100) instead of lossless")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -52,8 +54,6 @@ def run(args) -> int:
     from demon_data.shards.reader import iter_pair_samples, resolve_shards
     from demon_data.sources import demon_h5
 
-    if args.webp_quality is not None and not 0 <= args.webp_quality <= 100:
-        raise InputError(f"--webp-quality must be in 0..100, not {args.webp_quality}")
     shards = resolve_shards(args.shards)
     start = time.monotonic()
     partial = f"{args.out}.part"

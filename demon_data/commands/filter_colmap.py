@@ -24,7 +24,7 @@ MIN_VALID_DEPTH = 0.1
 
 
 def register(subparsers) -> None:
-    from demon_data.commands.common import add_executor_arguments, add_size_argument
+    from demon_data.commands.common import add_executor_arguments, add_size_argument, count, non_negative
     from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, number_or_off
 
     parser = subparsers.add_parser("filter-colmap", help="COLMAP reconstruction -> filtered pair shards",
@@ -38,15 +38,15 @@ def register(subparsers) -> None:
     parser.add_argument("--scene", default=None, help="scene name in keys and meta (default: from the model path)")
     parser.add_argument("--split", choices=("train", "test"), default="train", help="split in the shard names")
     add_size_argument(parser, allow_native=True)
-    parser.add_argument("--seed", type=int, default=0, help="seed of the partner choice (default 0)")
+    parser.add_argument("--seed", type=non_negative, default=0, help="seed of the partner choice (default 0)")
     parser.add_argument("--strict", action="store_true", help="stop at the first bad image or depth map")
     parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
     group = parser.add_argument_group("criteria and candidates (paper preset; 'off' disables a threshold)")
     options = [
         ("--window", _count_or_off, "largest index offset between a reference and a candidate, in name order "
                                     "(default off: all)"),
-        ("--stride", int, "every N-th image is a reference (default 1)"),
-        ("--max-partners", int, "pairs kept per reference, chosen at random (paper preset: 3)"),
+        ("--stride", count, "every N-th image is a reference (default 1)"),
+        ("--max-partners", count, "pairs kept per reference, chosen at random (paper preset: 3)"),
         ("--min-baseline", number_or_off, f"model units (default {BASELINE_FRACTION:g} x median point depth)"),
         ("--min-valid-depth", number_or_off, f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})"),
         ("--min-visibility", number_or_off, "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)"),

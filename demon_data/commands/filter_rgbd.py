@@ -15,6 +15,7 @@ fr3_teddy, fr1_desk, fr2_360_hemisphere, fr2_rpy."""
 
 
 def register(subparsers) -> None:
+    from demon_data.commands.common import bounded
     from demon_data.pairs.video_job import add_filter_arguments
     from demon_data.sources import tum
 
@@ -22,15 +23,15 @@ def register(subparsers) -> None:
                                    description=DESCRIPTION)
     add_filter_arguments(parser)
     group = parser.add_argument_group("TUM RGB-D reader")
-    group.add_argument("--max-depth-dt", type=float, default=0.02, metavar="S",
+    group.add_argument("--max-depth-dt", type=bounded(float, 0), default=0.02, metavar="S",
                        help="largest image-to-depth timestamp gap in seconds (default 0.02)")
-    group.add_argument("--max-pose-gap", type=float, default=tum.MAX_POSE_GAP, metavar="S",
+    group.add_argument("--max-pose-gap", type=bounded(float, 0), default=tum.MAX_POSE_GAP, metavar="S",
                        help="interpolate the pose at an image time between two ground-truth samples "
                             f"at most S seconds apart (default {tum.MAX_POSE_GAP})")
-    group.add_argument("--max-pose-dt", type=float, default=0.01, metavar="S",
+    group.add_argument("--max-pose-dt", type=bounded(float, 0), default=0.01, metavar="S",
                        help="otherwise take the nearest ground-truth sample if it lies within S "
                             "seconds of the image (default 0.01); else the frame has no pose")
-    group.add_argument("--depth-scale", type=float, default=5000.0,
+    group.add_argument("--depth-scale", type=bounded(float, above=0), default=5000.0,
                        help="depth PNG units per metre (default 5000)")
     group.add_argument("--no-undistort", action="store_true", help="keep fr1/fr2 images distorted")
     parser.set_defaults(func=run)

@@ -12,6 +12,7 @@ them in meta.json; the table at the end counts every rejection by criterion."""
 
 
 def register(subparsers) -> None:
+    from demon_data.commands.common import bounded
     from demon_data.pairs.video_job import add_filter_arguments
 
     parser = subparsers.add_parser("filter-sun3d", help="SUN3D videos -> filtered pair shards",
@@ -20,7 +21,7 @@ def register(subparsers) -> None:
     group = parser.add_argument_group("SUN3D reader")
     group.add_argument("--depth-dir", default=None,
                        help="depth folder name (default: depthTSDF, else depth)")
-    group.add_argument("--max-depth-dt", type=float, default=0.05, metavar="S",
+    group.add_argument("--max-depth-dt", type=bounded(float, 0), default=0.05, metavar="S",
                        help="largest image-to-depth timestamp gap in seconds (default 0.05)")
     parser.set_defaults(func=run)
 

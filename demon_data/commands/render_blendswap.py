@@ -38,32 +38,32 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--scenes", type=Path, required=True, help="directory holding the .blend files")
     parser.add_argument("--annotations", type=Path, required=True, help="directory of annotation files (*.json)")
-    parser.add_argument("--n", type=int, default=None,
+    parser.add_argument("--n", type=common.count, default=None,
                         help="pairs in all, split evenly over the scenes (default: each scene's "
                              f"overrides.pairs, else --pairs-per-scene)")
-    parser.add_argument("--pairs-per-scene", type=int, default=DEFAULT_PAIRS_PER_SCENE,
+    parser.add_argument("--pairs-per-scene", type=common.count, default=DEFAULT_PAIRS_PER_SCENE,
                         help=f"pairs of a scene without overrides.pairs when --n is not given (default {DEFAULT_PAIRS_PER_SCENE})")
-    parser.add_argument("--pairs-per-unit", type=int, default=12,
+    parser.add_argument("--pairs-per-unit", type=common.count, default=12,
                         help="pairs rendered per work unit (one scene load; default 12)")
     common.add_output_arguments(parser)
-    parser.add_argument("--seed", type=int, default=0, help="seed of cameras and Cycles' sampling (default 0)")
+    parser.add_argument("--seed", type=common.non_negative, default=0, help="seed of cameras and Cycles' sampling (default 0)")
     common.add_size_argument(parser)
     parser.add_argument("--depth2", action="store_true", help="also store depth of view 2")
     parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1")
     render = parser.add_argument_group("rendering")
     defaults = RenderSettings()
-    render.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel (default 16)")
-    render.add_argument("--bounces", type=int, default=3, help="Cycles maximum light bounces (default 3)")
+    render.add_argument("--samples", type=common.count, default=16, help="Cycles samples per pixel (default 16)")
+    render.add_argument("--bounces", type=common.non_negative, default=3, help="Cycles maximum light bounces (default 3)")
     render.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=True,
                         help="run OpenImageDenoise on the renders (default: on; interiors lit by lamps are noisy at 16 samples)")
     render.add_argument("--scene-settings", action="store_true",
                         help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
                              "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")
-    render.add_argument("--clip-start", type=float, default=defaults.clip_start,
+    render.add_argument("--clip-start", type=common.bounded(float, above=0), default=defaults.clip_start,
                         help=f"camera near clipping distance, scene units (default {defaults.clip_start})")
     group = parser.add_argument_group("camera sampling and checks (scene units)")
     for field in dataclasses.fields(PairOptions):
-        group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
+        group.add_argument(f"--{field.name.replace('_', '-')}", type=common.bounded(type(field.default)), default=field.default,
                            metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
     common.add_executor_arguments(parser)
     parser.set_defaults(func=run)

@@ -37,14 +37,14 @@ def register(subparsers) -> None:
         help="render Scenes11-style pairs (random geometry on a ground plane) with Blender",
         description=__doc__.split("\n\n", 1)[1],
     )
-    parser.add_argument("--n", type=int, required=True, help="number of pairs to render")
+    parser.add_argument("--n", type=common.count, required=True, help="number of pairs to render")
     common.add_output_arguments(parser)
-    parser.add_argument("--seed", type=int, default=0, help="seed of scenes, cameras and Cycles' sampling (default 0)")
+    parser.add_argument("--seed", type=common.non_negative, default=0, help="seed of scenes, cameras and Cycles' sampling (default 0)")
     common.add_size_argument(parser)
     parser.add_argument("--split", choices=tuple(SPLIT_STREAMS), default="train",
                         help="train (default), or test: scenes from a random stream disjoint from training's for "
                              "the same --seed, one pair per scene unless --pairs-per-scene says otherwise")
-    parser.add_argument("--pairs-per-scene", type=int, default=None,
+    parser.add_argument("--pairs-per-scene", type=common.count, default=None,
                         help="camera pairs rendered per scene (default 12 for train, 1 for test)")
     parser.add_argument("--assets", default=None, metavar="DIR",
                         help="mesh files (OBJ/PLY/GLB/STL/OFF, ShapeNet layout recognised) mixed with the primitives")
@@ -55,15 +55,15 @@ def register(subparsers) -> None:
     render.add_argument("--engine", choices=("cycles", "workbench"), default="cycles",
                         help="Cycles path tracing (default), or the fast flat-shaded Workbench")
     defaults = RenderSettings()
-    render.add_argument("--samples", type=int, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
-    render.add_argument("--bounces", type=int, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
+    render.add_argument("--samples", type=common.count, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
+    render.add_argument("--bounces", type=common.non_negative, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
     render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on Cycles renders")
     render.add_argument("--workbench-aa", default=defaults.workbench_aa, choices=("OFF", "FXAA", "5", "8", "11", "16", "32"),
                         help=f"Workbench anti-aliasing samples (default {defaults.workbench_aa})")
     for title, options, _ in _OPTION_GROUPS:
         group = parser.add_argument_group(title)
         for field in dataclasses.fields(options):
-            group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
+            group.add_argument(f"--{field.name.replace('_', '-')}", type=common.bounded(type(field.default)), default=field.default,
                                metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
     common.add_executor_arguments(parser)
     parser.set_defaults(func=run)

@@ -18,7 +18,7 @@ frames are used, else every labeled frame."""
 
 
 def register(subparsers) -> None:
-    from demon_data.commands.common import add_executor_arguments, add_output_arguments, add_size_argument
+    from demon_data.commands.common import add_executor_arguments, add_output_arguments, add_size_argument, bounded, count
     from demon_data.sources import nyu
 
     parser = subparsers.add_parser("select-nyu", help="NYU v2 labeled frames -> test pairs", description=DESCRIPTION)
@@ -28,11 +28,11 @@ def register(subparsers) -> None:
                         help="split file with 1-based indices (Eigen's splits.mat); default: every labeled frame")
     parser.add_argument("--split-key", default="testNdxs", help="variable of the split file (default testNdxs)")
     add_output_arguments(parser, samples_per_shard=256)
-    parser.add_argument("--threshold", type=float, default=nyu.DEFAULT_THRESHOLD, metavar="G",
+    parser.add_argument("--threshold", type=bounded(float, 0), default=nyu.DEFAULT_THRESHOLD, metavar="G",
                         help=f"difference in grey levels that makes a frame 'sufficiently different' "
                              f"(default {nyu.DEFAULT_THRESHOLD:g}: about 1.5-3 px of image motion on natural-image "
                              f"statistics, 14x the sensor-noise floor; see bench/nyu_threshold.py)")
-    parser.add_argument("--max-offset", type=int, default=60, metavar="N",
+    parser.add_argument("--max-offset", type=count, default=60, metavar="N",
                         help="look at most N raw frames ahead (default 60, 2-3 s of video)")
     parser.add_argument("--depth", choices=("raw", "inpainted"), default="raw",
                         help="depth 1 from rawDepths (measured, 0 = unknown; default) or depths (in-painted, dense)")

@@ -14,11 +14,11 @@ def register(subparsers):
         description="Write N procedural pairs with exact depth and motion: textured boxes and spheres on a "
         "ground plane, ray-cast in torch, at DeMoN's intrinsics, with camera motion like Scenes11's.",
     )
-    parser.add_argument("--n", type=int, required=True, help="number of pairs")
-    parser.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same shards")
+    parser.add_argument("--n", type=common.count, required=True, help="number of pairs")
+    parser.add_argument("--seed", type=common.non_negative, default=0, help="random seed; the same seed gives the same shards")
     common.add_size_argument(parser)
-    parser.add_argument("--pairs-per-scene", type=int, default=4, metavar="P", help="pairs rendered per scene (default 4)")
-    parser.add_argument("--supersample", type=int, default=2, metavar="S", help="S x S rays per image pixel (default 2)")
+    parser.add_argument("--pairs-per-scene", type=common.count, default=4, metavar="P", help="pairs rendered per scene (default 4)")
+    parser.add_argument("--supersample", type=common.count, default=2, metavar="S", help="S x S rays per image pixel (default 2)")
     parser.add_argument("--depth2", action="store_true", help="also store the depth of view 2")
     parser.add_argument("--normals", action="store_true", help="also store exact camera-space normals of view 1")
     common.add_output_arguments(parser, samples_per_shard=256)
@@ -27,13 +27,10 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from ..errors import InputError
     from ..jobs import synth
     from ..synth.cameras import CameraOptions
     from ..synth.scene import SceneOptions
 
-    if args.n < 1 or args.pairs_per_scene < 1 or args.supersample < 1:
-        raise InputError("--n, --pairs-per-scene and --supersample must be >= 1")
     params = {
         "seed": args.seed,
         "n": args.n,

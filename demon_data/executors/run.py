@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from ..errors import InputError
 from ..shards import manifest as manifests
+from ..shards.lock import output_lock
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
 from .backends import InlineBackend, LocalPoolBackend, default_workers
 from .job import Job, UnitResult, task_shards
@@ -97,16 +98,12 @@ def run_job(
     progress: bool = True,
     retries: int = 1,
 ) -> RunReport:
-    """Write this task's shards of ``job`` into ``out`` and its (partial) manifest."""
+    """Write this task's shards of ``job`` into ``out`` and its (partial) manifest, holding
+    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile."""
     start = time.monotonic()
     out = _output_directory(out)
     manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
     mine = task_shards(job.num_shards, task_index, num_tasks)
-    finished = _finished_shards(manifest_path, out, job)
-    report = RunReport(manifest=manifest_path)
-    report.shards_skipped = sum(1 for shard in mine if shard in finished)
-    todo = [shard for shard in mine if shard not in finished]
-    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in mine])
     header = {
         "format": manifests.FORMAT_VERSION,
         "job": job.signature(),
@@ -116,6 +113,22 @@ def run_job(
     }
     if num_tasks > 1:
         header["task"] = {"index": task_index, "count": num_tasks}
+
+    def new_backend():
+        return make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
+
+    with output_lock(out, manifest_path.name, mine, (task_index, num_tasks)):
+        return _run_task(job, out, manifest_path, mine, header, new_backend, progress, retries, start)
+
+
+def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dict, new_backend, progress: bool,
+              retries: int, start: float) -> RunReport:
+    finished = _finished_shards(manifest_path, out, job)
+    report = RunReport(manifest=manifest_path)
+    report.shards_skipped = sum(1 for shard in mine if shard in finished)
+    todo = [shard for shard in mine if shard not in finished]
+    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in mine])
+    manifests.remove_partial_manifests(manifest_path)
     shards = {shard: finished[shard] for shard in mine if shard in finished}
 
     def save(complete: bool):
@@ -127,7 +140,7 @@ def run_job(
     done_units = sum(len(job.shard_units(shard)) for shard in mine) - len(units)
     bar = tqdm(total=done_units + len(units), initial=done_units, unit="unit", desc=f"{job.name}-{job.split}",
                disable=not progress, dynamic_ncols=True)
-    backend = make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
+    backend = new_backend()
     buffers = {shard: _ShardBuffer(job, shard) for shard in todo}
     shard_of = {unit: shard for shard in todo for unit in job.shard_units(shard)}
     running = {name: 0 for name in job.progress_counters}

@@ -52,9 +52,12 @@ def number_or_off(text: str):
     if text.lower() == OFF:
         return OFF
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or 'off', not {text!r}") from None
+        value = math.nan
+    if not math.isfinite(value) or value < 0:  # every threshold is a distance, angle, fraction or error
+        raise argparse.ArgumentTypeError(f"expected a number >= 0 or 'off', not {text!r}")
+    return value
 
 #: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
 #: Measured (``bench/filter.py --photo-study``: three 320 x 240 synthetic videos with sensor

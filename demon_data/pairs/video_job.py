@@ -114,7 +114,7 @@ def filter_unit(params: dict, unit: int):
 
 def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by both filter commands (criteria, splits, output)."""
-    from demon_data.commands.common import add_executor_arguments, add_size_argument
+    from demon_data.commands.common import add_executor_arguments, add_size_argument, count, fraction, non_negative
     from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, number_or_off
 
     parser.add_argument("--root", type=Path, required=True, help="dataset root folder")
@@ -128,22 +128,22 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
                              "--test-pairs pairs from the split file's sequences only")
     parser.add_argument("--split-file", type=Path, default=None,
                         help="text file naming the test scenes or sequences, one per line")
-    parser.add_argument("--test-pairs", type=int, default=80, metavar="N",
+    parser.add_argument("--test-pairs", type=count, default=80, metavar="N",
                         help="pairs in a --split test set, spread evenly over its sequences (default 80)")
     parser.add_argument("--preset", choices=("paper", "released-code"), default="paper",
                         help="paper (default): baseline, visibility, photo-consistency; released-code: the "
                              "authors' SUN3D script (sharp frames, depth consistency, baseline bins, groups)")
     parser.add_argument("--strict", action="store_true",
                         help="stop with an error at the first bad file instead of counting and skipping it")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the partner choice (default 0)")
+    parser.add_argument("--seed", type=non_negative, default=0, help="seed of the partner choice (default 0)")
     parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
     group = parser.add_argument_group(
         "criteria and candidates (default: the preset's; 'off' disables a threshold)")
     options = [
-        ("--window", int, "largest frame offset between a reference and a candidate (paper: 30)"),
-        ("--min-offset", int, "smallest frame offset (default 1)"),
-        ("--stride", int, "every N-th usable frame is a reference (paper: 10)"),
-        ("--max-partners", int, "pairs kept per reference (paper: 3, chosen at random; released-code: 10)"),
+        ("--window", count, "largest frame offset between a reference and a candidate (paper: 30)"),
+        ("--min-offset", count, "smallest frame offset (default 1)"),
+        ("--stride", count, "every N-th usable frame is a reference (paper: 10)"),
+        ("--max-partners", count, "pairs kept per reference (paper: 3, chosen at random; released-code: 10)"),
         ("--min-baseline", number_or_off, "metres (paper: 0.05)"),
         ("--max-baseline", number_or_off, "metres (default off)"),
         ("--max-axis-angle", number_or_off, "degrees between the optical axes (released-code: 70)"),
@@ -151,12 +151,12 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
         ("--min-visibility", number_or_off, "fraction of view 1 visible in view 2 (paper: 0.5)"),
         ("--max-photo-error", number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
         ("--depth-ratio", number_or_off, "depth-consistency ratio (released-code: 0.9)"),
-        ("--min-depth-finite", float, "fraction of pixels with a finite depth ratio, each way "
+        ("--min-depth-finite", fraction, "fraction of pixels with a finite depth ratio, each way "
                                       "(released-code: 0.4)"),
-        ("--min-depth-consistent", float, "fraction of the finite depth ratios within the ratio, "
+        ("--min-depth-consistent", fraction, "fraction of the finite depth ratios within the ratio, "
                                           "each way (released-code: 0.7)"),
-        ("--sharpness-window", int, "non-maximum suppression window in frames (released-code: 30)"),
-        ("--check-stride", int, "measure depth and image criteria on every N-th pixel of view 1 in "
+        ("--sharpness-window", count, "non-maximum suppression window in frames (released-code: 30)"),
+        ("--check-stride", count, "measure depth and image criteria on every N-th pixel of view 1 in "
                                 "each direction, N odd (default 3; 1 measures every pixel)"),
     ]
     for flag, kind, text in options:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import glob
 import os
+import secrets
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -13,11 +15,12 @@ from ..errors import InputError
 def atomic_file(path: Path, suffix: str, mode: str):
     """An open file that appears under ``path`` only once complete.
 
-    It is written as ``path + suffix``, flushed to disk and renamed; an ``OSError`` (full
-    disk, read-only folder) removes the partial file and becomes a one-line
-    :class:`InputError` naming ``path``.
+    It is written under a temporary name unique to this process and call
+    (``<name>.<pid>-<random><suffix>``, so writers never share one), flushed to disk and
+    renamed; an ``OSError`` (full disk, read-only folder) removes the partial file and becomes
+    a one-line :class:`InputError` naming ``path``.
     """
-    temporary = path.with_name(path.name + suffix)
+    temporary = path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}{suffix}")
     try:
         with open(temporary, mode) as file:
             yield file
@@ -27,3 +30,9 @@ def atomic_file(path: Path, suffix: str, mode: str):
     except OSError as error:
         temporary.unlink(missing_ok=True)
         raise InputError(f"{path}: cannot write ({error.strerror or error})") from error
+
+
+def remove_temporaries(path: Path, suffix: str) -> None:
+    """Delete what interrupted :func:`atomic_file` writes of ``path`` left behind."""
+    for leftover in glob.glob(glob.escape(str(path)) + "*" + suffix):
+        Path(leftover).unlink(missing_ok=True)

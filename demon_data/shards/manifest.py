@@ -13,7 +13,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import InputError
-from .atomic import atomic_file
+from .atomic import atomic_file, remove_temporaries
 
 MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
@@ -34,11 +34,19 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+JSON_SUFFIX = ".tmp"
+
+
 def write_json_atomically(path: Path, value) -> None:
     """Write JSON to ``path`` through a temporary file and a rename."""
-    with atomic_file(path, ".tmp", "w") as file:
+    with atomic_file(path, JSON_SUFFIX, "w") as file:
         json.dump(value, file, indent=1, sort_keys=True)
         file.write("\n")
+
+
+def remove_partial_manifests(path: Path) -> None:
+    """Delete temporaries of ``path`` that an interrupted rewrite left behind."""
+    remove_temporaries(path, JSON_SUFFIX)
 
 
 def read_manifest(path: Path) -> dict:

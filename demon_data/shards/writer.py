@@ -1,6 +1,6 @@
 """Writing one shard atomically and reproducibly.
 
-A shard is written as ``*.tar.part`` and renamed when complete; tar members carry a fixed
+A shard is written under a temporary ``*.tar.<pid>-<random>.part`` name and renamed when complete; tar members carry a fixed
 mtime, owner and order, so the same records always give the same bytes.
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import webdataset as wds
 
-from .atomic import atomic_file
+from .atomic import atomic_file, remove_temporaries
 
 FIXED_MTIME = 0
 OWNER = "demon"
@@ -48,5 +48,4 @@ def write_shard(path: Path, records: list[dict]) -> dict:
 def remove_partial_shards(directory: Path, names: list[str]) -> None:
     """Delete ``.part`` leftovers of an interrupted run for the given shard names."""
     for name in names:
-        leftover = Path(directory) / (name + PART_SUFFIX)
-        leftover.unlink(missing_ok=True)
+        remove_temporaries(Path(directory) / name, PART_SUFFIX)

@@ -35,13 +35,13 @@ def build_scene(description: SceneDescription) -> bpy.types.Scene:
     scene = bpy.context.scene
     materials = [_build_material(m, f"material{i:03d}") for i, m in enumerate(description.materials)]
     for obj in description.objects:
-        _build_mesh_object(scene, obj, materials[obj.material])
+        _build_mesh_object(scene, obj, materials)
     _build_sun(scene, description.sun)
     _build_world(scene, description.world)
     return scene
 
 
-def _build_mesh_object(scene, obj: MeshObject, material) -> bpy.types.Object:
+def _build_mesh_object(scene, obj: MeshObject, materials: list) -> bpy.types.Object:
     vertices = np.asarray(obj.vertices, dtype=np.float32)
     faces = np.asarray(obj.faces, dtype=np.int32)
     mesh = bpy.data.meshes.new(obj.name)
@@ -52,8 +52,13 @@ def _build_mesh_object(scene, obj: MeshObject, material) -> bpy.types.Object:
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
     mesh.polygons.foreach_set("use_smooth", np.full(len(faces), obj.smooth))
+    used, local = np.unique(obj.material_indices(), return_inverse=True)
+    for index in used:
+        mesh.materials.append(materials[index])
+    mesh.polygons.foreach_set("material_index", local.astype(np.int32))
+    if obj.uv is not None:
+        mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", np.asarray(obj.uv, np.float32)[faces].ravel())
     mesh.update()
-    mesh.materials.append(material)
     blender_object = bpy.data.objects.new(obj.name, mesh)
     blender_object.matrix_world = np.asarray(obj.pose, dtype=float).T.tolist()  # Blender: column vectors
     scene.collection.objects.link(blender_object)
@@ -77,6 +82,18 @@ def _build_material(material: Material, name: str) -> bpy.types.Material:
     mapping.inputs["Location"].default_value = material.offset
     mapping.inputs["Scale"].default_value = (material.scale,) * 3
     links.new(coordinates.outputs["Object"], mapping.inputs["Vector"])
+    if material.pattern == "uv":
+        texture = nodes.new("ShaderNodeTexImage")
+        texture.image = _image_from_pixels(material.texture, f"{name}-texture")
+        texture.interpolation = "Cubic"
+        multiply = nodes.new("ShaderNodeMix")
+        multiply.data_type, multiply.blend_type = "RGBA", "MULTIPLY"
+        multiply.inputs["Factor"].default_value = 1.0
+        multiply.inputs["B"].default_value = (*material.color1, 1.0)
+        links.new(texture.outputs["Color"], multiply.inputs["A"])
+        links.new(multiply.outputs["Result"], bsdf.inputs["Base Color"])
+        nodes.active = texture  # the image Workbench shows in its texture colour mode
+        return result
     if material.pattern == "image":
         texture = nodes.new("ShaderNodeTexImage")
         texture.image = bpy.data.images.load(material.image, check_existing=True)
@@ -95,6 +112,15 @@ def _build_material(material: Material, name: str) -> bpy.types.Material:
     links.new(texture.outputs[output], mix.inputs["Factor"])
     links.new(mix.outputs["Result"], bsdf.inputs["Base Color"])
     return result
+
+
+def _image_from_pixels(pixels: np.ndarray, name: str) -> bpy.types.Image:
+    """A Blender image (sRGB, bytes) from ``[H, W, 4]`` uint8 pixels, top row first."""
+    height, width = pixels.shape[:2]
+    image = bpy.data.images.new(name, width, height, alpha=True)
+    image.pixels.foreach_set((np.flipud(pixels).astype(np.float32) / 255.0).ravel())  # Blender: bottom row first
+    image.pack()  # keep the pixels in memory even when Blender reloads images
+    return image
 
 
 def _build_sun(scene, sun: Sun) -> None:

@@ -94,6 +94,37 @@ def test_assets_and_image_textures_render(tmp_path):
     assert all(name.endswith("02691156-plane1") for name in scene["objects"][1:])
 
 
+def _hue_shares(samples):
+    """Shares of magenta and of green pixels over both images of all samples."""
+    pixels = np.concatenate([np.stack([s.image1, s.image2]).reshape(-1, 3) for s in samples]).astype(float) + 1
+    r, g, b = pixels.T
+    return float(((r > 1.6 * g) & (b > 1.6 * g)).mean()), float(((g > 1.6 * r) & (g > 1.6 * b)).mean())
+
+
+def test_an_obj_with_its_own_texture_renders_in_that_texture_and_a_broken_asset_is_counted(tmp_path):
+    import trimesh
+    from PIL import Image
+
+    shares = {}
+    for name, colour in (("magenta", (230, 20, 200)), ("green", (30, 210, 40))):
+        assets = tmp_path / name
+        assets.mkdir()
+        box = trimesh.creation.box((1.0, 1.0, 1.0))
+        uv = np.random.default_rng(0).uniform(size=(len(box.vertices), 2))
+        texture = Image.fromarray(np.full((8, 8, 3), colour, np.uint8))
+        trimesh.Trimesh(box.vertices, box.faces, visual=trimesh.visual.TextureVisuals(uv=uv, image=texture),
+                        process=False).export(assets / "box.obj")  # with box.mtl and its map_Kd image
+        (assets / "broken.obj").write_text("v 0 0\nf 1 2 3\n")
+        out = tmp_path / f"out-{name}"
+        assert _run(out, "--n", "2", "--seed", "1", "--assets", str(assets), "--asset-fraction", "1", "--samples", "4",
+                    "--size", "64x48", "--pairs-per-scene", "2", "--workers", "0", "--quiet") == 0
+        shares[name] = _hue_shares(list(iter_pair_samples(str(out))))
+        assert _shards(out)[1]["counters"]["assets_skipped"] > 0
+    (magenta_in_magenta, green_in_magenta), (magenta_in_green, green_in_green) = shares["magenta"], shares["green"]
+    assert magenta_in_magenta > magenta_in_green + 0.05, shares
+    assert green_in_green > green_in_magenta + 0.05, shares
+
+
 def test_bad_inputs_exit_with_one_line(tmp_path, capsys):
     assert _run(tmp_path / "x", "--n", "2", "--assets", str(tmp_path / "missing"), *TINY) == 2
     assert "missing" in capsys.readouterr().err

@@ -54,7 +54,7 @@ def test_shapenet_layout_assets_and_textures(tmp_path):
         (folder / "model_normalized.json").write_text("{}")
     files = find_assets(assets)
     assert [f.parts[-4] for f in files] == ["02958343", "03001627"]
-    mesh = load_asset(str(files[0]))
+    mesh = load_asset(str(files[0])).mesh
     np.testing.assert_allclose(np.ptp(mesh.vertices, axis=0), [0.5, 1.0, 0.25])  # y-up became z-up, unit size
     textures = tmp_path / "textures"
     textures.mkdir()

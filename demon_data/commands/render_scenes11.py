@@ -17,6 +17,7 @@ from pathlib import Path
 from render import require_bpy
 
 from ..errors import InputError
+from ..scenes.assets import pybullet_folder
 from ..scenes.cameras import CameraOptions
 from ..scenes.description import RenderSettings
 from ..scenes.scenes11 import SceneOptions
@@ -47,7 +48,9 @@ def register(subparsers) -> None:
     parser.add_argument("--pairs-per-scene", type=common.count, default=None,
                         help="camera pairs rendered per scene (default 12 for train, 1 for test)")
     parser.add_argument("--assets", default=None, metavar="DIR",
-                        help="mesh files (OBJ/PLY/GLB/STL/OFF, ShapeNet layout recognised) mixed with the primitives")
+                        help="mesh files mixed with the primitives, with their own textures where they have them: "
+                             "ShapeNetCore v1/v2, Google Scanned Objects, or any OBJ/PLY/GLB/glTF/STL/OFF files; "
+                             "'pybullet' for pybullet's bundled meshes (pip install 'demon-data[pybullet]')")
     parser.add_argument("--textures", default=None, metavar="DIR", help="image textures used instead of most procedural ones")
     parser.add_argument("--depth2", action="store_true", help="also store depth of view 2")
     parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1 (cycles only)")
@@ -87,7 +90,7 @@ def job_params(args) -> dict:
         "pairs_per_scene": pairs_per_scene,
         "split": args.split,
         "seed_stream": list(SPLIT_STREAMS[args.split]),
-        "assets": _directory(args.assets),
+        "assets": pybullet_folder() if args.assets == "pybullet" else _directory(args.assets),
         "textures": _directory(args.textures),
         "depth2": args.depth2,
         "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
@@ -111,9 +114,11 @@ def run(args) -> int:
     require_bpy()
     params = job_params(args)
     if params["assets"]:
-        from ..scenes.assets import find_assets
+        from ..scenes.assets import check_some_load, find_assets
 
-        print(f"assets: {len(find_assets(params['assets']))} meshes under {params['assets']}")
+        assets = find_assets(params["assets"])
+        check_some_load(assets)
+        print(f"assets: {len(assets)} meshes under {params['assets']} (unreadable ones are skipped and counted)")
     if params["textures"]:
         from ..scenes.scenes11 import check_textures, find_textures
 

@@ -9,6 +9,7 @@ only on ``(params, unit)``. Blender is imported inside :func:`render_scene` only
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 import numpy as np
 
@@ -40,13 +41,17 @@ def pairs_in_unit(params: dict, unit: int) -> int:
     return min(params["pairs_per_scene"], params["pairs"] - unit * params["pairs_per_scene"])
 
 
-def sample_unit(params: dict, unit: int):
-    """Scene ``unit`` and its checked camera pairs (no Blender): ``(scene, sampler, pairs)``."""
+def sample_unit(params: dict, unit: int, skipped: Counter | None = None):
+    """Scene ``unit`` and its checked camera pairs (no Blender): ``(scene, sampler, pairs)``.
+
+    Unreadable assets are replaced and counted in ``skipped`` when it is given, else raise.
+    """
     width, height = params["size"]
     rng = unit_rng(params["seed"], unit, *params.get("seed_stream", ()))
     assets = find_assets(params["assets"]) if params.get("assets") else ()
     textures = find_textures(params["textures"]) if params.get("textures") else ()
-    scene = sample_scene(rng, SceneOptions(**params["scene"]), f"{unit:06d}", assets, params.get("assets"), textures)
+    scene = sample_scene(rng, SceneOptions(**params["scene"]), f"{unit:06d}", assets, params.get("assets"), textures,
+                         skipped=skipped)
     sampler = CameraSampler(scene, width, height, CameraOptions(**params["cameras"]))
     return scene, sampler, sampler.sample_pairs(rng, pairs_in_unit(params, unit))
 
@@ -56,8 +61,9 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
     from render.views import worker_threads
 
     timings: dict[str, float] = {}
+    skipped = Counter()
     with timed(timings, "sample"):
-        scene, sampler, pairs = sample_unit(params, unit)
+        scene, sampler, pairs = sample_unit(params, unit, skipped)
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
     cameras = [c for p in pairs for c in (p.camera1, p.camera2)]
     views = render_scene(scene, cameras, settings, timings) if cameras else []
@@ -66,7 +72,8 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
         for index, pair in enumerate(pairs):
             sample = pair_sample(params, unit, index, scene, pair, views[2 * index], views[2 * index + 1])
             records.append(sample.encode())
-    counters = {"pairs": len(records), "scenes": 1, **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
+    counters = {"pairs": len(records), "scenes": 1, **skipped,
+                **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
     return UnitResult(records=records, counters=counters, timings=timings)
 
 

@@ -13,8 +13,9 @@ import numpy as np
 import trimesh
 
 #: Texture patterns the backend knows how to build (Blender texture nodes), plus a flat
-#: colour ("plain") and an image file ("image", box-projected).
-PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic", "plain", "image")
+#: colour ("plain"), an image file ("image", box-projected) and an asset's own texture
+#: addressed by the mesh's UVs ("uv").
+PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic", "plain", "image", "uv")
 
 
 @dataclass
@@ -29,12 +30,15 @@ class Material:
     specular: float = 0.2  # Principled "Specular IOR Level"; 0 makes the surface Lambertian
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # texture-space shift, varies patterns
     image: str | None = None  # file for pattern "image"
+    texture: np.ndarray | None = None  # pattern "uv": [H, W, 4] uint8 sRGB, top row first, times color1
 
     def __post_init__(self):
         if self.pattern not in PATTERNS:
             raise ValueError(f"unknown material pattern {self.pattern!r}; choose from {PATTERNS}")
         if self.pattern == "image" and not self.image:
             raise ValueError("material pattern 'image' needs an image file")
+        if self.pattern == "uv" and self.texture is None:
+            raise ValueError("material pattern 'uv' needs a texture")
 
 
 @dataclass
@@ -47,6 +51,14 @@ class MeshObject:
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     material: int = 0  # index into SceneDescription.materials
     smooth: bool = False
+    uv: np.ndarray | None = None  # [N, 2] per-vertex texture coordinates (origin bottom left)
+    face_materials: np.ndarray | None = None  # [M] per-face indices into SceneDescription.materials
+
+    def material_indices(self) -> np.ndarray:
+        """The material of every face, ``[M]``."""
+        if self.face_materials is None:
+            return np.full(len(self.faces), self.material)
+        return np.asarray(self.face_materials)
 
     def world_vertices(self) -> np.ndarray:
         return self.vertices @ self.pose[:3, :3].T + self.pose[:3, 3]

@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import colorsys
 import functools
+import sys
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from demon_data.errors import InputError
 
 from .assets import asset_name, load_asset
 from .description import Material, MeshObject, SceneDescription, Sun, World
@@ -52,8 +56,6 @@ class SceneOptions:
 @functools.lru_cache(maxsize=4)
 def find_textures(directory) -> tuple[Path, ...]:
     """Sorted image files under ``directory`` (cached per process)."""
-    from demon_data.errors import InputError
-
     root = Path(directory)
     if not root.is_dir():
         raise InputError(f"{root}: --textures is not a directory")
@@ -69,8 +71,6 @@ def check_textures(files) -> None:
     (Blender would otherwise render it as a placeholder and carry on.)
     """
     from PIL import Image
-
-    from demon_data.errors import InputError
 
     for path in files:
         try:
@@ -128,18 +128,25 @@ def _ground(options: SceneOptions) -> MeshObject:
     return MeshObject("ground", vertices, np.array([[0, 1, 2], [0, 2, 3]]), material=0)
 
 
-def sample_scene(rng, options: SceneOptions, name: str, assets=(), asset_root=None, textures=()) -> SceneDescription:
-    """One random scene; ``assets`` (mesh files under ``asset_root``) and ``textures`` are optional."""
+def sample_scene(rng, options: SceneOptions, name: str, assets=(), asset_root=None, textures=(),
+                 skipped: Counter | None = None) -> SceneDescription:
+    """One random scene; ``assets`` (mesh files under ``asset_root``) and ``textures`` are optional.
+
+    An asset that cannot be loaded is replaced by a random primitive and counted in
+    ``skipped`` (``assets_skipped``); without ``skipped`` its error is raised.
+    """
     materials = [sample_material(rng, options, textures, options.ground_texture_scale_max)]
     objects = [_ground(options)]
     count = int(rng.integers(options.objects_min, options.objects_max + 1))
     shape_names = list(SHAPES)
     for index in range(count):
         size = float(options.size_median * np.exp(rng.normal(0, options.size_sigma)))
-        smooth = False
+        smooth, asset = False, None
         if assets and rng.uniform() < options.asset_fraction:
             path = assets[int(rng.integers(len(assets)))]
-            mesh = load_asset(str(path)).copy()
+            asset = _load_or_skip(path, skipped)
+        if asset is not None:
+            mesh = asset.mesh.copy()
             mesh.apply_scale(size)
             label = asset_name(path, asset_root) if asset_root else Path(path).stem
         else:
@@ -149,10 +156,39 @@ def sample_scene(rng, options: SceneOptions, name: str, assets=(), asset_root=No
         floating = bool(rng.uniform() < options.floating_fraction)
         pose = _place(rng, mesh, options, floating)
         materials.append(sample_material(rng, options, textures))
-        objects.append(
-            MeshObject(f"{index:02d}-{label}", np.asarray(mesh.vertices), np.asarray(mesh.faces), pose, len(materials) - 1, smooth)
-        )
+        obj = MeshObject(f"{index:02d}-{label}", np.asarray(mesh.vertices), np.asarray(mesh.faces), pose,
+                         len(materials) - 1, smooth)
+        if asset is not None and asset.materials:
+            obj.uv, obj.face_materials = asset.uv, len(materials) + asset.face_materials
+            materials.extend(_asset_material(m) for m in asset.materials)
+        objects.append(obj)
     return SceneDescription(name, objects, materials, _sun(rng, options), _world(rng, options))
+
+
+#: Assets that failed to load in this process, with their error: each is read and reported once.
+_BROKEN_ASSETS: dict[str, InputError] = {}
+
+
+def _load_or_skip(path, skipped: Counter | None):
+    path = str(path)
+    if path not in _BROKEN_ASSETS:
+        try:
+            return load_asset(path)
+        except InputError as error:
+            _BROKEN_ASSETS[path] = error
+            print(f"skipped asset: {error}", file=sys.stderr)
+    if skipped is None:
+        raise _BROKEN_ASSETS[path]
+    skipped["assets_skipped"] += 1
+    return None
+
+
+def _asset_material(material) -> Material:
+    """An asset's own material (:class:`~demon_data.scenes.assets.AssetMaterial`) for the backend."""
+    colour = tuple(material.factor[:3])
+    if material.texture is None:
+        return Material("plain", colour, colour, roughness=0.7, specular=0.3)
+    return Material("uv", colour, colour, roughness=0.7, specular=0.3, texture=material.texture)
 
 
 def _sun(rng, options: SceneOptions) -> Sun:

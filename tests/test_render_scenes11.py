@@ -56,7 +56,7 @@ def test_tiny_run_writes_samples_and_resumes(tmp_path):
 def test_test_split_draws_other_scenes_one_pair_each(tmp_path):
     from demon_data.cli import build_parser
     from demon_data.commands.render_scenes11 import job_params
-    from render.worker import sample_unit
+    from demon_data.jobs.scenes11 import sample_unit
 
     def params(*split):
         return job_params(build_parser().parse_args(["render-scenes11", "--n", "2", "--out", "x", "--size", "64x48", *split]))

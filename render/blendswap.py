@@ -31,11 +31,12 @@ def open_scene(path):
         raise SceneLoadError(f"{path}: Blender cannot open it: {str(error).strip().splitlines()[-1]}") from None
 
 
-def scene_triangles(scene):
+def scene_triangles(scene, skip_materials=frozenset()):
     """Render-visible triangles of ``scene`` in world coordinates, after modifiers and instancing.
 
     Returns ``(mesh, face_objects, names)``: one trimesh, the index into ``names`` of each
-    triangle's object.
+    triangle's object. Triangles whose material's full name is in ``skip_materials`` (those
+    camera rays pass through) are left out.
     """
     import bpy
     import trimesh
@@ -57,12 +58,22 @@ def scene_triangles(scene):
             mesh.vertices.foreach_get("co", local)
             triangles = np.empty(count * 3, np.int64)
             mesh.loop_triangles.foreach_get("vertices", triangles)
+            triangles = triangles.reshape(-1, 3)
+            if skip_materials:
+                slots = np.empty(count, np.int64)
+                mesh.loop_triangles.foreach_get("material_index", slots)
+                skipped = [i for i, slot in enumerate(obj.material_slots)
+                           if slot.material is not None and slot.material.original.name_full in skip_materials]
+                triangles = triangles[~np.isin(slots, skipped)]
+                count = len(triangles)
         finally:
             obj.to_mesh_clear()
+        if count == 0:
+            continue
         matrix = np.array(instance.matrix_world, dtype=np.float64)
         local = local.reshape(-1, 3)
         vertices.append(local @ matrix[:3, :3].T + matrix[:3, 3])
-        faces.append(triangles.reshape(-1, 3) + offset)
+        faces.append(triangles + offset)
         offset += len(local)
         face_objects.append(np.full(count, len(names)))
         names.append(obj.original.name)

@@ -3,7 +3,7 @@ and a preview with sampled pairs and one rendered view (runs Blender in this pro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -15,6 +15,8 @@ from demon_data.errors import InputError
 from demon_data.scenes.description import RenderSettings
 
 from .blendswap import SceneLoadError, open_scene as blender_open, render_view, scene_triangles
+from .blendswap_pairs import scene_exposure
+from .scene_fixes import prepare_for_cycles
 
 PREVIEW_SIZE = (256, 192)
 
@@ -22,17 +24,23 @@ PREVIEW_SIZE = (256, 192)
 @dataclass
 class OpenedScene:
     state: object  # Blender's scene
-    space: SceneSpace | None  # None when the scene has no triangles
+    space: SceneSpace | None  # what camera rays meet (the checks); None when the scene has no triangles
+    fixes: object = None  # render.scene_fixes.SceneFixes: what was changed for Cycles
+    structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too (finds rooms)
 
 
 def open_scene(path) -> OpenedScene:
-    """Open ``path`` in Blender (InputError when it does not open) and export its triangles."""
+    """Open ``path`` in Blender (InputError when it does not open), prepare it for Cycles the way
+    ``render-blendswap`` does, and export its triangles."""
     try:
         state = blender_open(path)
     except SceneLoadError as error:
         raise InputError(str(error)) from None
-    mesh, _, _ = scene_triangles(state)
-    return OpenedScene(state, SceneSpace(mesh) if len(mesh.faces) else None)
+    fixes = prepare_for_cycles(state)
+    mesh, _, _ = scene_triangles(state, fixes.see_through)
+    space = SceneSpace(mesh) if len(mesh.faces) else None
+    structure = SceneSpace(scene_triangles(state)[0]) if fixes.see_through and space is not None else space
+    return OpenedScene(state, space, fixes, structure)
 
 
 def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0):
@@ -49,12 +57,19 @@ def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[Sample
     each with one view rendered from a pair sampled in it.
     """
     settings = RenderSettings(samples=samples, max_bounces=3, denoise=True, diffuse_bounces=2)
-    view = render_view(scene.state, pairs[0].camera1, settings, annotation.overrides) if pairs else None
+    view = render_view(scene.state, pairs[0].camera1, settings, exposed(scene, annotation, settings)) if pairs else None
     room_views = []
     for label, room in rooms:
         room_pairs, _ = sample_preview_pairs(scene, room, 1)
         if room_pairs:
             room_views.append((f"a view from {label}", render_view(scene.state, room_pairs[0].camera1, settings,
-                                                                    room.overrides)))
+                                                                    exposed(scene, room, settings))))
     return write_preview(path, scene.space, annotation, pairs, view,
                          other_rooms=[(label, room.camera_volumes) for label, room in rooms], room_views=room_views)
+
+
+def exposed(scene: OpenedScene, annotation: Annotation, settings):
+    """The annotation's overrides with the exposure ``render-blendswap`` would use (probes unless set)."""
+    sampler = PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions())
+    exposure = scene_exposure(scene.state, sampler, annotation, settings, 0, 0, True)
+    return replace(annotation.overrides, exposure=exposure["stops"])

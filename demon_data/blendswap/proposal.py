@@ -183,17 +183,21 @@ def _room_proposal(space, room: Room, floor: float, yaw: float, o: ProposalOptio
         return None
     cameras = []
     covered = 0
-    for x0, x1, y0, y1 in cover_with_rectangles(free, o.max_boxes, o.min_box_share):
+    rectangles = cover_with_rectangles(free, o.max_boxes, o.min_box_share)
+    for x0, x1, y0, y1 in rectangles:
         corner_low = grid.origin + np.array([x0, y0]) * grid.step
         corner_high = grid.origin + np.array([x1, y1]) * grid.step
         cameras.append(_box(corner_low, corner_high, low, high, grid.rotation, yaw, f"room free space {len(cameras)} (proposed)"))
         covered += (x1 - x0) * (y1 - y0)
-    return RoomProposal(room, tuple(cameras), _room_look_at(space.mesh, room, floor, yaw, o), covered / int(free.sum()))
+    camera_cells = np.array([[x0, y0] for x0, _, y0, _ in rectangles] + [[x1, y1] for _, x1, _, y1 in rectangles])
+    return RoomProposal(room, tuple(cameras), _room_look_at(space.mesh, room, camera_cells, floor, yaw, o),
+                        covered / int(free.sum()))
 
 
-def _room_look_at(mesh, room: Room, floor: float, yaw: float, o: ProposalOptions) -> Box:
+def _room_look_at(mesh, room: Room, camera_cells, floor: float, yaw: float, o: ProposalOptions) -> Box:
     """The box over the furnished part of ``room``: triangles above its cells (and one cell beyond,
-    where furniture meets the walls), off the floor and the ceiling."""
+    where furniture meets the walls), off the floor and the ceiling, no further out than the
+    walls (the camera boxes' extent grown by ``clearance``, which cameras keep from them)."""
     grid = room.grid
     reach = ndimage.binary_dilation(ndimage.binary_fill_holes(room.cells), iterations=1)
     centres = mesh.triangles_center
@@ -201,9 +205,8 @@ def _room_look_at(mesh, room: Room, floor: float, yaw: float, o: ProposalOptions
     index, on_grid = grid.cells_of(local[:, :2])
     furniture = on_grid & reach[index[:, 0], index[:, 1]]
     furniture &= (centres[:, 2] > floor + 0.01) & (centres[:, 2] < room.ceiling - 0.01)
-    cells = np.argwhere(reach)
-    inner_low = grid.origin + cells.min(0) * grid.step
-    inner_high = grid.origin + (cells.max(0) + 1) * grid.step
+    inner_low = grid.origin + camera_cells.min(0) * grid.step - o.clearance
+    inner_high = grid.origin + camera_cells.max(0) * grid.step + o.clearance
     if furniture.sum() >= 4:
         weights = mesh.area_faces[furniture]
         bounds = [_weighted_percentiles(local[furniture, axis], weights) for axis in range(3)]

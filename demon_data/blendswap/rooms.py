@@ -12,8 +12,8 @@ first asks which free space is *inside* something:
    ``clearance`` from every surface) are enclosed.
 3. Enclosed cells are split into rooms where they narrow to less than ``door_width`` (an
    erosion by half that width separates the rooms' cores; every enclosed cell then joins the
-   nearest core of its connected region). Rooms smaller than ``min_area`` are dropped, the
-   rest ranked by area.
+   nearest core of its connected region); strips one cell wide (window reveals) are dropped
+   first. Rooms smaller than ``min_area`` are dropped, the rest ranked by area.
 
 A scene with no enclosed cell is outdoor: the caller keeps its open-space proposal.
 """
@@ -36,7 +36,7 @@ class RoomOptions:
     probe_height: float = 1.5  # above the floor: where enclosure is probed
     max_ceiling: float = 4.5  # geometry above within this height over the floor covers a cell
     wall_reach: float = 15.0  # horizontal rays hitting within this distance count as walls
-    enclosure: float = 0.7  # share of horizontal directions that must hit a wall
+    enclosure: float = 0.5  # share of horizontal directions that must hit a wall (a set without its 4th wall passes)
     directions: int = 16
     door_width: float = 0.8  # enclosed space narrower than this separates two rooms
     min_area: float = 2.0  # rooms with a smaller floor area (square units) are dropped
@@ -156,6 +156,8 @@ def find_rooms(space, floor: float, rotation: np.ndarray, clearance: float,
     if grid is None:
         return []
     enclosed, cover_height = enclosed_cells(space, grid, floor, clearance, o)
+    # Cells one wide (window and door reveals, gaps behind furniture) belong to no room.
+    enclosed = ndimage.binary_opening(enclosed, ndimage.generate_binary_structure(2, 1))
     rooms = []
     for cells in split_rooms(enclosed, grid.step, o.door_width, o.min_area):
         rooms.append(Room(cells, grid, float(np.median(cover_height[cells])), float(cells.sum() * grid.step ** 2)))

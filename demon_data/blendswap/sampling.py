@@ -52,6 +52,8 @@ class PairOptions:
     check_height: int = 48
     retries_per_target: int = 20
     max_attempts: int = 400  # camera proposals per pair before the pair is given up
+    max_clipped: float = 0.5  # reject a rendered view with a larger share of near-black or near-white pixels
+    min_gradient: float = 0.005  # reject a rendered view whose mean grey gradient is below this (flat)
 
 
 @dataclass

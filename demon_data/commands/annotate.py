@@ -79,8 +79,9 @@ def run(args) -> int:
     if scene.space is None:
         raise InputError(f"{args.scene}: the scene has no render-visible geometry")
     try:
-        proposal = propose(scene.space.mesh, args.scene_file or args.scene.name, file_sha256(args.scene),
-                           args.metres_per_unit or None, options, scene.space, args.room, args.outdoor, room_options)
+        # Window panes and boxes seen through from inside still close a room: rooms are found on every triangle.
+        proposal = propose(scene.structure.mesh, args.scene_file or args.scene.name, file_sha256(args.scene),
+                           args.metres_per_unit or None, options, scene.structure, args.room, args.outdoor, room_options)
     except ValueError as error:
         raise InputError(f"{args.scene}: no volumes proposed: {error}") from None
     annotation = dataclasses.replace(proposal.annotation, name=args.name or args.scene.stem)
@@ -100,6 +101,7 @@ def run(args) -> int:
           f"yaw {annotation.camera_volumes[0].yaw_deg:.1f} deg; camera boxes "
           f"{', '.join(_size(box) for box in annotation.camera_volumes)} ({100 * proposal.free_share:.0f}% free), "
           f"look-at box {_size(annotation.look_at_volumes[0])}")
+    print(f"  for Cycles: {scene.fixes.summary}")
     for index, room in enumerate(proposal.rooms):
         centre = ", ".join(f"{v:.2f}" for v in room.room.centre)
         print(f"  room {index}: {room.room.area:.1f} square units of free floor around ({centre}), "

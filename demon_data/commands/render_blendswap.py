@@ -5,8 +5,12 @@ where cameras may stand and what they may look at. Camera positions and a shared
 target are drawn uniformly in those boxes; each camera adds uniform noise to the target
 that grows with its distance to it (DeMoN's Blendswap recipe). Cameras inside geometry, too
 close to a surface, too close to the target or seeing mostly sky, and pairs with less than
-half of view 1 visible in view 2, are rejected and counted. Each work unit is one scene and
-a block of its pairs, rendered with the scene's own materials and lights. A scene whose
+half of view 1 visible in view 2, are rejected and counted, and so are rendered views that
+are mostly near-black or near-white or nearly flat (they are replaced by new pairs). Each
+scene is exposed from a few probe renders (median luminance mid grey) unless its annotation
+sets overrides.exposure; scenes made for EEVEE are prepared for Cycles (Freestyle off, world
+haze removed, see-through materials invisible to camera rays; see the sample meta). Each
+work unit is one scene and a block of its pairs, rendered with the scene's own materials and lights. A scene whose
 annotation or file is bad is skipped with its reason (a run of one scene stops with it).
 """
 
@@ -59,6 +63,9 @@ def register(subparsers) -> None:
     render.add_argument("--scene-settings", action="store_true",
                         help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
                              "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")
+    render.add_argument("--auto-exposure", action=argparse.BooleanOptionalAction, default=True,
+                        help="expose each scene from probe renders so its median luminance is mid grey, unless its "
+                             "annotation sets overrides.exposure (default: on)")
     render.add_argument("--clip-start", type=common.bounded(float, above=0), default=defaults.clip_start,
                         help=f"camera near clipping distance, scene units (default {defaults.clip_start})")
     group = parser.add_argument_group("camera sampling and checks (scene units)")
@@ -129,6 +136,7 @@ def job_params(args, plan: Plan) -> dict:
         "size": list(args.size),
         "depth2": args.depth2,
         "keep_scene_settings": args.scene_settings,
+        "auto_exposure": args.auto_exposure,
         "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
         "cameras": cameras,
         "scenes": [{key: s[key] for key in ("file", "annotation_file", "annotation")} for s in plan.scenes],

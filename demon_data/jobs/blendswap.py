@@ -1,13 +1,16 @@
 """The ``render-blendswap`` job: a unit is one annotated .blend scene and a block of its pairs.
 
 The unit checks the scene file against its annotation (sha256), opens it in Blender with its
-own materials and lights, exports its render-visible triangles for the camera checks,
-samples the pairs with :class:`demon_data.blendswap.sampling.PairSampler`, renders both
-views of each and encodes them. A scene that changed, does not open or fails its
+own materials and lights, prepares it for Cycles (:mod:`render.scene_fixes`), exports the
+triangles camera rays meet for the camera checks, sets the scene's exposure and renders
+pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views carry
+enough information (:mod:`render.blendswap_pairs`), and encodes them. A scene that changed, does not open or fails its
 annotation's checks is skipped with its reason.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -42,7 +45,9 @@ def job(params: dict, units_per_shard: int) -> Job:
 def blendswap_unit(params: dict, unit: int) -> UnitResult:
     """Render the pair block ``unit``."""
     from render import blendswap as blender
-    from render.views import render_and_read, worker_threads
+    from render.blendswap_pairs import render_informative_pairs, scene_exposure
+    from render.scene_fixes import prepare_for_cycles
+    from render.views import worker_threads
 
     block = params["blocks"][unit]
     entry = params["scenes"][block["scene"]]
@@ -55,25 +60,30 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             state = blender.open_scene(entry["file"])
         except blender.SceneLoadError:
             return _skipped("unreadable_blend")
-        mesh, _, _ = blender.scene_triangles(state)
+        fixes = prepare_for_cycles(state)
+        mesh, _, _ = blender.scene_triangles(state, fixes.see_through)
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
         problems = scene_problems(annotation, space, mesh.bounds if space else None)
         if problems:
             return _skipped(problems[0].reason)
         width, height = params["size"]
-        sampler = PairSampler(space, annotation, width, height, PairOptions(**params["cameras"]))
-        pairs = sampler.sample_pairs(unit_rng(params["seed"], unit), block["pairs"])
+        options = PairOptions(**params["cameras"])
+        sampler = PairSampler(space, annotation, width, height, options)
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
+    with timed(timings, "exposure"):
+        exposure = scene_exposure(state, sampler, annotation, settings, params["seed"], block["scene"],
+                                  params.get("auto_exposure", True))
+    blender.configure(state, settings, width, height, replace(annotation.overrides, exposure=exposure["stops"]),
+                      params["keep_scene_settings"])
+    rendered = render_informative_pairs(state, sampler, unit_rng(params["seed"], unit), block["pairs"], settings,
+                                        timings, options)
     records = []
-    if pairs:
-        blender.configure(state, settings, width, height, annotation.overrides, params["keep_scene_settings"])
-        views = render_and_read(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
-        with timed(timings, "encode"):
-            for index, pair in enumerate(pairs):
-                sample = pair_sample(params, unit, block["first"] + index, annotation, pair, views[2 * index],
-                                     views[2 * index + 1])
-                records.append(sample.encode())
+    with timed(timings, "encode"):
+        for index, (pair, view1, view2) in enumerate(rendered):
+            sample = pair_sample(params, unit, block["first"] + index, annotation, pair, view1, view2,
+                                 {"exposure": exposure, "scene_fixes": fixes.summary})
+            records.append(sample.encode())
     counters = {"pairs": len(records), **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
     return UnitResult(records=records, counters=counters, timings=timings)
 
@@ -82,10 +92,12 @@ def _skipped(reason: str) -> UnitResult:
     return UnitResult(counters={"skipped_blocks": 1, f"skipped_{reason}": 1})
 
 
-def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2) -> PairSample:
+def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2,
+                rendering: dict | None = None) -> PairSample:
     """The pair with its motion and scores; lengths in metres when the annotation gives the unit.
 
-    ``index`` numbers the pair within its scene (the frame names), ``unit`` is the work unit.
+    ``index`` numbers the pair within its scene (the frame names), ``unit`` is the work unit;
+    ``rendering`` (the scene's exposure and what was changed for Cycles) joins the generator meta.
     """
     scale = annotation.metres_per_unit or 1.0
     c1, c2 = pair.camera1, pair.camera2
@@ -107,8 +119,9 @@ def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pai
         "pair": index,
         "target": [round(float(v), 6) for v in pair.target],
         "aims": [[round(float(v), 6) for v in aim] for aim in pair.aims],
-        "options": {key: params[key] for key in ("cameras", "render", "keep_scene_settings")},
+        "options": {key: params.get(key) for key in ("cameras", "render", "keep_scene_settings", "auto_exposure")},
         "annotation": annotation.to_json(),
+        **(rendering or {}),
     }
     return PairSample(
         image1=view1.image,

@@ -21,11 +21,15 @@ candidate partner of every other (--window off, --stride 1)."""
 #: Default smallest baseline as a fraction of the median point depth of the model.
 BASELINE_FRACTION = 0.02
 MIN_VALID_DEPTH = 0.1
+#: The filter settings this command offers as options (with its own help texts, below).
+COLMAP_OPTIONS = ("window", "stride", "max_partners", "min_baseline", "min_valid_depth", "min_visibility",
+                  "max_photo_error")
 
 
 def register(subparsers) -> None:
-    from demon_data.commands.common import add_executor_arguments, add_size_argument, count, non_negative
-    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, number_or_off
+    from demon_data.commands.common import add_executor_arguments, add_size_argument, non_negative
+    from demon_data.commands.options import add_settings_options
+    from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, FilterSettings
 
     parser = subparsers.add_parser("filter-colmap", help="COLMAP reconstruction -> filtered pair shards",
                                    description=DESCRIPTION)
@@ -42,27 +46,17 @@ def register(subparsers) -> None:
     parser.add_argument("--strict", action="store_true", help="stop at the first bad image or depth map")
     parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
     group = parser.add_argument_group("criteria and candidates (paper preset; 'off' disables a threshold)")
-    options = [
-        ("--window", _count_or_off, "largest index offset between a reference and a candidate, in name order "
-                                    "(default off: all)"),
-        ("--stride", count, "every N-th image is a reference (default 1)"),
-        ("--max-partners", count, "pairs kept per reference, chosen at random (paper preset: 3)"),
-        ("--min-baseline", number_or_off, f"model units (default {BASELINE_FRACTION:g} x median point depth)"),
-        ("--min-valid-depth", number_or_off, f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})"),
-        ("--min-visibility", number_or_off, "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)"),
-        ("--max-photo-error", number_or_off, f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})"),
-    ]
-    for flag, kind, text in options:
-        group.add_argument(flag, type=kind, default=None, help=text)
+    add_settings_options(group, FilterSettings, preset=True, help={
+        "window": "largest index offset between a reference and a candidate, in name order (default off: all)",
+        "stride": "every N-th image is a reference (default 1)",
+        "max_partners": "pairs kept per reference, chosen at random (paper preset: 3)",
+        "min_baseline": f"model units (default {BASELINE_FRACTION:g} x median point depth)",
+        "min_valid_depth": f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})",
+        "min_visibility": "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)",
+        "max_photo_error": f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})",
+    }, names=COLMAP_OPTIONS)
     add_executor_arguments(parser)
     parser.set_defaults(func=run)
-
-
-def _count_or_off(text: str):
-    from demon_data.pairs.presets import number_or_off
-
-    value = number_or_off(text)
-    return value if isinstance(value, str) else int(value)
 
 
 def scene_name(model_dir: str) -> str:
@@ -79,7 +73,7 @@ def run(args) -> int:
     from demon_data.commands.common import run_with_executor
     from demon_data.errors import InputError
     from demon_data.jobs import colmap as colmap_job
-    from demon_data.pairs.video_job import rejection_table
+    from demon_data.jobs.video import rejection_table
     from demon_data.pairs.presets import settings_for
     from demon_data.sources import colmap
 

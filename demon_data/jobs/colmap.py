@@ -12,6 +12,7 @@ from ..executors import Job, UnitResult
 from ..pairs.engine import filter_sequence
 from ..pairs.presets import FilterSettings
 from ..sources import colmap
+from .video import make_sample
 
 #: Memory for decoded frames (numpy arrays and tensors, about 23 bytes a pixel); every image
 #: is a candidate of every other, so the cache should hold the whole model where it can.
@@ -34,8 +35,6 @@ def cache_frames(sequence) -> int:
 
 def colmap_unit(params: dict, unit: int):
     """Work unit: filter one group of images of the model into encoded samples."""
-    from demon_data.pairs.video_job import make_sample
-
     start = time.perf_counter()
     model = colmap.read_model(params["model"])
     size = None if params["size"] is None else tuple(params["size"])

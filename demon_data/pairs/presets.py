@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
 
@@ -59,6 +59,19 @@ def number_or_off(text: str):
         raise argparse.ArgumentTypeError(f"expected a number >= 0 or 'off', not {text!r}")
     return value
 
+
+def count_or_off(text: str):
+    """Command-line type of a count that may be turned off: a whole number >= 1, or :data:`OFF`."""
+    import argparse
+
+    value = number_or_off(text)
+    if value == OFF:
+        return OFF
+    if value < 1 or not value.is_integer():
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1 or 'off', not {text!r}")
+    return int(value)
+
+
 #: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
 #: Measured (``bench/filter.py --photo-study``: three 320 x 240 synthetic videos with sensor
 #: noise, exposure changes, JPEG, Kinect-like depth noise and 0.2 degree pose noise, about 170
@@ -68,35 +81,48 @@ def number_or_off(text: str):
 PHOTO_ERROR_DEFAULT = 0.045
 
 
+def _option(default, text: str, **limits):
+    """A setting that the filter commands offer as an option: its --help text and, beyond the
+    type's own (counts >= 1, numbers >= 0), the ``maximum`` it may take."""
+    return field(default=default, metadata={"help": text, **limits})
+
+
 @dataclass(frozen=True)
 class FilterSettings:
     """Candidate generation and thresholds; a criterion set to None is off."""
 
     preset: str = "paper"
     # candidates
-    window: int | None = 30          # largest frame offset of a partner; None: whole sequence
-    min_offset: int = 1              # smallest frame offset
-    stride: int = 10                 # every stride-th usable frame is a reference
-    max_partners: int = 3            # pairs kept per reference (per baseline bin)
+    window: int | None = _option(30, "largest frame offset between a reference and a candidate (paper: 30)")
+    min_offset: int = _option(1, "smallest frame offset (default 1)")
+    stride: int = _option(10, "every N-th usable frame is a reference (paper: 10)")
+    max_partners: int = _option(3, "pairs kept per reference (per baseline bin; paper: 3, chosen at random; "
+                                   "released-code: 10)")
     partner_choice: str = "random"   # "random" among survivors, or "first" in frame order
     groups: bool = False             # emit every ordered pair inside reference + partners
-    sharpness_window: int | None = None  # NMS window of the sharp-frame selection
-    check_stride: int = 3            # measure on every 3rd pixel of view 1 each way (odd; 1: all)
+    sharpness_window: int | None = _option(None, "non-maximum suppression window of the sharp-frame selection, "
+                                                 "in frames (released-code: 30)")
+    check_stride: int = _option(3, "measure depth and image criteria on every N-th pixel of view 1 in each "
+                                   "direction, N odd (default 3; 1 measures every pixel)")
     # pose criteria
-    min_baseline: float | None = 0.05
-    max_baseline: float | None = None
+    min_baseline: float | None = _option(0.05, "metres (paper: 0.05)")
+    max_baseline: float | None = _option(None, "metres (default off)")
     baseline_bins: tuple[tuple[float, float], ...] | None = None
-    max_axis_angle: float | None = None  # degrees
+    max_axis_angle: float | None = _option(None, "degrees between the optical axes (released-code: 70)")
     # depth criteria
-    min_valid_depth: float | None = 0.5
+    min_valid_depth: float | None = _option(0.5, "fraction of pixels with depth (0.5)")
     valid_depth_both: bool = False
-    min_visibility: float | None = 0.5
-    depth_ratio: float | None = None
-    min_depth_finite: float = 0.4
-    min_depth_consistent: float = 0.7
+    min_visibility: float | None = _option(0.5, "fraction of view 1 visible in view 2 (paper: 0.5)")
+    depth_ratio: float | None = _option(None, "depth-consistency ratio (released-code: 0.9)")
+    min_depth_finite: float = _option(0.4, "fraction of pixels with a finite depth ratio, each way "
+                                           "(released-code: 0.4)", maximum=1)
+    min_depth_consistent: float = _option(0.7, "fraction of the finite depth ratios within the ratio, each way "
+                                               "(released-code: 0.7)", maximum=1)
     # image criteria
-    max_photo_error: float | None = PHOTO_ERROR_DEFAULT
-    gain_correction: bool = True
+    max_photo_error: float | None = _option(PHOTO_ERROR_DEFAULT, "mean |I1 - warped I2| on [0,1] "
+                                                                 f"(paper: {PHOTO_ERROR_DEFAULT})")
+    gain_correction: bool = _option(True, "fit a gain per pair before the photo-consistency error, for "
+                                          "auto-exposure (paper preset: on)")
 
     def __post_init__(self):
         if self.check_stride < 1 or self.check_stride % 2 == 0:

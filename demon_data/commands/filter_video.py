@@ -1,0 +1,84 @@
+"""``demon-data filter-sun3d``, ``filter-rgbd``, ...: one command per registered video source
+(:mod:`demon_data.sources.registry`), RGB-D videos to clean training or test pairs.
+
+The criteria options are generated from :class:`demon_data.pairs.presets.FilterSettings`,
+the reader options from the source's options dataclass; the work is
+:mod:`demon_data.jobs.video`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ..errors import InputError
+from ..pairs.presets import PRESETS, FilterSettings, settings_for
+from ..sources.registry import VideoSource, video_sources
+from . import common
+from .options import add_settings_options
+
+
+def register(subparsers) -> None:
+    for source in video_sources():
+        parser = subparsers.add_parser(source.command, help=source.help, description=source.description)
+        add_filter_arguments(parser)
+        add_settings_options(parser.add_argument_group(f"{source.title} reader"), source.options)
+        parser.set_defaults(func=run, source=source.name)
+
+
+def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by every video filter command (criteria, splits, output)."""
+    parser.add_argument("--root", type=Path, required=True, help="dataset root folder")
+    parser.add_argument("--sequences", default=None, metavar="LIST",
+                        help="sequences to use: a text file with one name per line (such as DeMoN's "
+                             "sun3d_train_sequences.txt) or a comma-separated list (default: all found)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    common.add_size_argument(parser, allow_native=True)
+    parser.add_argument("--split", choices=("train", "test"), default="train",
+                        help="train: every sequence not in the split file; test: a diverse set of "
+                             "--test-pairs pairs from the split file's sequences only")
+    parser.add_argument("--split-file", type=Path, default=None,
+                        help="text file naming the test scenes or sequences, one per line")
+    parser.add_argument("--test-pairs", type=common.count, default=80, metavar="N",
+                        help="pairs in a --split test set, spread evenly over its sequences (default 80)")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="paper",
+                        help="paper (default): baseline, visibility, photo-consistency; released-code: the "
+                             "authors' SUN3D script (sharp frames, depth consistency, baseline bins, groups)")
+    parser.add_argument("--strict", action="store_true",
+                        help="stop with an error at the first bad file instead of counting and skipping it")
+    parser.add_argument("--seed", type=common.non_negative, default=0, help="seed of the partner choice (default 0)")
+    parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
+    add_settings_options(parser.add_argument_group(
+        "criteria and candidates (default: the preset's; 'off' disables a threshold)"), FilterSettings, preset=True)
+    common.add_executor_arguments(parser)
+
+
+def filter_settings(args, preset: str) -> FilterSettings:
+    """The preset with every criterion option that was given (the generated ones)."""
+    overrides = {field.name: getattr(args, field.name) for field in dataclasses.fields(FilterSettings)
+                 if "help" in field.metadata and hasattr(args, field.name)}
+    try:
+        return settings_for(preset, **overrides)
+    except (TypeError, ValueError) as error:
+        raise InputError(f"bad filter option: {error}") from None
+
+
+def reader_options(args, source: VideoSource) -> dict:
+    return {field.name: getattr(args, field.name) for field in dataclasses.fields(source.options)}
+
+
+def run(args) -> int:
+    from ..jobs import video
+    from ..sources.registry import get_source
+
+    source = get_source(args.source)
+    names = video.choose_sequences(source.name, args.root, args.sequences, args.split, args.split_file)
+    reader = reader_options(args, source)
+    if args.strict:
+        video.check_metadata(source.name, str(args.root), reader, names)
+    params = video.job_params(source.name, str(args.root.resolve()), names, reader, filter_settings(args, args.preset),
+                              args.size, args.split, args.seed, args.strict, args.device, args.test_pairs)
+    report = common.run_with_executor(video.job(params), args)
+    print(video.rejection_table(report.counters))
+    return 1 if report.failed_units else 0

@@ -1,0 +1,124 @@
+"""The video datasets that the filter commands read: one registration per source.
+
+A :class:`VideoSource` names a dataset (``sun3d``), the prefix of its shards (``sun3d``),
+its command (``filter-sun3d``), how to list and read its sequences, and the reader's options
+as a dataclass whose fields become the command's reader options (help text in the field
+metadata). :mod:`demon_data.commands.filter_video` makes one command per registered source
+and :mod:`demon_data.jobs.video` looks the source up by name in every work unit, so a new
+dataset is a reader module and one :func:`register_source` call at the end of this file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from ..errors import InputError
+from . import sun3d, tum
+from .frames import Sequence
+
+
+@dataclass(frozen=True)
+class VideoSource:
+    name: str  # the source in params, sample keys and meta.json
+    title: str  # the dataset's name in the --help text
+    shard_name: str  # shard file prefix: {shard_name}-{split}-{index}.tar
+    command: str  # the demon-data command that filters it
+    help: str  # one line for the command list
+    description: str  # the command's --help text
+    list_sequences: Callable[[str], list[str]]  # root -> sequence names, in a fixed order
+    read_sequence: Callable[..., Sequence]  # (root, name, **reader options) -> Sequence; raises SequenceError
+    options: type  # dataclass of the reader's keyword options
+    layout: str  # where a sequence is expected under the root, for the error when none is found
+    short_name: Callable[[str], str] | None = None  # the alias sequence lists may use (TUM's fr1_desk)
+    test_sequences: tuple[str, ...] = ()  # the test split when no --split-file is given
+
+    def read(self, root: str, name: str, options: dict) -> Sequence:
+        return self.read_sequence(root, name, **options)
+
+
+_SOURCES: dict[str, VideoSource] = {}
+
+
+def register_source(source: VideoSource) -> None:
+    if source.name in _SOURCES:
+        raise ValueError(f"video source {source.name!r} is registered twice")
+    _SOURCES[source.name] = source
+
+
+def get_source(name: str) -> VideoSource:
+    if name not in _SOURCES:
+        raise InputError(f"unknown video source {name!r}; known: {', '.join(sorted(_SOURCES))}")
+    return _SOURCES[name]
+
+
+def video_sources() -> list[VideoSource]:
+    """Every registered source, in registration order."""
+    return list(_SOURCES.values())
+
+
+def _option(default, text: str, metavar: str | None = None, **limits):
+    """A reader option: its default and --help text, the value's name there, and limits beyond
+    the type's own (numbers >= 0), see :mod:`demon_data.commands.options`."""
+    return field(default=default, metadata={"help": text, **({"metavar": metavar} if metavar else {}), **limits})
+
+
+@dataclass(frozen=True)
+class SUN3DOptions:
+    depth_dir: str | None = _option(None, "depth folder name (default: depthTSDF, else depth)", "NAME")
+    max_depth_dt: float = _option(0.05, "largest image-to-depth timestamp gap in seconds", "S")
+
+
+@dataclass(frozen=True)
+class TUMOptions:
+    max_depth_dt: float = _option(0.02, "largest image-to-depth timestamp gap in seconds", "S")
+    max_pose_gap: float = _option(tum.MAX_POSE_GAP, "interpolate the pose at an image time between two "
+                                                    "ground-truth samples at most S seconds apart", "S")
+    max_pose_dt: float = _option(0.01, "otherwise take the nearest ground-truth sample if it lies within S seconds "
+                                       "of the image (default 0.01); else the frame has no pose", "S")
+    depth_scale: float = _option(5000.0, "depth PNG units per metre", above=0)
+    undistort: bool = _option(True, "undistort fr1/fr2 images and depth with their calibrations")
+
+
+register_source(VideoSource(
+    name="sun3d",
+    title="SUN3D",
+    shard_name="sun3d",
+    command="filter-sun3d",
+    help="SUN3D videos -> filtered pair shards",
+    description="""\
+Sample image pairs from SUN3D sequences ({root}/{location}/{sequence}/ with image/,
+depthTSDF/ or depth/, extrinsics/, intrinsics.txt) and keep those that pass the filter:
+by default the paper's (baseline >= 5 cm, >= 50 % of view 1 visible in view 2, low
+photo-consistency error), or the authors' released script with --preset released-code.
+Pairs are written at DeMoN's intrinsics (--size) in metres, with the scores that admitted
+them in meta.json; the table at the end counts every rejection by criterion.""",
+    list_sequences=sun3d.list_sequences,
+    read_sequence=sun3d.read_sequence,
+    options=SUN3DOptions,
+    layout="{location}/{sequence}/image/",
+))
+
+register_source(VideoSource(
+    name="tum",
+    title="TUM RGB-D",
+    shard_name="rgbd",
+    command="filter-rgbd",
+    help="TUM RGB-D videos -> filtered pair shards",
+    description="""\
+Sample image pairs from TUM RGB-D SLAM sequences ({root}/{sequence}/ with rgb.txt,
+depth.txt, groundtruth.txt) and keep those that pass the filter (see filter-sun3d).
+Images and depth are associated by nearest timestamp; poses are interpolated at the image
+time between ground-truth samples less than --max-pose-gap apart, else taken from the nearest
+sample within --max-pose-dt (frame-rate ground truth works either way); rotations a little
+off orthonormal (rounded exports) are projected onto SO(3), the largest correction reported;
+fr1/fr2 images and depth undistorted with their calibrations. --split test without
+--split-file uses the authors' test sequences: fr2_flowerbouquet, fr2_metallic_sphere,
+fr3_teddy, fr1_desk, fr2_360_hemisphere, fr2_rpy.""",
+    list_sequences=tum.list_sequences,
+    read_sequence=tum.read_sequence,
+    options=TUMOptions,
+    layout="{sequence}/rgb.txt",
+    short_name=tum.short_name,
+    test_sequences=tum.TEST_SEQUENCES,
+))

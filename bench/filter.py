@@ -40,7 +40,8 @@ from demon_data import geometry
 from demon_data.pairs import criteria
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import settings_for
-from demon_data.sources import sun3d, synthetic
+from demon_data.sources import sun3d
+from demon_data.synth import video as synthetic
 
 SIZE = (640, 480)
 

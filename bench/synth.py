@@ -30,7 +30,7 @@ def measure(quick: bool = True, n: int | None = None, size: str = "256x192") -> 
     import webdataset as wds
 
     from demon_data.cli import main
-    from demon_data.inspect.verify import verify
+    from demon_data.inspection.verify import verify
     from demon_data.shards.reader import decode_member, resolve_shards
 
     n = n or (12 if quick else 48)

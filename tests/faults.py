@@ -78,7 +78,8 @@ def same_output(a: Path, b: Path) -> bool:
 def make_inputs(base: Path) -> Path:
     """Small valid inputs under ``base``: synth shards (2 shards), a SUN3D root and a TUM root
     with two 12-frame 64x48 room videos each, two DeMoN h5 files of three groups."""
-    from demon_data.sources import sun3d, synthetic, tum
+    from demon_data.sources import sun3d, tum
+    from demon_data.synth import video as synthetic
     from test_h5_format import make_view, write_demon_file
 
     assert main(["synth", "--n", "8", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",

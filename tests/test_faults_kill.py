@@ -97,7 +97,8 @@ def test_render_scenes11_killed_mid_render_and_mid_shard_resumes_identically(tmp
 @pytest.fixture(scope="module")
 def sun3d_root(tmp_path_factory):
     """Six short synthetic SUN3D sequences (one shard each)."""
-    from demon_data.sources import sun3d, synthetic
+    from demon_data.sources import sun3d
+    from demon_data.synth import video as synthetic
 
     root = tmp_path_factory.mktemp("sun3d")
     for seed in range(6):

@@ -9,7 +9,8 @@ import pytest
 from demon_data import cli, geometry
 from demon_data.geometry import np as gnp
 from demon_data.shards.reader import iter_pair_samples
-from demon_data.sources import sun3d, synthetic, tum
+from demon_data.sources import sun3d, tum
+from demon_data.synth import video as synthetic
 
 SIZE = (80, 60)
 FRAMES = 40

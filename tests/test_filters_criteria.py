@@ -11,7 +11,7 @@ from demon_data.geometry import np as gnp
 from demon_data.pairs import criteria
 from demon_data.pairs.presets import OFF, PHOTO_ERROR_DEFAULT, FilterSettings, settings_for
 from demon_data.pairs.testset import diverse_pairs, quotas
-from demon_data.sources import synthetic
+from demon_data.synth import video as synthetic
 
 
 def test_subgrid_is_the_centre_pixel_of_each_block():

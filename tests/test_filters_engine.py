@@ -6,7 +6,8 @@ import pytest
 
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import settings_for
-from demon_data.sources import sun3d, synthetic
+from demon_data.sources import sun3d
+from demon_data.synth import video as synthetic
 
 SIZE = (80, 60)
 PERTURBED, WRONG_DEPTH, AWAY = 20, 10, 45  # frame 10 carries frame 45's depth map

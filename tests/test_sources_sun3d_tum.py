@@ -8,7 +8,8 @@ import pytest
 
 from demon_data import geometry
 from demon_data.geometry import np as gnp
-from demon_data.sources import sun3d, synthetic, tum
+from demon_data.sources import sun3d, tum
+from demon_data.synth import video as synthetic
 from demon_data.sources.frames import FrameError, SequenceError
 
 SIZE = (64, 48)

@@ -108,7 +108,7 @@ def test_depth2_is_consistent_with_depth1_and_the_motion(tiny_synth):
 @pytest.mark.slow
 def test_default_camera_motion_is_scenes11_like(tmp_path):
     from demon_data.cli import main
-    from demon_data.inspect.stats import sample_statistics, summarise
+    from demon_data.inspection.stats import sample_statistics, summarise
 
     assert main(["synth", "--n", "48", "--out", str(tmp_path), "--size", "64x48", "--seed", "3", "--quiet",
                  "--workers", "0"]) == 0

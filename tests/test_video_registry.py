@@ -7,7 +7,8 @@ import pytest
 
 from demon_data import cli
 from demon_data.shards.reader import iter_pair_samples
-from demon_data.sources import registry, sun3d, synthetic
+from demon_data.sources import registry, sun3d
+from demon_data.synth import video as synthetic
 
 
 @dataclasses.dataclass(frozen=True)

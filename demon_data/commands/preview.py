@@ -24,7 +24,7 @@ def run(args) -> int:
     from PIL import Image
 
     from ..errors import InputError
-    from ..inspect.preview import COLUMNS, contact_sheet
+    from ..inspection.preview import COLUMNS, contact_sheet
     from ..shards.reader import iter_pair_samples
 
     samples = list(itertools.islice(iter_pair_samples(args.shards), max(1, args.n)))

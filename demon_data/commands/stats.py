@@ -33,7 +33,7 @@ def register(subparsers):
 def run(args) -> int:
     from tqdm import tqdm
 
-    from ..inspect.stats import plot_histograms, sample_statistics, summarise
+    from ..inspection.stats import plot_histograms, sample_statistics, summarise
     from ..shards.manifest import write_json_atomically
     from ..shards.reader import iter_pair_samples
 

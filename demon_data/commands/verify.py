@@ -19,7 +19,7 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from ..inspect.verify import verify
+    from ..inspection.verify import verify
 
     report = verify(args.shards, progress=not args.quiet)
     for problem in report.problems:

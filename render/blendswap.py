@@ -12,6 +12,8 @@ import numpy as np
 
 from .views import render_and_read
 
+#: Transparent surfaces a camera ray may pass in a .blend scene (panes have two faces each).
+TRANSPARENT_BOUNCES = 16
 #: Object types whose evaluated geometry Blender can turn into a mesh.
 _GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT"}
 
@@ -120,6 +122,9 @@ def configure(scene, settings, width: int, height: int, overrides, keep_scene_se
         blender_render.configure_output(scene, width, height, "CYCLES", settings.normals)
     else:
         blender_render.configure(scene, settings, width, height)
+    # Camera rays pass glass made invisible (render.glass: both faces of every pane) and the
+    # culled back faces of real scenes; a path that runs out of transparent bounces is black.
+    scene.cycles.transparent_max_bounces = max(scene.cycles.transparent_max_bounces, TRANSPARENT_BOUNCES)
     apply_overrides(scene, overrides)
 
 

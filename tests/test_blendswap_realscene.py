@@ -1,0 +1,66 @@
+"""A real interior (../shared/realscenes/engineer_sleep): annotate finds the bedroom, render-blendswap
+pairs from it verify, warp and are exposed (tiny renders)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+from blender_scenes import linear_luminance  # noqa: E402
+from demon_data.cli import main  # noqa: E402
+from demon_data.shards.reader import iter_pair_samples  # noqa: E402
+from warping import warp_errors  # noqa: E402
+
+SCENE = Path(__file__).resolve().parents[1] / ".." / "shared" / "realscenes" / "engineer_sleep"
+pytestmark = [pytest.mark.blender, pytest.mark.slow,
+              pytest.mark.skipif(not (SCENE / "bedroom.blend").is_file(), reason=f"real scene not found at {SCENE}")]
+
+
+@pytest.fixture(scope="module")
+def annotated(tmp_path_factory):
+    """The proposal as annotate writes it, and the bedroom's floor outline from the scene itself."""
+    from demon_data.blendswap.proposal import propose
+    from demon_data.annotations.format import file_sha256
+    from render.blendswap import scene_triangles
+    from render.blendswap_inspection import open_scene
+
+    scene = open_scene(SCENE / "bedroom.blend")
+    mesh, face_objects, names = scene_triangles(scene.state)
+    floor = mesh.vertices[mesh.faces[face_objects == names.index("floor")].ravel()]
+    proposal = propose(scene.structure.mesh, "bedroom.blend", file_sha256(SCENE / "bedroom.blend"), 1.0,
+                       space=scene.structure)
+    outdoor = propose(scene.structure.mesh, "bedroom.blend", None, 1.0, space=scene.structure, outdoor=True)
+    directory = tmp_path_factory.mktemp("bedroom") / "annotations"
+    directory.mkdir()
+    (directory / "bedroom.json").write_text(proposal.annotation.dumps())
+    return proposal, floor[:, :2].min(0), floor[:, :2].max(0), directory, outdoor
+
+
+def test_camera_volume_lies_in_the_bedroom(annotated):
+    proposal, low, high, _, outdoor = annotated
+    assert proposal.rooms and proposal.room == 0
+    boxes = proposal.annotation.camera_volumes
+    corners = np.concatenate([box.corners() for box in boxes])[:, :2]
+    assert np.all(corners >= low - 1e-6) and np.all(corners <= high + 1e-6)  # extent within the room's
+    centre = np.mean([box.center for box in boxes], 0)[:2]
+    assert np.all(centre > low) and np.all(centre < high)
+    # Without rooms, the free space above the floor spreads onto the terrace behind the window.
+    open_space = outdoor.annotation.camera_volumes[0].corners()[:, :2]
+    assert np.any(open_space < low - 1.0)
+
+
+def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):
+    out = tmp_path / "shards"
+    assert main(["render-blendswap", "--scenes", str(SCENE), "--annotations", str(annotated[3]), "--n", "2",
+                 "--size", "128x96", "--samples", "8", "--depth2", "--workers", "0", "--quiet", "--out", str(out)]) == 0
+    assert main(["verify", str(out), "--quiet"]) == 0
+    samples = list(iter_pair_samples(str(out)))
+    assert len(samples) == 2
+    for sample in samples:
+        assert sample.generator["exposure"]["from"] == "probes"
+        median = float(np.median(linear_luminance(sample.image1)))
+        assert 0.04 < median < 0.5, median  # exposed to 0.18
+        error, tested = warp_errors(sample)
+        assert tested > 0.2 and error < 0.08, (error, tested)

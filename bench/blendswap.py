@@ -3,7 +3,14 @@ defaults (--scene-settings: the demo .blend keeps Cycles' factory sampling, 4096
 with denoising, 12 bounces), same pairs, same machine, one demo room, 128 x 96 by default (the
 baseline takes minutes per view at 256 x 192 on 2 cores), in this process.
 
+With ``--real DIR`` (a folder holding bedroom.blend, e.g. ../shared/realscenes/engineer_sleep)
+it measures a real interior at 256 x 192 instead: the command's defaults against the previous
+ones (16 samples with OpenImageDenoise, 3 bounces, the scene synchronised anew for every view),
+same pairs (same seed), annotated automatically. It prints pairs per minute and CPU seconds per
+pair (process time, which a shared machine disturbs less than the wall clock).
+
     .venv/bin/python bench/blendswap.py [--pairs 1] [--size 128x96]
+    .venv/bin/python bench/blendswap.py --real ../shared/realscenes/engineer_sleep [--pairs 4]
 """
 
 from __future__ import annotations
@@ -20,13 +27,48 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 from demon_data.cli import main  # noqa: E402
 
 
-def timed_run(scenes: Path, out: Path, pairs: int, size: str, *extra) -> float:
-    start = time.perf_counter()
-    status = main(["render-blendswap", "--scenes", str(scenes), "--annotations", str(scenes / "annotations"),
+#: The settings render-blendswap used before the real-scene levers (bench --real's baseline).
+PREVIOUS_SETTINGS = ("--samples", "16", "--bounces", "3", "--denoise", "--no-persistent-data")
+
+
+def timed_run(scenes: Path, out: Path, pairs: int, size: str, *extra, annotations: Path | None = None,
+              cpu: bool = False):
+    """Seconds of one in-process run (with ``cpu``: ``(wall, process CPU)`` seconds)."""
+    start, start_cpu = time.perf_counter(), time.process_time()
+    status = main(["render-blendswap", "--scenes", str(scenes), "--annotations", str(annotations or scenes / "annotations"),
                    "--out", str(out), "--n", str(pairs), "--size", size, "--workers", "0", "--quiet", *extra])
     if status != 0:
         raise SystemExit(f"render-blendswap failed ({status})")
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    return (wall, time.process_time() - start_cpu) if cpu else wall
+
+
+def annotate_real(scene: Path, directory: Path) -> Path:
+    """The proposal ``annotate`` makes for ``scene/bedroom.blend``, written to ``directory``."""
+    from demon_data.annotations.format import file_sha256
+    from demon_data.blendswap.proposal import propose
+    from render.blendswap_inspection import open_scene
+
+    opened = open_scene(scene / "bedroom.blend")
+    proposal = propose(opened.structure.mesh, "bedroom.blend", file_sha256(scene / "bedroom.blend"), 1.0,
+                       space=opened.structure)
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "bedroom.json").write_text(proposal.annotation.dumps())
+    return directory
+
+
+def measure_real(scene: Path, pairs: int = 4, size: str = "256x192") -> list[dict]:
+    """Pairs per minute and CPU seconds per pair on a real interior: defaults vs PREVIOUS_SETTINGS."""
+    with tempfile.TemporaryDirectory() as directory:
+        annotations = annotate_real(scene, Path(directory) / "annotations")
+        ours = timed_run(scene, Path(directory) / "ours", pairs, size, annotations=annotations, cpu=True)
+        baseline = timed_run(scene, Path(directory) / "baseline", pairs, size, *PREVIOUS_SETTINGS,
+                             annotations=annotations, cpu=True)
+    name = f"render-blendswap {scene.name} {size}"
+    return [{"stage": f"{name}, pairs/min (vs the previous settings)", "ours": 60 * pairs / ours[0],
+             "baseline": 60 * pairs / baseline[0]},
+            {"stage": f"{name}, CPU seconds per pair (vs the previous settings)", "ours": ours[1] / pairs,
+             "baseline": baseline[1] / pairs}]
 
 
 def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list[dict]:
@@ -47,12 +89,17 @@ def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list
 
 def run() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--pairs", type=int, default=1)
-    parser.add_argument("--size", default="128x96")
+    parser.add_argument("--pairs", type=int, default=None)
+    parser.add_argument("--size", default=None)
+    parser.add_argument("--real", type=Path, default=None, help="folder with bedroom.blend (a real interior)")
     args = parser.parse_args()
-    row = measure(quick=False, pairs=args.pairs, size=args.size)[0]
-    print(f"{row['stage']}: ours {row['ours']:.2f}, baseline {row['baseline']:.2f}, "
-          f"ratio {row['ours'] / row['baseline']:.1f}x")
+    if args.real is not None:
+        rows = measure_real(args.real, args.pairs or 4, args.size or "256x192")
+    else:
+        rows = measure(quick=False, pairs=args.pairs or 1, size=args.size or "128x96")
+    for row in rows:
+        print(f"{row['stage']}: ours {row['ours']:.2f}, baseline {row['baseline']:.2f}, "
+              f"ratio {row['ours'] / row['baseline']:.2f}x")
 
 
 if __name__ == "__main__":

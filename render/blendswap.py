@@ -110,11 +110,14 @@ def _show_render_visible(view_layer) -> set[str]:
     return hidden
 
 
-def configure(scene, settings, width: int, height: int, overrides, keep_scene_settings: bool = False) -> None:
+def configure(scene, settings, width: int, height: int, overrides, keep_scene_settings: bool = False,
+              persistent: bool = True) -> None:
     """Output, engine and sampling for the views, then the annotation's light and exposure tweaks.
 
     With ``keep_scene_settings`` only what reading the views back needs is set; the scene's own
-    sampling, bounces, denoising and colour management stay as its author left them.
+    sampling, bounces, denoising and colour management stay as its author left them. With
+    ``persistent`` Cycles keeps the synchronised scene (meshes, textures, BVH) between the views:
+    only the camera moves, and a real interior takes longer to synchronise than to render.
     """
     from . import blender_render
 
@@ -125,6 +128,7 @@ def configure(scene, settings, width: int, height: int, overrides, keep_scene_se
     # Camera rays pass glass made invisible (render.glass: both faces of every pane) and the
     # culled back faces of real scenes; a path that runs out of transparent bounces is black.
     scene.cycles.transparent_max_bounces = max(scene.cycles.transparent_max_bounces, TRANSPARENT_BOUNCES)
+    scene.render.use_persistent_data = persistent
     apply_overrides(scene, overrides)
 
 

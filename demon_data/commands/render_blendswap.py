@@ -63,6 +63,8 @@ def register(subparsers) -> None:
     render.add_argument("--scene-settings", action="store_true",
                         help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
                              "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")
+    render.add_argument("--persistent-data", action=argparse.BooleanOptionalAction, default=True,
+                        help="keep the synchronised scene in Cycles between the views of a work unit (default: on)")
     render.add_argument("--auto-exposure", action=argparse.BooleanOptionalAction, default=True,
                         help="expose each scene from probe renders so its median luminance is mid grey, unless its "
                              "annotation sets overrides.exposure (default: on)")
@@ -137,6 +139,7 @@ def job_params(args, plan: Plan) -> dict:
         "depth2": args.depth2,
         "keep_scene_settings": args.scene_settings,
         "auto_exposure": args.auto_exposure,
+        "persistent_data": args.persistent_data,
         "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
         "cameras": cameras,
         "scenes": [{key: s[key] for key in ("file", "annotation_file", "annotation")} for s in plan.scenes],

@@ -75,7 +75,7 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
         exposure = scene_exposure(state, sampler, annotation, settings, params["seed"], block["scene"],
                                   params.get("auto_exposure", True))
     blender.configure(state, settings, width, height, replace(annotation.overrides, exposure=exposure["stops"]),
-                      params["keep_scene_settings"])
+                      params["keep_scene_settings"], params.get("persistent_data", True))
     rendered = render_informative_pairs(state, sampler, unit_rng(params["seed"], unit), block["pairs"], settings,
                                         timings, options)
     records = []
@@ -119,7 +119,8 @@ def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pai
         "pair": index,
         "target": [round(float(v), 6) for v in pair.target],
         "aims": [[round(float(v), 6) for v in aim] for aim in pair.aims],
-        "options": {key: params.get(key) for key in ("cameras", "render", "keep_scene_settings", "auto_exposure")},
+        "options": {key: params.get(key) for key in ("cameras", "render", "keep_scene_settings", "auto_exposure",
+                                                     "persistent_data")},
         "annotation": annotation.to_json(),
         **(rendering or {}),
     }

@@ -122,3 +122,23 @@ class PairSample:
 def pose_matrix(r, t) -> np.ndarray:
     """A world-to-camera ``[3, 4]`` matrix ``[R | t]``."""
     return np.concatenate([np.asarray(r, np.float64), np.asarray(t, np.float64).reshape(3, 1)], 1)
+
+
+def pair_scores(depth1, depth2, K, R12, t12) -> dict[str, float]:
+    """The scores stored with a rendered pair (``meta.json`` ``scores``), rounded to 6 digits.
+
+    ``rotation_deg`` and ``triangulation_deg`` (the median over view 1's pixels) in degrees,
+    ``visible``: the share of view 1's pixels with depth that land inside view 2 and are not
+    occluded there (view 2's depth), ``sky1``, ``sky2``: the share of sky (+inf) in each view.
+    """
+    from .geometry import np as geometry
+
+    K = np.asarray(K)
+    scores = {
+        "rotation_deg": float(np.degrees(geometry.rotation_angle(R12))),
+        "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(depth1, K, R12, t12))),
+        "visible": float(geometry.visible_fraction(depth1, K, R12, t12, depth2.shape, depth2=depth2)),
+        "sky1": float(np.isinf(depth1).mean()),
+        "sky2": float(np.isinf(depth2).mean()),
+    }
+    return {key: round(value, 6) for key, value in scores.items()}

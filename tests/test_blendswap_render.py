@@ -163,7 +163,7 @@ def test_multi_scene_run_skips_and_counts_bad_scenes(scenes, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert status == 0
     assert "skipped: " in printed and "typo.json: (top level): unknown field 'camera_volume'" in printed
-    assert "skipped_look_at_outside_scene 1" in printed
+    assert "blocks skipped: look at outside scene 1" in printed
     samples = list(iter_pair_samples(str(out)))
     assert [s.scene for s in samples] == ["kitchen"]  # far_away's block is an empty, recorded skip
 

@@ -308,7 +308,7 @@ def truncated_blend(inputs, tmp_path):
     notes = json.loads((scenes / "annotations" / "kitchen.json").read_text())
     notes["scene"]["sha256"] = file_sha256(blend)
     (scenes / "annotations" / "kitchen.json").write_text(json.dumps(notes))
-    return _blendswap(scenes, tmp_path), "skip", "skipped_unreadable_blend"
+    return _blendswap(scenes, tmp_path), "skip", "blocks skipped: unreadable blend"
 
 
 def annotation_not_json(inputs, tmp_path):

@@ -30,28 +30,28 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
-from ..scenes.cameras import draw_pairs, relative_visibility
+from ..scenes.cameras import CameraChecks, draw_pairs, relative_visibility
 from ..scenes.description import Camera
 from .space import SceneSpace
 from .volumes import Region
 
 
 @dataclass
-class PairOptions:
-    """How pairs are drawn and checked (lengths in scene units)."""
+class PairOptions(CameraChecks):
+    """How pairs are drawn and checked (lengths in scene units).
 
+    ``max_attempts`` counts camera proposals (two per pair at the least), hence 400 against
+    Scenes11's 200 pair proposals; ``clearance`` 0.2 lets cameras stand between furniture in
+    room-sized volumes.
+    """
+
+    clearance: float = 0.2
+    max_attempts: int = 400
     noise_factor: float = 0.05  # target noise half-width per unit of camera-target distance
-    clearance: float = 0.2  # minimum distance of a camera centre to any surface
     min_target_distance: float = 0.5  # a camera nearer its target than this is rejected
     max_vertical: float = 0.97  # reject a view whose optical axis has |z| above this (roll undefined)
-    max_sky: float = 0.5  # reject views with a larger share of sky (rays that escape)
-    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
-    min_visible: float = 0.5  # share of view 1 visible in view 2
     max_baseline_ratio: float = 0.9  # reject pairs whose baseline exceeds this times the mean target distance (0: off)
-    check_width: int = 64  # ray-cast resolution of the checks
-    check_height: int = 48
     retries_per_target: int = 20
-    max_attempts: int = 400  # camera proposals per pair before the pair is given up
     max_clipped: float = 0.5  # reject a rendered view with a larger share of near-black or near-white pixels
     min_gradient: float = 0.005  # reject a rendered view whose mean grey gradient is below this (flat)
 

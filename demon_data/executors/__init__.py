@@ -5,8 +5,8 @@ numbered units and calls :func:`run_job`; shard ``k`` always holds the samples o
 ``[k * units_per_shard, (k + 1) * units_per_shard)``, whatever runs them.
 """
 
-from .job import Job, UnitResult, timed, unit_rng
+from .job import Job, UnitResult, rejection_counters, timed, unit_rng
 from .run import RunReport, run_job
 from .tasks import resolve_task
 
-__all__ = ["Job", "UnitResult", "timed", "unit_rng", "RunReport", "run_job", "resolve_task"]
+__all__ = ["Job", "UnitResult", "rejection_counters", "timed", "unit_rng", "RunReport", "run_job", "resolve_task"]

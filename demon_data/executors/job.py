@@ -27,6 +27,12 @@ class UnitResult:
         self.timings[stage] = self.timings.get(stage, 0.0) + seconds
 
 
+def rejection_counters(rejections) -> dict[str, int]:
+    """A camera sampler's rejection counts as unit counters, named like the filters':
+    ``rejected: <reason>`` (``too_close`` -> ``rejected: too close``)."""
+    return {f"rejected: {reason.replace('_', ' ')}": count for reason, count in sorted(rejections.items())}
+
+
 @dataclasses.dataclass
 class Job:
     """``unit_fn(params, unit) -> UnitResult`` must be a picklable top-level function that is

@@ -18,9 +18,9 @@ from ..annotations.checks import scene_problems
 from ..annotations.format import Annotation, file_sha256, parse_annotation
 from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
 from ..blendswap.space import SceneSpace
-from ..executors import Job, UnitResult, timed, unit_rng
+from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
-from ..sample import PairSample, pose_matrix
+from ..sample import PairSample, pair_scores, pose_matrix
 from ..scenes.description import RenderSettings
 
 SOURCE = "blendswap"
@@ -84,12 +84,12 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             sample = pair_sample(params, unit, block["first"] + index, annotation, pair, view1, view2,
                                  {"exposure": exposure, "scene_fixes": fixes.summary})
             records.append(sample.encode())
-    counters = {"pairs": len(records), **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
+    counters = {"pairs": len(records), **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
 
 
 def _skipped(reason: str) -> UnitResult:
-    return UnitResult(counters={"skipped_blocks": 1, f"skipped_{reason}": 1})
+    return UnitResult(counters={f"blocks skipped: {reason.replace('_', ' ')}": 1})
 
 
 def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2,
@@ -106,13 +106,6 @@ def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pai
     depth2 = (view2.depth * scale).astype(np.float32)
     r12, t12 = geometry.relative_motion(c1.R, t1, c2.R, t2)
     k = np.asarray(c1.K)
-    scores = {
-        "rotation_deg": float(np.degrees(geometry.rotation_angle(r12))),
-        "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(depth1, k, r12, t12))),
-        "visible": float(geometry.visible_fraction(depth1, k, r12, t12, depth2.shape, depth2=depth2)),
-        "sky1": float(np.isinf(depth1).mean()),
-        "sky2": float(np.isinf(depth2).mean()),
-    }
     generator = {
         "seed": params["seed"],
         "unit": unit,
@@ -140,6 +133,6 @@ def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pai
         motion_known=True,
         depth2=depth2 if params.get("depth2") else None,
         normals1=view1.normals if params["render"].get("normals") else None,
-        scores={key: round(value, 6) for key, value in scores.items()},
+        scores=pair_scores(depth1, depth2, k, r12, t12),
         generator=generator,
     )

@@ -13,9 +13,9 @@ from collections import Counter
 
 import numpy as np
 
-from ..executors import Job, UnitResult, timed, unit_rng
+from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
-from ..sample import PairSample, pose_matrix
+from ..sample import PairSample, pair_scores, pose_matrix
 from ..scenes.assets import find_assets
 from ..scenes.cameras import CameraOptions, CameraSampler
 from ..scenes.description import RenderSettings
@@ -73,7 +73,7 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
             sample = pair_sample(params, unit, index, scene, pair, views[2 * index], views[2 * index + 1])
             records.append(sample.encode())
     counters = {"pairs": len(records), "scenes": 1, **skipped,
-                **{f"rejected_{k}": v for k, v in sorted(sampler.rejections.items())}}
+                **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
 
 
@@ -92,14 +92,6 @@ def pair_sample(params, unit, index, scene, pair, view1, view2):
     """One PairSample with the motion, the filter scores and the generating options."""
     c1, c2 = pair.camera1, pair.camera2
     r12, t12 = geometry.relative_motion(c1.R, c1.t, c2.R, c2.t)
-    size = view2.depth.shape
-    scores = {
-        "rotation_deg": float(np.degrees(geometry.rotation_angle(r12))),
-        "triangulation_deg": float(np.degrees(geometry.median_triangulation_angle(view1.depth, c1.K, r12, t12))),
-        "visible": float(geometry.visible_fraction(view1.depth, c1.K, r12, t12, size, depth2=view2.depth)),
-        "sky1": float(np.isinf(view1.depth).mean()),
-        "sky2": float(np.isinf(view2.depth).mean()),
-    }
     generator = {
         "seed": params["seed"],
         "scene_unit": unit,
@@ -123,6 +115,6 @@ def pair_sample(params, unit, index, scene, pair, view1, view2):
         motion_known=True,
         depth2=view2.depth if params.get("depth2") else None,
         normals1=view1.normals if params["render"].get("normals") else None,
-        scores={key: round(value, 6) for key, value in scores.items()},
+        scores=pair_scores(view1.depth, view2.depth, c1.K, r12, t12),
         generator=generator,
     )

@@ -46,7 +46,7 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
         pose = _accepted_pose(rng, scene, cameras, preview_k, result)
         result.add_time("camera_sampling", time.perf_counter() - started)
         if pose is None:
-            result.count("pairs_given_up")
+            result.count("rejected: pair given up")
             continue
         started = time.perf_counter()
         sample = _render_pair(scene, pose, k, size, params, unit, pair)
@@ -66,7 +66,7 @@ def _accepted_pose(rng, scene, options, preview_k, result: UnitResult):
         reason = rejection_reason(scene, pose, preview1, preview2, preview_k, PREVIEW_SIZE, options)
         if reason is None:
             return pose
-        result.count(f"rejected_{reason}")
+        result.count(f"rejected: {reason.replace('_', ' ')}")
     return None
 
 

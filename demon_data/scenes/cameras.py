@@ -30,7 +30,30 @@ from .description import Camera, SceneDescription
 
 
 @dataclass
-class CameraOptions:
+class CameraChecks:
+    """The checks that both camera samplers (Scenes11 here, Blendswap in
+    :mod:`demon_data.blendswap.sampling`) run on a proposed view and pair, at a coarse ray-cast
+    resolution; lengths in scene units. Each sampler keeps its own default ``clearance`` and
+    ``max_attempts`` (see its options class)."""
+
+    clearance: float = 0.3  # minimum distance of a camera centre to any surface
+    max_sky: float = 0.5  # reject views with a larger share of sky (rays that escape)
+    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
+    min_visible: float = 0.5  # share of view 1 visible in view 2
+    check_width: int = 64  # ray-cast resolution of the checks
+    check_height: int = 48
+    max_attempts: int = 200  # proposals per pair before the pair is given up
+
+
+@dataclass
+class CameraOptions(CameraChecks):
+    """Scenes11 cameras: camera 1 around a point on the geometry, camera 2 by drawn angles.
+
+    ``max_attempts`` counts pair proposals (each proposes camera 2, and now and then a new
+    camera 1), so 200 is about the same budget of rendered checks as Blendswap's 400 camera
+    proposals; ``clearance`` 0.3 keeps cameras off the objects that stand in the open.
+    """
+
     distance_min: float = 2.5  # camera 1 to its look-at point, uniform
     distance_max: float = 8.0
     elevation_mean: float = 15.0  # degrees above the horizon, Gaussian, clipped
@@ -43,13 +66,6 @@ class CameraOptions:
     rotation_sd: float = 2.1
     triangulation_mean: float = 5.3  # degrees, gamma distributed (Table 1, Scenes11)
     triangulation_sd: float = 4.4
-    clearance: float = 0.3  # minimum distance of a camera centre to any surface
-    max_sky: float = 0.5  # reject views with a larger sky fraction
-    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
-    min_visible: float = 0.5
-    check_width: int = 64  # ray-cast resolution of the checks
-    check_height: int = 48
-    max_attempts: int = 200  # camera proposals per pair before the pair is given up
 
 
 @dataclass

@@ -34,7 +34,7 @@ import lz4.block
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from demon_data.errors import InputError
+from demon_data.errors import InputError, Skip
 
 CAMERA_Z = "camera_z"
 RAY_LENGTH = "ray_length"
@@ -45,12 +45,8 @@ DEPTH_METRICS = (CAMERA_Z, RAY_LENGTH)
 META_ATTRIBUTE = "demon_data_meta"
 
 
-class GroupError(InputError):
-    """One group of an h5 file is malformed; ``reason`` is its short counter name."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
+class GroupError(Skip):
+    """One group of an h5 file is malformed."""
 
 
 @dataclass

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from demon_data.errors import InputError
+from demon_data.errors import Skip
 
 #: How far a stored rotation may be from orthonormal (max |R R^T - I|) and still be used after
 #: projection onto SO(3). Poses written with 7-8 significant digits (SUN3D-style exports,
@@ -23,23 +23,12 @@ from demon_data.errors import InputError
 ORTHONORMAL_TOLERANCE = 1e-2
 
 
-class SequenceError(InputError):
-    """A whole sequence cannot be used (no extrinsics, fewer poses than images, ...).
-
-    ``reason`` is the short counter name reported in the rejection table.
-    """
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
+class SequenceError(Skip):
+    """A whole sequence cannot be used (no extrinsics, fewer poses than images, ...)."""
 
 
-class FrameError(InputError):
+class FrameError(Skip):
     """One frame's data is wrong (unreadable depth PNG, bad pose, no association)."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
 
 
 @dataclass

@@ -35,7 +35,7 @@ import h5py
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from demon_data.errors import InputError
+from demon_data.errors import InputError, Skip
 
 #: RGB camera of NYU's Kinect: fx, fy, cx, cy (OpenCV pixel centres) and k1, k2, p1, p2, k3.
 RGB_INTRINSICS = (5.1885790117450188e02, 5.1946961112127485e02, 3.2558244941119034e02, 2.5373616633400465e02)
@@ -227,12 +227,8 @@ def frame_difference(reference: np.ndarray, other: np.ndarray) -> float:
     return _mean_absolute(difference_image(reference), difference_image(other))
 
 
-class PairSkipped(Exception):
-    """A labeled frame gives no pair; ``reason`` is its counter name."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(message)
-        self.reason = reason
+class PairSkipped(Skip):
+    """A labeled frame gives no pair."""
 
 
 @dataclass

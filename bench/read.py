@@ -1,17 +1,25 @@
-"""Shard reading: our WebDataset shards against DeMoN's h5 layout and a folder of PNG/NPY files.
+"""Storage and reading per --codec: our WebDataset shards against DeMoN's h5 layout and a folder of PNG/NPY files.
 
-The same synth pairs (256 x 192) are stored three ways and read back to arrays, best of
-three passes over a warm page cache, in this process:
+The same pairs (synth at 256 x 192, or the shards given with ``--shards``) are stored in
+every layout and read back to arrays over a warm page cache, in this process, the layouts
+taking turns for five passes (the best pass of each counts):
 
-- ours: ``demon_data.shards.reader.iter_pair_samples`` over the tar shards (PNG images,
-  ZIP-compressed float32 EXR depth, JSON metadata), yielding PairSample objects;
+- ours, one row per codec of ``demon_data.codecs.CODECS`` (``png``: PNG + ZIP float32 EXR,
+  the default; ``webp``: lossless WebP + DWAB float32 EXR; ``demon-h5-like``: WebP q90 +
+  float16 EXR): ``demon_data.shards.reader.iter_pair_samples`` over the tar shards, yielding
+  PairSample objects;
 - DeMoN h5: one group per pair as DeMoN's files store it (lossless WebP images, LZ4 blocks of
-  float16 depth, 17-number cameras), read with ``demon_data.sources.demon_h5.group_samples``
-  into PairSample objects;
-- folder: one directory per pair with image1.png and image2.png (the same PNG encoder as the
-  shards), depth1.npy (float32) and camera.json, read with Pillow, numpy and json.
+  float16 depth, 17-number cameras), read with ``demon_data.sources.demon_h5.group_samples``;
+- folder: one directory per pair with image1.png and image2.png (PNG, level 6), depth1.npy
+  (float32) and camera.json, read as a user would write it: ``Image.open(path).convert("RGB")``,
+  ``numpy.load``, ``json.load``.
 
-It also reports the bytes per pair of each layout. Run: ``.venv/bin/python bench/read.py [--n 64]``.
+For each layout it prints bytes per pair, pairs/s (wall clock, best pass), CPU milliseconds
+per pair (process time, steadier on a shared machine), the ratio against the folder measured
+in the same run, and what the codec keeps: the largest image difference in grey levels and
+the mean one, and the largest relative depth error against the source pairs (all 0: exact).
+
+Run: ``.venv/bin/python bench/read.py [--n 64] [--shards DIR]``.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 SIZE = "256x192"
+PAIRS_PER_SHARD = 16
 
 
 def write_h5(samples, path: Path) -> None:
@@ -52,42 +61,57 @@ def write_folder(samples, root: Path) -> None:
         (folder / "camera.json").write_text(json.dumps(camera))
 
 
-def read_shards(directory: Path) -> int:
+def write_shards(samples, directory: Path, codec: str) -> None:
+    from demon_data.shards.writer import write_shard
+
+    directory.mkdir(parents=True)
+    for start in range(0, len(samples), PAIRS_PER_SHARD):
+        block = samples[start:start + PAIRS_PER_SHARD]
+        write_shard(directory / f"bench-{start // PAIRS_PER_SHARD:06d}.tar", [sample.encode(codec) for sample in block])
+
+
+def read_shards(directory: Path) -> list:
     from demon_data.shards.reader import iter_pair_samples
 
-    return sum(1 for _ in iter_pair_samples(str(directory)))
+    return list(iter_pair_samples(str(directory / "*.tar")))
 
 
-def read_h5(path: Path) -> int:
+def read_h5(path: Path) -> list:
     from demon_data.sources import demon_h5
 
-    count = 0
+    samples = []
     with demon_h5.open_file(str(path)) as h5:
         for group in demon_h5.list_groups(h5):
-            count += len(demon_h5.group_samples(h5, str(path), group))
-    return count
+            samples.extend(demon_h5.group_samples(h5, str(path), group))
+    return samples
 
 
-def read_folder(root: Path) -> int:
-    from demon_data import codecs
+def read_folder(root: Path) -> list:
+    from PIL import Image
 
-    count = 0
+    pairs = []
     for folder in sorted(root.iterdir()):
-        images = [codecs.decode_png((folder / name).read_bytes()) for name in ("image1.png", "image2.png")]
+        images = [np.asarray(Image.open(folder / name).convert("RGB")) for name in ("image1.png", "image2.png")]
         depth = np.load(folder / "depth1.npy")
-        camera = {key: np.asarray(value) for key, value in json.loads((folder / "camera.json").read_text()).items()}
-        count += len(images) == 2 and depth.ndim == 2 and camera["K"].shape == (3, 3)
-    return count
+        with open(folder / "camera.json") as file:
+            camera = {key: np.asarray(value) for key, value in json.load(file).items()}
+        pairs.append((images, depth, camera))
+    return pairs
 
 
-def _rate(read, where, expected: int, passes: int = 3) -> float:
-    best = float("inf")
+def _timings(layouts: dict, expected: int, passes: int) -> dict:
+    """Best pairs/s and best CPU milliseconds per pair of each layout (``name: (read, where)``).
+
+    The layouts take turns, pass after pass, so a change in the machine's load hits all alike."""
+    best = {name: [float("inf"), float("inf")] for name in layouts}
     for _ in range(passes):
-        start = time.perf_counter()
-        count = read(where)
-        best = min(best, time.perf_counter() - start)
-        assert count == expected, f"{read.__name__} read {count} of {expected} pairs"
-    return expected / best
+        for name, (read, where) in layouts.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            count = len(read(where))
+            seconds, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+            assert count == expected, f"{name} read {count} of {expected} pairs"
+            best[name] = [min(best[name][0], seconds), min(best[name][1], cpu)]
+    return {name: (expected / seconds, 1000 * cpu / expected) for name, (seconds, cpu) in best.items()}
 
 
 def _bytes(path: Path) -> int:
@@ -95,42 +119,96 @@ def _bytes(path: Path) -> int:
     return sum(item.stat().st_size for item in files)
 
 
-def measure(quick: bool = True, n: int | None = None) -> list[dict]:
-    """Rows (stage, ours, baseline) for the benchmark table."""
+def _errors(decoded, samples) -> tuple[int, float, float]:
+    """Largest and mean image difference (grey levels) and largest relative depth error."""
+    image, total, depth = 0, 0.0, 0.0
+    for got, want in zip(decoded, samples):
+        for a, b in ((got.image1, want.image1), (got.image2, want.image2)):
+            difference = np.abs(a.astype(np.int16) - b)
+            image, total = max(image, int(difference.max())), total + float(difference.mean()) / 2 / len(samples)
+        same_kind = (np.isfinite(got.depth1) == np.isfinite(want.depth1)) & ((got.depth1 > 0) == (want.depth1 > 0))
+        if not same_kind.all():
+            return image, total, float("inf")
+        valid = np.isfinite(want.depth1) & (want.depth1 > 0)
+        if valid.any():
+            depth = max(depth, float(np.max(np.abs(got.depth1[valid] - want.depth1[valid]) / want.depth1[valid])))
+    return image, total, depth
+
+
+def _source_samples(n: int, shards: str | None, base: Path) -> list:
     from demon_data.cli import main
     from demon_data.shards.reader import iter_pair_samples
 
-    n = n or (32 if quick else 128)
+    if shards is None:
+        shards = str(base / "source")
+        status = main(["synth", "--n", str(n), "--seed", "5", "--size", SIZE, "--samples-per-shard", "16",
+                       "--out", shards, "--quiet"])
+        assert status == 0
+    samples = [sample for sample, _ in zip(iter_pair_samples(shards), range(n))]
+    return [sample for sample in samples if sample.R is not None]  # the h5 and folder layouts need a motion
+
+
+def compare(n: int, shards: str | None = None, passes: int = 5) -> dict:
+    """Every layout's size, read rate, CPU per pair and exactness, measured on the same pairs."""
+    from demon_data.codecs import CODECS
+
     with tempfile.TemporaryDirectory() as directory:
         base = Path(directory)
-        status = main(["synth", "--n", str(n), "--seed", "5", "--size", SIZE, "--samples-per-shard", "16",
-                       "--out", str(base / "shards"), "--quiet"])
-        assert status == 0
-        samples = list(iter_pair_samples(str(base / "shards")))
-        write_h5(samples, base / "scenes11_bench.h5")
+        samples = _source_samples(n, shards, base)
+        n = len(samples)
+        write_h5(samples, base / "pairs.h5")
         write_folder(samples, base / "folder")
-        ours = _rate(read_shards, base / "shards", n)
-        h5 = _rate(read_h5, base / "scenes11_bench.h5", n)
-        folder = _rate(read_folder, base / "folder", n)
-        shard_bytes = sum(_bytes(path) for path in (base / "shards").glob("*.tar"))
-        sizes = {"h5": _bytes(base / "scenes11_bench.h5"), "folder": _bytes(base / "folder")}
-    kib = 1024 * n
-    return [
-        {"stage": f"shard reading {SIZE}, pairs/s (vs DeMoN h5: WebP + LZ4 half)", "ours": ours, "baseline": h5},
-        {"stage": f"shard reading {SIZE}, pairs/s (vs folder of PNG/NPY files)", "ours": ours, "baseline": folder},
-        {"stage": f"storage {SIZE}, KiB per pair (vs DeMoN h5)", "ours": shard_bytes / kib,
-         "baseline": sizes["h5"] / kib, "higher_is_better": False},
-        {"stage": f"storage {SIZE}, KiB per pair (vs PNG/NPY folder)", "ours": shard_bytes / kib,
-         "baseline": sizes["folder"] / kib, "higher_is_better": False},
-    ]
+        layouts = {}
+        for codec in CODECS:
+            write_shards(samples, base / codec, codec)
+            layouts[codec] = (read_shards, base / codec)
+        layouts["DeMoN h5"] = (read_h5, base / "pairs.h5")
+        layouts["folder"] = (read_folder, base / "folder")
+        timings = _timings(layouts, n, passes)
+        results = {}
+        for name, (read, where) in layouts.items():
+            errors = (0, 0.0, 0.0) if name == "folder" else _errors(read(where), samples)
+            results[name] = {"rate": timings[name][0], "cpu_ms": timings[name][1], "kib": _bytes(where) / 1024 / n,
+                             "errors": errors}
+    return {"pairs": n, "layouts": results}
+
+
+def measure(quick: bool = True, n: int | None = None) -> list[dict]:
+    """Rows (stage, ours, baseline) for the benchmark table."""
+    from demon_data.codecs import CODECS, DEFAULT_CODEC
+
+    layouts = compare(n or (32 if quick else 128))["layouts"]
+    folder, h5 = layouts["folder"], layouts["DeMoN h5"]
+    rows = [{"stage": f"shard reading {SIZE}, --codec {codec}, pairs/s (vs folder of PNG/NPY files)",
+             "ours": layouts[codec]["rate"], "baseline": folder["rate"]} for codec in CODECS]
+    rows += [{"stage": f"shard reading {SIZE}, --codec {codec}, CPU ms per pair (vs folder of PNG/NPY files)",
+              "ours": layouts[codec]["cpu_ms"], "baseline": folder["cpu_ms"], "higher_is_better": False}
+             for codec in CODECS]
+    rows.append({"stage": f"shard reading {SIZE}, --codec {DEFAULT_CODEC}, pairs/s (vs DeMoN h5: WebP + LZ4 half)",
+                 "ours": layouts[DEFAULT_CODEC]["rate"], "baseline": h5["rate"]})
+    rows += [{"stage": f"storage {SIZE}, --codec {codec}, KiB per pair (vs DeMoN h5)", "ours": layouts[codec]["kib"],
+              "baseline": h5["kib"], "higher_is_better": False} for codec in CODECS]
+    rows.append({"stage": f"storage {SIZE}, --codec {DEFAULT_CODEC}, KiB per pair (vs PNG/NPY folder)",
+                 "ours": layouts[DEFAULT_CODEC]["kib"], "baseline": folder["kib"], "higher_is_better": False})
+    return rows
+
+
+def print_layouts(result: dict) -> None:
+    folder = result["layouts"]["folder"]
+    print(f"{result['pairs']} pairs; ratios against the folder measured in this run")
+    print(f"{'layout':<15} {'KiB/pair':>9} {'pairs/s':>8} {'vs folder':>10} {'CPU ms/pair':>12} {'vs folder':>10} "
+          f"{'image err max/mean':>19} {'depth rel err':>14}")
+    for name, layout in result["layouts"].items():
+        image, mean, depth = layout["errors"]
+        print(f"{name:<15} {layout['kib']:>9.1f} {layout['rate']:>8.0f} {layout['rate'] / folder['rate']:>9.2f}x "
+              f"{layout['cpu_ms']:>12.2f} {folder['cpu_ms'] / layout['cpu_ms']:>9.2f}x {image:>10d} / {mean:<6.2f} "
+              f"{depth:>14.2g}")
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from run import print_table
-
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=64)
-    print_table(measure(quick=False, n=parser.parse_args().n))
+    parser.add_argument("--n", type=int, default=64, help="pairs (default 64)")
+    parser.add_argument("--shards", default=None, help="measure on these pairs (a shard directory) instead of synth pairs")
+    arguments = parser.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    print_layouts(compare(arguments.n, arguments.shards))

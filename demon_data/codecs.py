@@ -1,4 +1,18 @@
-"""Bytes <-> arrays for the members of a sample: 8-bit PNG, float32 EXR (ZIP), JSON.
+"""Bytes <-> arrays for the members of a sample: 8-bit PNG or WebP, float32 or float16 EXR, JSON.
+
+A *codec* (``--codec`` of every writer) chooses how images and depth are stored:
+
+- ``png`` (default): PNG images, float32 EXR depth with ZIP. Exact.
+- ``webp``: lossless WebP images, float32 EXR depth with DWAB. Exact: DWAB's lossy DCT only
+  touches channels named as colours (R, G, B, Y and the chroma BY, RY); any other channel,
+  such as depth's ``Z``, it compresses losslessly, in blocks of 256 scanlines. Normals keep
+  ZIP (their ``Y`` channel would count as a colour); the round-trip tests check every bit.
+- ``demon-h5-like``: lossy WebP (quality 90) images, float16 EXR depth with ZIP: about
+  DeMoN's h5 files' precision (their WebP and LZ4 float16 depth), for users who want the size.
+
+Images are members ``image1.<ext>``/``image2.<ext>`` with the extension of their format, so a
+plain WebDataset reader (``.decode("rgb")``) decodes them; depth stays ``depth1.exr`` whatever
+its compression. The reader decodes whichever codec a shard holds, member by member.
 
 Encodings are deterministic: the same array always gives the same bytes, so reruns
 write byte-identical shards.
@@ -6,6 +20,7 @@ write byte-identical shards.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 
@@ -17,37 +32,92 @@ PNG_COMPRESSION = 6
 NORMAL_CHANNELS = ("X", "Y", "Z")
 
 
+@dataclasses.dataclass(frozen=True)
+class Codec:
+    """How a sample's images and float maps become bytes."""
+
+    name: str
+    image_format: str          # Pillow format, lower case: also the members' extension
+    image_options: dict        # Pillow save options
+    depth_compression: str     # OpenEXR compression of depth (normals: always ZIP)
+    float_dtype: str           # "float32" (exact) or "float16"
+    lossless: bool
+    summary: str
+
+    def encode_image(self, image: np.ndarray) -> bytes:
+        """An ``[H, W, 3]`` (or ``[H, W]``) uint8 array as image bytes."""
+        buffer = io.BytesIO()
+        Image.fromarray(np.ascontiguousarray(image)).save(buffer, format=self.image_format.upper(), **self.image_options)
+        return buffer.getvalue()
+
+    def encode_exr(self, channels: dict[str, np.ndarray], compression: str = "ZIP") -> bytes:
+        """Named float ``[H, W]`` channels as a scanline EXR (``compression``: an OpenEXR name)."""
+        header = {"compression": getattr(OpenEXR, f"{compression}_COMPRESSION"), "type": OpenEXR.scanlineimage}
+        arrays = {name: self._float_array(value) for name, value in channels.items()}
+        buffer = io.BytesIO()
+        OpenEXR.File(header, arrays).write(buffer)
+        return buffer.getvalue()
+
+    def _float_array(self, value: np.ndarray) -> np.ndarray:
+        """``value`` in the codec's float type; finite values beyond float16's range are clipped
+        to its largest finite value, so a far depth never turns into ``inf`` (sky)."""
+        if self.float_dtype == "float16":
+            largest = float(np.finfo(np.float16).max)
+            value = np.where(np.isfinite(value), np.clip(value, -largest, largest), value)
+        return np.ascontiguousarray(value, dtype=self.float_dtype)
+
+
+#: The ``--codec`` choices. Sizes and read speeds: README, "Storage and reading" (bench/read.py).
+CODECS = {codec.name: codec for codec in (
+    Codec("png", "png", {"compress_level": PNG_COMPRESSION}, "ZIP", "float32", True,
+          "PNG images, float32 EXR depth (ZIP): exact (default)"),
+    # Lossless WebP's effort (method 4, quality 50) costs about what PNG level 6 does to encode.
+    Codec("webp", "webp", {"lossless": True, "method": 4, "quality": 50}, "DWAB", "float32", True,
+          "lossless WebP images, float32 EXR depth (DWAB, lossless for depth): exact, smaller and faster "
+          "to read"),
+    Codec("demon-h5-like", "webp", {"quality": 90, "method": 4}, "ZIP", "float16", False,
+          "WebP quality 90 images, float16 EXR depth: DeMoN's h5 precision and a fifth of the size; not exact"),
+)}
+DEFAULT_CODEC = "png"
+
+
+def get_codec(name: str | None) -> Codec:
+    """The codec called ``name`` (None: the default)."""
+    return CODECS[DEFAULT_CODEC if name is None else name]
+
+
 def encode_png(image: np.ndarray) -> bytes:
     """An ``[H, W, 3]`` (or ``[H, W]``) uint8 array as PNG bytes."""
-    buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(image)).save(buffer, format="PNG", compress_level=PNG_COMPRESSION)
-    return buffer.getvalue()
+    return CODECS["png"].encode_image(image)
 
 
-def decode_png(data: bytes) -> np.ndarray:
-    """PNG (or any Pillow-readable image) bytes as an ``[H, W, 3]`` uint8 RGB array."""
-    with Image.open(io.BytesIO(data)) as image:
-        return np.asarray(image.convert("RGB"))
+def decode_image(data: bytes) -> np.ndarray:
+    """PNG or WebP bytes as an ``[H, W, 3]`` uint8 RGB array.
+
+    OpenCV's decoder: it costs about 20 % less CPU than Pillow's for 256 x 192 images, which
+    is most of what reading a sample costs (README, "Storage and reading")."""
+    import cv2  # here, so that importing the sample format needs no OpenCV
+
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+    if image is None:
+        raise ValueError("not a PNG or WebP image OpenCV can decode")
+    return image
 
 
 def encode_exr(channels: dict[str, np.ndarray]) -> bytes:
     """Named float32 ``[H, W]`` channels as a ZIP-compressed scanline EXR."""
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    arrays = {name: np.ascontiguousarray(value, dtype=np.float32) for name, value in channels.items()}
-    buffer = io.BytesIO()
-    OpenEXR.File(header, arrays).write(buffer)
-    return buffer.getvalue()
+    return CODECS["png"].encode_exr(channels)
 
 
 def decode_exr(data: bytes) -> dict[str, np.ndarray]:
-    """The channels of an EXR as float32 arrays, by name."""
+    """The channels of an EXR (float32 or float16) as float32 arrays, by name."""
     exr = OpenEXR.File(io.BytesIO(data), separate_channels=True)
     return {name: np.asarray(channel.pixels, dtype=np.float32) for name, channel in exr.channels().items()}
 
 
-def encode_depth(depth: np.ndarray) -> bytes:
+def encode_depth(depth: np.ndarray, codec: Codec = CODECS[DEFAULT_CODEC]) -> bytes:
     """A depth map as an EXR with the single channel ``Z``."""
-    return encode_exr({"Z": depth})
+    return codec.encode_exr({"Z": depth}, codec.depth_compression)
 
 
 def decode_depth(data: bytes) -> np.ndarray:
@@ -55,9 +125,9 @@ def decode_depth(data: bytes) -> np.ndarray:
     return decode_exr(data)["Z"]
 
 
-def encode_normals(normals: np.ndarray) -> bytes:
+def encode_normals(normals: np.ndarray, codec: Codec = CODECS[DEFAULT_CODEC]) -> bytes:
     """``[H, W, 3]`` normals as an EXR with channels X, Y, Z."""
-    return encode_exr({name: normals[..., i] for i, name in enumerate(NORMAL_CHANNELS)})
+    return codec.encode_exr({name: normals[..., i] for i, name in enumerate(NORMAL_CHANNELS)})
 
 
 def decode_normals(data: bytes) -> np.ndarray:

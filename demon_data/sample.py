@@ -2,7 +2,8 @@
 
 The record layout is fixed by CONVENTIONS.md, section 3: ``image1.png``, ``image2.png``,
 ``depth1.exr`` (+ optional ``depth2.exr``, ``normals1.exr``) and ``meta.json``, under a key
-``{source}-{scene}-{frame1}-{frame2}`` sanitised to ``[A-Za-z0-9_-]``.
+``{source}-{scene}-{frame1}-{frame2}`` sanitised to ``[A-Za-z0-9_-]``; with ``--codec webp``
+or ``demon-h5-like`` the images are ``image1.webp``, ``image2.webp`` (:mod:`demon_data.codecs`).
 """
 
 from __future__ import annotations
@@ -17,11 +18,20 @@ from . import codecs
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_-]")
 FORMAT_VERSION = 1
+IMAGE_EXTENSIONS = tuple(sorted({codec.image_format for codec in codecs.CODECS.values()}))
 
 
 def sanitize_key(text: str) -> str:
     """Replace every character outside ``[A-Za-z0-9_-]`` by ``_`` (WebDataset splits at dots)."""
     return _UNSAFE.sub("_", text)
+
+
+def image_member(record: dict, stem: str):
+    """Image ``stem`` (``image1``, ``image2``) of a record, whichever codec stored it."""
+    for extension in IMAGE_EXTENSIONS:
+        if f"{stem}.{extension}" in record:
+            return record[f"{stem}.{extension}"]
+    raise KeyError(f"{stem}.png")
 
 
 def _matrix(value):
@@ -78,19 +88,22 @@ class PairSample:
             **({"extra": self.extra} if self.extra else {}),
         }
 
-    def encode(self) -> dict[str, bytes | str]:
-        """The WebDataset record: ``__key__`` plus one bytes value per member."""
+    def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
+        """The WebDataset record: ``__key__`` plus one bytes value per member, images and depth
+        stored with ``codec`` (a name of :data:`demon_data.codecs.CODECS`; None: the default)."""
+        chosen = codecs.get_codec(codec)
+        image = chosen.image_format
         record = {
             "__key__": self.key,
-            "image1.png": codecs.encode_png(self.image1),
-            "image2.png": codecs.encode_png(self.image2),
-            "depth1.exr": codecs.encode_depth(self.depth1),
+            f"image1.{image}": chosen.encode_image(self.image1),
+            f"image2.{image}": chosen.encode_image(self.image2),
+            "depth1.exr": codecs.encode_depth(self.depth1, chosen),
             "meta.json": codecs.encode_json(self.meta()),
         }
         if self.depth2 is not None:
-            record["depth2.exr"] = codecs.encode_depth(self.depth2)
+            record["depth2.exr"] = codecs.encode_depth(self.depth2, chosen)
         if self.normals1 is not None:
-            record["normals1.exr"] = codecs.encode_normals(self.normals1)
+            record["normals1.exr"] = codecs.encode_normals(self.normals1, chosen)
         return record
 
     @classmethod
@@ -98,8 +111,8 @@ class PairSample:
         """Build from a record whose members were decoded by :func:`demon_data.shards.reader.decode_member`."""
         meta = record["meta.json"]
         return cls(
-            image1=record["image1.png"],
-            image2=record["image2.png"],
+            image1=image_member(record, "image1"),
+            image2=image_member(record, "image2"),
             depth1=record["depth1.exr"],
             K=_array(meta["K"], (3, 3)),
             R=_array(meta["R"], (3, 3)),

@@ -1,4 +1,4 @@
-"""bench/read.py's three layouts hold the same pairs, and bench/run.py's table and ratios."""
+"""bench/read.py's layouts hold the same pairs, and bench/run.py's table and ratios."""
 
 import importlib.util
 from pathlib import Path
@@ -27,8 +27,13 @@ def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
     samples = list(iter_pair_samples(str(tmp_path / "s")))
     read.write_h5(samples, tmp_path / "scenes11_x.h5")
     read.write_folder(samples, tmp_path / "folder")
-    assert read.read_shards(tmp_path / "s") == read.read_h5(tmp_path / "scenes11_x.h5") == \
-        read.read_folder(tmp_path / "folder") == 4
+    folder_pairs = read.read_folder(tmp_path / "folder")
+    assert len(read.read_shards(tmp_path / "s")) == len(read.read_h5(tmp_path / "scenes11_x.h5")) == \
+        len(folder_pairs) == 4
+    for sample, (images, depth, camera) in zip(samples, folder_pairs):
+        np.testing.assert_array_equal(images[1], sample.image2)
+        np.testing.assert_array_equal(depth, sample.depth1)
+        np.testing.assert_array_equal(camera["K"], sample.K)
     with demon_h5.open_file(str(tmp_path / "scenes11_x.h5")) as h5:
         from_h5 = [s for g in demon_h5.list_groups(h5) for s in demon_h5.group_samples(h5, "scenes11_x.h5", g)]
     for ours, theirs, folder in zip(samples, from_h5, sorted((tmp_path / "folder").iterdir())):

@@ -68,8 +68,17 @@ def _parse_fixed_size(text):
     return size
 
 
+def add_codec_argument(parser):
+    from ..codecs import CODECS, DEFAULT_CODEC
+
+    choices = "; ".join(f"{name}: {codec.summary}" for name, codec in CODECS.items())
+    parser.add_argument("--codec", choices=tuple(CODECS), default=DEFAULT_CODEC,
+                        help=f"how images and depth are stored ({choices}); readers decode every codec")
+
+
 def add_output_arguments(parser, samples_per_shard=256):
     parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    add_codec_argument(parser)
     parser.add_argument("--samples-per-shard", type=count, default=samples_per_shard, metavar="N",
                         help=f"about this many samples per shard (a shard holds a fixed block of work units; default {samples_per_shard})")
 
@@ -92,7 +101,15 @@ def add_executor_arguments(parser):
 
 
 def run_with_executor(job, args, units_per_worker: int = 0):
-    """Run ``job`` with the command's execution options and print the summary."""
+    """Run ``job`` with the command's execution and ``--codec`` options and print the summary.
+
+    A codec other than the default goes into the job's params (units encode with
+    ``params.get("codec")``); the default leaves them as they were, so directories written
+    before codecs were a choice still resume."""
+    from ..codecs import DEFAULT_CODEC
+
+    if args.codec != DEFAULT_CODEC:
+        job.params["codec"] = args.codec
     task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
     report = run_job(
         job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,

@@ -27,7 +27,7 @@ COLMAP_OPTIONS = ("window", "stride", "max_partners", "min_baseline", "min_valid
 
 
 def register(subparsers) -> None:
-    from demon_data.commands.common import add_executor_arguments, add_size_argument, non_negative
+    from demon_data.commands.common import add_codec_argument, add_executor_arguments, add_size_argument, non_negative
     from demon_data.commands.options import add_settings_options
     from demon_data.pairs.presets import PHOTO_ERROR_DEFAULT, FilterSettings
 
@@ -39,6 +39,7 @@ def register(subparsers) -> None:
     parser.add_argument("--depth-type", choices=("geometric", "photometric"), default="geometric",
                         help="which depth maps to read (default geometric: filtered for consistency)")
     parser.add_argument("--out", required=True, help="output directory for shards and manifest.json")
+    add_codec_argument(parser)
     parser.add_argument("--scene", default=None, help="scene name in keys and meta (default: from the model path)")
     parser.add_argument("--split", choices=("train", "test"), default="train", help="split in the shard names")
     add_size_argument(parser, allow_native=True)

@@ -34,6 +34,7 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sequences to use: a text file with one name per line (such as DeMoN's "
                              "sun3d_train_sequences.txt) or a comma-separated list (default: all found)")
     parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    common.add_codec_argument(parser)
     common.add_size_argument(parser, allow_native=True)
     parser.add_argument("--split", choices=("train", "test"), default="train",
                         help="train: every sequence not in the split file; test: a diverse set of "

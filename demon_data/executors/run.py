@@ -17,6 +17,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..codecs import DEFAULT_CODEC
 from ..errors import InputError
 from ..shards import manifest as manifests
 from ..shards.lock import output_lock
@@ -109,6 +110,7 @@ def run_job(
         "job": job.signature(),
         "command": list(sys.argv if command is None else command),
         "seed": job.params.get("seed"),
+        "codec": job.params.get("codec", DEFAULT_CODEC),
         "versions": manifests.package_versions(),
     }
     if num_tasks > 1:

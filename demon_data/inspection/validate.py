@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sample import sanitize_key
+from ..sample import IMAGE_EXTENSIONS, image_member, sanitize_key
 
-REQUIRED = ("image1.png", "image2.png", "depth1.exr", "meta.json")
+REQUIRED = ("image1.png", "image2.png", "depth1.exr", "meta.json")  # images: .png or .webp
 ORTHONORMAL_TOLERANCE = 1e-5
 
 
@@ -52,16 +52,21 @@ def _check_intrinsics(meta, problems):
         problems.append("K must have positive focal lengths and last row 0 0 1")
 
 
+def _other_image_format(record: dict, member: str) -> bool:
+    stem, extension = member.split(".")
+    return extension in IMAGE_EXTENSIONS and any(f"{stem}.{other}" in record for other in IMAGE_EXTENSIONS)
+
+
 def sample_problems(record: dict) -> list[str]:
     """Everything wrong with a decoded record; empty when it is a valid pair sample."""
-    missing = [member for member in REQUIRED if member not in record]
+    missing = [member for member in REQUIRED if member not in record and not _other_image_format(record, member)]
     if missing:
         return [f"missing {', '.join(missing)}"]
     problems = []
     key = record.get("__key__", "")
     if sanitize_key(key) != key:
         problems.append("key has characters outside [A-Za-z0-9_-]")
-    image1, image2, meta = record["image1.png"], record["image2.png"], record["meta.json"]
+    image1, image2, meta = image_member(record, "image1"), image_member(record, "image2"), record["meta.json"]
     if image1.ndim != 3 or image1.shape[2] != 3 or image1.dtype != np.uint8:
         problems.append(f"image1 is not 8-bit RGB (shape {image1.shape})")
     if image2.shape != image1.shape:

@@ -83,7 +83,7 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
         for index, (pair, view1, view2) in enumerate(rendered):
             sample = pair_sample(params, unit, block["first"] + index, annotation, pair, view1, view2,
                                  {"exposure": exposure, "scene_fixes": fixes.summary})
-            records.append(sample.encode())
+            records.append(sample.encode(params.get("codec")))
     counters = {"pairs": len(records), **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
 

@@ -52,7 +52,7 @@ def colmap_unit(params: dict, unit: int):
     for pair in result.pairs:
         # Frames are resampled when decoded, so the sample keeps them as they are.
         sample = make_sample(sequence, pair, result.cache, dict(params, size=None))
-        records.append(dataclasses.replace(sample, metric_scale=False, generator=generator).encode())
+        records.append(dataclasses.replace(sample, metric_scale=False, generator=generator).encode(params.get("codec")))
     counters["samples"] += len(records)
     counters["frames decoded"] = result.cache.decodes
     return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,

@@ -88,7 +88,7 @@ def import_unit(params: dict, unit: int):
         middle = time.perf_counter()
         for sample in samples:
             sample.generator = sample.generator or {"pairs": params["pairs"], "size": params["size"]}
-            records.append(sample.encode())
+            records.append(sample.encode(params.get("codec")))
         counters["samples"] += len(samples)
         counters["samples without motion"] += sum(not s.motion_known for s in samples)
         decode += middle - began

@@ -46,7 +46,7 @@ def select_unit(params: dict, unit: int):
     counters[f"offset {selection.offset:03d}"] += 1
     counters["pairs"] += 1
     chosen = time.perf_counter()
-    return UnitResult([sample.encode()], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
+    return UnitResult([sample.encode(params.get("codec"))], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
 
 
 def offset_summary(counters: dict) -> str:

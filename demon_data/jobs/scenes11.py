@@ -71,7 +71,7 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
     with timed(timings, "encode"):
         for index, pair in enumerate(pairs):
             sample = pair_sample(params, unit, index, scene, pair, views[2 * index], views[2 * index + 1])
-            records.append(sample.encode())
+            records.append(sample.encode(params.get("codec")))
     counters = {"pairs": len(records), "scenes": 1, **skipped,
                 **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)

@@ -51,7 +51,7 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
         started = time.perf_counter()
         sample = _render_pair(scene, pose, k, size, params, unit, pair)
         rendered = time.perf_counter()
-        result.records.append(sample.encode())
+        result.records.append(sample.encode(params.get("codec")))
         result.add_time("raycast", rendered - started)
         result.add_time("encode", time.perf_counter() - rendered)
         result.count("pairs")

@@ -103,7 +103,7 @@ def filter_unit(params: dict, unit: int):
             counters["duplicate pairs dropped"] += 1
             continue
         keys.add(sample.key)
-        records.append(sample.encode())
+        records.append(sample.encode(params.get("codec")))
     counters["samples"] += len(records)
     counters["frames decoded"] = result.cache.decodes
     return UnitResult(records, dict(counters), {

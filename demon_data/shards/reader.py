@@ -15,11 +15,11 @@ import webdataset as wds
 
 from .. import codecs
 from ..errors import InputError
-from ..sample import PairSample
+from ..sample import IMAGE_EXTENSIONS, PairSample
 from .manifest import MANIFEST, read_manifest
 
 _DECODERS = {
-    "png": codecs.decode_png,
+    **{extension: codecs.decode_image for extension in IMAGE_EXTENSIONS},
     "json": codecs.decode_json,
 }
 

@@ -1,0 +1,122 @@
+"""--codec choices: exact round trips for the lossless ones, bounded error for demon-h5-like, shards
+any reader decodes (ours and plain webdataset), the codec in the manifest and the resume key."""
+
+import json
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import webdataset as wds
+
+from conftest import run_cli
+from demon_data import codecs
+from demon_data.shards.reader import iter_pair_samples, resolve_shards
+from demon_data.shards.writer import write_shard
+
+LOSSLESS = [name for name, codec in codecs.CODECS.items() if codec.lossless]
+REAL_TUM = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum" / "rgbd_dataset_freiburg1_rpy"
+
+
+def _round_trip(samples, codec: str, directory: Path) -> list:
+    directory.mkdir()
+    write_shard(directory / "x-000000.tar", [sample.encode(codec) for sample in samples])
+    return list(iter_pair_samples(str(directory / "*.tar")))
+
+
+def _special_depth(shape) -> np.ndarray:
+    """Depth with every kind of value a sample holds: unknown, sky, near, far, sub-millimetre steps."""
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.3, 80.0, shape).astype(np.float32)
+    depth[0, :5] = [0.0, np.inf, 1e-3, 9e4, np.float32(1.0) + np.float32(2 ** -20)]
+    return depth
+
+
+def test_every_codec_is_documented_and_the_default_is_lossless():
+    assert codecs.CODECS[codecs.DEFAULT_CODEC].lossless
+    assert {"png", "webp", "demon-h5-like"} <= set(codecs.CODECS) and "webp" in LOSSLESS
+    assert not codecs.CODECS["demon-h5-like"].lossless
+    assert all(codec.summary for codec in codecs.CODECS.values())
+
+
+@pytest.mark.parametrize("codec", LOSSLESS)
+def test_lossless_codecs_round_trip_every_member_bit_for_bit(tiny_synth, tmp_path, codec):
+    samples = list(iter_pair_samples(str(tiny_synth)))
+    samples[0].depth1 = _special_depth(samples[0].depth1.shape)
+    for ours, back in zip(samples, _round_trip(samples, codec, tmp_path / codec)):
+        for name in ("image1", "image2", "depth1", "depth2", "normals1"):
+            original, decoded = getattr(ours, name), getattr(back, name)
+            assert decoded.dtype == original.dtype and decoded.shape == original.shape, name
+            assert np.array_equal(decoded, original, equal_nan=True), f"{codec}: {name} changed"
+        assert back.meta() == ours.meta()
+
+
+def test_demon_h5_like_errors_are_bounded(tiny_synth, tmp_path):
+    samples = list(iter_pair_samples(str(tiny_synth)))
+    samples[0].depth1 = _special_depth(samples[0].depth1.shape)
+    for ours, back in zip(samples, _round_trip(samples, "demon-h5-like", tmp_path / "lossy")):
+        for name in ("image1", "image2"):
+            difference = getattr(back, name).astype(float) - getattr(ours, name)
+            psnr = 10 * np.log10(255 ** 2 / np.mean(difference ** 2))
+            assert psnr > 24, name  # WebP quality 90 on 64 x 48 textures (about 36 dB at 256 x 192: README)
+        for name in ("depth1", "depth2"):
+            original, decoded = getattr(ours, name), getattr(back, name)
+            assert decoded.dtype == np.float32
+            assert np.array_equal(np.isinf(decoded), np.isinf(original))  # sky stays sky
+            assert np.array_equal(decoded == 0, original == 0)            # unknown stays unknown
+            normal = np.isfinite(original) & (original >= 2 ** -14) & (original <= 65504)
+            relative = np.abs(decoded[normal] - original[normal]) / original[normal]
+            assert relative.max() <= 2 ** -11  # float16 rounding: half a unit in the last place
+            far = np.isfinite(original) & (original > 65504)
+            assert np.all(decoded[far] == 65504)  # clipped to float16's largest value, not turned into sky
+        assert np.abs(back.normals1 - ours.normals1).max() <= 2 ** -11
+        assert back.meta() == ours.meta()  # K, motion, scores: exact in every codec
+
+
+@pytest.mark.skipif(not REAL_TUM.is_dir(), reason="needs the real TUM frames in ../shared/realdata")
+def test_lossless_webp_is_exact_on_real_frames_and_depth(tmp_path):
+    """Real images (noise, blur) and real Kinect depth (quantised to 1/5000 m, holes)."""
+    from PIL import Image
+
+    from demon_data.sample import PairSample
+
+    rgb = sorted((REAL_TUM / "rgb").glob("*.png"))[:2]
+    depth = sorted((REAL_TUM / "depth").glob("*.png"))[:1]
+    images = [np.asarray(Image.open(path).convert("RGB")) for path in rgb]
+    metres = np.asarray(Image.open(depth[0])).astype(np.float32) / 5000
+    sample = PairSample(images[0], images[1], metres, np.eye(3), np.eye(3), np.zeros(3), "tum", "rpy", ("0", "1"))
+    back = _round_trip([sample], "webp", tmp_path / "real")[0]
+    assert np.array_equal(back.image1, images[0]) and np.array_equal(back.image2, images[1])
+    assert np.array_equal(back.depth1, metres) and (metres == 0).any()
+
+
+def test_plain_webdataset_decodes_webp_members(tiny_synth, tmp_path):
+    samples = list(iter_pair_samples(str(tiny_synth)))
+    _round_trip(samples, "webp", tmp_path / "webp")
+    records = list(wds.WebDataset(resolve_shards(str(tmp_path / "webp" / "*.tar")), shardshuffle=False).decode("rgb8"))
+    assert [record["__key__"] for record in records] == [sample.key for sample in samples]
+    for record, sample in zip(records, samples):
+        assert np.array_equal(record["image1.webp"], sample.image1)
+        assert np.array_equal(record["image2.webp"], sample.image2)
+        assert record["meta.json"] == json.loads(json.dumps(sample.meta()))
+
+
+def test_the_manifest_records_the_codec_and_a_rerun_with_another_codec_is_refused(tmp_path, capsys):
+    argv = ["synth", "--n", 4, "--size", "64x48", "--pairs-per-scene", 2, "--samples-per-shard", 2, "--workers", 0,
+            "--quiet", "--seed", 3]
+    assert run_cli(*argv, "--codec", "webp", "--out", tmp_path / "a") == 0
+    assert run_cli(*argv, "--codec", "webp", "--out", tmp_path / "b") == 0
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert manifest["codec"] == "webp" and manifest["job"]["params"]["codec"] == "webp"
+    with tarfile.open(next((tmp_path / "a").glob("*.tar"))) as tar:
+        extensions = sorted({name.split(".", 1)[1] for name in tar.getnames()})
+    assert extensions == ["depth1.exr", "image1.webp", "image2.webp", "meta.json"]
+    shards = sorted((tmp_path / "a").glob("*.tar"))
+    assert [path.read_bytes() for path in shards] == [(tmp_path / "b" / path.name).read_bytes() for path in shards]
+    assert run_cli("verify", tmp_path / "a", "--quiet") == 0
+    capsys.readouterr()
+    assert run_cli(*argv, "--out", tmp_path / "a") == 2  # the default codec: other bytes, so another job
+    assert "different job" in capsys.readouterr().err
+    assert run_cli(*argv, "--out", tmp_path / "default") == 0
+    default = json.loads((tmp_path / "default" / "manifest.json").read_text())
+    assert default["codec"] == "png" and "codec" not in default["job"]["params"]  # older directories still resume

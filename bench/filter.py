@@ -18,8 +18,25 @@ of 0.2 degrees and 5 mm), for the recorded poses ("clean") and for view 2's pose
 gain correction, and the threshold halfway between the clean 98th and the 3-degree 2nd
 percentiles.
 
-Run: ``.venv/bin/python bench/filter.py [--frames 60]`` and
-``.venv/bin/python bench/filter.py --photo-study``.
+Pose study (``--pose-study``): the measurements behind the ``paper`` preset's photometric
+pose check. Candidates (window 30, every frame a reference) that pass the geometric criteria
+(baseline >= 5 cm, visibility >= 50 %) on the real TUM frames (``--real``, default
+``../shared/realdata/tum``; skipped when absent) and on synthetic video with real-sensor
+effects (as in the photo study, 320 x 240), with the stored pose ("correct") and with view 2
+turned about its own centre by 1, 2 and 4 degrees about a random axis. Criteria compared:
+the absolute photo-consistency error (gain-corrected) at 0.045 and 0.07; whether the stored
+pose is a local minimum of that error (against turns of 0.5 degrees about each axis); the
+pose check aligning the rotation (3 parameters, the default) and all six parameters (its
+rotation, and the image displacement it causes). The real sequence is cut into halves
+(reference frames before / after the middle): the threshold is chosen on one half
+(halfway between the correct pairs' 95th and the 2-degree pairs' 5th percentile) and the
+keep / reject rates are reported on both. Then the engine's speed on the real frames at
+640 x 480, one core: candidates per second (wall and process time) with the pose check
+and, in the same run, with the absolute criterion.
+
+Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
+``.venv/bin/python bench/filter.py --photo-study`` and
+``.venv/bin/python bench/filter.py --pose-study``.
 """
 
 from __future__ import annotations
@@ -37,10 +54,10 @@ import numpy as np
 import torch
 
 from demon_data import geometry
-from demon_data.pairs import criteria
+from demon_data.pairs import alignment, criteria
 from demon_data.pairs.engine import SequenceFilter
-from demon_data.pairs.presets import settings_for
-from demon_data.sources import sun3d
+from demon_data.pairs.presets import OFF, POSE_CORRECTION_DEFAULT, settings_for
+from demon_data.sources import sun3d, tum
 from demon_data.synth import video as synthetic
 
 SIZE = (640, 480)
@@ -52,7 +69,8 @@ def make_video(root: str, name: str, frames: int, seed: int, size=SIZE):
 
 
 def straightforward(sequence, settings, candidates):
-    """Every candidate: decode both frames from disk, compute every criterion (B = 1)."""
+    """Every candidate: decode both frames from disk, compute every criterion (B = 1), the
+    photo-consistency error and the pose check included."""
     K = torch.as_tensor(sequence.K, dtype=torch.float32)[None]
     for i, j in candidates:
         (image1, depth1), (image2, depth2) = (sequence.load(sequence.frames[k]) for k in (i, j))
@@ -62,10 +80,12 @@ def straightforward(sequence, settings, candidates):
         d1 = torch.from_numpy(depth1)[None]
         im1 = torch.from_numpy(image1).permute(2, 0, 1)[None].float() / 255
         im2 = torch.from_numpy(image2).permute(2, 0, 1)[None].float() / 255
+        reference = alignment.Reference(alignment.grey(im1)[0], d1[0], K[0])
         scores = (criteria.baseline(t12), criteria.optical_axis_angle_deg(R12),
                   criteria.valid_depth_fraction(d1), criteria.visibility(d1, K, R12, t12, depth2.shape),
-                  criteria.photo_consistency(im1, im2, d1, K, R12, t12))
-        _ = [bool(s <= settings.max_photo_error) for s in scores[-1:]]
+                  criteria.photo_consistency(im1, im2, d1, K, R12, t12),
+                  criteria.pose_correction(reference, alignment.grey(im2), R12, t12, torch.from_numpy(depth2)[None]))
+        _ = [bool(s <= settings.max_pose_correction) for s in scores[-1:]]
 
 
 def engine_rates(sequence, baseline_candidates: int):
@@ -195,16 +215,212 @@ def photo_study(args):
               + ", ".join(f"{name} {100 * fraction:.1f}%" for name, fraction in kept.items()))
 
 
+# -- pose-check study -------------------------------------------------------------------------------
+
+ERRORS = (0, 1, 2, 4)  # injected rotation errors, degrees (0: the stored pose)
+TURN = 0.5  # degrees of the local-minimum test's turns
+
+
+def turned(R12, t12, degrees, rng):
+    """The motion with view 2 turned about its own centre by ``degrees`` about a random axis."""
+    if degrees == 0:
+        return R12, t12
+    axis = rng.normal(size=3)
+    turn = geometry.angle_axis_to_matrix(torch.as_tensor(axis / np.linalg.norm(axis) * np.radians(degrees)))
+    turn = turn.to(R12.dtype)
+    return turn @ R12, (turn @ t12[..., None])[..., 0]
+
+
+def geometric_candidates(sequence, views, window=30, stride=1):
+    """``(i, j)`` within ``window`` frames that pass baseline >= 5 cm and visibility >= 50 %."""
+    K = torch.as_tensor(sequence.K, dtype=torch.float32)[None]
+    found = []
+    for i in sequence.usable[::stride]:
+        for j in sequence.usable:
+            if not 1 <= j - i <= window:
+                continue
+            R12, t12 = views.motion(i, j)
+            if float(criteria.baseline(t12)) < 0.05:
+                continue
+            depth1, K1 = criteria.subgrid(views.depth(i)[None], K, 3)
+            if float(criteria.visibility(depth1, K1, R12, t12, views.depth(i).shape, K)) >= 0.5:
+                found.append((i, j))
+    return found
+
+
+class _Views:
+    """Decoded frames of a sequence as tensors (image [3, H, W] on [0, 1], depth [H, W])."""
+
+    def __init__(self, sequence):
+        self.sequence, self.items = sequence, {}
+
+    def get(self, i):
+        if i not in self.items:
+            image, depth = self.sequence.load(self.sequence.frames[i])
+            self.items[i] = (torch.from_numpy(image).permute(2, 0, 1).float() / 255, torch.from_numpy(depth))
+        return self.items[i]
+
+    def depth(self, i):
+        return self.get(i)[1]
+
+    def motion(self, i, j):
+        f1, f2 = self.sequence.frames[i], self.sequence.frames[j]
+        R12, t12 = criteria.motion(*(torch.as_tensor(a)[None] for a in (f1.R, f1.t, f2.R, f2.t)))
+        return R12.float(), t12.float()
+
+
+def pair_criteria(image1, depth1, image2, depth2, K, R12, t12) -> dict[str, float]:
+    """Every compared criterion's score of one pair (tensors of batch 1, full size)."""
+    K = K.float()
+    sub_depth, K1 = criteria.subgrid(depth1, K, 3)
+    sub_image = criteria.subgrid(image1, K, 3)[0]
+
+    def photo(R, t):
+        return float(criteria.photo_consistency(sub_image, image2, sub_depth, K1, R, t, True, K))
+
+    error = photo(R12, t12)
+    turns = [geometry.angle_axis_to_matrix(torch.as_tensor(v * np.radians(TURN))).float()[None]
+             for v in np.vstack([np.eye(3), -np.eye(3)])]
+    around = min(photo(turn @ R12, (turn @ t12[..., None])[..., 0]) for turn in turns)
+    grey1, grey2 = alignment.grey(image1)[0], alignment.grey(image2)
+    reference = alignment.Reference(grey1, depth1[0], K[0])
+    rotation = alignment.photometric_correction(reference, grey2, R12, t12, depth2)
+    six = alignment.photometric_correction(reference, grey2, R12, t12, depth2, degrees_of_freedom=6)
+    return {"photo error": error, "local minimum": error - around,
+            "pose check, rotation (deg)": float(rotation["rotation_deg"]),
+            "6-parameter check, rotation (deg)": float(six["rotation_deg"]),
+            "6-parameter check, displacement (deg)": float(six["displacement_deg"])}
+
+
+def study_pairs(sequence, candidates, rng) -> list[dict]:
+    """Scores of every candidate under every injected error: ``{"i", "error", criterion: score}``."""
+    views, rows = _Views(sequence), []
+    K = torch.as_tensor(sequence.K, dtype=torch.float32)[None]
+    for i, j in candidates:
+        (image1, depth1), (image2, depth2) = views.get(i), views.get(j)
+        R12, t12 = views.motion(i, j)
+        for degrees in ERRORS:
+            R, t = turned(R12, t12, degrees, rng)
+            scores = pair_criteria(image1[None], depth1[None], image2[None], depth2[None], K, R, t)
+            rows.append({"i": i, "error": degrees, **scores})
+    return rows
+
+
+#: How each criterion rejects: (name, score key, threshold or None to calibrate).
+RULES = (("absolute photo error <= 0.045", "photo error", 0.045),
+         ("absolute photo error <= 0.07", "photo error", 0.07),
+         ("stored pose a local minimum", "local minimum", 0.0),
+         ("6-parameter check, rotation", "6-parameter check, rotation (deg)", None),
+         ("6-parameter check, displacement", "6-parameter check, displacement (deg)", None),
+         ("pose check (rotation)", "pose check, rotation (deg)", None))
+
+
+def calibrated(rows, key) -> float:
+    """Halfway between the correct pairs' 95th and the 2-degree pairs' 5th percentile, 0.1 deg."""
+    correct = [r[key] for r in rows if r["error"] == 0]
+    wrong = [r[key] for r in rows if r["error"] == 2]
+    return round(0.5 * (np.nanpercentile(correct, 95) + np.nanpercentile(wrong, 5)), 1)
+
+
+def rates(rows, key, threshold) -> str:
+    cells = []
+    for degrees in ERRORS:
+        values = np.array([r[key] for r in rows if r["error"] == degrees])
+        kept = np.mean(values <= threshold)  # NaN is never kept
+        cells.append(f"{100 * (kept if degrees == 0 else 1 - kept):5.1f}")
+    return " ".join(f"{c:>8}" for c in cells)
+
+
+def print_table(title, rows, thresholds):
+    correct = sum(r["error"] == 0 for r in rows)
+    print(f"\n{title}: {correct} correct pairs, each also with 1, 2, 4 deg errors")
+    print(f"{'criterion':<36} {'limit':>6} {'kept 0':>8} {'rej 1':>8} {'rej 2':>8} {'rej 4':>8}  (%)")
+    for name, key, threshold in RULES:
+        limit = thresholds.get(key, threshold)
+        if limit is not None:
+            print(f"{name:<36} {limit:>6.3g} {rates(rows, key, limit)}")
+
+
+def engine_speed(sequence, repeats=1):
+    """Candidates per second (wall, and per process-CPU second) of the engine, one core."""
+    out = []
+    for label, settings in (("pose check (paper)", settings_for("paper")),
+                            ("absolute photo error 0.045", settings_for("paper", max_pose_correction=OFF,
+                                                                        max_photo_error=0.045)),
+                            ("pose check, every candidate measured", settings_for("paper", max_partners=10 ** 9))):
+        wall = cpu = 0.0
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            result = SequenceFilter(sequence, settings, np.random.SeedSequence(0)).run()
+            wall, cpu = wall + time.perf_counter() - t0, cpu + time.process_time() - c0
+        c = result.counters
+        out.append((label, repeats * c["candidates"] / wall, repeats * c["candidates"] / cpu,
+                    c["measured: images"], len(result.pairs)))
+    print(f"\nengine on the real frames, 640x480, one core: {out[0][3]} image-stage candidates (paper)")
+    print(f"{'criterion':<40} {'cand/s':>8} {'cand/CPU-s':>11} {'image stage':>12} {'kept':>5}")
+    for label, rate, cpu_rate, images, kept in out:
+        print(f"{label:<40} {rate:>8.1f} {cpu_rate:>11.1f} {images:>12} {kept:>5}")
+
+
+def pose_study(args):
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(11)
+    real = os.path.join(args.real, "rgbd_dataset_freiburg1_rpy")
+    if os.path.isdir(real):
+        sequence = tum.read_sequence(args.real, "rgbd_dataset_freiburg1_rpy")
+        candidates = geometric_candidates(sequence, _Views(sequence))
+        rows = study_pairs(sequence, candidates, rng)
+        middle = len(sequence.frames) // 2
+        halves = {"first half": [r for r in rows if r["i"] < middle],
+                  "second half": [r for r in rows if r["i"] >= middle]}
+        for name, part in halves.items():
+            other = "second half" if name == "first half" else "first half"
+            thresholds = {key: calibrated(part, key) for _, key, limit in RULES if limit is None}
+            print_table(f"real TUM fr1/rpy, limits chosen on the {name}, rates on the {name}", part, thresholds)
+            print_table(f"  same limits, rates on the {other}", halves[other], thresholds)
+        default = {"pose check, rotation (deg)": POSE_CORRECTION_DEFAULT}
+        for name, part in halves.items():
+            print_table(f"real TUM fr1/rpy, {name}, the paper preset's limit", part, default)
+        print_table("real TUM fr1/rpy, all pairs, the paper preset's limit", rows, default)
+        engine_speed(sequence)
+    else:
+        print(f"{real}: absent, real-data tables skipped")
+    size = (320, 240)
+    synthetic_rows = []
+    for seed in range(args.videos):
+        K, images, depths, R_true, t_true = synthetic.video_with_faults(args.frames, size, seed=seed)
+        images, depths, R, t = _degrade(images, depths, R_true, t_true, rng)
+        with tempfile.TemporaryDirectory() as root:
+            sun3d.write_sequence(root, "synthetic/video", images, depths, K, R, t)
+            sequence = sun3d.read_sequence(root, "synthetic/video")
+            candidates = geometric_candidates(sequence, _Views(sequence), stride=5)
+            synthetic_rows += study_pairs(sequence, candidates, rng)
+    thresholds = {key: calibrated(synthetic_rows, key) for _, key, limit in RULES if limit is None}
+    print_table(f"synthetic video with sensor effects ({args.videos} x {args.frames} frames, {size[0]}x{size[1]}), "
+                "limits chosen on it", synthetic_rows, thresholds)
+    print_table("synthetic, the paper preset's limit", synthetic_rows,
+                {"pose check, rotation (deg)": POSE_CORRECTION_DEFAULT})
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--photo-study", action="store_true", help="measure the photo-consistency distributions")
+    parser.add_argument("--pose-study", action="store_true", help="measure the pose-check criteria on real and "
+                                                                   "synthetic frames with injected pose errors")
+    parser.add_argument("--real", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "realdata", "tum"),
+                        help="folder holding rgbd_dataset_freiburg1_rpy (default ../shared/realdata/tum)")
     parser.add_argument("--frames", type=int, default=60, help="frames per synthetic video (default 60)")
     parser.add_argument("--videos", type=int, default=3, help="videos in the photo study (default 3)")
     parser.add_argument("--baseline-candidates", type=int, default=40,
                         help="candidates the straightforward filter is timed on (default 40)")
     parser.add_argument("--data", default=None, help="reuse (or create) the benchmark videos here")
     args = parser.parse_args()
-    photo_study(args) if args.photo_study else speed(args)
+    if args.pose_study:
+        pose_study(args)
+    elif args.photo_study:
+        photo_study(args)
+    else:
+        speed(args)
 
 
 if __name__ == "__main__":

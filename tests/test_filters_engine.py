@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from demon_data.pairs.engine import SequenceFilter
-from demon_data.pairs.presets import settings_for
+from demon_data.pairs.presets import OFF, PHOTO_ERROR_DEFAULT, settings_for
 from demon_data.sources import sun3d
 from demon_data.synth import video as synthetic
 
@@ -51,24 +51,38 @@ def test_paper_preset_rejects_each_fault_for_its_reason(video):
         if AWAY in (i, j):
             assert reason == "visibility", (i, j)
         elif PERTURBED in (i, j):
-            assert reason in ("photo consistency", "visibility"), (i, j, reason)
-        elif i == WRONG_DEPTH and baseline >= 0.1:
-            # A wrong depth map barely moves the warp at the smallest baselines.
-            assert reason in ("photo consistency", "visibility"), (i, j, reason)
+            assert reason in ("pose correction", "visibility"), (i, j, reason)
+        elif i == WRONG_DEPTH and baseline >= 0.45:
+            # A wrong depth map is a parallax error that a rotation partly absorbs at short
+            # baselines; the depth-consistency criterion catches it there (below).
+            assert reason in ("pose correction", "visibility"), (i, j, reason)
     clean = [reason for (i, j), reason in decisions.items()
              if not {i, j} & {PERTURBED, WRONG_DEPTH, AWAY} and 0.05 <= np.linalg.norm(centres[i] - centres[j]) <= 0.3]
     assert clean.count("kept") >= 0.9 * len(clean)
     kept = [(p.i, p.j) for p in result.pairs]
-    assert all(PERTURBED not in pair and AWAY not in pair and pair[0] != WRONG_DEPTH for pair in kept)
-    # The perturbation is caught by photo-consistency, not by anything cheaper.
+    assert all(PERTURBED not in pair and AWAY not in pair for pair in kept)
+    # The perturbation is caught by the pose check, not by anything cheaper.
+    checked = [pair for pair, reason in decisions.items() if reason == "pose correction"]
+    assert sum(PERTURBED in pair for pair in checked) >= 20
+    # Every frame was decoded once although many candidates share it.
+    assert result.cache.decodes == len(sequence.usable)
+    limit = settings_for("paper").max_pose_correction
+    for pair in result.pairs:
+        assert pair.scores["baseline"] >= 0.05 and pair.scores["visibility"] >= 0.5
+        assert pair.scores["pose_correction"] <= limit and pair.scores["photo_error"] < 0.1
+    # With two-way depth consistency added, the wrong depth map goes at every baseline.
+    decisions, _ = _decisions(sequence, depth_ratio=0.9)
+    wrong = [reason for (i, j), reason in decisions.items() if i == WRONG_DEPTH and reason != "baseline"]
+    assert wrong and "kept" not in wrong
+
+
+def test_old_absolute_photo_criterion_is_an_option(video):
+    sequence, R, t = video
+    decisions, _ = _decisions(sequence, max_pose_correction=OFF, max_photo_error=PHOTO_ERROR_DEFAULT)
     photo = [pair for pair, reason in decisions.items() if reason == "photo consistency"]
     assert sum(PERTURBED in pair for pair in photo) >= 20
     assert sum(pair[0] == WRONG_DEPTH for pair in photo) >= 10
-    # Every frame was decoded once although many candidates share it.
-    assert result.cache.decodes == len(sequence.usable)
-    for pair in result.pairs:
-        assert pair.scores["baseline"] >= 0.05 and pair.scores["visibility"] >= 0.5
-        assert pair.scores["photo_error"] <= settings_for("paper").max_photo_error
+    assert "pose correction" not in decisions.values()
 
 
 def test_scores_match_an_independent_computation(video):

@@ -75,7 +75,7 @@ def run(args) -> int:
     from demon_data.errors import InputError
     from demon_data.jobs import colmap as colmap_job
     from demon_data.jobs.video import rejection_table
-    from demon_data.pairs.presets import settings_for
+    from demon_data.pairs.presets import OFF, PHOTO_ERROR_DEFAULT, settings_for
     from demon_data.sources import colmap
 
     for flag, folder in (("--model", args.model), ("--images", args.images), ("--depth", args.depth)):
@@ -98,7 +98,8 @@ def run(args) -> int:
     valid = MIN_VALID_DEPTH if args.min_valid_depth is None else args.min_valid_depth
     settings = settings_for("paper", window=window, stride=1 if args.stride is None else args.stride,
                             max_partners=args.max_partners, min_baseline=min_baseline, min_valid_depth=valid,
-                            min_visibility=args.min_visibility, max_photo_error=args.max_photo_error)
+                            min_visibility=args.min_visibility, max_pose_correction=OFF,
+                            max_photo_error=PHOTO_ERROR_DEFAULT if args.max_photo_error is None else args.max_photo_error)
     scene = args.scene or scene_name(args.model)
     params = {"model": os.path.abspath(args.model), "images": os.path.abspath(args.images),
               "depth": os.path.abspath(args.depth), "depth_type": args.depth_type, "scene": scene,

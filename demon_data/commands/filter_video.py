@@ -44,7 +44,7 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--test-pairs", type=common.count, default=80, metavar="N",
                         help="pairs in a --split test set, spread evenly over its sequences (default 80)")
     parser.add_argument("--preset", choices=tuple(PRESETS), default="paper",
-                        help="paper (default): baseline, visibility, photo-consistency; released-code: the "
+                        help="paper (default): baseline, visibility, photometric pose check; released-code: the "
                              "authors' SUN3D script (sharp frames, depth consistency, baseline bins, groups)")
     parser.add_argument("--strict", action="store_true",
                         help="stop with an error at the first bad file instead of counting and skipping it")

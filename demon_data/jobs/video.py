@@ -187,7 +187,8 @@ def rejection_table(counters: dict) -> str:
                    ("frames decoded",))
     rows += [("candidates tested", counters.get("candidates", 0)),
              ("  through the depth stage", counters.get("measured: depth", 0)),
-             ("  through the image stage", counters.get("measured: images", 0))]
+             ("  through the image stage", counters.get("measured: images", 0)),
+             ("  through the pose check", counters.get("measured: pose check", 0))]
     rows += sorted(((k, v) for k, v in counters.items() if k.startswith("rejected: ")),
                    key=lambda kv: -kv[1])
     rows += [("pairs kept", counters.get("pairs kept", 0)), ("samples written", counters.get("samples", 0))]

@@ -90,6 +90,20 @@ def photo_consistency(image1, image2, depth1, K1, R12, t12, gain_correction=Fals
                                             gain_correction=gain_correction, flow=flow)
 
 
+def pose_correction(reference, image2, R12, t12, depth2=None) -> torch.Tensor:
+    """Photometric pose check ``[B]``, degrees: the rotation by which a few Gauss-Newton steps
+    of direct alignment of image 2 to the reference view correct the stored relative pose
+    (:mod:`demon_data.pairs.alignment`; NaN where nothing could be aligned).
+
+    ``reference``: :class:`~demon_data.pairs.alignment.Reference` of view 1; ``image2``
+    ``[B, H, W]`` grey on [0, 1]; ``depth2`` ``[B, H, W]`` leaves out view-1 points hidden in
+    view 2.
+    """
+    from demon_data.pairs import alignment
+
+    return alignment.photometric_correction(reference, image2, R12, t12, depth2)["rotation_deg"]
+
+
 def depth_consistency_two_way(views1, views2, R12, t12, ratio=0.9) -> dict[str, torch.Tensor]:
     """The released code's depth check in both directions.
 

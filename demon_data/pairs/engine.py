@@ -3,7 +3,7 @@
 For each reference frame the candidates go through the stages in order of cost, each on
 the survivors of the one before: pose only (baseline, optical-axis angle, all candidates of
 a reference at once), then depth only (valid depth, visibility, two-way depth consistency),
-then the images (photo-consistency). A candidate is counted under the first criterion it
+then the images (photo-consistency error, then the photometric pose check). A candidate is counted under the first criterion it
 fails (``rejected: <criterion>``). Frames are decoded through a bounded cache, so each is
 read once however many candidates use it, and depth-stage and image-stage tensors are
 batched over ``batch`` candidates.
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from demon_data.errors import InputError
-from demon_data.pairs import criteria
+from demon_data.pairs import alignment, criteria
 from demon_data.pairs.presets import FilterSettings
 from demon_data.sources.frames import FrameCache, FrameError, Sequence
 
@@ -94,6 +94,7 @@ class SequenceFilter:
         capacity = cache_frames or 2 * (settings.window or 32) + 8
         self.views = _Views(sequence, capacity, device, self.counters, strict)
         self.K = torch.as_tensor(sequence.K, dtype=torch.float32, device=device)
+        self._aligned_reference: tuple[int, alignment.Reference] | None = None
         self.usable = self._usable_frames(strict)
         poses = [(f.R, f.t) for f in sequence.frames]
         self.R = torch.as_tensor(np.array([p[0] if p[0] is not None else np.eye(3) for p in poses]))
@@ -181,7 +182,7 @@ class SequenceFilter:
         tests = []
         self.counters["measured: depth"] += n
         flow = None
-        if s.min_visibility is not None or s.max_photo_error is not None:
+        if s.min_visibility is not None or s.max_photo_error is not None or s.max_pose_correction is not None:
             flow = criteria.flow(depth1, K1, R12, t12, K)
         if s.min_visibility is not None:
             vis = criteria.visibility(depth1, K1, R12, t12, tuple(ref[3].shape), K, flow)
@@ -199,11 +200,13 @@ class SequenceFilter:
             scores.update({name: v.tolist() for name, v in dc.items()})
             tests.append(("depth consistency", ok))
         self._first_failures(failed, tests)
-        if s.max_photo_error is not None:
-            self._photo(ref, others, depth1, K1, K, R12, t12, flow, failed, scores)
+        if s.max_photo_error is not None or s.max_pose_correction is not None:
+            self._images(i, ref, others, depth1, K1, K, R12, t12, flow, failed, scores)
         return [failed[k] or {name: v[k] for name, v in scores.items()} for k in range(n)]
 
-    def _photo(self, ref, others, depth1, K1, K, R12, t12, flow, failed, scores):
+    def _images(self, i, ref, others, depth1, K1, K, R12, t12, flow, failed, scores):
+        """Image stage: the photo-consistency error (a score always, a criterion when its
+        threshold is set), then the photometric pose check on the survivors."""
         s = self.settings
         alive = [k for k in range(len(others)) if failed[k] is None]
         error = [float("nan")] * len(others)
@@ -216,9 +219,36 @@ class SequenceFilter:
                                                 t12[alive], s.gain_correction, K[alive], flow[alive])
             for k, value in zip(alive, values.tolist()):
                 error[k] = value
-                if not value <= s.max_photo_error:  # NaN fails too
+                if s.max_photo_error is not None and not value <= s.max_photo_error:  # NaN fails too
                     failed[k] = "photo consistency"
+            if s.max_pose_correction is not None:
+                self._pose_check(i, ref, others, image2, R12, t12, alive, failed, scores)
         scores["photo_error"] = error
+
+    def _pose_check(self, i, ref, others, image2, R12, t12, alive, failed, scores):
+        """Reject candidates whose pose photometric alignment corrects by more than the limit."""
+        s = self.settings
+        position = {k: n for n, k in enumerate(alive)}
+        alive = [k for k in alive if failed[k] is None]
+        correction = [float("nan")] * len(others)
+        self.counters["measured: pose check"] += len(alive)
+        if alive:
+            rows = torch.as_tensor([position[k] for k in alive])
+            depth2 = torch.stack([others[k][3] for k in alive])
+            result = criteria.pose_correction(self._reference(i, ref), alignment.grey(image2[rows]),
+                                              R12[alive], t12[alive], depth2)
+            for k, value in zip(alive, result.tolist()):
+                correction[k] = value
+                if not value <= s.max_pose_correction:  # NaN (nothing to align on) fails too
+                    failed[k] = "pose correction"
+        scores["pose_correction"] = correction
+
+    def _reference(self, i, ref) -> alignment.Reference:
+        """View ``i`` prepared for the pose check, once for all its candidates."""
+        if self._aligned_reference is None or self._aligned_reference[0] != i:
+            image1 = alignment.grey(ref[2][None].float().div_(255.0))[0]
+            self._aligned_reference = (i, alignment.Reference(image1, ref[3], self.K))
+        return self._aligned_reference[1]
 
     @staticmethod
     def _first_failures(failed, tests):

@@ -80,6 +80,10 @@ def count_or_off(text: str):
 #: 49 %, 87 %, 97.6 % and 100 % of the pairs perturbed by 1, 2, 3 and 5 degrees dropped.
 PHOTO_ERROR_DEFAULT = 0.045
 
+#: Photometric pose check: largest rotation, degrees, by which direct alignment may correct a
+#: pair's stored relative pose (``bench/filter.py --pose-study``; README "Pose check").
+POSE_CORRECTION_DEFAULT = 1.3
+
 
 def _option(default, text: str, **limits):
     """A setting that the filter commands offer as an option: its --help text and, beyond the
@@ -119,8 +123,12 @@ class FilterSettings:
     min_depth_consistent: float = _option(0.7, "fraction of the finite depth ratios within the ratio, each way "
                                                "(released-code: 0.7)", maximum=1)
     # image criteria
-    max_photo_error: float | None = _option(PHOTO_ERROR_DEFAULT, "mean |I1 - warped I2| on [0,1] "
-                                                                 f"(paper: {PHOTO_ERROR_DEFAULT})")
+    max_pose_correction: float | None = _option(
+        POSE_CORRECTION_DEFAULT, "degrees by which photometric alignment may correct the stored relative "
+                                 f"rotation (paper: {POSE_CORRECTION_DEFAULT})")
+    max_photo_error: float | None = _option(
+        None, "absolute photo-consistency criterion, mean |I1 - warped I2| on [0,1] (default off; "
+              f"{PHOTO_ERROR_DEFAULT} with --max-pose-correction off was the paper preset before the pose check)")
     gain_correction: bool = _option(True, "fit a gain per pair before the photo-consistency error, for "
                                           "auto-exposure (paper preset: on)")
 
@@ -160,7 +168,7 @@ PRESETS = {
         preset="released-code", window=None, stride=1, max_partners=10, partner_choice="first",
         groups=True, sharpness_window=30, min_baseline=None, baseline_bins=RELEASED_BASELINE_BINS,
         max_axis_angle=70.0, min_valid_depth=0.5, valid_depth_both=True, min_visibility=None,
-        depth_ratio=0.9, max_photo_error=None, gain_correction=False),
+        depth_ratio=0.9, max_photo_error=None, gain_correction=False, max_pose_correction=None),
 }
 
 

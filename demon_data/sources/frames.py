@@ -97,9 +97,12 @@ def checked_pose(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     """``(R on SO(3), t, problem or None, correction)`` of a stored world-to-camera pose.
 
     Rotations within :data:`ORTHONORMAL_TOLERANCE` of orthonormal are projected onto SO(3)
-    and ``t`` is recomputed so that the camera centre stays where it was stored; NaN poses,
-    reflections and matrices further off are problems (the frame is skipped).
+    and ``t`` is recomputed so that the camera centre stays where it was stored; infinite
+    poses (lost tracking), NaN poses, reflections and matrices further off are problems (the
+    frame is skipped).
     """
+    if np.isinf(R).any() or np.isinf(t).any():
+        return R, t, "lost tracking", 0.0  # ScanNet and others write -inf poses where tracking failed
     if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
         return R, t, "pose not finite", 0.0
     if np.abs(R @ R.T - np.eye(3)).max() > ORTHONORMAL_TOLERANCE or np.linalg.det(R) < 0:

@@ -1,0 +1,169 @@
+"""Microsoft 7-Scenes and 3DMatch RGB-D sequences: reader, and a writer of the layout for tests.
+
+Layout (``{root}/{scene}/{seq}/``, e.g. ``chess/seq-01``; 3DMatch's ``7-scenes-chess/seq-01``)::
+
+    frame-000000.color.png (or .jpg)   8-bit colour, 640 x 480
+    frame-000000.depth.png             uint16 millimetres; 0 and 65535 = no measurement
+    frame-000000.pose.txt              4 x 4 camera-to-world, metres
+    camera-intrinsics.txt              3 x 3 K (3DMatch), in the sequence or the scene folder
+
+Intrinsics: the file when present (OpenCV's integer pixel centres: +0.5 px to ours), else
+7-Scenes' published depth-camera values, focal 585 px and principal point (320, 240), the
+centre of a 640 x 480 image (taken as the image centre in our convention).
+
+Registration: 7-Scenes' colour and depth cameras are **not registered** (its authors publish
+no calibration between them). The poses are the depth camera's (KinectFusion tracked the
+depth maps), and the reader uses the depth camera for both images: K above, depth as
+recorded, colour as recorded. On a Kinect v1 the colour camera sits about 2.5 cm beside
+the depth camera with a slightly different field of view, so colour lies a few pixels off
+its depth (about 10 px at 1.5 m), constant within a sequence: fine for pair filtering, an
+error in the training targets. Where registered depth exists (re-rendered depth maps
+stored beside the frames, e.g. ``frame-000000.depth.rendered.png``), ``depth_suffix``
+selects it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import cv2
+import numpy as np
+
+from demon_data.sources.frames import (
+    Frame,
+    Sequence,
+    SequenceError,
+    check_depth,
+    check_image,
+    posed_frame,
+    read_depth_png,
+    world_to_camera,
+)
+
+#: 7-Scenes' depth camera (its documentation): focal length and principal point, pixels.
+DEFAULT_FOCAL = 585.0
+DEFAULT_CENTRE = (320.0, 240.0)
+INVALID_DEPTH = 65535
+INTRINSICS_FILE = "camera-intrinsics.txt"
+FRAME = re.compile(r"^frame-(\d+)\.color\.(png|jpg)$")
+
+
+def frame_ids(seq_dir: str) -> list[tuple[str, str]]:
+    """``(frame stem, colour file)`` of every frame, in frame order."""
+    found = []
+    for name in os.listdir(seq_dir):
+        match = FRAME.match(name)
+        if match:
+            found.append((int(match.group(1)), f"frame-{match.group(1)}", name))
+    return [(stem, name) for _, stem, name in sorted(found)]
+
+
+def read_intrinsics(seq_dir: str) -> np.ndarray:
+    """K in this project's pixel-centre convention (see the module docstring)."""
+    for folder in (seq_dir, os.path.dirname(seq_dir.rstrip("/"))):
+        path = os.path.join(folder, INTRINSICS_FILE)
+        if os.path.isfile(path):
+            try:
+                K = np.loadtxt(path, dtype=np.float64).reshape(3, 3).copy()
+            except (OSError, ValueError) as error:
+                raise SequenceError("intrinsics unreadable", f"{path}: not a 3x3 matrix ({error})")
+            K[0, 2] += 0.5
+            K[1, 2] += 0.5
+            return K
+    return default_intrinsics()
+
+
+def default_intrinsics() -> np.ndarray:
+    """7-Scenes' depth camera, the K of a sequence without an intrinsics file."""
+    return np.array([[DEFAULT_FOCAL, 0, DEFAULT_CENTRE[0]], [0, DEFAULT_FOCAL, DEFAULT_CENTRE[1]], [0, 0, 1]])
+
+
+def read_pose(path: str) -> np.ndarray:
+    """A 4 x 4 camera-to-world file -> the matrix (NaN where unreadable, so the frame is skipped)."""
+    try:
+        values = np.loadtxt(path, dtype=np.float64)
+        return values.reshape(4, 4)
+    except (OSError, ValueError):
+        return np.full((4, 4), np.nan)
+
+
+def read_sequence(root: str, name: str, depth_suffix: str = "depth") -> Sequence:
+    """Read one 7-Scenes / 3DMatch sequence ``{root}/{name}``; raises :class:`SequenceError`."""
+    seq_dir = os.path.join(root, name)
+    if not os.path.isdir(seq_dir):
+        raise SequenceError("no sequence folder", f"{seq_dir}: missing")
+    ids = frame_ids(seq_dir)
+    if not ids:
+        raise SequenceError("no images", f"{seq_dir}: no frame-*.color.png or .jpg")
+    K = read_intrinsics(seq_dir)
+    first = cv2.imread(os.path.join(seq_dir, ids[0][1]), cv2.IMREAD_COLOR)
+    if first is None:
+        raise SequenceError("image unreadable", f"{os.path.join(seq_dir, ids[0][1])}: cannot decode")
+    size = (first.shape[1], first.shape[0])
+    frames = []
+    for index, (stem, colour) in enumerate(ids):
+        pose_path = os.path.join(seq_dir, f"{stem}.pose.txt")
+        R, t = world_to_camera(read_pose(pose_path)[None])
+        frame = posed_frame(Frame(stem, os.path.join(seq_dir, colour),
+                                  os.path.join(seq_dir, f"{stem}.{depth_suffix}.png"), float(index)),
+                            R[0], t[0], pose_path)
+        if not os.path.isfile(pose_path):
+            frame.problem = ("no pose", f"{pose_path}: missing")
+        frames.append(frame)
+    return Sequence("7scenes", name, K, size, frames, load=_Loader(size))
+
+
+class _Loader:
+    """Picklable frame decoder: colour to RGB, millimetre depth PNG to metres."""
+
+    def __init__(self, size):
+        self.size = size
+
+    def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        bgr = check_image(cv2.imread(frame.image_path, cv2.IMREAD_COLOR), self.size, frame.image_path)
+        raw = check_depth(read_depth_png(frame.depth_path), self.size, frame.depth_path)
+        depth = np.where(raw == INVALID_DEPTH, 0, raw).astype(np.float32) / np.float32(1000.0)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth
+
+
+def list_sequences(root: str) -> list[str]:
+    """Every folder up to two levels under ``root`` that holds frame-*.color.* files."""
+    found = []
+    for scene in sorted(os.listdir(root)):
+        scene_dir = os.path.join(root, scene)
+        if not os.path.isdir(scene_dir):
+            continue
+        for seq in sorted(os.listdir(scene_dir)):
+            if os.path.isdir(os.path.join(scene_dir, seq)) and frame_ids(os.path.join(scene_dir, seq)):
+                found.append(f"{scene}/{seq}")
+    return found
+
+
+def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[np.ndarray],
+                   R: np.ndarray, t: np.ndarray, K: np.ndarray | None = None, colour_ext: str = "png") -> str:
+    """Write frames in the 7-Scenes layout (the reader's inverse); returns the sequence folder.
+
+    ``K`` (this project's convention) is written as 3DMatch's ``camera-intrinsics.txt``;
+    without it the frames must have been rendered with the 7-Scenes default K. Unknown depth
+    is written as 65535, as 7-Scenes does.
+    """
+    from demon_data.sources.frames import camera_to_world
+
+    seq_dir = os.path.join(root, name)
+    os.makedirs(seq_dir, exist_ok=True)
+    if K is not None:
+        K_file = np.array(K, dtype=np.float64)
+        K_file[0, 2] -= 0.5
+        K_file[1, 2] -= 0.5
+        np.savetxt(os.path.join(seq_dir, INTRINSICS_FILE), K_file, fmt="%.10g")
+    poses = camera_to_world(R, t)
+    for i, (image, depth) in enumerate(zip(images, depths)):
+        stem = os.path.join(seq_dir, f"frame-{i:06d}")
+        cv2.imwrite(f"{stem}.color.{colour_ext}", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        mm = np.round(np.nan_to_num(depth, nan=0.0, posinf=0.0) * 1000.0)
+        mm = np.where((mm > 0) & (mm < INVALID_DEPTH), mm, INVALID_DEPTH).astype(np.uint16)
+        cv2.imwrite(f"{stem}.depth.png", mm)
+        np.savetxt(f"{stem}.pose.txt", np.vstack([poses[i], [0, 0, 0, 1]]), fmt="%.8e")
+    return seq_dir
+

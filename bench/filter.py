@@ -341,25 +341,27 @@ def print_table(title, rows, thresholds):
             print(f"{name:<36} {limit:>6.3g} {rates(rows, key, limit)}")
 
 
-def engine_speed(sequence, repeats=1):
-    """Candidates per second (wall, and per process-CPU second) of the engine, one core."""
-    out = []
-    for label, settings in (("pose check (paper)", settings_for("paper")),
-                            ("absolute photo error 0.045", settings_for("paper", max_pose_correction=OFF,
-                                                                        max_photo_error=0.045)),
-                            ("pose check, every candidate measured", settings_for("paper", max_partners=10 ** 9))):
-        wall = cpu = 0.0
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            result = SequenceFilter(sequence, settings, np.random.SeedSequence(0)).run()
-            wall, cpu = wall + time.perf_counter() - t0, cpu + time.process_time() - c0
+def engine_speed(sequence):
+    """Candidates per second (wall, and per process-CPU second) of the engine on one core: the
+    paper preset with the pose check, the same with the absolute criterion instead (baseline,
+    same run), and every frame a reference with every surviving candidate measured (the
+    image stage's cost per candidate)."""
+    dense = {"stride": 1, "max_partners": 10 ** 9}
+    runs = (("pose check (paper preset)", settings_for("paper")),
+            ("absolute photo error 0.045 (old preset)", settings_for("paper", max_pose_correction=OFF,
+                                                                     max_photo_error=0.045)),
+            ("pose check, all candidates measured", settings_for("paper", **dense)),
+            ("absolute error, all candidates measured", settings_for("paper", max_pose_correction=OFF,
+                                                                     max_photo_error=0.045, **dense)))
+    print(f"\nengine on the real frames, 640x480, one core (torch 1 thread)")
+    print(f"{'run':<42} {'cand/s':>8} {'cand/CPU-s':>11} {'image stage':>12} {'kept':>5} {'CPU-s':>7}")
+    for label, settings in runs:
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = SequenceFilter(sequence, settings, np.random.SeedSequence(0)).run()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         c = result.counters
-        out.append((label, repeats * c["candidates"] / wall, repeats * c["candidates"] / cpu,
-                    c["measured: images"], len(result.pairs)))
-    print(f"\nengine on the real frames, 640x480, one core: {out[0][3]} image-stage candidates (paper)")
-    print(f"{'criterion':<40} {'cand/s':>8} {'cand/CPU-s':>11} {'image stage':>12} {'kept':>5}")
-    for label, rate, cpu_rate, images, kept in out:
-        print(f"{label:<40} {rate:>8.1f} {cpu_rate:>11.1f} {images:>12} {kept:>5}")
+        print(f"{label:<42} {c['candidates'] / wall:>8.1f} {c['candidates'] / cpu:>11.1f} "
+              f"{c['measured: images']:>12} {len(result.pairs):>5} {cpu:>7.1f}")
 
 
 def pose_study(args):

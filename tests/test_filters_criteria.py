@@ -113,3 +113,41 @@ def test_settings_round_trip_and_overrides():
         settings_for("paper", check_stride=2)
     with pytest.raises(ValueError):
         settings_for("nonsense")
+
+
+def _turn(degrees, axis):
+    axis = np.asarray(axis, dtype=np.float64)
+    return torch.as_tensor(gnp.angle_axis_to_matrix(axis / np.linalg.norm(axis) * math.radians(degrees)))[None]
+
+
+@pytest.mark.parametrize("degrees_of_freedom", [3, 6])
+def test_pose_check_undoes_an_injected_rotation(degrees_of_freedom):
+    """On exact synthetic views the alignment's correction is the inverse of the injected
+    turn of view 2 (about its own centre), whatever the exposure."""
+    from demon_data.pairs import alignment
+
+    image1, image2, depth1, depth2, K, R12, t12 = _pair((160, 120))
+    reference = alignment.Reference(alignment.grey(image1)[0].float(), depth1[0].float(), K[0].float())
+    grey2 = alignment.grey(image2).float()
+
+    def check(R, t, grey=grey2):
+        return alignment.photometric_correction(reference, grey, R.float(), t.float(), depth2.float(),
+                                                degrees_of_freedom=degrees_of_freedom)
+
+    clean = check(R12, t12)
+    assert float(clean["rotation_deg"]) < 0.1 and float(clean["points"]) > 0.5
+    assert float(check(R12, t12, grey2 * 0.8 + 0.05)["rotation_deg"]) < 0.1  # exposure is fitted
+    turn = _turn(2.0, (0.3, -1.0, 0.2))
+    wrong = check(turn @ R12, (turn @ t12[..., None])[..., 0])
+    assert float(wrong["rotation_deg"]) == pytest.approx(2.0, abs=0.25)
+    assert float(wrong["displacement_deg"]) > 1.0
+    assert float(criteria.pose_correction(reference, grey2, (turn @ R12).float(),
+                                          (turn @ t12[..., None])[..., 0].float())) > 1.5
+
+
+def test_pose_check_levels_follow_the_image_width():
+    from demon_data.pairs import alignment
+
+    assert alignment.levels_for(640) == (9, 3)
+    assert alignment.levels_for(256) == (3, 1) and alignment.levels_for(80) == (3, 1)
+    assert alignment.levels_for(1296) == (21, 7)  # ScanNet colour, were it aligned at full size

@@ -30,6 +30,13 @@ def _centres(R, t):
     return -np.einsum("nji,nj->ni", R, t)
 
 
+@pytest.fixture(scope="module")
+def paper_decisions(video):
+    """The paper preset's decision on every candidate of the video (shared: the pose check of
+    every candidate is the slowest part of these tests)."""
+    return _decisions(video[0])
+
+
 def _decisions(sequence, **overrides):
     settings = settings_for("paper", stride=1, max_partners=10_000, **overrides)
     engine = SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
@@ -37,9 +44,9 @@ def _decisions(sequence, **overrides):
     return {(i, j): reason for i, j, reason in engine.decisions}, result
 
 
-def test_paper_preset_rejects_each_fault_for_its_reason(video):
+def test_paper_preset_rejects_each_fault_for_its_reason(video, paper_decisions):
     sequence, R, t = video
-    decisions, result = _decisions(sequence)
+    decisions, result = paper_decisions
     centres = _centres(R, t)
     assert len(decisions) == result.counters["candidates"]
     for (i, j), reason in decisions.items():
@@ -71,7 +78,7 @@ def test_paper_preset_rejects_each_fault_for_its_reason(video):
         assert pair.scores["baseline"] >= 0.05 and pair.scores["visibility"] >= 0.5
         assert pair.scores["pose_correction"] <= limit and pair.scores["photo_error"] < 0.1
     # With two-way depth consistency added, the wrong depth map goes at every baseline.
-    decisions, _ = _decisions(sequence, depth_ratio=0.9)
+    decisions, _ = _decisions(sequence, depth_ratio=0.9, max_pose_correction=OFF)
     wrong = [reason for (i, j), reason in decisions.items() if i == WRONG_DEPTH and reason != "baseline"]
     assert wrong and "kept" not in wrong
 
@@ -85,9 +92,9 @@ def test_old_absolute_photo_criterion_is_an_option(video):
     assert "pose correction" not in decisions.values()
 
 
-def test_scores_match_an_independent_computation(video):
+def test_scores_match_an_independent_computation(video, paper_decisions):
     sequence, R, t = video
-    _, result = _decisions(sequence)
+    _, result = paper_decisions
     pair = result.pairs[len(result.pairs) // 2]
     centres = _centres(R, t)
     assert pair.scores["baseline"] == pytest.approx(np.linalg.norm(centres[pair.i] - centres[pair.j]), abs=1e-9)

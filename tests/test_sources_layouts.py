@@ -10,7 +10,8 @@ from demon_data import geometry
 from demon_data.geometry import np as gnp
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import settings_for
-from demon_data.sources import scannet, sevenscenes, synthetic
+from demon_data.sources import scannet, sevenscenes
+from demon_data.synth import video as synthetic
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 SIZE = (96, 72)
@@ -121,3 +122,24 @@ def test_reader_poses_agree_with_the_depth(tmp_path):
     measured = d3[y[inside].astype(int), x[inside].astype(int)]
     ratio = cam3[inside, 2] / measured
     assert np.mean(np.abs(ratio - 1) < 0.02) > 0.9
+
+
+@pytest.mark.parametrize("layout", ["7scenes", "scannet"])
+def test_filter_commands_write_verified_pairs(layout, tmp_path, capsys):
+    from demon_data import cli
+    from demon_data.shards.reader import iter_pair_samples
+
+    K, R, t, images, depths = _video(count=24, size=(128, 96), step=0.02)
+    root = tmp_path / "root"
+    if layout == "7scenes":
+        sevenscenes.write_sequence(str(root), "heads/seq-01", images, depths, R, t, K=K)
+    else:
+        scannet.write_sequence(str(root), "scene0002_00", images, depths, R, t, K, K, (128, 96), lost=(5,))
+    out = tmp_path / "out"
+    assert cli.main([f"filter-{layout}", "--root", str(root), "--out", str(out), "--workers", "0", "--quiet",
+                     "--size", "64x48", "--stride", "4"]) == 0
+    table = capsys.readouterr().out
+    assert (layout == "scannet") == ("frames skipped: lost tracking" in table)
+    samples = list(iter_pair_samples(str(out)))
+    assert samples and all(s.source == layout for s in samples)
+    assert cli.main(["verify", str(out), "--quiet"]) == 0

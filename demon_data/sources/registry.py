@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from ..errors import InputError
-from . import sun3d, tum
+from . import scannet, sevenscenes, sun3d, tum
 from .frames import Sequence
 
 
@@ -80,6 +80,18 @@ class TUMOptions:
     undistort: bool = _option(True, "undistort fr1/fr2 images and depth with their calibrations")
 
 
+@dataclass(frozen=True)
+class SevenScenesOptions:
+    depth_suffix: str = _option("depth", "read depth from frame-NNNNNN.<SUFFIX>.png, e.g. depth maps registered to "
+                                         "the colour camera stored beside the frames (default: depth, as recorded)",
+                                "SUFFIX")
+
+
+@dataclass(frozen=True)
+class ScanNetOptions:
+    """ScanNet's exported layout needs no reader options."""
+
+
 register_source(VideoSource(
     name="sun3d",
     title="SUN3D",
@@ -121,4 +133,43 @@ fr3_teddy, fr1_desk, fr2_360_hemisphere, fr2_rpy.""",
     layout="{sequence}/rgb.txt",
     short_name=tum.short_name,
     test_sequences=tum.TEST_SEQUENCES,
+))
+
+register_source(VideoSource(
+    name="7scenes",
+    title="7-Scenes / 3DMatch",
+    shard_name="7scenes",
+    command="filter-7scenes",
+    help="7-Scenes and 3DMatch RGB-D sequences -> filtered pair shards",
+    description="""\
+Sample image pairs from 7-Scenes or 3DMatch sequences ({root}/{scene}/{seq}/ with
+frame-NNNNNN.color.png or .jpg, frame-NNNNNN.depth.png in millimetres (0 and 65535 unknown),
+frame-NNNNNN.pose.txt 4x4 camera-to-world) and keep those that pass the filter (see
+filter-sun3d). K comes from camera-intrinsics.txt in the sequence or scene folder, else
+7-Scenes' 585 px focal length and principal point (320, 240). 7-Scenes' colour and depth
+cameras are not registered: the depth camera's K and poses are used for both, so colour
+lies a few pixels off its depth (--depth-suffix reads registered depth where you have it).
+Lost tracking (infinite poses) and missing or broken pose files are skipped and counted.""",
+    list_sequences=sevenscenes.list_sequences,
+    read_sequence=sevenscenes.read_sequence,
+    options=SevenScenesOptions,
+    layout="{scene}/{seq}/frame-NNNNNN.color.png",
+))
+
+register_source(VideoSource(
+    name="scannet",
+    title="ScanNet",
+    shard_name="scannet",
+    command="filter-scannet",
+    help="ScanNet scenes (SensReader export) -> filtered pair shards",
+    description="""\
+Sample image pairs from exported ScanNet scenes ({root}/{scene}/ with color/N.jpg,
+depth/N.png in millimetres, pose/N.txt 4x4 camera-to-world, intrinsic/intrinsic_color.txt and
+intrinsic_depth.txt) and keep those that pass the filter (see filter-sun3d). Colour images
+(1296x968) are resampled into the registered depth camera (640x480), so image and depth
+share its K. Frames whose pose is -inf (tracking lost) are skipped and counted.""",
+    list_sequences=scannet.list_sequences,
+    read_sequence=scannet.read_sequence,
+    options=ScanNetOptions,
+    layout="{scene}/color/N.jpg",
 ))

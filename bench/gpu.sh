@@ -68,7 +68,7 @@ def train_samples_per_s(width, b, dtype):
     x, gt = batch(b)
     def run():
         with torch.autocast(device.type, dtype=dtype, enabled=dtype != torch.float32):
-            loss = sum(step(x, gt, True).values())
+            loss = sum(step(x, gt).values())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

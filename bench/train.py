@@ -49,7 +49,7 @@ def _train_rate(shards, size, batch, steps, width) -> dict:
     x, gt = train.prepare(batch_data, torch.device("cpu"))
 
     def one():
-        loss = sum(step_module(x, gt, True).values())
+        loss = sum(step_module(x, gt).values())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

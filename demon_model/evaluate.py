@@ -1,12 +1,25 @@
 """Evaluate a DeMoN checkpoint beside the classic baseline, with the paper's metrics.
 
     python -m demon_model.evaluate --checkpoint R/last.pt --shards D [--shards E ...]
+    python -m demon_model.evaluate --checkpoint R/last.pt --shards nyu/ --protocol single-image
 
 Prints one table per dataset (shard spec and source) with DeMoN and SIFT + five-point
 RANSAC + recoverPose (depth from DIS flow) side by side, as the paper's Table 2, and
-writes a per-sample CSV. Depth measures are computed at the network's input size over
-pixels with valid ground truth visible in both views, ground-truth depth divided by
-|t12|; pairs without known motion (NYU-style) get sc-inv on all valid pixels only.
+writes a per-sample CSV. Protocols:
+
+* ``two-view`` (default): depth measures over every pixel with valid ground truth (the
+  released ``evaluation/metrics.py``), ground-truth depth divided by |t12| to match the
+  unit translation; rotation and translation-direction errors per pair (a zero predicted
+  translation scores 90 degrees); flow EPE over every pixel with ground-truth flow (the
+  paper's "all pixels"). Pairs without known motion get sc-inv only.
+* ``single-image``: sc-inv only, over the valid pixels inside Eigen et al.'s crop (rows
+  45-470, columns 41-600 of 640 x 480, scaled to the image), the protocol of the paper's
+  NYU comparison; motion is not scored.
+
+Measures are computed at the network's input size, or with ``--at-gt-resolution`` at the
+ground truth's own size and intrinsics, the prediction mapped there (nearest neighbour,
+flow rescaled), as the released evaluation does; ground-truth pixels outside the
+network's view then count as unpredicted and are left out.
 """
 
 from __future__ import annotations
@@ -32,33 +45,86 @@ from demon_model.networks import DeMoN, Inputs
 COLUMNS = ("l1_inv", "sc_inv", "l1_rel", "a1", "a2", "a3", "rot_deg", "tran_deg", "epe")
 HEADERS = ("L1-inv", "sc-inv", "L1-rel", "d<1.25", "d<1.25^2", "d<1.25^3", "rot", "tran", "EPE")
 METHODS = ("DeMoN", "SIFT+5pt")
+PROTOCOLS = ("two-view", "single-image")
+EIGEN_CROP = (45 / 480, 471 / 480, 41 / 640, 601 / 640)  # top, bottom, left, right as fractions of 640 x 480
+PIXELS = {
+    "two-view": "L1-inv, sc-inv, L1-rel and the d<1.25^k accuracies average over every pixel with valid ground-truth "
+                "depth; EPE over every pixel with ground-truth flow; rot and tran (angle of the translation "
+                "direction, 90 for a zero prediction) over pairs",
+    "single-image": "sc-inv averages over the pixels with valid ground-truth depth inside Eigen's crop",
+}
+
+
+def pixels_note(protocol: str, at_gt_resolution: bool) -> str:
+    where = "at the ground truth's resolution" if at_gt_resolution else "at the network's input size"
+    return f"Pixels: {PIXELS[protocol]}; {where}."
+
+
+def eigen_crop(height: int, width: int) -> np.ndarray:
+    """Boolean mask of Eigen et al.'s evaluation crop scaled to an image of this size."""
+    top, bottom, left, right = EIGEN_CROP
+    mask = np.zeros((height, width), bool)
+    mask[round(top * height):round(bottom * height), round(left * width):round(right * width)] = True
+    return mask
 
 
 def ground_truth(arrays: dict) -> dict:
-    """Depth in units of |t12|, visibility in both views, unit motion and full-res flow."""
+    """Depth in units of |t12|, unit motion and flow at the arrays' resolution."""
     depth = np.asarray(arrays["depth1"], np.float64)
     K = np.asarray(arrays["K"], np.float64)
     if arrays["R"] is None or arrays["t"] is None or np.linalg.norm(arrays["t"]) < 1e-6:
-        return {"motion_known": False, "depth": depth}
+        return {"motion_known": False, "depth": depth, "K": K}
     to_t = lambda a: torch.from_numpy(np.asarray(a, np.float64))[None]  # noqa: E731
-    gt = targets.make_targets({"depth1": to_t(depth), "K": to_t(K), "R": to_t(arrays["R"]), "t": to_t(arrays["t"])})
-    scale = float(np.linalg.norm(arrays["t"]))
-    R, t_unit = to_t(arrays["R"]).float(), gt["translation"]
-    visible = geometry.visibility_mask(to_t(depth), to_t(K), to_t(arrays["R"]), to_t(arrays["t"]), depth.shape)[0]
-    flow = targets.flow_from_inverse_depth(gt["full"]["inv_depth"], gt["full"]["K"], R, t_unit)[0]
-    return {"motion_known": True, "depth": depth / scale, "visible": visible.numpy(), "R": np.asarray(arrays["R"]),
-            "t": t_unit[0].double().numpy(), "flow": flow.double().numpy()}
+    t = np.asarray(arrays["t"], np.float64)
+    scale = float(np.linalg.norm(t))
+    t_unit = to_t(t / scale)
+    inv = targets.inverse_depth(to_t(depth)) * scale
+    flow = targets.flow_from_inverse_depth(inv, to_t(K), to_t(arrays["R"]), t_unit)[0]
+    return {"motion_known": True, "depth": depth / scale, "K": K, "R": np.asarray(arrays["R"], np.float64),
+            "t": t_unit[0].numpy(), "flow": flow.numpy()}
 
 
-def score(depth, R, t, flow_normalized, gt: dict) -> dict[str, float]:
-    """All measures of one prediction; ``flow_normalized`` is (2,H,W) at the input size."""
+def score(depth, R, t, flow_normalized, gt: dict, protocol: str = "two-view") -> dict[str, float]:
+    """All measures of one prediction at the ground truth's size (see the module docstring);
+    ``flow_normalized`` is (2,H,W)."""
+    if protocol == "single-image":
+        return {"sc_inv": metrics.sc_inv(depth, gt["depth"], eigen_crop(*gt["depth"].shape))}
     if not gt["motion_known"]:
         return {"sc_inv": metrics.sc_inv(depth, gt["depth"])}
-    row = metrics.depth_errors(depth, gt["depth"], gt["visible"])
+    row = metrics.depth_errors(depth, gt["depth"])
     row["rot_deg"] = metrics.rotation_error_deg(R, gt["R"])
     row["tran_deg"] = metrics.translation_angle_deg(t, gt["t"])
-    row["epe"] = metrics.flow_epe(flow_normalized, gt["flow"], gt["visible"])
+    row["epe"] = metrics.flow_epe(flow_normalized, gt["flow"])
     return row
+
+
+def to_gt_frame(pred: dict, K_net: np.ndarray, K_gt: np.ndarray, gt_size: tuple[int, int]) -> dict:
+    """A prediction made at the network's size and intrinsics, mapped to the ground truth's
+    pixels (same camera, another pixel grid): depth by nearest neighbour, normalised flow
+    rescaled by the focal-length ratio; NaN where the network did not see."""
+    w, h = gt_size
+    h0, w0 = pred["depth"].shape
+    dummy = np.zeros((h0, w0, 1), np.uint8)
+    seen = np.ones((h0, w0), np.float32)
+    _, inside, _ = geometry.resample_to_intrinsics(dummy, seen, K_net, gt_size, target_k=K_gt)
+    outside = inside < 0.5
+    _, depth, _ = geometry.resample_to_intrinsics(dummy, np.nan_to_num(pred["depth"], nan=0.0), K_net, gt_size,
+                                                  target_k=K_gt)
+    flow = []
+    for c, (size_net, size_gt, f_ratio) in enumerate(((w0, w, K_gt[0, 0] / K_net[0, 0]),
+                                                      (h0, h, K_gt[1, 1] / K_net[1, 1]))):
+        _, channel, _ = geometry.resample_to_intrinsics(dummy, pred["flow"][c].astype(np.float32), K_net, gt_size,
+                                                        target_k=K_gt)
+        flow.append(channel * size_net * f_ratio / size_gt)
+    depth = np.where(outside | (depth <= 0), np.nan, depth)
+    flow = np.where(outside[None], np.nan, np.stack(flow))
+    return {**pred, "depth": depth.astype(np.float64), "flow": flow.astype(np.float64)}
+
+
+def native_arrays(sample) -> dict:
+    """A sample's arrays at their own size and intrinsics (for ``--at-gt-resolution``)."""
+    motion = {n: None if getattr(sample, n) is None else np.asarray(getattr(sample, n), np.float64) for n in "Rt"}
+    return {"depth1": sample.depth1, "K": np.asarray(sample.K, np.float64), **motion}
 
 
 @torch.no_grad()
@@ -79,11 +145,17 @@ def predict_arrays(model: DeMoN, items: list[dict], device, iterations: int = 3)
              "flow": flow[i].double().cpu().numpy()} for i in range(len(items))]
 
 
-def _batches(spec: str, size, batch_size: int, limit: int | None):
-    batch = []
+def iter_samples(spec: str, limit: int | None = None):
+    """The first ``limit`` samples of a shard spec (all without a limit)."""
     for i, sample in enumerate(reader.iter_pair_samples(spec)):
         if limit is not None and i >= limit:
-            break
+            return
+        yield sample
+
+
+def _batches(spec: str, size, batch_size: int, limit: int | None):
+    batch = []
+    for sample in iter_samples(spec, limit):
         batch.append((sample, data.to_size(sample, size)))
         if len(batch) == batch_size:
             yield batch
@@ -93,21 +165,25 @@ def _batches(spec: str, size, batch_size: int, limit: int | None):
 
 
 def evaluate_network(model, spec, size, device, limit=None, iterations=3, batch_size=8, with_baseline=False,
-                     progress=False) -> list[dict]:
+                     progress=False, protocol="two-view", at_gt_resolution=False) -> list[dict]:
     """Per-sample rows (``method``, ``key``, ``source``, measures) for DeMoN and, optionally, the baseline."""
     rows = []
     bar = tqdm(desc=f"evaluate {spec}", unit="pair", disable=not progress)
     for batch in _batches(spec, size, batch_size, limit):
         preds = predict_arrays(model, [a for _, a in batch], device, iterations)
         for (sample, arrays), pred in zip(batch, preds):
-            gt = ground_truth(arrays)
+            gt = ground_truth(native_arrays(sample) if at_gt_resolution else arrays)
+            gt_size = gt["depth"].shape[::-1]
+            mapped = lambda p: to_gt_frame(p, arrays["K"], gt["K"], gt_size) if at_gt_resolution else p  # noqa: E731
             base = {"key": sample.key, "source": sample.source, "motion_known": gt["motion_known"]}
-            rows.append({**base, "method": "DeMoN", **score(pred["depth"], pred["R"], pred["t"], pred["flow"], gt)})
+            p = mapped(pred)
+            rows.append({**base, "method": "DeMoN", **score(p["depth"], p["R"], p["t"], p["flow"], gt, protocol)})
             if with_baseline:
                 est = baseline.estimate(arrays["image1"], arrays["image2"], arrays["K"])
                 flow = geometry.normalize_flow(torch.from_numpy(est.flow)[None])[0].numpy()
+                p = mapped({"depth": est.depth, "R": est.R, "t": est.t, "flow": flow})
                 rows.append({**base, "method": "SIFT+5pt", "inliers": est.inliers,
-                             **score(est.depth, est.R, est.t, flow, gt)})
+                             **score(p["depth"], p["R"], p["t"], p["flow"], gt, protocol)})
             bar.update(1)
     bar.close()
     return rows
@@ -150,6 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int, help="at most this many pairs per shard spec")
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--protocol", choices=PROTOCOLS, default="two-view",
+                   help="two-view (default): depth, motion and flow measures; single-image: sc-inv in Eigen's crop")
+    p.add_argument("--at-gt-resolution", action="store_true",
+                   help="score at the ground truth's size, the predictions mapped there (default: network size)")
     p.add_argument("--device", default="auto")
     return p
 
@@ -174,7 +254,8 @@ def run(args) -> None:
     all_rows = []
     for spec in args.shards:
         rows = evaluate_network(model, spec, size, device, args.limit, args.iterations, args.batch_size,
-                                with_baseline=not args.no_baseline, progress=True)
+                                with_baseline=not args.no_baseline, progress=True, protocol=args.protocol,
+                                at_gt_resolution=args.at_gt_resolution)
         for r in rows:
             r["dataset"] = spec
         all_rows += rows
@@ -185,6 +266,7 @@ def run(args) -> None:
             summaries = {m: summarize([r for r in group if r["method"] == m]) for m in METHODS}
             summaries = {m: s for m, s in summaries.items() if s["pairs"]}
             print("\n" + format_table(f"{spec} [{source}]", summaries))
+    print("\n" + pixels_note(args.protocol, args.at_gt_resolution))
     path = Path(args.csv) if args.csv else Path(args.checkpoint).with_name("eval.csv")
     write_csv(path, all_rows)
     print(f"\nper-sample results: {path}", file=sys.stderr)

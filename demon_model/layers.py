@@ -60,3 +60,25 @@ class Predict(nn.Sequential):
 
     def __init__(self, cin: int, cout: int, hidden: int = 24):
         super().__init__(ConvReLU(cin, hidden), nn.Conv2d(hidden, cout, 3, padding=1))
+
+
+def initialize(module: nn.Module) -> None:
+    """The released code's initialisation (``v2/helpers.py``): convolutions and
+    up-convolutions from a truncated normal with variance 2 / fan-in (He et al.), fully
+    connected layers Glorot-uniform, all biases zero.
+
+    PyTorch's default (variance 1 / (3 fan-in), random biases) shrinks the part of the
+    activations that depends on the input about 2.5x per layer; after the ~20 layers of
+    an encoder the motion head saw a constant and could not learn motion at all.
+    """
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            fan_in = nn.init._calculate_fan_in_and_fan_out(m.weight)[0]
+            std = (2.0 / fan_in) ** 0.5
+            nn.init.trunc_normal_(m.weight, std=std, a=-2 * std, b=2 * std)
+        elif isinstance(m, nn.Linear):
+            nn.init.xavier_uniform_(m.weight)
+        else:
+            continue
+        if m.bias is not None:
+            nn.init.zeros_(m.bias)

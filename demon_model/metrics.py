@@ -66,16 +66,21 @@ def rotation_error_deg(R_pred, R_gt) -> float:
 
 
 def translation_angle_deg(t_pred, t_gt) -> float:
-    """Angle between the translation directions in degrees (NaN if either is zero)."""
+    """Angle between the translation directions in degrees. A zero prediction scores 90
+    (it says nothing about the direction; the released ``metrics.py`` does the same);
+    NaN only when the ground truth is zero."""
     a, b = np.asarray(t_pred, np.float64), np.asarray(t_gt, np.float64)
     na, nb = np.linalg.norm(a), np.linalg.norm(b)
-    if na < 1e-12 or nb < 1e-12:
+    if nb < 1e-12:
         return math.nan
+    if na < 1e-12:
+        return 90.0
     return math.degrees(math.acos(float(np.clip(a @ b / (na * nb), -1.0, 1.0))))
 
 
 def flow_epe(flow_pred, flow_gt, mask=None) -> float:
-    """Mean Euclidean error of normalised flow (2,H,W) over pixels with finite ground truth."""
+    """Mean Euclidean error of normalised flow (2,H,W) over the pixels with finite ground
+    truth (the paper's EPE: all of them; ``mask`` restricts it further)."""
     err = np.sqrt(((np.asarray(flow_pred, np.float64) - np.asarray(flow_gt, np.float64)) ** 2).sum(0))
     ok = np.isfinite(err)
     if mask is not None:

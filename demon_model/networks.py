@@ -17,7 +17,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from demon_model import proposals
-from demon_model.layers import ConvReLU, Predict, SeparableConv, UpConv, leaky, scaled
+from demon_model.layers import ConvReLU, Predict, SeparableConv, UpConv, initialize, leaky, scaled
 
 MOTION_GRID = (6, 8)  # the depth-motion encoder's bottleneck at 256 x 192 input
 
@@ -110,8 +110,11 @@ class DepthMotionNet(nn.Module):
 
     Extra inputs: image 2 warped by the flow, the flow with its confidence, and for the
     iterative variant the inverse depth triangulated from the flow and previous motion.
-    Motion comes from three fully connected layers on the bottleneck; the predicted
-    scale s multiplies the decoder's inverse depth (paper Sec. 4).
+    Motion comes from three fully connected layers; the predicted scale s multiplies the
+    decoder's inverse depth (paper Sec. 4). As in the released v2 networks, the fully
+    connected layers see a motion branch of their own (three stride-2 convolutions from
+    the 1/4-resolution features, where the flow enters) beside the bottleneck: a short
+    path from the flow to the motion whose parameters the depth losses do not share.
     """
 
     def __init__(self, width: float, iterative: bool):
@@ -120,18 +123,22 @@ class DepthMotionNet(nn.Module):
         extra = 3 + 4 + (1 if iterative else 0)
         self.encoder = Encoder(6, width, extra, last_kernel=3)
         c = lambda n: scaled(n, width)  # noqa: E731
-        self.motion_conv = ConvReLU(self.encoder.channels[5], c(128))
-        self.fc1 = nn.Linear(c(128) * MOTION_GRID[0] * MOTION_GRID[1], c(1024))
+        self.motion_branch = nn.Sequential(SeparableConv(self.encoder.channels[2], c(64), 5, 2),
+                                           SeparableConv(c(64), c(64), 5, 2), SeparableConv(c(64), c(64), 3, 2))
+        self.motion_conv = ConvReLU(self.encoder.channels[5], c(64))
+        self.fc1 = nn.Linear(2 * c(64) * MOTION_GRID[0] * MOTION_GRID[1], c(1024))
         self.fc2 = nn.Linear(c(1024), c(128))
-        self.fc3 = nn.Linear(c(128), 7)
+        self.fc3 = nn.Linear(c(128), 6)
+        self.scale_fc = nn.Sequential(nn.Linear(self.fc1.in_features, c(128)), nn.LeakyReLU(0.1), nn.Linear(c(128), 1))
         self.decoder = Decoder(self.encoder.channels, width)
         self.predict2 = Predict(self.decoder.channels, 4)
 
     def forward(self, pair: torch.Tensor, extra: torch.Tensor) -> dict[str, torch.Tensor]:
         feats = self.encoder(pair, extra)
-        m = F.adaptive_avg_pool2d(self.motion_conv(feats[5]), MOTION_GRID).flatten(1)
+        m = torch.cat([self.motion_branch(feats[2]), self.motion_conv(feats[5])], 1)
+        m = F.adaptive_avg_pool2d(m, MOTION_GRID).flatten(1)
         motion = self.fc3(leaky(self.fc2(leaky(self.fc1(m)))))
-        scale = motion[:, 6]
+        scale = self.scale_fc(m)[:, 0]
         out = self.predict2(self.decoder(feats))
         return {
             "depth": out[:, 0] * scale[:, None, None],
@@ -199,6 +206,7 @@ class DeMoN(nn.Module):
         self.flow2 = FlowNet(width, iterative=True)
         self.dm2 = DepthMotionNet(width, iterative=True)
         self.refine = RefineNet(width)
+        initialize(self)
 
     def parts(self) -> dict[str, nn.Module]:
         return {"flow1": self.flow1, "dm1": self.dm1, "flow2": self.flow2, "dm2": self.dm2, "refine": self.refine}

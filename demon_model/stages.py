@@ -68,26 +68,28 @@ class StageStep(nn.Module):
     """One step's forward pass and losses; a module so that DDP can wrap it."""
 
     def __init__(self, model: DeMoN, stage: str, weights: L.LossWeights = L.LossWeights(),
-                 refine_iterations: int = 3, feedback_depth: int = 3):
+                 options: L.LossOptions = L.LossOptions(), refine_iterations: int = 3, feedback_depth: int = 3):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; choose from {', '.join(STAGES)}")
-        self.model, self.stage, self.weights = model, stage, weights
+        self.model, self.stage, self.weights, self.options = model, stage, weights, options
         self.refine_iterations = refine_iterations
         self.feedback = FeedBack(feedback_depth)
 
-    def forward(self, x: Inputs, gt: dict, flow_gradient: bool) -> dict[str, torch.Tensor]:
-        return getattr(self, "_" + self.stage)(x, gt, flow_gradient)
+    def forward(self, x: Inputs, gt: dict, ramp: L.Ramp = L.Ramp()) -> dict[str, torch.Tensor]:
+        """The stage's losses; ``ramp`` holds the schedule's factors for this step."""
+        return getattr(self, "_" + self.stage)(x, gt, ramp)
 
-    def _flow(self, prefix, out, gt, flow_gradient):
-        return {f"{prefix}/{k}": v for k, v in L.flow_losses(out, gt["low"], self.weights, flow_gradient).items()}
+    def _flow(self, prefix, out, gt, ramp):
+        losses = L.flow_losses(out, gt["low"], self.weights, ramp, self.options)
+        return {f"{prefix}/{k}": v for k, v in losses.items()}
 
-    def _dm(self, prefix, out, gt):
+    def _dm(self, prefix, out, gt, ramp):
         merged = {**gt["low"], "rotation": gt["rotation"], "translation": gt["translation"]}
-        return {f"{prefix}/{k}": v for k, v in L.depth_motion_losses(out, merged, self.weights).items()}
+        return {f"{prefix}/{k}": v for k, v in L.depth_motion_losses(out, merged, self.weights, ramp, self.options).items()}
 
-    def _refine_losses(self, depth_full, gt):
-        losses = L.refine_losses(depth_full, gt["full"]["inv_depth"], self.weights)
+    def _refine_losses(self, depth_full, gt, ramp):
+        losses = L.refine_losses(depth_full, gt["full"]["inv_depth"], self.weights, ramp)
         return {f"refine/{k}": v for k, v in losses.items()}
 
     def _bootstrap(self, x, with_grad: bool):
@@ -95,39 +97,39 @@ class StageStep(nn.Module):
             flow = self.model.bootstrap_flow(x)
             return flow, self.model.bootstrap_depth_motion(x, flow)
 
-    def _joint(self, x, gt, flow_gradient):
+    def _joint(self, x, gt, ramp):
         m = self.model
         flow = m.bootstrap_flow(x)
         state = m.bootstrap_depth_motion(x, flow)
         flow2 = m.iterative_flow(x, state)
         state2 = m.iterative_depth_motion(x, flow2, state)
         return {
-            **self._flow("flow1", flow, gt, flow_gradient),
-            **self._dm("dm1", state, gt),
-            **self._flow("flow2", flow2, gt, flow_gradient),
-            **self._dm("dm2", state2, gt),
-            **self._refine_losses(m.refine_depth(x, state2), gt),
+            **self._flow("flow1", flow, gt, ramp),
+            **self._dm("dm1", state, gt, ramp),
+            **self._flow("flow2", flow2, gt, ramp),
+            **self._dm("dm2", state2, gt, ramp),
+            **self._refine_losses(m.refine_depth(x, state2), gt, ramp),
         }
 
-    def _flow1(self, x, gt, flow_gradient):
-        return self._flow("flow1", self.model.bootstrap_flow(x), gt, flow_gradient)
+    def _flow1(self, x, gt, ramp):
+        return self._flow("flow1", self.model.bootstrap_flow(x), gt, ramp)
 
-    def _dm1(self, x, gt, flow_gradient):
+    def _dm1(self, x, gt, ramp):
         with torch.no_grad():
             flow = self.model.bootstrap_flow(x)
-        return self._dm("dm1", self.model.bootstrap_depth_motion(x, flow), gt)
+        return self._dm("dm1", self.model.bootstrap_depth_motion(x, flow), gt, ramp)
 
-    def _flow2(self, x, gt, flow_gradient):
+    def _flow2(self, x, gt, ramp):
         _, state = self._bootstrap(x, False)
-        return self._flow("flow2", self.model.iterative_flow(x, _detached_state(state)), gt, flow_gradient)
+        return self._flow("flow2", self.model.iterative_flow(x, _detached_state(state)), gt, ramp)
 
-    def _dm2(self, x, gt, flow_gradient):
+    def _dm2(self, x, gt, ramp):
         _, state = self._bootstrap(x, False)
         with torch.no_grad():
             flow2 = self.model.iterative_flow(x, state)
-        return self._dm("dm2", self.model.iterative_depth_motion(x, flow2, state), gt)
+        return self._dm("dm2", self.model.iterative_depth_motion(x, flow2, state), gt, ramp)
 
-    def _iterative(self, x, gt, flow_gradient):
+    def _iterative(self, x, gt, ramp):
         _, state = self._bootstrap(x, False)
         chunks = [(x, gt, _detached_state(state), 0)] + self.feedback.chunks
         xs = Inputs.cat([c[0] for c in chunks])
@@ -135,7 +137,7 @@ class StageStep(nn.Module):
         prev = tree_cat([c[2] for c in chunks])
         flow2 = self.model.iterative_flow(xs, prev)
         state2 = self.model.iterative_depth_motion(xs, flow2, prev)
-        losses = {**self._flow("flow2", flow2, gts, flow_gradient), **self._dm("dm2", state2, gts)}
+        losses = {**self._flow("flow2", flow2, gts, ramp), **self._dm("dm2", state2, gts, ramp)}
         new_state, start, kept = _detached_state(state2), 0, []
         for cx, cgt, _, age in chunks:
             n = cx.image1.shape[0]
@@ -145,10 +147,10 @@ class StageStep(nn.Module):
         self.feedback.chunks = kept
         return losses
 
-    def _refine(self, x, gt, flow_gradient):
+    def _refine(self, x, gt, ramp):
         with torch.no_grad():
             flow, state = self._bootstrap(x, False)
             for _ in range(self.refine_iterations):
                 flow = self.model.iterative_flow(x, state)
                 state = self.model.iterative_depth_motion(x, flow, state)
-        return self._refine_losses(self.model.refine_depth(x, state), gt)
+        return self._refine_losses(self.model.refine_depth(x, state), gt, ramp)

@@ -54,14 +54,18 @@ def test_gradient_loss_ignores_pixels_without_target():
 def test_confidence_loss_zero_at_its_target():
     torch.manual_seed(2)
     flow_gt = torch.rand(2, 2, 6, 8)
-    flow = flow_gt + 0.1 * torch.randn_like(flow_gt)
-    conf = torch.exp(-(flow - flow_gt).abs())
-    assert L.confidence_loss(conf, flow, flow_gt).item() == pytest.approx(0.0, abs=1e-6)
-    assert L.confidence_loss(conf * 0.5, flow, flow_gt).item() > 0.1
+    flow = flow_gt + 0.01 * torch.randn_like(flow_gt)
+    conf = torch.exp(-10 * (flow - flow_gt).abs())
+    value, gradient = L.confidence_losses(conf, flow, flow_gt, 10.0, with_gradient=True)
+    assert value.item() == pytest.approx(0.0, abs=1e-6) and gradient.item() == pytest.approx(0.0, abs=1e-6)
+    assert L.confidence_losses(conf * 0.5, flow, flow_gt, 10.0, False)[0].item() > 0.1
+    assert L.confidence_losses(conf, flow, flow_gt, 1.0, False)[0].item() > 0.1  # another scale, another target
 
 
-def test_vector_l2_hand_case():
-    assert L.vector_l2(torch.tensor([[3.0, 0, 4.0], [0, 0, 0]]), torch.zeros(2, 3)).item() == pytest.approx(2.5)
+def test_motion_loss_hand_cases():
+    pred, gt = torch.tensor([[3.0, 0, 4.0], [0, 0, 0]]), torch.zeros(2, 3)
+    assert L.vector_loss(pred, gt, "l2").item() == pytest.approx(2.5)
+    assert L.vector_loss(pred, gt, "l1").item() == pytest.approx(3.5)
 
 
 def _gt(b=2, h=12, w=16):
@@ -84,12 +88,12 @@ def test_block_losses_zero_at_truth_and_positive_elsewhere():
                 "conf5": torch.ones_like(gt["flow5"])}
     dm_out = {"depth": gt["inv_depth"], "normals": gt["normals"], "rotation": gt["rotation"],
               "translation": gt["translation"]}
-    assert all(v.item() == pytest.approx(0.0, abs=1e-6) for v in L.flow_losses(flow_out, gt, w, True).values())
+    assert all(v.item() == pytest.approx(0.0, abs=1e-6) for v in L.flow_losses(flow_out, gt, w).values())
     assert all(v.item() == pytest.approx(0.0, abs=1e-6) for v in L.depth_motion_losses(dm_out, gt, w).values())
     noisy = {k: v + 0.05 * torch.randn_like(v) for k, v in dm_out.items()}
     assert all(v.item() > 0 for v in L.depth_motion_losses(noisy, gt, w).values())
     noisy = {k: v + 0.05 * torch.randn_like(v) for k, v in flow_out.items()}
-    assert all(v.item() > 0 for v in L.flow_losses(noisy, gt, w, True).values())
+    assert all(v.item() > 0 for v in L.flow_losses(noisy, gt, w).values())
 
 
 def test_loss_gradients_are_finite_at_the_truth():

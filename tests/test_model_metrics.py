@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 
+from demon_model import evaluate
 from demon_model import metrics as M
 
 
@@ -50,3 +51,53 @@ def test_flow_epe():
     pred[:, 0, 0] = [0.03, 0.04]
     gt[:, 1, 1] = np.nan
     assert M.flow_epe(pred, gt) == pytest.approx(0.05 / 3)
+
+
+def test_zero_translation_scores_90_degrees():
+    assert M.translation_angle_deg([0, 0, 0], [0.3, -0.2, 0.9]) == 90.0
+    assert math.isnan(M.translation_angle_deg([1, 0, 0], [0, 0, 0]))
+
+
+def _two_view_gt(h=4, w=6):
+    depth = np.full((h, w), 2.0)
+    depth[0, 0] = np.nan  # no ground truth
+    flow = np.zeros((2, h, w))
+    flow[:, 0, 0] = np.nan
+    return {"motion_known": True, "depth": depth, "K": np.eye(3), "R": np.eye(3), "t": np.array([1.0, 0, 0]),
+            "flow": flow}
+
+
+def test_epe_averages_over_all_pixels_with_ground_truth():
+    """The paper's EPE: every pixel with ground-truth flow counts, occluded or not."""
+    gt = _two_view_gt()
+    flow = np.zeros((2, 4, 6))
+    flow[0, 1, :] = 0.03  # six pixels with error 0.03
+    flow[:, 2, 2] = [0.03, 0.04]  # one with 0.05
+    flow[:, 0, 0] = 9.0  # no ground truth there: ignored
+    row = evaluate.score(gt["depth"], np.eye(3), gt["t"], flow, gt)
+    assert row["epe"] == pytest.approx((6 * 0.03 + 0.05) / 23)
+
+
+def test_two_view_depth_measures_use_every_valid_pixel():
+    gt = _two_view_gt()
+    depth = gt["depth"].copy()
+    depth[3, :] = 4.0  # six of 23 valid pixels twice as far
+    row = evaluate.score(depth, np.eye(3), gt["t"], np.zeros((2, 4, 6)), gt)
+    assert row["l1_inv"] == pytest.approx(6 * (0.5 - 0.25) / 23)
+    assert row["l1_rel"] == pytest.approx(6 * 1.0 / 23)
+
+
+def test_single_image_protocol_scores_sc_inv_inside_eigens_crop():
+    h, w = 48, 64
+    crop = evaluate.eigen_crop(h, w)
+    assert crop.sum() == (47 - 4) * (60 - 4) and crop[4, 4] and not crop[3, 4] and not crop[4, 60]
+    gt_depth = np.full((h, w), 3.0)
+    pred = np.full((h, w), 6.0)  # a global scale: sc-inv 0
+    pred[0, :] = 100.0  # outside the crop: ignored
+    pred[10, 10:20] = 6.0 * math.e  # ten pixels off by one in log inside
+    n = crop.sum()
+    d = np.full(n, math.log(2.0))
+    d[:10] += 1.0
+    expected = math.sqrt(np.mean(d**2) - np.mean(d) ** 2)
+    row = evaluate.score(pred, None, None, None, {"motion_known": False, "depth": gt_depth}, "single-image")
+    assert list(row) == ["sc_inv"] and row["sc_inv"] == pytest.approx(expected)

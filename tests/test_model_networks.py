@@ -36,3 +36,16 @@ def test_iterations_share_weights_and_use_the_previous_estimate():
     assert not torch.allclose(a["depth"], b["depth"])  # a second pass changes the estimate
     names = {n for n, _ in model.named_parameters()}
     assert not any(n.startswith("flow3") or n.startswith("dm3") for n in names)
+
+
+def test_motion_of_a_fresh_network_depends_on_its_input():
+    """With PyTorch's default initialisation the input-dependent part of the activations
+    shrank ~2.5x per layer, so the motion head saw a constant (batch spread 1e-9) and could
+    not learn motion; He initialisation keeps it."""
+    torch.manual_seed(0)
+    model = DeMoN(width=0.25).eval()
+    x = _inputs(4, 128, 96)
+    with torch.no_grad():
+        state = model.bootstrap_depth_motion(x, model.bootstrap_flow(x))
+    motion = torch.cat([state["rotation"], state["translation"]], 1)
+    assert (motion.std(0) / motion.abs().mean(0)).min() > 0.05

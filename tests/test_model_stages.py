@@ -2,6 +2,8 @@ import pytest
 import torch
 
 from demon_data import geometry
+from demon_model import losses as L
+from demon_model import recipes
 from demon_model.networks import DeMoN, Inputs
 from demon_model.stages import STAGES, TRAINED, StageStep, set_trainable
 from demon_model.targets import make_targets
@@ -21,7 +23,7 @@ def test_each_stage_trains_exactly_its_networks(stage):
     x, gt = _batch()
     model = DeMoN(0.125)
     set_trainable(model, stage)
-    losses = StageStep(model, stage)(x, gt, flow_gradient=True)
+    losses = StageStep(model, stage)(x, gt)
     sum(losses.values()).backward()
     for name, part in model.parts().items():
         has_grad = any(p.grad is not None and p.grad.abs().sum() > 0 for p in part.parameters())
@@ -36,16 +38,26 @@ def test_iterative_stage_appends_three_earlier_predictions():
     step = StageStep(model, "iterative")
     sizes = []
     for _ in range(5):
-        step(x, gt, flow_gradient=False)
+        step(x, gt)
         sizes.append([c[0].image1.shape[0] for c in step.feedback.chunks])
         ages = [c[3] for c in step.feedback.chunks]
     assert sizes == [[2], [2, 2], [2, 2, 2], [2, 2, 2], [2, 2, 2]]  # 8 fresh + 24 fed back at batch 8
     assert ages == [1, 2, 3]
 
 
-def test_flow_gradient_loss_waits_for_its_start():
+@pytest.mark.parametrize("name", sorted(recipes.RECIPES))
+def test_gradient_losses_are_on_after_their_ramp(name):
+    """At the start of a flow stage the gradient losses are off (released: eased in from 0;
+    paper: switched on at 10k of 250k); after the ramp they carry their full weight."""
     x, gt = _batch()
-    model = DeMoN(0.125)
-    step = StageStep(model, "flow1")
-    assert step(x, gt, flow_gradient=False)["flow1/flow_grad"].item() == 0.0
-    assert step(x, gt, flow_gradient=True)["flow1/flow_grad"].item() > 0.0
+    recipe = recipes.RECIPES[name]
+    step = StageStep(DeMoN(0.125), "flow1", recipe.weights, recipe.loss)
+    schedule = recipes.Schedule(recipe, "flow1", 300)
+    start, after = step(x, gt, schedule.ramp(0)), step(x, gt, schedule.ramp(150))
+    assert start["flow1/flow_grad"].item() == 0.0 and start["flow1/conf_grad"].item() == 0.0
+    full = StageStep(DeMoN(0.125), "flow1", recipe.weights, recipe.loss)
+    full.load_state_dict(step.state_dict())
+    reference = full(x, gt, L.Ramp())
+    assert after["flow1/flow_grad"].item() == pytest.approx(reference["flow1/flow_grad"].item(), rel=1e-5)
+    assert after["flow1/flow_grad"].item() > 0
+    assert (after["flow1/conf_grad"].item() > 0) == (recipe.weights.confidence_gradient > 0)

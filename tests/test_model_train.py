@@ -14,7 +14,9 @@ import torch
 
 from demon_data.geometry import np as gnp
 from demon_data.shards import reader
-from demon_model import baseline, data, evaluate, metrics
+from demon_data import geometry
+from demon_model import baseline, data, evaluate, metrics, runlog
+from demon_model import losses as L
 
 PY = sys.executable
 SMALL = ["--size", "128x96", "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard"]
@@ -31,8 +33,7 @@ def shards(tmp_path_factory):
 def _train(shards, out, *extra):
     cmd = [PY, "-m", "demon_model.train", "--shards", shards, "--out", str(out), *SMALL, *extra]
     subprocess.run(cmd, check=True, capture_output=True)
-    with open(Path(out) / "train.csv") as f:
-        return list(csv.DictReader(f))
+    return runlog.read(Path(out) / "train.csv")[1]
 
 
 def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
@@ -43,7 +44,6 @@ def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
     assert perfect["l1_inv"] == pytest.approx(0, abs=1e-9) and perfect["sc_inv"] == pytest.approx(0, abs=1e-6)
     assert perfect["a1"] == 1.0 and perfect["epe"] == pytest.approx(0, abs=1e-9)
     assert perfect["rot_deg"] == pytest.approx(0, abs=1e-3) and perfect["tran_deg"] == pytest.approx(0, abs=1e-3)
-    assert gt["visible"].mean() > 0.3
     worse = evaluate.score(gt["depth"] * 1.2, gt["R"].T, -gt["t"], gt["flow"] + 0.01, gt)
     assert worse["l1_rel"] == pytest.approx(0.2) and worse["tran_deg"] == pytest.approx(180)
     assert worse["epe"] == pytest.approx(0.01 * math.sqrt(2))
@@ -87,8 +87,8 @@ def test_training_overfits_two_pairs_and_writes_a_checkpoint(tmp_path):
     two = tmp_path / "two"
     subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "2", "--size", "128x96", "--out", str(two),
                     "--workers", "0", "--quiet"], check=True)
-    rows = _train(str(two), tmp_path / "R", "--steps", "80", "--lr", "1e-3", "--lr-steps", "1000", "--no-augment",
-                  "--log-every", "1", "--shuffle-buffer", "1")
+    rows = _train(str(two), tmp_path / "R", "--stage", "joint", "--steps", "80", "--lr", "1e-3", "--ramp", "0",
+                  "--no-augment", "--log-every", "1", "--shuffle-buffer", "1")
     losses = [float(r["loss"]) for r in rows]
     assert len(losses) == 80 and losses[-1] < losses[0] / 3
     state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
@@ -96,15 +96,62 @@ def test_training_overfits_two_pairs_and_writes_a_checkpoint(tmp_path):
 
 
 @pytest.mark.slow
-def test_resumed_training_matches_an_uninterrupted_run(shards, tmp_path):
-    common = ["--log-every", "1", "--lr-steps", "3,7", "--checkpoint-every", "100"]
-    straight = _train(shards, tmp_path / "A", "--steps", "10", *common)
-    _train(shards, tmp_path / "B", "--steps", "5", *common)
-    resumed = _train(shards, tmp_path / "B", "--steps", "10", *common)
-    assert [r["step"] for r in resumed] == [str(i) for i in range(1, 11)]
+def test_resume_across_a_recipe_stage_boundary_matches_an_uninterrupted_run(shards, tmp_path):
+    """12 steps of the released recipe: flow1 3, dm1 3, dm2 1, iterative 4, refine 1 (flow2's
+    share rounds to 0). Stopping at the flow1 -> dm1 boundary and inside iterative, then
+    resuming, gives the same losses and learning rates as one run."""
+    common = ["--steps", "12", "--log-every", "1", "--checkpoint-every", "100"]
+    straight = _train(shards, tmp_path / "A", *common)
+    _train(shards, tmp_path / "B", *common, "--until", "3")
+    assert torch.load(tmp_path / "B" / "last.pt", weights_only=False)["stage"] == "flow1"
+    _train(shards, tmp_path / "B", *common, "--until", "9")
+    resumed = _train(shards, tmp_path / "B", *common)
+    assert [r["step"] for r in resumed] == [str(i) for i in range(1, 13)]
+    assert [r["stage"] for r in resumed] == ["flow1"] * 3 + ["dm1"] * 3 + ["dm2"] + ["iterative"] * 4 + ["refine"]
     for a, b in zip(straight, resumed):
         assert float(a["loss"]) == pytest.approx(float(b["loss"]), rel=1e-5)
         assert float(a["lr"]) == pytest.approx(float(b["lr"]))
+    header, _ = runlog.read(tmp_path / "B" / "train.csv")
+    assert header["recipe"]["name"] == "released-v2" and header["recipe"]["weights"]["translation"] == 45
+    assert header["plan"][0] == ["flow1", 3]
+
+
+def test_confidence_target_varies_on_real_flow_predictions(shards):
+    """Against DIS optical flow (a real estimator) on synth pairs, the released target
+    exp(-10 |w - w_gt|) spreads over most of [0, 1]; the paper's exp(-|w - w_gt|) stays
+    near 1, leaving the confidence head little to learn."""
+    targets = {1.0: [], 10.0: []}
+    for sample in evaluate.iter_samples(shards, 4):
+        arrays = data.to_size(sample, (128, 96))
+        gt = evaluate.ground_truth(arrays)
+        flow = geometry.normalize_flow(torch.from_numpy(baseline.dense_flow(arrays["image1"], arrays["image2"]))[None])
+        for scale in targets:
+            c = L.confidence_target(flow.float(), torch.from_numpy(gt["flow"])[None].float(), scale)
+            targets[scale].append(c[torch.isfinite(c)])
+    released, paper = (torch.cat(targets[s]).numpy() for s in (10.0, 1.0))
+    low, high = np.percentile(released, [10, 90])
+    assert high - low > 0.3 and released.std() > 0.15
+    assert paper.std() < released.std() / 3 and np.percentile(paper, 25) > 0.9
+
+
+@pytest.mark.slow
+def test_evaluation_at_the_ground_truth_resolution_maps_the_prediction(tmp_path):
+    """The ground truth at 256x192 predicted at 128x96: mapped back it scores almost perfectly,
+    and a 1.2x depth / +0.01 flow error comes out as 0.2 L1-rel / 0.01 sqrt(2) EPE."""
+    big = tmp_path / "big"
+    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "1", "--size", "256x192", "--out", str(big),
+                    "--workers", "0", "--quiet"], check=True)
+    sample = next(reader.iter_pair_samples(str(big)))
+    arrays = data.to_size(sample, (128, 96))
+    low = evaluate.ground_truth(arrays)
+    gt = evaluate.ground_truth(evaluate.native_arrays(sample))
+    assert gt["depth"].shape == (192, 256)
+    for factor, offset, l1_rel, epe in ((1.0, 0.0, 0.0, 0.0), (1.2, 0.01, 0.2, 0.01 * math.sqrt(2))):
+        pred = {"depth": low["depth"] * factor, "R": low["R"], "t": low["t"], "flow": low["flow"] + offset}
+        p = evaluate.to_gt_frame(pred, arrays["K"], gt["K"], (256, 192))
+        row = evaluate.score(p["depth"], p["R"], p["t"], p["flow"], gt)
+        assert row["l1_rel"] == pytest.approx(l1_rel, abs=0.01) and row["epe"] == pytest.approx(epe, abs=1e-3)
+        assert row["rot_deg"] == pytest.approx(0, abs=1e-6) and row["tran_deg"] == pytest.approx(0, abs=1e-4)
 
 
 @pytest.mark.slow
@@ -122,8 +169,7 @@ def test_two_process_gloo_ddp_takes_two_steps(shards, tmp_path):
 @pytest.mark.slow
 def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
     _train(shards, tmp_path / "R", "--steps", "2", "--val-shards", shards, "--val-samples", "2")
-    with open(tmp_path / "R" / "val.csv") as f:
-        val = list(csv.DictReader(f))
+    val = runlog.read(tmp_path / "R" / "val.csv")[1]
     assert val[0]["step"] == "2" and float(val[0]["pairs"]) == 2 and float(val[0]["l1_inv"]) >= 0
     ckpt = tmp_path / "R" / "last.pt"
     out = subprocess.run([PY, "-m", "demon_model.evaluate", "--checkpoint", str(ckpt), "--shards", shards,

@@ -54,7 +54,7 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
         shading = scene.display.shading
         shading.light = "STUDIO"
         shading.background_type = "WORLD"
-        shading.color_type = "MATERIAL"
+        shading.color_type = "TEXTURE" if settings.workbench_texture_size else "MATERIAL"  # baked: render/bake.py
         shading.use_world_space_lighting = True  # lighting fixed in the world, not to the view
         shading.show_shadows = True
         shading.show_cavity = False

@@ -164,3 +164,27 @@ def test_end_to_end_256x192(tmp_path):
         np.testing.assert_allclose(norms[np.isfinite(sample.depth1)], 1, atol=1e-3)
     if any(m.name == "verify" for m in pkgutil.iter_modules(commands.__path__)):
         assert main(["verify", str(out)]) == 0
+
+
+def _gradient_energy(samples):
+    """Mean magnitude of the grey-level image gradient over both images of all samples, on
+    2 x 2 block means (so that path-tracing noise adds little)."""
+    values = []
+    for sample in samples:
+        for image in (sample.image1, sample.image2):
+            height, width = (n // 2 * 2 for n in image.shape[:2])
+            grey = image[:height, :width].astype(np.float64).mean(-1).reshape(height // 2, 2, width // 2, 2).mean((1, 3))
+            values.append(np.hypot(np.diff(grey / 255, axis=1)[:-1], np.diff(grey / 255, axis=0)[:, :-1]).mean())
+    return float(np.mean(values))
+
+
+@pytest.mark.slow
+def test_workbench_images_carry_the_texture_of_cycles_images(tmp_path):
+    common = ["--n", "2", "--pairs-per-scene", "2", "--seed", "9", "--workers", "0", "--quiet"]  # 256 x 192
+    energy = {}
+    for name, options in (("cycles", ["--samples", "16"]), ("workbench", ["--engine", "workbench"]),
+                          ("flat", ["--engine", "workbench", "--workbench-texture-size", "0"])):
+        assert _run(tmp_path / name, *common, *options) == 0
+        energy[name] = _gradient_energy(iter_pair_samples(str(tmp_path / name)))
+    assert 0.5 < energy["workbench"] / energy["cycles"] < 2, energy
+    assert energy["flat"] < 0.5 * energy["cycles"], energy  # one colour per object: the old fast engine

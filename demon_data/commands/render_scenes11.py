@@ -56,13 +56,17 @@ def register(subparsers) -> None:
     parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1 (cycles only)")
     render = parser.add_argument_group("rendering")
     render.add_argument("--engine", choices=("cycles", "workbench"), default="cycles",
-                        help="Cycles path tracing (default), or the fast flat-shaded Workbench")
+                        help="Cycles path tracing (default), or the fast Workbench (textures baked per scene, studio lighting)")
     defaults = RenderSettings()
     render.add_argument("--samples", type=common.count, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
     render.add_argument("--bounces", type=common.non_negative, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
     render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on Cycles renders")
     render.add_argument("--workbench-aa", default=defaults.workbench_aa, choices=("OFF", "FXAA", "5", "8", "11", "16", "32"),
                         help=f"Workbench anti-aliasing samples (default {defaults.workbench_aa})")
+    render.add_argument("--workbench-texture-size", type=common.non_negative, default=defaults.workbench_texture_size,
+                        help="side in pixels of the image the procedural textures are baked into once per scene, so "
+                             "Workbench shows them (the ground gets twice that); 0: one flat colour per object "
+                             f"(default {defaults.workbench_texture_size})")
     for title, options, _ in _OPTION_GROUPS:
         group = parser.add_argument_group(title)
         for field in dataclasses.fields(options):
@@ -80,7 +84,8 @@ def job_params(args) -> dict:
     try:
         render = RenderSettings(engine=args.engine, samples=args.samples, max_bounces=args.bounces,
                                 diffuse_bounces=min(args.bounces, RenderSettings.diffuse_bounces),
-                                denoise=args.denoise, normals=args.normals, workbench_aa=args.workbench_aa)
+                                denoise=args.denoise, normals=args.normals, workbench_aa=args.workbench_aa,
+                                workbench_texture_size=args.workbench_texture_size)
     except ValueError as error:
         raise InputError(str(error)) from error
     params = {

@@ -79,11 +79,15 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
 
 def render_scene(scene, cameras, settings, timings: dict) -> list:
     """Build the scene description ``scene`` in Blender, render ``cameras`` and read the views back."""
-    from render import blender_render, blender_state
+    from render import bake, blender_render, blender_state
     from render.views import render_and_read
 
     with timed(timings, "build"):
         state = blender_state.build_scene(scene)
+    if settings.engine == "workbench" and settings.workbench_texture_size:
+        with timed(timings, "bake"):
+            bake.bake_textures(state, scene, settings.workbench_texture_size, settings.threads)
+    with timed(timings, "build"):
         blender_render.configure(state, settings, cameras[0].width, cameras[0].height)
     return render_and_read(state, cameras, settings, timings)
 

@@ -11,8 +11,8 @@ proposal is rejected, so rejections do not bias the distributions.
 A proposal is rejected, and the reason counted, when a camera is inside geometry (most
 rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
 the triangulation angle, or when view 2 sees less than ``min_visible`` of view 1: occlusion
-is tested against view 2's ray-cast depth (:func:`demon_data.geometry.unoccluded`), first at
-the check resolution, then, for proposals that pass, at the output size.
+is tested against view 2's ray-cast depth (:func:`demon_data.geometry.unoccluded`), at the
+check resolution, and again at the output size for proposals near the threshold.
 """
 
 from __future__ import annotations
@@ -27,6 +27,11 @@ from demon_data.geometry import np as geometry
 
 from . import raycast
 from .description import Camera, SceneDescription
+
+
+#: Proposals whose check-resolution visibility lies this close above ``min_visible`` are
+#: re-measured at the output size (the coarse grid is off by a few per cent at most).
+RECHECK_BAND = 0.1
 
 
 @dataclass
@@ -74,7 +79,7 @@ class CameraPair:
     camera2: Camera
     rotation_deg: float  # drawn rotation angle
     triangulation_deg: float  # measured at the check resolution
-    visible: float  # share of view 1 that view 2 sees (occlusion tested, at the output size)
+    visible: float  # share of view 1 that view 2 sees (occlusion tested; output size near the threshold)
     sky1: float
     sky2: float
 
@@ -172,7 +177,7 @@ class CameraSampler:
         if view2 is None:
             return None
         r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, self.check_K)
-        if visible >= o.min_visible:
+        if o.min_visible <= visible < o.min_visible + RECHECK_BAND:
             visible = self._visible_at_output_size(camera1, camera2)
         if visible < o.min_visible:
             self.rejections["low_visibility"] += 1

@@ -143,6 +143,7 @@ class RenderSettings:
     denoise: bool = False
     clamp_indirect: float = 5.0
     workbench_aa: str = "FXAA"  # Workbench anti-aliasing: OFF, FXAA (one sample, filtered), 5, 8, 11, 16, 32
+    workbench_texture_size: int = 256  # side of the baked texture atlas for Workbench (0: one flat colour per object)
     pixel_filter_width: float = 1.5
     seed: int = 0
     threads: int = 1
@@ -157,5 +158,7 @@ class RenderSettings:
             raise ValueError(f"unknown engine {self.engine!r}; choose cycles or workbench")
         if self.workbench_aa not in ("OFF", "FXAA", "5", "8", "11", "16", "32"):
             raise ValueError(f"workbench anti-aliasing must be OFF, FXAA, 5, 8, 11, 16 or 32, not {self.workbench_aa!r}")
+        if self.workbench_texture_size < 0:
+            raise ValueError(f"the workbench texture size must be >= 0, not {self.workbench_texture_size}")
         if self.normals and self.engine == "workbench":
             raise ValueError("the workbench engine has no normal pass; render normals with cycles")

@@ -120,3 +120,29 @@ def test_the_manifest_records_the_codec_and_a_rerun_with_another_codec_is_refuse
     assert run_cli(*argv, "--out", tmp_path / "default") == 0
     default = json.loads((tmp_path / "default" / "manifest.json").read_text())
     assert default["codec"] == "png" and "codec" not in default["job"]["params"]  # older directories still resume
+
+
+@pytest.fixture(scope="module")
+def writer_inputs(tmp_path_factory):
+    from faults import make_inputs
+
+    return make_inputs(tmp_path_factory.mktemp("inputs"))
+
+
+@pytest.mark.parametrize("writer", ["filter-sun3d", "filter-rgbd", "import-h5"])
+def test_every_kind_of_writer_stores_with_the_chosen_codec(writer_inputs, tmp_path, writer):
+    """The codec reaches each writer's work units (synth: above), and its samples decode."""
+    from faults import SMALL
+
+    source = {"filter-sun3d": ["--root", writer_inputs / "sun3d", "--stride", 3, "--window", 8],
+              "filter-rgbd": ["--root", writer_inputs / "tum", "--stride", 3, "--window", 8],
+              "import-h5": [writer_inputs / "sun3d_train.h5"]}[writer]
+    out = tmp_path / "out"
+    assert run_cli(writer, *source, "--size", "64x48", "--codec", "demon-h5-like", "--out", out, *SMALL) == 0
+    members = set()
+    for shard in sorted(out.glob("*.tar")):
+        with tarfile.open(shard) as tar:
+            members |= {name.split(".", 1)[1] for name in tar.getnames()}
+    assert {"image1.webp", "image2.webp", "depth1.exr"} <= members and "image1.png" not in members
+    assert json.loads((out / "manifest.json").read_text())["codec"] == "demon-h5-like"
+    assert run_cli("verify", out, "--quiet") == 0

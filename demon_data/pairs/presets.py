@@ -1,8 +1,13 @@
 """Filter settings: every threshold in one dataclass, and the two presets.
 
-``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2,
-photo-consistency error (after a per-pair gain correction for auto-exposure) below a
-threshold; candidates within a frame window of each reference frame. Added here: view 1
+``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2, a
+photo-consistency criterion; candidates within a frame window of each reference frame. The
+paper's criterion is "a high photo-consistency error"; here it is the photometric pose check
+(:mod:`demon_data.pairs.alignment`): the rotation by which direct alignment corrects the
+stored pose must stay below :data:`POSE_CORRECTION_DEFAULT` degrees. On real video an
+absolute error threshold cannot separate correct pairs from pairs a few degrees off (blur,
+rolling shutter and depth noise raise the error of correct pairs more than a pose error
+does); the absolute criterion remains as ``max_photo_error``. Added here: view 1
 needs valid depth on at least half its pixels (visibility is measured over pixels with
 depth, so a nearly empty depth map would otherwise pass), and at most ``max_partners``
 pairs per reference, drawn at random among the survivors so that a reference does not
@@ -28,9 +33,10 @@ of six bins, optical axes within 70 degrees, valid depth on half of each view an
 depth consistency, until 10 partners are found; every ordered pair inside such a group is
 emitted, including partner-to-partner pairs that were never tested against each other.
 
-The photo-consistency default (:data:`PHOTO_ERROR_DEFAULT`) was chosen from measured error
-distributions of clean pairs and of pairs whose pose was perturbed by a few degrees; see
-``bench/filter.py --photo-study``.
+The thresholds were chosen from measured distributions of correct pairs and of pairs whose
+pose was perturbed by a few degrees: :data:`POSE_CORRECTION_DEFAULT` on the real TUM frames
+(``bench/filter.py --pose-study``), :data:`PHOTO_ERROR_DEFAULT` on synthetic video
+(``bench/filter.py --photo-study``).
 """
 
 from __future__ import annotations
@@ -81,7 +87,13 @@ def count_or_off(text: str):
 PHOTO_ERROR_DEFAULT = 0.045
 
 #: Photometric pose check: largest rotation, degrees, by which direct alignment may correct a
-#: pair's stored relative pose (``bench/filter.py --pose-study``; README "Pose check").
+#: pair's stored relative pose. Measured (``bench/filter.py --pose-study``, the 227 candidates
+#: of the real TUM fr1/rpy frames that pass baseline and visibility, view 2 turned by 1, 2, 4
+#: degrees): the halves of the sequence choose 1.5 and 1.2 (halfway between the correct
+#: pairs' p95 and the 2-degree pairs' p5); at 1.3, 94.7 % of correct pairs are kept and 47.6,
+#: 96.5 and 100 % of the 1, 2, 4-degree ones rejected (each half: >= 91.8 % kept, >= 94.4 %
+#: rejected at 2 degrees); on synthetic video with sensor effects 100 % kept, 99.6 % of the
+#: 2-degree pairs rejected.
 POSE_CORRECTION_DEFAULT = 1.3
 
 

@@ -101,8 +101,10 @@ register_source(VideoSource(
     description="""\
 Sample image pairs from SUN3D sequences ({root}/{location}/{sequence}/ with image/,
 depthTSDF/ or depth/, extrinsics/, intrinsics.txt) and keep those that pass the filter:
-by default the paper's (baseline >= 5 cm, >= 50 % of view 1 visible in view 2, low
-photo-consistency error), or the authors' released script with --preset released-code.
+by default the paper's (baseline >= 5 cm, >= 50 % of view 1 visible in view 2, photo-
+consistency as a photometric pose check: direct alignment may correct the stored rotation
+by at most --max-pose-correction degrees), or the authors' released script with --preset
+released-code.
 Pairs are written at DeMoN's intrinsics (--size) in metres, with the scores that admitted
 them in meta.json; the table at the end counts every rejection by criterion.""",
     list_sequences=sun3d.list_sequences,

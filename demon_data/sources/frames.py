@@ -121,6 +121,15 @@ def posed_frame(frame: Frame, R: np.ndarray, t: np.ndarray, where: str) -> Frame
     return frame
 
 
+def read_pose_file(path: str) -> np.ndarray:
+    """A text file holding one 4 x 4 camera-to-world matrix (7-Scenes, ScanNet) -> the matrix;
+    NaN where missing or unreadable, so that the frame is skipped as a bad pose."""
+    try:
+        return np.loadtxt(path, dtype=np.float64).reshape(4, 4)
+    except (OSError, ValueError):
+        return np.full((4, 4), np.nan)
+
+
 def nearest_index(sorted_times: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Index of the nearest entry of ``sorted_times`` for each query time."""
     if len(sorted_times) == 1:

@@ -25,13 +25,14 @@ import numpy as np
 
 from demon_data.sources.frames import (
     Frame,
+    FrameError,
     Sequence,
     SequenceError,
     camera_to_world,
     check_depth,
-    check_image,
     posed_frame,
     read_depth_png,
+    read_pose_file,
     world_to_camera,
 )
 
@@ -62,13 +63,6 @@ def frame_numbers(color_dir: str) -> list[int]:
     return sorted(numbers)
 
 
-def read_pose(path: str) -> np.ndarray:
-    try:
-        return np.loadtxt(path, dtype=np.float64).reshape(4, 4)
-    except (OSError, ValueError):
-        return np.full((4, 4), np.nan)
-
-
 def read_sequence(root: str, name: str) -> Sequence:
     """Read one exported ScanNet scene ``{root}/{name}``; raises :class:`SequenceError`."""
     scene_dir = os.path.join(root, name)
@@ -88,7 +82,7 @@ def read_sequence(root: str, name: str) -> Sequence:
     frames = []
     for n in numbers:
         pose_path = os.path.join(scene_dir, "pose", f"{n}.txt")
-        R, t = world_to_camera(read_pose(pose_path)[None])
+        R, t = world_to_camera(read_pose_file(pose_path)[None])
         frame = posed_frame(Frame(str(n), os.path.join(color_dir, f"{n}.jpg"),
                                   os.path.join(scene_dir, "depth", f"{n}.png"), float(n)), R[0], t[0], pose_path)
         if not os.path.isfile(pose_path):
@@ -108,7 +102,7 @@ class _Loader:
 
         bgr = cv2.imread(frame.image_path, cv2.IMREAD_COLOR)
         if bgr is None:
-            check_image(None, self.size, frame.image_path)
+            raise FrameError("image unreadable", f"{frame.image_path}: cannot decode the colour image")
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         rgb, _, _ = geometry.resample_to_intrinsics(rgb, None, self.K_color, self.size, target_k=self.K_depth)
         raw = check_depth(read_depth_png(frame.depth_path), self.size, frame.depth_path)

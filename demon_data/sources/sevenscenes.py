@@ -38,6 +38,7 @@ from demon_data.sources.frames import (
     check_image,
     posed_frame,
     read_depth_png,
+    read_pose_file,
     world_to_camera,
 )
 
@@ -79,15 +80,6 @@ def default_intrinsics() -> np.ndarray:
     return np.array([[DEFAULT_FOCAL, 0, DEFAULT_CENTRE[0]], [0, DEFAULT_FOCAL, DEFAULT_CENTRE[1]], [0, 0, 1]])
 
 
-def read_pose(path: str) -> np.ndarray:
-    """A 4 x 4 camera-to-world file -> the matrix (NaN where unreadable, so the frame is skipped)."""
-    try:
-        values = np.loadtxt(path, dtype=np.float64)
-        return values.reshape(4, 4)
-    except (OSError, ValueError):
-        return np.full((4, 4), np.nan)
-
-
 def read_sequence(root: str, name: str, depth_suffix: str = "depth") -> Sequence:
     """Read one 7-Scenes / 3DMatch sequence ``{root}/{name}``; raises :class:`SequenceError`."""
     seq_dir = os.path.join(root, name)
@@ -104,7 +96,7 @@ def read_sequence(root: str, name: str, depth_suffix: str = "depth") -> Sequence
     frames = []
     for index, (stem, colour) in enumerate(ids):
         pose_path = os.path.join(seq_dir, f"{stem}.pose.txt")
-        R, t = world_to_camera(read_pose(pose_path)[None])
+        R, t = world_to_camera(read_pose_file(pose_path)[None])
         frame = posed_frame(Frame(stem, os.path.join(seq_dir, colour),
                                   os.path.join(seq_dir, f"{stem}.{depth_suffix}.png"), float(index)),
                             R[0], t[0], pose_path)

@@ -8,6 +8,7 @@ import pytest
 
 from demon_data.cli import build_parser
 from demon_data.commands.common import units_per_shard
+from demon_data.commands.render_scenes11 import job_params
 from demon_data.executors.job import task_shards
 from demon_data.executors.tasks import resolve_task
 
@@ -31,8 +32,9 @@ def test_indexed_job_runs_one_task_per_index_and_covers_every_shard():
     args = build_parser().parse_args(command[1:])
     assert args.num_tasks == spec["completions"] and args.task_index is None
     assert any(str(args.out).startswith(mount["mountPath"]) for mount in container["volumeMounts"])
-    scenes = math.ceil(args.n / args.pairs_per_scene)
-    num_shards = math.ceil(scenes / units_per_shard(args.samples_per_shard, args.pairs_per_scene))
+    pairs_per_scene = job_params(args)["pairs_per_scene"]
+    scenes = math.ceil(args.n / pairs_per_scene)
+    num_shards = math.ceil(scenes / units_per_shard(args.samples_per_shard, pairs_per_scene))
     shards = []
     for index in range(spec["completions"]):
         task, count = resolve_task(None, args.num_tasks, {"JOB_COMPLETION_INDEX": str(index)})

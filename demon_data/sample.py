@@ -1,6 +1,6 @@
 """One training pair: two images, depth of view 1, intrinsics and the motion between them.
 
-The record layout is fixed by CONVENTIONS.md, section 3: ``image1.png``, ``image2.png``,
+The record layout is fixed in docs/conventions.md ("A sample"): ``image1.png``, ``image2.png``,
 ``depth1.exr`` (+ optional ``depth2.exr``, ``normals1.exr``) and ``meta.json``, under a key
 ``{source}-{scene}-{frame1}-{frame2}`` sanitised to ``[A-Za-z0-9_-]``; with ``--codec webp``
 or ``demon-h5-like`` the images are ``image1.webp``, ``image2.webp`` (:mod:`demon_data.codecs`).
@@ -44,7 +44,7 @@ def _array(value, shape):
 
 @dataclasses.dataclass
 class PairSample:
-    """A pair in memory. Depth is camera z, float32: 0 unknown, +inf sky (CONVENTIONS.md, 2)."""
+    """A pair in memory. Depth is camera z, float32: 0 unknown, +inf sky (docs/conventions.md)."""
 
     image1: np.ndarray
     image2: np.ndarray

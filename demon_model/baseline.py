@@ -2,7 +2,7 @@
 ``recoverPose`` for the motion, and depth triangulated from dense DIS optical flow with
 that motion (the same depth-from-flow the network's iterative net uses).
 
-Everything is in our pixel convention (centres at +0.5, CONVENTIONS.md section 1):
+Everything is in our pixel convention (centres at +0.5, docs/conventions.md, Cameras):
 OpenCV keypoints have centres at integers, so they are shifted by half a pixel.
 """
 

@@ -50,7 +50,7 @@ def shard_sets(specs: list[list[str]]) -> list[ShardSet]:
 
 
 def usable(sample: PairSample) -> bool:
-    """Training needs known motion with a defined scale (CONVENTIONS.md, section 1)."""
+    """Training needs known motion with a defined scale (docs/conventions.md, Cameras)."""
     return bool(sample.motion_known) and sample.t is not None and float(np.linalg.norm(sample.t)) >= 1e-6
 
 

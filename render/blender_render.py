@@ -85,7 +85,7 @@ def configure_output(scene, width: int, height: int, engine: str = "CYCLES", nor
 def set_camera(scene, camera: Camera, settings: RenderSettings) -> bpy.types.Object:
     """Place Blender's camera so that its projection equals ``camera.K`` exactly.
 
-    Blender cameras look down local -Z with +Y up (CONVENTIONS.md section 1). With the
+    Blender cameras look down local -Z with +Y up (docs/conventions.md, Cameras). With the
     sensor fitted horizontally, the focal length in pixels is ``lens / sensor_width * W``
     and a shift moves the principal point by ``shift * W`` pixels in both axes.
     """

@@ -1,4 +1,4 @@
-"""Pinhole intrinsics, back-projection and projection (CONVENTIONS.md, section 1).
+"""Pinhole intrinsics, back-projection and projection (docs/conventions.md, Cameras).
 
 Pixel centres lie at ``(x + 0.5, y + 0.5)``: the continuous image spans ``[0, W] x [0, H]``.
 Depth maps are ``[B, H, W]`` camera z; points are ``[B, H, W, 3]``; ``K`` is ``[B, 3, 3]``.

@@ -1,6 +1,6 @@
 """Geometric checks on a pair of views: visibility, photo- and depth-consistency, angles.
 
-These are the measurements behind the pair filters (CONVENTIONS.md, section 4) and the
+These are the measurements behind the pair filters (docs/conventions.md, Pair measures) and the
 dataset statistics. Inputs are batched: depth ``[B, H, W]``, images ``[B, C, H, W]`` in
 ``[0, 1]``, ``K [B, 3, 3]``, and the motion ``R12 [B, 3, 3]``, ``t12 [B, 3]`` from view 1 to 2.
 """

@@ -1,7 +1,7 @@
 """Optical flow from depth and motion, depth from flow and motion, and warping.
 
 Flow is ``[B, 2, H, W]`` in pixels (x then y): pixel ``p1`` of view 1 moves to ``p1 + flow``
-in view 2 (CONVENTIONS.md, section 2). Where flow is undefined (no depth measurement, or
+in view 2 (docs/conventions.md). Where flow is undefined (no depth measurement, or
 the point lies behind camera 2) it is NaN. A pixel at infinite depth (sky) has the flow of
 the rotation alone.
 """

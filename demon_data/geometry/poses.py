@@ -1,4 +1,4 @@
-"""Pose algebra in the OpenCV camera convention (CONVENTIONS.md, section 1).
+"""Pose algebra in the OpenCV camera convention (docs/conventions.md, Cameras).
 
 A pose is world-to-camera, ``X_cam = R @ X_world + t``. All functions accept any
 leading batch dimensions and work in float32 or float64 on any device.

@@ -1,7 +1,7 @@
 """Resampling an image, its depth and its K to DeMoN's intrinsics at any output size.
 
 DeMoN "adapted all other datasets by cropping and scaling to match" its intrinsics
-(CONVENTIONS.md, section 1): scale the image so the focal lengths match, then crop (or pad:
+(docs/conventions.md, Cameras): scale the image so the focal lengths match, then crop (or pad:
 image grey, depth unknown) so the principal point lands in the centre. The sub-pixel part
 of the crop is applied exactly, so the returned K is DeMoN's K for the output size.
 """

@@ -1,4 +1,4 @@
-"""Surface normals from depth (CONVENTIONS.md, section 2)."""
+"""Surface normals from depth (docs/conventions.md)."""
 
 from __future__ import annotations
 

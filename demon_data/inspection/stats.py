@@ -1,4 +1,4 @@
-"""Dataset statistics comparable to the paper's Table 1 (CONVENTIONS.md, section 6)."""
+"""Dataset statistics comparable to the paper's Table 1 (docs/conventions.md lists it)."""
 
 from __future__ import annotations
 

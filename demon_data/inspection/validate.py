@@ -1,4 +1,4 @@
-"""Checks of one decoded sample against the format (CONVENTIONS.md, sections 2 and 3)."""
+"""Checks of one decoded sample against the format (docs/conventions.md: depth, a sample)."""
 
 from __future__ import annotations
 

@@ -2,8 +2,8 @@
 
 Camera 1 looks at a random point on a random object from a Gaussian elevation and a
 uniform azimuth and distance. Camera 2 turns by a rotation angle and moves along a random
-direction by exactly the baseline that gives a drawn triangulation angle (CONVENTIONS.md
-section 2: median over view-1 pixels). Both angles are drawn from gamma distributions
+direction by exactly the baseline that gives a drawn triangulation angle (docs/conventions.md,
+Pair measures: median over view-1 pixels). Both angles are drawn from gamma distributions
 whose means and standard deviations default to the paper's Table 1 for Scenes11
 (rotation 3.3 / 2.1 deg, triangulation 5.3 / 4.4 deg). The drawn angles are kept when a
 proposal is rejected, so rejections do not bias the distributions.

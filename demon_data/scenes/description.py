@@ -1,7 +1,7 @@
 """The scene description handed to the Blender backend (and to the ray caster).
 
 Units are scene units (the Scenes11 sampler thinks of them as metres, but nothing is
-calibrated). Poses follow CONVENTIONS.md section 1: cameras are OpenCV world-to-camera
+calibrated). Poses follow docs/conventions.md (Cameras): cameras are OpenCV world-to-camera
 ``(R, t)``; objects carry an object-to-world 4x4 matrix applied to their local vertices.
 """
 

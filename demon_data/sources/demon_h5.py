@@ -1,7 +1,7 @@
 """DeMoN's released h5 files (``sun3d_train_*.h5``, ``rgbd_*``, ``mvs_*``, ``scenes11_train.h5``,
 ``{sun3d,rgbd,mvs,scenes11,nyu2}_test.h5``): reader and writer of that layout.
 
-Layout (CONVENTIONS.md, section 5)::
+Layout (docs/conventions.md)::
 
     /{group}/frames/t0                  attribute viewpoint_pairs: int32 [a0, b0, a1, b1, ...]
     /{group}/frames/t0/v{k}/image       int8 bytes of a WebP file          (format "webp")

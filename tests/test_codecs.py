@@ -114,7 +114,11 @@ def test_the_manifest_records_the_codec_and_a_rerun_with_another_codec_is_refuse
     shards = sorted((tmp_path / "a").glob("*.tar"))
     assert [path.read_bytes() for path in shards] == [(tmp_path / "b" / path.name).read_bytes() for path in shards]
     assert run_cli("verify", tmp_path / "a", "--quiet") == 0
+    (tmp_path / "a" / "manifest.json").write_text(json.dumps({**manifest, "codec": "png"}))
     capsys.readouterr()
+    assert run_cli("verify", tmp_path / "a", "--quiet") == 1
+    assert "image1, image2 not stored as .png, as the manifest's codec png says" in capsys.readouterr().err
+    (tmp_path / "a" / "manifest.json").write_text(json.dumps(manifest))
     assert run_cli(*argv, "--out", tmp_path / "a") == 2  # the default codec: other bytes, so another job
     assert "different job" in capsys.readouterr().err
     assert run_cli(*argv, "--out", tmp_path / "default") == 0

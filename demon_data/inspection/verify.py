@@ -8,6 +8,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..codecs import CODECS
 from ..errors import InputError
 from ..shards.manifest import MANIFEST, read_manifest
 from ..shards.reader import decode_member, resolve_shards
@@ -43,7 +44,19 @@ def _decode(record: dict) -> dict:
     return {name: value if name == "__key__" else decode_member(name, value) for name, value in record.items()}
 
 
-def _verify_shard(path: Path, expected: dict | None, seen: set, report: VerifyReport, bar) -> None:
+def _codec_problems(record: dict, codec: str | None) -> list[str]:
+    """Image members in another format than the manifest's codec stores (None: not recorded)."""
+    if codec is None:
+        return []
+    if codec not in CODECS:
+        return [f"the manifest's codec {codec!r} is unknown (known: {', '.join(CODECS)})"]
+    extension = CODECS[codec].image_format
+    wrong = [name for name in ("image1", "image2") if f"{name}.{extension}" not in record]
+    return [f"{', '.join(wrong)} not stored as .{extension}, as the manifest's codec {codec} says"] if wrong else []
+
+
+def _verify_shard(path: Path, expected: dict | None, seen: set, report: VerifyReport, bar,
+                  codec: str | None = None) -> None:
     if not path.is_file():
         report.problems.append(f"{path}: shard listed in the manifest is missing")
         return
@@ -63,7 +76,7 @@ def _verify_shard(path: Path, expected: dict | None, seen: set, report: VerifyRe
                 report.problems.append(f"{path} [{key}]: duplicate key")
             seen.add(key)
             try:
-                problems = sample_problems(_decode(record))
+                problems = _codec_problems(record, codec) + sample_problems(_decode(record))
             except Exception as error:  # any undecodable member
                 problems = [f"undecodable member ({type(error).__name__}: {error})"]
             report.problems.extend(f"{path} [{key}]: {problem}" for problem in problems)
@@ -86,6 +99,7 @@ def verify(spec: str, progress: bool = True) -> VerifyReport:
         if not manifest.get("complete", False):
             report.problems.append(f"{path / MANIFEST}: the run has not finished (complete is false)")
         shards = [(path / shard["file"], shard) for shard in manifest["shards"]]
+        codec = manifest.get("codec")
         total = sum(shard["samples"] for shard in manifest["shards"])
         expected_shards = manifest["job"]["num_shards"]
         listed = {shard["index"] for shard in manifest["shards"]}
@@ -94,11 +108,11 @@ def verify(spec: str, progress: bool = True) -> VerifyReport:
             report.problems.append(f"{path / MANIFEST}: shards {missing} of {expected_shards} are not listed")
     else:
         shards = [(Path(file), None) for file in resolve_shards(spec)]
-        total = None
+        total, codec = None, None
     if not shards:
         raise InputError(f"{spec}: no shards to verify")
     seen: set = set()
     with tqdm(total=total, unit="sample", desc="verify", disable=not progress, dynamic_ncols=True) as bar:
         for shard_path, expected in shards:
-            _verify_shard(shard_path, expected, seen, report, bar)
+            _verify_shard(shard_path, expected, seen, report, bar, codec)
     return report

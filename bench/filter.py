@@ -1,4 +1,5 @@
-"""Pair-filter speed at 640 x 480, and the measurements behind the photo-consistency default.
+"""Pair-filter speed at 640 x 480, and the measurements behind the pose-check and
+photo-consistency defaults.
 
 Speed (default): a synthetic 640 x 480 video in SUN3D's layout (JPEG images, bit-rotated
 depth PNGs) is filtered with the ``paper`` preset. Our figures: candidate pairs decided per
@@ -33,6 +34,29 @@ rotation, and the image displacement it causes). The real sequence is cut into h
 keep / reject rates are reported on both. Then the engine's speed on the real frames at
 640 x 480, one core: candidates per second (wall and process time) with the pose check
 and, in the same run, with the absolute criterion.
+
+Measured (``--pose-study --videos 2 --frames 40``, shared machine), % of correct pairs kept /
+% rejected at 1, 2, 4 degrees:
+
+=========================================  =====  ======  ======  ======  ======
+criterion (real TUM fr1/rpy, 227 pairs)    limit  kept 0  rej 1   rej 2   rej 4
+=========================================  =====  ======  ======  ======  ======
+absolute photo error (former paper preset) 0.045     1.8    99.6   100.0   100.0
+absolute photo error                       0.07     39.6    82.8    97.4   100.0
+stored pose a local minimum                  -       5.7   100.0   100.0   100.0
+6 parameters, rotation (half 1 -> half 2)  2.5      89.4    14.8    30.3    95.8
+6 parameters, displacement (half 1 -> 2)   1.0      90.8    54.9    91.5    99.3
+pose check (half 1 -> half 2)              1.5      97.9    23.9    86.6   100.0
+pose check (half 2 -> half 1)              1.2      88.2    57.6   100.0   100.0
+pose check, paper preset, all pairs        1.3      94.7    47.6    96.5   100.0
+  first half / second half                 1.3   91.8/96.5 49/47 100/94.4  100
+pose check, synthetic (227 pairs)          1.3     100.0    16.3    99.6   100.0
+absolute photo error, synthetic            0.045    98.2    32.2    80.6    98.7
+=========================================  =====  ======  ======  ======  ======
+
+Speed on the real frames (one core, process time): paper preset 192-211 candidates per
+CPU-second, the former absolute preset 224-232 in the same runs; the pose check costs
+15-18 ms of CPU per candidate that reaches it.
 
 Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
 ``.venv/bin/python bench/filter.py --photo-study`` and

@@ -80,7 +80,7 @@ def test_export_import_round_trip_is_lossless_apart_from_float16(files):
     assert _import([files["sun3d"], files["nyu"]], first, "--size", "32x24") == 0
     exported = files["tmp"] / "export" / "ours.h5"
     assert main(["export-h5", str(first), "--out", str(exported), "--quiet"]) == 0
-    assert not exported.with_suffix(".h5.part").exists()
+    assert [path.name for path in exported.parent.iterdir()] == ["ours.h5"]  # no temporary left
     with h5py.File(exported) as h5:
         group = next(iter(h5))
         assert h5[f"{group}/frames/t0"].attrs["viewpoint_pairs"].tolist() == [0, 1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 DESCRIPTION = """\
 Write pair shards as one h5 file in the layout of the authors' files, so code written
@@ -12,7 +13,7 @@ viewpoint_pairs [0, 1], depth as raw LZ4 blocks of float16 (camera_z), cameras a
 numbers (the sample's poses, else view 1 at the origin and view 2 at R12, t12; NaN for
 view 2 when the motion is unknown). Images are lossless WebP unless --webp-quality is
 given. The sample's meta.json is kept on the group, so import-h5 gives the same samples
-back (depth rounded to float16). The file is written as FILE.h5.part and renamed."""
+back (depth rounded to float16). The file is written under a temporary name (FILE.h5.<pid>-<random>.part) and renamed."""
 
 
 def register(subparsers) -> None:
@@ -51,12 +52,13 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from demon_data.errors import InputError
+    from demon_data.shards.atomic import temporary_path
     from demon_data.shards.reader import iter_pair_samples, resolve_shards
     from demon_data.sources import demon_h5
 
     shards = resolve_shards(args.shards)
     start = time.monotonic()
-    partial = f"{args.out}.part"
+    partial = temporary_path(Path(args.out), ".part")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     samples = without_depth2 = without_motion = 0
     try:

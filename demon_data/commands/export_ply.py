@@ -23,6 +23,7 @@ def run(args) -> int:
     import trimesh
 
     from ..errors import InputError
+    from ..shards.atomic import atomic_file
     from ..geometry import np as gn
     from ..shards.reader import iter_pair_samples
 
@@ -34,8 +35,7 @@ def run(args) -> int:
     points = gn.backproject(depth, sample.K)[valid]
     cloud = trimesh.PointCloud(points, colors=sample.image1[valid])
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = args.out.with_name(args.out.name + ".part")
-    temporary.write_bytes(cloud.export(file_type="ply"))
-    temporary.replace(args.out)
+    with atomic_file(args.out, ".part", "wb") as file:
+        file.write(cloud.export(file_type="ply"))
     print(f"wrote {args.out}: {len(points)} points of {args.key}")
     return 0

@@ -24,6 +24,7 @@ def run(args) -> int:
     from PIL import Image
 
     from ..errors import InputError
+    from ..shards.atomic import atomic_file
     from ..inspection.preview import COLUMNS, contact_sheet
     from ..shards.reader import iter_pair_samples
 
@@ -32,8 +33,7 @@ def run(args) -> int:
         raise InputError(f"{args.shards}: no samples")
     sheet = contact_sheet(samples)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = args.out.with_name(args.out.name + ".part")
-    Image.fromarray(sheet).save(temporary, format="PNG")
-    temporary.replace(args.out)
+    with atomic_file(args.out, ".part", "wb") as file:
+        Image.fromarray(sheet).save(file, format="PNG")
     print(f"wrote {args.out}: {len(samples)} samples x ({', '.join(COLUMNS)})")
     return 0

@@ -11,6 +11,11 @@ from pathlib import Path
 from ..errors import InputError
 
 
+def temporary_path(path: Path, suffix: str) -> Path:
+    """A name beside ``path`` that no other writer uses: ``<name>.<pid>-<random><suffix>``."""
+    return path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}{suffix}")
+
+
 @contextmanager
 def atomic_file(path: Path, suffix: str, mode: str):
     """An open file that appears under ``path`` only once complete.
@@ -20,7 +25,7 @@ def atomic_file(path: Path, suffix: str, mode: str):
     renamed; an ``OSError`` (full disk, read-only folder) removes the partial file and becomes
     a one-line :class:`InputError` naming ``path``.
     """
-    temporary = path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}{suffix}")
+    temporary = temporary_path(path, suffix)
     try:
         with open(temporary, mode) as file:
             yield file

@@ -133,6 +133,7 @@ def writer_inputs(tmp_path_factory):
     return make_inputs(tmp_path_factory.mktemp("inputs"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("writer", ["filter-sun3d", "filter-rgbd", "import-h5"])
 def test_every_kind_of_writer_stores_with_the_chosen_codec(writer_inputs, tmp_path, writer):
     """The codec reaches each writer's work units (synth: above), and its samples decode."""

@@ -68,6 +68,34 @@ def test_7scenes_default_intrinsics_and_3dmatch_scene_level_file(tmp_path):
     np.testing.assert_allclose(seq.K, [[500, 0, 320], [0, 501, 240], [0, 0, 1]])
 
 
+def test_7scenes_depth_registered_to_a_calibrated_colour_camera(tmp_path):
+    """Colour from a camera 3 cm beside the depth camera with another K: the registered depth
+    matches a rendering from the colour camera, and frames carry the colour camera's poses."""
+    K_depth = geometry.demon_intrinsics(*SIZE).numpy()
+    K_colour = np.array([[60.0, 0, 47.0], [0, 61.0, 35.5], [0, 0, 1]])
+    centre = np.array([0.03, -0.005, 0.0])  # colour centre in the depth camera's frame
+    R, t = synthetic.orbit_trajectory(3, step=0.03)
+    t_colour = t - centre
+    _, depths = synthetic.render_video(K_depth, R, t, SIZE)
+    colour, colour_depths = synthetic.render_video(K_colour, R, t_colour, SIZE)
+    sevenscenes.write_sequence(str(tmp_path), "kitchen/seq-01", colour, depths, R, t, K=K_depth)
+    seq = sevenscenes.read_sequence(str(tmp_path), "kitchen/seq-01", color_intrinsics="60,61,46.5,35",
+                                    color_offset="0.03,-0.005,0")
+    np.testing.assert_allclose(seq.K, K_colour)
+    np.testing.assert_allclose(seq.frames[1].t, t_colour[1], atol=1e-6)
+    image, depth = seq.load(seq.frames[1])
+    assert np.array_equal(image, colour[1])
+    measured = depth > 0
+    assert measured.mean() > 0.4  # the colour camera sees wider than the depth camera
+    close = np.abs(depth[measured] - colour_depths[1][measured]) < 0.02
+    assert close.mean() > 0.9
+    unregistered = sevenscenes.read_sequence(str(tmp_path), "kitchen/seq-01").load(seq.frames[1])[1]
+    both = measured & (unregistered > 0)
+    assert np.mean(np.abs(unregistered[both] - colour_depths[1][both]) < 0.02) < close.mean() - 0.05
+    with pytest.raises(sevenscenes.InputError, match="--color-intrinsics"):
+        sevenscenes.read_sequence(str(tmp_path), "kitchen/seq-01", color_intrinsics="60,61")
+
+
 def test_scannet_colour_resampled_into_the_depth_camera_and_lost_tracking(tmp_path):
     depth_size, color_size = (64, 48), (130, 97)  # ScanNet's 640 x 480 and 1296 x 968, shrunk
     K_depth = np.array([[57.7, 0, 32.0], [0, 57.7, 24.0], [0, 0, 1]])

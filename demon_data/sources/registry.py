@@ -85,6 +85,12 @@ class SevenScenesOptions:
     depth_suffix: str = _option("depth", "read depth from frame-NNNNNN.<SUFFIX>.png, e.g. depth maps registered to "
                                          "the colour camera stored beside the frames (default: depth, as recorded)",
                                 "SUFFIX")
+    color_intrinsics: str | None = _option(None, "fx,fy,cx,cy of the colour camera (OpenCV pixel centres): "
+                                                 "register depth to it (default: unregistered, the depth "
+                                                 "camera's K for both)", "FX,FY,CX,CY")
+    color_offset: str | None = _option(None, "with --color-intrinsics: the colour camera's centre in the depth "
+                                             "camera's frame, metres (cameras taken as parallel; default 0,0,0)",
+                                       "X,Y,Z")
 
 
 @dataclass(frozen=True)
@@ -150,7 +156,8 @@ frame-NNNNNN.pose.txt 4x4 camera-to-world) and keep those that pass the filter (
 filter-sun3d). K comes from camera-intrinsics.txt in the sequence or scene folder, else
 7-Scenes' 585 px focal length and principal point (320, 240). 7-Scenes' colour and depth
 cameras are not registered: the depth camera's K and poses are used for both, so colour
-lies a few pixels off its depth (--depth-suffix reads registered depth where you have it).
+lies a few pixels off its depth (--depth-suffix reads registered depth where you have it;
+--color-intrinsics and --color-offset reproject depth into a colour camera you calibrated).
 Lost tracking (infinite poses) and missing or broken pose files are skipped and counted.""",
     list_sequences=sevenscenes.list_sequences,
     read_sequence=sevenscenes.read_sequence,

@@ -17,9 +17,10 @@ depth maps), and the reader uses the depth camera for both images: K above, dept
 recorded, colour as recorded. On a Kinect v1 the colour camera sits about 2.5 cm beside
 the depth camera with a slightly different field of view, so colour lies a few pixels off
 its depth (about 10 px at 1.5 m), constant within a sequence: fine for pair filtering, an
-error in the training targets. Where registered depth exists (re-rendered depth maps
-stored beside the frames, e.g. ``frame-000000.depth.rendered.png``), ``depth_suffix``
-selects it.
+error in the training targets. Two ways out: registered depth stored beside the frames
+(e.g. re-rendered ``frame-000000.depth.rendered.png``), selected by ``depth_suffix``; or a
+colour calibration of your own (``color_intrinsics``, ``color_offset``), with which each
+depth map is reprojected into the colour camera and the frames take its K and poses.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import re
 import cv2
 import numpy as np
 
+from demon_data.errors import InputError
 from demon_data.sources.frames import (
     Frame,
     Sequence,
@@ -80,8 +82,61 @@ def default_intrinsics() -> np.ndarray:
     return np.array([[DEFAULT_FOCAL, 0, DEFAULT_CENTRE[0]], [0, DEFAULT_FOCAL, DEFAULT_CENTRE[1]], [0, 0, 1]])
 
 
-def read_sequence(root: str, name: str, depth_suffix: str = "depth") -> Sequence:
-    """Read one 7-Scenes / 3DMatch sequence ``{root}/{name}``; raises :class:`SequenceError`."""
+def parse_numbers(text: str, count: int, option: str) -> np.ndarray:
+    """``"a,b,c"`` -> ``count`` floats; an :class:`InputError` naming the option otherwise."""
+    try:
+        values = np.array([float(v) for v in text.split(",")], dtype=np.float64)
+    except ValueError:
+        values = np.array([])
+    if len(values) != count or not np.all(np.isfinite(values)):
+        raise InputError(f"{option}: expected {count} comma-separated numbers, not {text!r}")
+    return values
+
+
+def colour_camera(color_intrinsics: str | None, color_offset: str | None):
+    """``(K_colour in our convention, colour centre in the depth frame)`` or None (unregistered)."""
+    if color_intrinsics is None and color_offset is None:
+        return None
+    if color_intrinsics is None:
+        raise InputError("--color-offset needs --color-intrinsics")
+    fx, fy, cx, cy = parse_numbers(color_intrinsics, 4, "--color-intrinsics")
+    K = np.array([[fx, 0, cx + 0.5], [0, fy, cy + 0.5], [0, 0, 1]])
+    centre = np.zeros(3) if color_offset is None else parse_numbers(color_offset, 3, "--color-offset")
+    return K, centre
+
+
+def register_depth(depth: np.ndarray, K_depth: np.ndarray, K_colour: np.ndarray, centre: np.ndarray,
+                   size: tuple[int, int]) -> np.ndarray:
+    """The depth camera's map seen from the colour camera (same orientation, centre at
+    ``centre`` in the depth camera's frame): every measured point is projected into the
+    colour image and the nearest one per pixel kept (0 where none lands)."""
+    from demon_data.geometry import np as gnp
+
+    valid = depth > 0
+    points = gnp.backproject(depth.astype(np.float64), K_depth)[valid] - centre
+    z = points[:, 2]
+    front = z > 0
+    points, z = points[front], z[front]
+    u = np.floor(K_colour[0, 0] * points[:, 0] / z + K_colour[0, 2]).astype(np.int64)
+    v = np.floor(K_colour[1, 1] * points[:, 1] / z + K_colour[1, 2]).astype(np.int64)
+    width, height = size
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    out = np.full(height * width, np.inf)
+    np.minimum.at(out, v[inside] * width + u[inside], z[inside])
+    out[np.isinf(out)] = 0.0
+    return out.reshape(height, width).astype(np.float32)
+
+
+def read_sequence(root: str, name: str, depth_suffix: str = "depth", color_intrinsics: str | None = None,
+                  color_offset: str | None = None) -> Sequence:
+    """Read one 7-Scenes / 3DMatch sequence ``{root}/{name}``; raises :class:`SequenceError`.
+
+    With ``color_intrinsics`` (``"fx,fy,cx,cy"``, OpenCV pixel centres) and ``color_offset``
+    (``"x,y,z"``: the colour camera's centre in the depth camera's frame, metres, the cameras
+    taken as parallel), depth is registered to the colour camera (:func:`register_depth`) and
+    frames carry the colour camera's K and poses.
+    """
+    registration = colour_camera(color_intrinsics, color_offset)
     seq_dir = os.path.join(root, name)
     if not os.path.isdir(seq_dir):
         raise SequenceError("no sequence folder", f"{seq_dir}: missing")
@@ -102,20 +157,27 @@ def read_sequence(root: str, name: str, depth_suffix: str = "depth") -> Sequence
                             R[0], t[0], pose_path)
         if not os.path.isfile(pose_path):
             frame.problem = ("no pose", f"{pose_path}: missing")
+        elif registration is not None and frame.usable:
+            frame.t = frame.t - registration[1]  # X_colour = X_depth - centre
         frames.append(frame)
-    return Sequence("7scenes", name, K, size, frames, load=_Loader(size))
+    if registration is None:
+        return Sequence("7scenes", name, K, size, frames, load=_Loader(size))
+    return Sequence("7scenes", name, registration[0], size, frames, load=_Loader(size, (K, *registration)))
 
 
 class _Loader:
-    """Picklable frame decoder: colour to RGB, millimetre depth PNG to metres."""
+    """Picklable frame decoder: colour to RGB, millimetre depth PNG to metres (registered to the
+    colour camera when ``registration = (K_depth, K_colour, colour centre)`` is given)."""
 
-    def __init__(self, size):
-        self.size = size
+    def __init__(self, size, registration=None):
+        self.size, self.registration = size, registration
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         bgr = check_image(cv2.imread(frame.image_path, cv2.IMREAD_COLOR), self.size, frame.image_path)
         raw = check_depth(read_depth_png(frame.depth_path), self.size, frame.depth_path)
         depth = np.where(raw == INVALID_DEPTH, 0, raw).astype(np.float32) / np.float32(1000.0)
+        if self.registration is not None:
+            depth = register_depth(depth, *self.registration, self.size)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth
 
 

@@ -24,6 +24,7 @@ from demon_data.cli import main
 from demon_data.errors import InputError
 from demon_data.shards import lock as locks
 from demon_data.shards.atomic import atomic_file
+from demon_data.shards.manifest import merge
 from faults import kill_at_point, leftovers, same_output, tars
 
 SYNTH = ["synth", "--seed", "3", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "2",
@@ -159,6 +160,8 @@ def test_the_same_task_or_an_overlapping_one_is_refused_a_disjoint_one_runs(tmp_
             with pytest.raises(InputError, match="in use by pid"):  # a second run inside this process
                 with locks.output_lock(tmp_path, "manifest.task-0000-of-0004.json", range(0, 2), (0, 4)):
                     pass
+        with pytest.raises(InputError, match=f"in use by pid {pid} .*; merge once it has finished"):
+            merge(tmp_path)
     with locks.output_lock(tmp_path, "manifest.json", range(0, 8), (0, 1)):  # all free again
         assert sorted(path.name for path in tmp_path.iterdir()) == ["manifest.json.lock"]
     assert list(tmp_path.iterdir()) == []

@@ -153,6 +153,15 @@ def _holder_of(path: Path) -> dict | None:
     return None if taken else record or {}
 
 
+def refuse_if_running(directory: Path, doing: str) -> None:
+    """Raise the one-line busy error if any run holds a lock in ``directory`` (``doing``: what
+    would clash with it, e.g. ``"merge"``)."""
+    for path in sorted(Path(directory).glob("manifest*" + LOCK_SUFFIX)):
+        holder = _holder_of(path)
+        if holder is not None:
+            raise _busy(path, holder, f"{doing} once it has finished")
+
+
 def _key(path: Path) -> str:
     return os.path.abspath(path)
 

@@ -94,9 +94,13 @@ def merge(directory: Path) -> dict:
     """Join the partial manifests of a job array into ``manifest.json``.
 
     Refuses, naming them, partial manifests of different jobs, missing tasks, shards written
-    by two tasks, incomplete tasks, shards that are missing, and missing shard files.
+    by two tasks, incomplete tasks, shards that are missing, missing shard files, and a task
+    that is running (a rerun rewrites its partial manifest).
     """
+    from .lock import refuse_if_running
+
     directory = Path(directory)
+    refuse_if_running(directory, "merge")
     parts = sorted(directory.glob("manifest.task-*-of-*.json"))
     if not parts:
         raise InputError(f"{directory}: no partial manifests (manifest.task-*-of-*.json) to merge")

@@ -6,8 +6,8 @@ baseline takes minutes per view at 256 x 192 on 2 cores), in this process.
 With ``--real DIR`` (a folder holding bedroom.blend, e.g. ../shared/realscenes/engineer_sleep)
 it measures a real interior at 256 x 192 instead: the command's defaults against the previous
 ones (16 samples with OpenImageDenoise, 3 bounces, the scene synchronised anew for every view),
-same pairs (same seed), annotated automatically. It prints pairs per minute and CPU seconds per
-pair (process time, which a shared machine disturbs less than the wall clock).
+same pairs (same seed), annotated automatically. It prints pairs per minute and pairs per
+CPU-minute (process time, which a shared machine disturbs less than the wall clock).
 
     .venv/bin/python bench/blendswap.py [--pairs 1] [--size 128x96]
     .venv/bin/python bench/blendswap.py --real ../shared/realscenes/engineer_sleep [--pairs 4]
@@ -58,7 +58,7 @@ def annotate_real(scene: Path, directory: Path) -> Path:
 
 
 def measure_real(scene: Path, pairs: int = 4, size: str = "256x192") -> list[dict]:
-    """Pairs per minute and CPU seconds per pair on a real interior: defaults vs PREVIOUS_SETTINGS."""
+    """Pairs per minute and per CPU-minute on a real interior: defaults vs PREVIOUS_SETTINGS."""
     with tempfile.TemporaryDirectory() as directory:
         annotations = annotate_real(scene, Path(directory) / "annotations")
         ours = timed_run(scene, Path(directory) / "ours", pairs, size, annotations=annotations, cpu=True)
@@ -67,8 +67,8 @@ def measure_real(scene: Path, pairs: int = 4, size: str = "256x192") -> list[dic
     name = f"render-blendswap {scene.name} {size}"
     return [{"stage": f"{name}, pairs/min (vs the previous settings)", "ours": 60 * pairs / ours[0],
              "baseline": 60 * pairs / baseline[0]},
-            {"stage": f"{name}, CPU seconds per pair (vs the previous settings)", "ours": ours[1] / pairs,
-             "baseline": baseline[1] / pairs}]
+            {"stage": f"{name}, pairs per CPU-minute (vs the previous settings)", "ours": 60 * pairs / ours[1],
+             "baseline": 60 * pairs / baseline[1]}]
 
 
 def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list[dict]:

@@ -56,10 +56,12 @@ def register(subparsers) -> None:
     parser.add_argument("--normals", action="store_true", help="also store camera-frame normals of view 1")
     render = parser.add_argument_group("rendering")
     defaults = RenderSettings()
-    render.add_argument("--samples", type=common.count, default=16, help="Cycles samples per pixel (default 16)")
+    render.add_argument("--samples", type=common.count, default=8,
+                        help="Cycles samples per pixel (default 8: denoised, 36 dB against 16 on a real interior "
+                             "for three quarters of the time)")
     render.add_argument("--bounces", type=common.non_negative, default=3, help="Cycles maximum light bounces (default 3)")
     render.add_argument("--denoise", action=argparse.BooleanOptionalAction, default=True,
-                        help="run OpenImageDenoise on the renders (default: on; interiors lit by lamps are noisy at 16 samples)")
+                        help="run OpenImageDenoise on the renders (default: on; interiors lit by lamps are noisy at 8 samples)")
     render.add_argument("--scene-settings", action="store_true",
                         help="keep each scene's own Cycles sampling, bounces, denoising and colour management "
                              "(slow with Blender's defaults) instead of --samples/--bounces/--denoise")

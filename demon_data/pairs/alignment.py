@@ -1,27 +1,28 @@
 """Photometric pose check: how far a few Gauss-Newton steps of direct alignment move a pair's pose.
 
 A correct stored pose is (close to) a minimum of the photometric error between image 1 and
-image 2 warped through depth 1: aligning the images over the six parameters of the relative
-motion barely moves it. A wrong pose is pulled towards the right one. The size of that pull
-is measured in a physical unit, degrees, that does not depend on how textured, blurred or
-noisy the images are, unlike the value of the error itself (on real video the error of
-correct pairs grows with motion blur, rolling shutter and depth noise more than a pose error
-of a few degrees adds to it).
+image 2 warped through depth 1: aligning the images over the relative motion barely moves
+it. A wrong pose is pulled back towards the right one. The size of that pull is measured in
+a physical unit, degrees, that does not depend on how textured, blurred or noisy the images
+are, unlike the value of the error itself (on real video the error of correct pairs grows
+with motion blur, rolling shutter and depth noise more than a pose error of a few degrees
+adds to it).
 
-Method (inverse problem in view 2, batched over candidates): grey images are area-averaged
-by odd factors (coarse to fine, 9 then 3 at 640 x 480: each averaged pixel is centred on the full
-image's pixel ``s // 2`` of its block, so depth 1 is sampled there exactly); the view-1
-points of each level (depth 1 back-projected) are moved by a correction
-``X2 = exp(w) (R12 X1 + t12) + v`` whose six parameters ``(w, v)`` Levenberg-Marquardt steps
-estimate from the residual ``a I2(p2) + b - I1(p1)``; the gain and offset ``(a, b)`` are
-refitted at every step (auto-exposure), residuals are weighted by Huber's function with a
-scale from their median absolute deviation (occlusions, moving objects, specularities), and
-view-1 points that depth 2 shows to be hidden in view 2 are left out when depth 2 is given.
+Method (batched over the candidates of one reference view): grey images are area-averaged
+by odd factors (coarse to fine, 9 then 3 at 640 x 480: each averaged pixel is centred on the
+full image's pixel ``s // 2`` of its block, so depth 1 is sampled there exactly); the
+view-1 points of each level (depth 1 back-projected, the strongest image gradients) are
+moved by a correction ``X2 = exp(w) (R12 X1 + t12) + v`` whose parameters Levenberg-Marquardt
+steps estimate from the residual ``a I2(p2) + b - I1(p1)``: the rotation ``w`` alone (the
+default, translation held) or ``(w, v)``. The gain and offset ``(a, b)`` are refitted at
+every step (auto-exposure), residuals are weighted by Huber's function with a scale from
+their median absolute deviation (occlusions, moving objects, specularities), and view-1
+points that depth 2 shows to be hidden in view 2 are left out when depth 2 is given.
 
-The correction is reported as its rotation angle and as the mean image displacement it
-causes, converted to degrees at the focal length (``displacement_deg``): a rotation error
-and the translation that mimics it at the scene's depth then count the same, so the score
-does not depend on how the alignment splits a correction between rotation and translation.
+The correction is reported as its rotation angle (the score of the ``paper`` preset) and as
+the mean image displacement it causes, converted to degrees at the focal length
+(``displacement_deg``), which counts a rotation and the translation that mimics it alike
+when all six parameters are aligned. ``bench/filter.py --pose-study`` compares them.
 """
 
 from __future__ import annotations
@@ -105,7 +106,7 @@ class Reference:
     def __init__(self, image1: torch.Tensor, depth1: torch.Tensor, K: torch.Tensor,
                  levels=None, max_points: int = MAX_POINTS):
         levels = levels_for(image1.shape[-1]) if levels is None else levels
-        self.levels, self.K, self.size = tuple(levels), K, tuple(image1.shape[-2:])
+        self.levels, self.K = tuple(levels), K
         self.points, self.intensity, self.K_level = {}, {}, {}
         for factor, pooled in _pyramid(image1[None], levels).items():
             pooled = pooled[0]

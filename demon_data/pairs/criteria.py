@@ -2,8 +2,8 @@
 
 Every function is batched over candidate pairs and knows nothing about where the views come
 from: it takes poses, ``K``, depth maps and images as tensors (depth ``[B, H, W]`` metres,
-images ``[B, 3, H, W]`` in ``[0, 1]``, ``R12 [B, 3, 3]``, ``t12 [B, 3]``), so the SUN3D, TUM
-and COLMAP filters share them. The measurements themselves live in
+images ``[B, 3, H, W]`` in ``[0, 1]``, ``R12 [B, 3, 3]``, ``t12 [B, 3]``), so every video
+filter and the COLMAP filter share them. The measurements themselves live in
 :mod:`demon_data.geometry.checks`; this module names what the filters compare.
 
 Photo-consistency error (the paper's criterion, made precise): image 2 is warped into view 1
@@ -12,6 +12,11 @@ difference of the RGB values on ``[0, 1]`` over the view-1 pixels with valid dep
 project at least half a pixel inside image 2, averaged over the three channels. With gain
 correction the warped image is first multiplied by the pair's least-squares gain, which
 absorbs an auto-exposure change between the two frames.
+
+Pose correction (the ``paper`` preset's photo-consistency criterion): the rotation, in
+degrees, by which direct photometric alignment of image 2 to image 1 corrects the stored
+relative pose (:mod:`demon_data.pairs.alignment`); unlike the error's value it does not grow
+with motion blur, rolling shutter and sensor noise.
 """
 
 from __future__ import annotations

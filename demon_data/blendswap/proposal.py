@@ -156,15 +156,7 @@ def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_p
     top = ceiling if ceiling is not None else np.inf
     furniture = (np.all((centres_local[:, :2] > inner_low) & (centres_local[:, :2] < inner_high), 1)
                  & (centres[:, 2] > floor + 0.01) & (centres[:, 2] < top - 0.01))
-    if furniture.sum() >= 4:
-        weights = areas[furniture]
-        bounds = [_weighted_percentiles(centres_local[furniture, axis], weights) for axis in range(3)]
-        target_low = np.maximum([bounds[0][0], bounds[1][0]], inner_low)
-        target_high = np.minimum([bounds[0][1], bounds[1][1]], inner_high)
-        z_top = min(max(bounds[2][1], floor + 0.5), floor + o.target_high)
-    else:
-        target_low, target_high, z_top = inner_low, inner_high, floor + o.target_high
-    target = _box(target_low, target_high, floor + 0.1, z_top, rotation, yaw, "furnished region (proposed)")
+    target = _furniture_box(centres_local, areas, furniture, inner_low, inner_high, floor, rotation, yaw, o)
     annotation = Annotation(scene_file, sha256, metres_per_unit, (camera,), (target,),
                             notes="volumes proposed by demon-data annotate; check the preview and adjust")
     return Proposal(annotation, floor, ceiling, share)
@@ -207,15 +199,22 @@ def _room_look_at(mesh, room: Room, camera_cells, floor: float, yaw: float, o: P
     furniture &= (centres[:, 2] > floor + 0.01) & (centres[:, 2] < room.ceiling - 0.01)
     inner_low = grid.origin + camera_cells.min(0) * grid.step - o.clearance
     inner_high = grid.origin + camera_cells.max(0) * grid.step + o.clearance
+    return _furniture_box(local, mesh.area_faces, furniture, inner_low, inner_high, floor, grid.rotation, yaw, o)
+
+
+def _furniture_box(local, areas, furniture, inner_low, inner_high, floor, rotation, yaw, o: ProposalOptions) -> Box:
+    """The look-at box: area-weighted 2nd to 98th percentiles of the ``furniture`` triangles'
+    room-frame centres ``local``, within ``inner_low``..``inner_high``, from just above the floor
+    to at most ``target_high`` (the whole inner rectangle when there is hardly any furniture)."""
     if furniture.sum() >= 4:
-        weights = mesh.area_faces[furniture]
+        weights = areas[furniture]
         bounds = [_weighted_percentiles(local[furniture, axis], weights) for axis in range(3)]
         target_low = np.maximum([bounds[0][0], bounds[1][0]], inner_low)
         target_high = np.minimum([bounds[0][1], bounds[1][1]], inner_high)
         z_top = min(max(bounds[2][1], floor + 0.5), floor + o.target_high)
     else:
         target_low, target_high, z_top = inner_low, inner_high, floor + o.target_high
-    return _box(target_low, target_high, floor + 0.1, z_top, grid.rotation, yaw, "furnished region (proposed)")
+    return _box(target_low, target_high, floor + 0.1, z_top, rotation, yaw, "furnished region (proposed)")
 
 
 def _box(low_xy, high_xy, low_z, high_z, rotation, yaw, name) -> Box:

@@ -14,7 +14,7 @@ from demon_data.synth import video as synthetic
 @dataclasses.dataclass(frozen=True)
 class MirrorOptions:
     depth_dir: str | None = dataclasses.field(default=None, metadata={"help": "depth folder name"})
-    max_depth_dt: float = dataclasses.field(default=0.05, metadata={"help": "largest timestamp gap", "metavar": "S"})
+    max_depth_dt: float = dataclasses.field(default=0.05, metadata={"help": "largest timestamp gap", "metavar": "S", "minimum": 0})
 
 
 @pytest.fixture

@@ -20,6 +20,7 @@ from pathlib import Path
 from render import require_bpy
 
 from ..errors import InputError
+from .options import add_settings_options, settings_from_args
 
 
 #: Rooms besides the chosen one that the preview renders a view from.
@@ -51,10 +52,7 @@ def register(subparsers) -> None:
     parser.add_argument("--outdoor", action="store_true",
                         help="ignore rooms: one camera volume over the free space above the floor")
     for title, options in (("proposal (scene units)", ProposalOptions), ("room finding (scene units)", RoomOptions)):
-        group = parser.add_argument_group(title)
-        for field in dataclasses.fields(options):
-            group.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default,
-                               metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+        add_settings_options(parser.add_argument_group(title), options)
     parser.set_defaults(func=run)
 
 
@@ -73,8 +71,7 @@ def run(args) -> int:
         raise InputError(f"{args.scene}: not a .blend file")
     if args.out.exists() and not args.force:
         raise InputError(f"{args.out}: exists (it may hold your adjustments); pass --force to overwrite")
-    options, room_options = (kind(**{field.name: getattr(args, field.name) for field in dataclasses.fields(kind)})
-                             for kind in (ProposalOptions, RoomOptions))
+    options, room_options = (kind(**settings_from_args(args, kind)) for kind in (ProposalOptions, RoomOptions))
     scene = open_scene(args.scene)
     if scene.space is None:
         raise InputError(f"{args.scene}: the scene has no render-visible geometry")

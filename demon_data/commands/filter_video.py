@@ -14,9 +14,9 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..pairs.presets import PRESETS, FilterSettings, settings_for
-from ..sources.registry import VideoSource, video_sources
+from ..sources.registry import video_sources
 from . import common
-from .options import add_settings_options
+from .options import add_settings_options, settings_from_args
 
 
 def register(subparsers) -> None:
@@ -65,17 +65,13 @@ def filter_settings(args, preset: str) -> FilterSettings:
         raise InputError(f"bad filter option: {error}") from None
 
 
-def reader_options(args, source: VideoSource) -> dict:
-    return {field.name: getattr(args, field.name) for field in dataclasses.fields(source.options)}
-
-
 def run(args) -> int:
     from ..jobs import video
     from ..sources.registry import get_source
 
     source = get_source(args.source)
     names = video.choose_sequences(source.name, args.root, args.sequences, args.split, args.split_file)
-    reader = reader_options(args, source)
+    reader = settings_from_args(args, source.options)
     if args.strict:
         video.check_metadata(source.name, str(args.root), reader, names)
     params = video.job_params(source.name, str(args.root.resolve()), names, reader, filter_settings(args, args.preset),

@@ -1,6 +1,7 @@
-"""Command-line options generated from a settings dataclass: one flag per field, its help
-text in the field's metadata (``field(metadata={"help": ...})``), its type from the
-annotation. A setting and its option are then written once."""
+"""Command-line options generated from a settings dataclass: one flag per field, its type from
+the annotation, its help text and limits in the field's metadata
+(``field(metadata={"help": ..., "minimum": 1})``). A setting and its option are then written
+once."""
 
 from __future__ import annotations
 
@@ -13,40 +14,48 @@ from .common import bounded
 
 
 def add_settings_options(group, settings_class, *, preset: bool = False, names=None, help=None) -> None:
-    """Add ``--field-name`` for every field of ``settings_class`` that has help text.
+    """Add ``--field-name`` for the fields of ``settings_class``.
 
-    ``preset``: the options default to None, which keeps the preset's value (``None``
-    types accept ``off``); otherwise they default to the field's default, shown in the help.
-    ``names`` limits the options to those fields, ``help`` replaces texts by field name. The
-    metadata may also hold ``metavar`` (the value's name in the help) and the limits of
-    :func:`_option_type`.
+    ``preset``: only fields with help text become options; they default to None, which keeps
+    the preset's value (``X | None`` fields also accept ``off``). Otherwise every field is an
+    option defaulting to the field's default, shown in the help. ``names`` limits the options
+    to those fields, ``help`` replaces texts by field name. The metadata may also give
+    ``metavar`` (the value's name in the help) and ``minimum``, ``maximum`` or ``above``:
+    limits checked at parse time (numbers must be finite in any case).
     """
     hints = typing.get_type_hints(settings_class)
     for field in dataclasses.fields(settings_class):
         text = (help or {}).get(field.name, field.metadata.get("help"))
-        if text is None or (names is not None and field.name not in names):
+        if (preset and text is None) or (names is not None and field.name not in names):
             continue
         flag = f"--{field.name.replace('_', '-')}"
         kind = hints[field.name]
         default = None if preset else field.default
-        if not preset and "default" not in text:
-            text += f" (default {'on' if field.default is True else 'off' if field.default is False else field.default})"
+        if not preset:
+            shown = {True: "on", False: "off"}.get(field.default, field.default) if isinstance(field.default, bool) \
+                else field.default
+            text = f"default {shown}" if text is None else text if "default" in text else f"{text} (default {shown})"
         if kind is bool:
             group.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=text)
         else:
-            group.add_argument(flag, type=_option_type(kind, field.metadata), default=default,
-                               metavar=field.metadata.get("metavar"), help=text)
+            kind = _option_type(kind, field.metadata)
+            group.add_argument(flag, type=kind, default=default, help=text,
+                               metavar=field.metadata.get("metavar", None if preset else kind.__name__.upper()))
+
+
+def settings_from_args(args, settings_class) -> dict:
+    """The values of ``settings_class``'s options in the parsed ``args`` (for its constructor)."""
+    return {field.name: getattr(args, field.name) for field in dataclasses.fields(settings_class)
+            if hasattr(args, field.name)}
 
 
 def _option_type(kind, limits):
-    """The argparse type of an annotation, checked at parse time: a count (int) is >= 1, a
-    number (float) >= 0 unless the metadata gives ``minimum``, ``above`` or ``maximum``; a
-    ``None``-able count or number also accepts ``off``."""
+    """The argparse type of an annotation: a finite int or float within the metadata's limits;
+    ``float | None`` and ``int | None`` (criteria that can be turned off) accept ``off``."""
+    if kind in (int, float):
+        return bounded(kind, limits.get("minimum"), limits.get("maximum"), above=limits.get("above"))
     if kind is str:
         return str
-    if kind in (int, float):
-        minimum = limits.get("minimum", 1 if kind is int else None if "above" in limits else 0)
-        return bounded(kind, minimum, limits.get("maximum"), above=limits.get("above"))
     members = set(typing.get_args(kind))
     if members == {float, type(None)}:
         return number_or_off

@@ -25,6 +25,7 @@ from render import require_bpy
 from ..errors import InputError
 from ..scenes.description import RenderSettings
 from . import common
+from .options import add_settings_options, settings_from_args
 
 #: Restart a worker process after this many units so Blender's memory stays flat.
 UNITS_PER_WORKER = 20
@@ -73,9 +74,7 @@ def register(subparsers) -> None:
     render.add_argument("--clip-start", type=common.bounded(float, above=0), default=defaults.clip_start,
                         help=f"camera near clipping distance, scene units (default {defaults.clip_start})")
     group = parser.add_argument_group("camera sampling and checks (scene units)")
-    for field in dataclasses.fields(PairOptions):
-        group.add_argument(f"--{field.name.replace('_', '-')}", type=common.bounded(type(field.default)), default=field.default,
-                           metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+    add_settings_options(group, PairOptions)
     common.add_executor_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -129,7 +128,7 @@ def job_params(args, plan: Plan) -> dict:
         render = RenderSettings(samples=args.samples, max_bounces=args.bounces,
                                 diffuse_bounces=min(args.bounces, 2), glossy_bounces=min(args.bounces, 2),
                                 denoise=args.denoise, normals=args.normals, clip_start=args.clip_start)
-        cameras = {field.name: getattr(args, field.name) for field in dataclasses.fields(PairOptions)}
+        cameras = settings_from_args(args, PairOptions)
         PairOptions(**cameras)
     except (TypeError, ValueError) as error:
         raise InputError(f"bad option: {error}") from error

@@ -22,6 +22,7 @@ from ..scenes.cameras import CameraOptions
 from ..scenes.description import RenderSettings
 from ..scenes.scenes11 import SceneOptions
 from . import common
+from .options import add_settings_options, settings_from_args
 
 #: Restart a worker process after this many scenes so Blender's memory stays flat.
 SCENES_PER_WORKER = 50
@@ -68,10 +69,7 @@ def register(subparsers) -> None:
                              "Workbench shows them (the ground gets twice that); 0: one flat colour per object "
                              f"(default {defaults.workbench_texture_size})")
     for title, options, _ in _OPTION_GROUPS:
-        group = parser.add_argument_group(title)
-        for field in dataclasses.fields(options):
-            group.add_argument(f"--{field.name.replace('_', '-')}", type=common.bounded(type(field.default)), default=field.default,
-                               metavar=type(field.default).__name__.upper(), help=f"default {field.default}")
+        add_settings_options(parser.add_argument_group(title), options)
     common.add_executor_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -101,7 +99,7 @@ def job_params(args) -> dict:
         "render": {k: v for k, v in dataclasses.asdict(render).items() if k not in ("seed", "threads")},
     }
     for _, options, key in _OPTION_GROUPS:
-        params[key] = {field.name: getattr(args, field.name) for field in dataclasses.fields(options)}
+        params[key] = settings_from_args(args, options)
         try:
             options(**params[key])
         except (TypeError, ValueError) as error:

@@ -98,8 +98,9 @@ POSE_CORRECTION_DEFAULT = 1.3
 
 
 def _option(default, text: str, **limits):
-    """A setting that the filter commands offer as an option: its --help text and, beyond the
-    type's own (counts >= 1, numbers >= 0), the ``maximum`` it may take."""
+    """A setting that the filter commands offer as an option: its --help text and the limits
+    checked at parse time (:mod:`demon_data.commands.options`); a criterion that can be
+    turned off (``X | None``) takes a number >= 0, a count >= 1, or ``off``."""
     return field(default=default, metadata={"help": text, **limits})
 
 
@@ -110,16 +111,16 @@ class FilterSettings:
     preset: str = "paper"
     # candidates
     window: int | None = _option(30, "largest frame offset between a reference and a candidate (paper: 30)")
-    min_offset: int = _option(1, "smallest frame offset (default 1)")
-    stride: int = _option(10, "every N-th usable frame is a reference (paper: 10)")
+    min_offset: int = _option(1, "smallest frame offset (default 1)", minimum=1)
+    stride: int = _option(10, "every N-th usable frame is a reference (paper: 10)", minimum=1)
     max_partners: int = _option(3, "pairs kept per reference (per baseline bin; paper: 3, chosen at random; "
-                                   "released-code: 10)")
+                                   "released-code: 10)", minimum=1)
     partner_choice: str = "random"   # "random" among survivors, or "first" in frame order
     groups: bool = False             # emit every ordered pair inside reference + partners
     sharpness_window: int | None = _option(None, "non-maximum suppression window of the sharp-frame selection, "
                                                  "in frames (released-code: 30)")
     check_stride: int = _option(3, "measure depth and image criteria on every N-th pixel of view 1 in each "
-                                   "direction, N odd (default 3; 1 measures every pixel)")
+                                   "direction, N odd (default 3; 1 measures every pixel)", minimum=1)
     # pose criteria
     min_baseline: float | None = _option(0.05, "metres (paper: 0.05)")
     max_baseline: float | None = _option(None, "metres (default off)")
@@ -131,9 +132,9 @@ class FilterSettings:
     min_visibility: float | None = _option(0.5, "fraction of view 1 visible in view 2 (paper: 0.5)")
     depth_ratio: float | None = _option(None, "depth-consistency ratio (released-code: 0.9)")
     min_depth_finite: float = _option(0.4, "fraction of pixels with a finite depth ratio, each way "
-                                           "(released-code: 0.4)", maximum=1)
+                                           "(released-code: 0.4)", minimum=0, maximum=1)
     min_depth_consistent: float = _option(0.7, "fraction of the finite depth ratios within the ratio, each way "
-                                               "(released-code: 0.7)", maximum=1)
+                                               "(released-code: 0.7)", minimum=0, maximum=1)
     # image criteria
     max_pose_correction: float | None = _option(
         POSE_CORRECTION_DEFAULT, "degrees by which photometric alignment may correct the stored relative "

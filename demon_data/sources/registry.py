@@ -58,8 +58,11 @@ def video_sources() -> list[VideoSource]:
 
 
 def _option(default, text: str, metavar: str | None = None, **limits):
-    """A reader option: its default and --help text, the value's name there, and limits beyond
-    the type's own (numbers >= 0), see :mod:`demon_data.commands.options`."""
+    """A reader option: its default and --help text, the value's name there, and its limits
+    (:mod:`demon_data.commands.options`); a number is a time gap, scale or count, so >= 0
+    unless ``limits`` say otherwise."""
+    if isinstance(default, (int, float)) and not isinstance(default, bool) and not limits:
+        limits = {"minimum": 0}
     return field(default=default, metadata={"help": text, **({"metavar": metavar} if metavar else {}), **limits})
 
 

@@ -15,7 +15,7 @@ from demon_data.errors import InputError
 from demon_data.scenes.description import RenderSettings
 
 from .blendswap import SceneLoadError, open_scene as blender_open, render_view, scene_triangles
-from .blendswap_pairs import scene_exposure
+from .exposure import scene_exposure
 from .scene_fixes import prepare_for_cycles
 
 PREVIEW_SIZE = (256, 192)

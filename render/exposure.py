@@ -6,6 +6,10 @@ The probes render views the sampler would give, at ``PROBE_SIZE`` with few sampl
 denoising, and the film exposure is set so that the median linear luminance of their
 pixels reaches ``TARGET`` (0.18, mid grey: about 118 of 255 after sRGB encoding). Film
 exposure scales the rendered radiance itself, so the EXR the views are read from gets it.
+
+:func:`scene_exposure` decides a scene's exposure: its annotation's ``overrides.exposure``,
+or else probe renders of cameras drawn with a seed of the run and the scene alone, so every
+work unit of a scene gets the same exposure.
 """
 
 from __future__ import annotations
@@ -68,3 +72,25 @@ def probe_exposure(scene, cameras, settings, overrides) -> tuple[float, float]:
         luminance = np.concatenate([_blocks(linear_luminance(path)).ravel() for path in paths])
     median = float(np.median(luminance))
     return exposure_stops(median), median
+
+
+#: Pairs whose cameras probe a scene's exposure (both views of each are rendered).
+EXPOSURE_PROBE_PAIRS = 2
+
+
+def scene_exposure(state, sampler, annotation, settings, seed: int, scene_index: int, auto: bool) -> dict:
+    """``{"stops": ..., "from": "annotation" | "probes" | "off", "probe_median": ...}`` for the scene."""
+    from copy import copy
+
+    if annotation.overrides.exposure is not None:
+        return {"stops": annotation.overrides.exposure, "from": "annotation"}
+    if not auto:
+        return {"stops": 0.0, "from": "off"}
+    probe_sampler = copy(sampler)
+    probe_sampler.rejections = type(sampler.rejections)()  # probes do not count as the run's rejections
+    pairs = probe_sampler.sample_pairs(np.random.default_rng([seed, scene_index, 1]), EXPOSURE_PROBE_PAIRS)
+    if not pairs:
+        return {"stops": 0.0, "from": "off"}
+    stops, median = probe_exposure(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings,
+                                   annotation.overrides)
+    return {"stops": round(stops, 4), "from": "probes", "probe_median": round(median, 6)}

@@ -4,8 +4,8 @@ The unit checks the scene file against its annotation (sha256), opens it in Blen
 own materials and lights, prepares it for Cycles (:mod:`render.scene_fixes`), exports the
 triangles camera rays meet for the camera checks, sets the scene's exposure and renders
 pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views carry
-enough information (:mod:`render.blendswap_pairs`), and encodes them. A scene that changed, does not open or fails its
-annotation's checks is skipped with its reason.
+enough information (:func:`render_informative_pairs`), and encodes them. A scene that
+changed, does not open or fails its annotation's checks is skipped with its reason.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 
 from ..annotations.checks import scene_problems
 from ..annotations.format import Annotation, file_sha256, parse_annotation
+from ..blendswap.information import information_rejection
 from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
 from ..blendswap.space import SceneSpace
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
@@ -45,7 +46,7 @@ def job(params: dict, units_per_shard: int) -> Job:
 def blendswap_unit(params: dict, unit: int) -> UnitResult:
     """Render the pair block ``unit``."""
     from render import blendswap as blender
-    from render.blendswap_pairs import render_informative_pairs, scene_exposure
+    from render.exposure import scene_exposure
     from render.scene_fixes import prepare_for_cycles
     from render.views import worker_threads
 
@@ -86,6 +87,30 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             records.append(sample.encode(params.get("codec")))
     counters = {"pairs": len(records), **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
+
+
+def render_informative_pairs(state, sampler, rng, wanted: int, settings, timings: dict, options, rounds: int = 3):
+    """Up to ``wanted`` ``(pair, view1, view2)`` whose views both pass the information check."""
+    from render.views import render_and_read
+
+    kept = []
+    for _ in range(rounds):
+        with timed(timings, "sample"):
+            pairs = sampler.sample_pairs(rng, wanted - len(kept))
+        if not pairs:
+            break
+        views = render_and_read(state, [c for p in pairs for c in (p.camera1, p.camera2)], settings, timings)
+        for index, pair in enumerate(pairs):
+            view1, view2 = views[2 * index], views[2 * index + 1]
+            reason = (information_rejection(view1.image, options.max_clipped, options.min_gradient)
+                      or information_rejection(view2.image, options.max_clipped, options.min_gradient))
+            if reason is None:
+                kept.append((pair, view1, view2))
+            else:
+                sampler.rejections[reason] += 1
+        if len(kept) == wanted:
+            break
+    return kept
 
 
 def _skipped(reason: str) -> UnitResult:

@@ -25,7 +25,8 @@ pose check. Candidates (window 30, every frame a reference) that pass the geomet
 ``../shared/realdata/tum``; skipped when absent) and on synthetic video with real-sensor
 effects (as in the photo study, 320 x 240), with the stored pose ("correct") and with view 2
 turned about its own centre by 1, 2 and 4 degrees about a random axis. Criteria compared:
-the absolute photo-consistency error (gain-corrected) at 0.045 and 0.07; whether the stored
+the absolute photo-consistency error (gain-corrected) at 0.045 and 0.07; its median over the
+pixels instead of the mean (robust to occlusions and specularities); whether the stored
 pose is a local minimum of that error (against turns of 0.5 degrees about each axis); the
 pose check aligning the rotation (3 parameters, the default) and all six parameters (its
 rotation, and the image displacement it causes). The real sequence is cut into halves
@@ -43,6 +44,8 @@ criterion (real TUM fr1/rpy, 227 pairs)    limit  kept 0  rej 1   rej 2   rej 4
 =========================================  =====  ======  ======  ======  ======
 absolute photo error (former paper preset) 0.045     1.8    99.6   100.0   100.0
 absolute photo error                       0.07     39.6    82.8    97.4   100.0
+median photo error, half 1 (0.045 either)  0.045    74.1    38.8    72.9    91.8
+median photo error, half 2                 0.045    58.5    58.5    78.9    94.4
 stored pose a local minimum                  -       5.7   100.0   100.0   100.0
 6 parameters, rotation (half 1 -> half 2)  2.5      89.4    14.8    30.3    95.8
 6 parameters, displacement (half 1 -> 2)   1.0      90.8    54.9    91.5    99.3
@@ -54,8 +57,8 @@ pose check, synthetic (227 pairs)          1.3     100.0    16.3    99.6   100.0
 absolute photo error, synthetic            0.045    98.2    32.2    80.6    98.7
 =========================================  =====  ======  ======  ======  ======
 
-Speed on the real frames (one core, process time): paper preset 192-211 candidates per
-CPU-second, the former absolute preset 224-232 in the same runs; the pose check costs
+Speed on the real frames (one core, process time): paper preset 192-233 candidates per
+CPU-second, the former absolute preset 224-249 in the same runs; the pose check costs
 15-18 ms of CPU per candidate that reaches it.
 
 Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
@@ -303,6 +306,12 @@ def pair_criteria(image1, depth1, image2, depth2, K, R12, t12) -> dict[str, floa
         return float(criteria.photo_consistency(sub_image, image2, sub_depth, K1, R, t, True, K))
 
     error = photo(R12, t12)
+    flow = criteria.flow(sub_depth, K1, R12, t12, K)
+    warped = geometry.warp(image2, flow)
+    visible = geometry.visibility_mask(sub_depth, K1, R12, t12, image2.shape[-2:], K, margin=0.5, flow=flow)[0]
+    first, second = sub_image[0][:, visible], warped[0][:, visible]
+    gain = (first * second).sum() / (second * second).sum().clamp_min(1e-12)
+    median = float((first - gain * second).abs().mean(0).median()) if visible.any() else float("nan")
     turns = [geometry.angle_axis_to_matrix(torch.as_tensor(v * np.radians(TURN))).float()[None]
              for v in np.vstack([np.eye(3), -np.eye(3)])]
     around = min(photo(turn @ R12, (turn @ t12[..., None])[..., 0]) for turn in turns)
@@ -310,7 +319,7 @@ def pair_criteria(image1, depth1, image2, depth2, K, R12, t12) -> dict[str, floa
     reference = alignment.Reference(grey1, depth1[0], K[0])
     rotation = alignment.photometric_correction(reference, grey2, R12, t12, depth2)
     six = alignment.photometric_correction(reference, grey2, R12, t12, depth2, degrees_of_freedom=6)
-    return {"photo error": error, "local minimum": error - around,
+    return {"photo error": error, "median photo error": median, "local minimum": error - around,
             "pose check, rotation (deg)": float(rotation["rotation_deg"]),
             "6-parameter check, rotation (deg)": float(six["rotation_deg"]),
             "6-parameter check, displacement (deg)": float(six["displacement_deg"])}
@@ -333,6 +342,7 @@ def study_pairs(sequence, candidates, rng) -> list[dict]:
 #: How each criterion rejects: (name, score key, threshold or None to calibrate).
 RULES = (("absolute photo error <= 0.045", "photo error", 0.045),
          ("absolute photo error <= 0.07", "photo error", 0.07),
+         ("median photo error (robust)", "median photo error", None),
          ("stored pose a local minimum", "local minimum", 0.0),
          ("6-parameter check, rotation", "6-parameter check, rotation (deg)", None),
          ("6-parameter check, displacement", "6-parameter check, displacement (deg)", None),
@@ -340,10 +350,12 @@ RULES = (("absolute photo error <= 0.045", "photo error", 0.045),
 
 
 def calibrated(rows, key) -> float:
-    """Halfway between the correct pairs' 95th and the 2-degree pairs' 5th percentile, 0.1 deg."""
+    """Halfway between the correct pairs' 95th and the 2-degree pairs' 5th percentile, rounded
+    to 0.1 for scores in degrees and to 0.005 for photo errors."""
     correct = [r[key] for r in rows if r["error"] == 0]
     wrong = [r[key] for r in rows if r["error"] == 2]
-    return round(0.5 * (np.nanpercentile(correct, 95) + np.nanpercentile(wrong, 5)), 1)
+    step = 0.1 if "deg" in key else 0.005
+    return step * round(0.5 * (np.nanpercentile(correct, 95) + np.nanpercentile(wrong, 5)) / step)
 
 
 def rates(rows, key, threshold) -> str:

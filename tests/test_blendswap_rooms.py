@@ -110,3 +110,18 @@ def test_rectangles_cover_an_l_shape():
         assert mask[x0:x1, y0:y1].all() and not covered[x0:x1, y0:y1].any()
         covered[x0:x1, y0:y1] = True
     assert (covered == mask).all()
+
+
+def test_preview_marks_the_other_room_and_shows_a_view_from_it(two_rooms, tmp_path):
+    from PIL import Image
+
+    from demon_data.blendswap.preview import write_preview
+
+    _, _, space = two_rooms
+    result = propose(space.mesh, "flat.blend", None, 1.0, space=space)
+    view = np.zeros((48, 64, 3), np.uint8)
+    single = write_preview(tmp_path / "one.png", space, result.annotation, view=view)
+    both = write_preview(tmp_path / "two.png", space, result.annotation, view=view,
+                         other_rooms=[("room 1", result.rooms[1].camera_volumes)], room_views=[("room 1", view)])
+    width_one, width_two = Image.open(single).size[0], Image.open(both).size[0]
+    assert 1.4 < width_two / width_one < 1.6  # one more panel of the same width (2 -> 3)

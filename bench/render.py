@@ -36,12 +36,30 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from demon_data.cli import build_parser  # noqa: E402
-from demon_data.commands.render_scenes11 import job, job_params  # noqa: E402
+from demon_data.commands import common  # noqa: E402
+from demon_data.commands.render_scenes11 import job_params  # noqa: E402
+from demon_data.jobs.scenes11 import job  # noqa: E402
 from demon_data.executors import run_job, unit_rng  # noqa: E402
 from demon_data.scenes import RenderSettings  # noqa: E402
 from demon_data.scenes.cameras import CameraSampler  # noqa: E402
 from demon_data.scenes.scenes11 import SceneOptions, sample_scene  # noqa: E402
 from demon_data.shards.reader import iter_pair_samples  # noqa: E402
+
+
+#: The Cycles options of the settings before the lever study (bench/cycles_levers.py).
+CYCLES_BEFORE = ("--light-tree",)
+
+
+def gradient_energy(samples, count: int) -> float:
+    """Mean magnitude of the grey-level gradient of both images of the first ``count``
+    samples, on 2 x 2 block means (path-tracing noise then adds little)."""
+    values = []
+    for sample, _ in zip(samples, range(count)):
+        for image in (sample.image1, sample.image2):
+            height, width = (n // 2 * 2 for n in image.shape[:2])
+            grey = image[:height, :width].astype(np.float64).mean(-1).reshape(height // 2, 2, width // 2, 2).mean((1, 3))
+            values.append(np.hypot(np.diff(grey / 255, axis=1)[:-1], np.diff(grey / 255, axis=0)[:, :-1]).mean())
+    return float(np.mean(values))
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -64,7 +82,7 @@ def throughput(out: Path, pairs: int, pairs_per_scene: int, workers: int, *optio
     params = job_params(args)
     cpu_before = _cpu_seconds()
     start = time.perf_counter()
-    report = run_job(job(params, 256), out, workers=workers, progress=False)
+    report = run_job(job(params, common.units_per_shard(256, pairs_per_scene)), out, workers=workers, progress=False)
     seconds = time.perf_counter() - start
     cpu = (_cpu_seconds() - cpu_before) / report.samples
     return {
@@ -150,8 +168,17 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
     with tempfile.TemporaryDirectory() as directory:
         cycles = throughput(Path(directory) / "cycles", pairs, *common)
         print_run("cycles (defaults)", cycles, workers)
+        cycles_before = throughput(Path(directory) / "cycles-before", pairs, *common, *CYCLES_BEFORE)
+        print_run("cycles (settings before the lever study: " + " ".join(CYCLES_BEFORE) + ")", cycles_before, workers)
         workbench = throughput(Path(directory) / "workbench", workbench_pairs, *common, "--engine", "workbench")
-        print_run("workbench", workbench, workers)
+        print_run("workbench (textures baked)", workbench, workers)
+        flat = throughput(Path(directory) / "flat", workbench_pairs, *common, "--engine", "workbench",
+                          "--workbench-texture-size", "0")
+        print_run("workbench (flat colours, as before)", flat, workers)
+        texture = {name: gradient_energy(iter_pair_samples(str(Path(directory) / name)), pairs)
+                   for name in ("cycles", "workbench", "flat")}
+    report("texture content (mean grey gradient on 2 x 2 block means) of the first "
+           f"{pairs} pairs: " + ", ".join(f"{k} {v:.4f}" for k, v in texture.items()))
     params = cycles["params"]
     scene, _, scene_pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
     cameras = [scene_pairs[0].camera1, scene_pairs[0].camera2]
@@ -177,7 +204,8 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
            + ", ".join(f"{q:.2f} dB" for q in base_quality))
     report(f"ratio ours / baseline (cycles): {cycles['wall_rate'] / base['wall_rate']:.1f}x in wall-clock "
            f"pairs/min, {base['cpu_per_pair'] / cycles['cpu_per_pair']:.1f}x in CPU seconds per pair")
-    return {"cycles": cycles, "workbench": workbench, "baseline": base, "psnr": quality, "baseline_psnr": base_quality,
+    return {"cycles": cycles, "cycles_before": cycles_before, "workbench": workbench, "flat": flat,
+            "texture": texture, "baseline": base, "psnr": quality, "baseline_psnr": base_quality,
             "reference_samples": reference_samples, "workers": workers}
 
 
@@ -200,6 +228,14 @@ def measure(quick: bool = True) -> list[dict]:
          "ours": workbench["idle_rate"], "baseline": base["idle_rate"]},
         {"stage": f"render-scenes11 cycles PSNR dB vs {result['reference_samples']} samples (vs Blender defaults)",
          "ours": float(np.mean(result["psnr"])), "baseline": float(np.mean(result["baseline_psnr"]))},
+        {"stage": f"render-scenes11 cycles, pairs/min on {cores} idle cores from CPU s (vs the settings before, "
+                  "same run; target 45)", "ours": cycles["idle_rate"], "baseline": result["cycles_before"]["idle_rate"]},
+        {"stage": f"render-scenes11 workbench textured, pairs/min on {cores} idle cores from CPU s (vs flat "
+                  "colours, same run; target 200)", "ours": workbench["idle_rate"], "baseline": result["flat"]["idle_rate"]},
+        {"stage": "render-scenes11 texture content, mean gradient: workbench textured (vs cycles, same scenes)",
+         "ours": result["texture"]["workbench"], "baseline": result["texture"]["cycles"]},
+        {"stage": "render-scenes11 texture content, mean gradient: workbench flat, as before (vs cycles)",
+         "ours": result["texture"]["flat"], "baseline": result["texture"]["cycles"]},
     ]
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: In table order: data generation, filtering, importing, reading, training.
-MODULES = ("render", "blendswap", "synth", "ray_executor", "filter", "import_h5", "read", "train")
+MODULES = ("render", "cycles_levers", "blendswap", "synth", "ray_executor", "filter", "import_h5", "read", "train")
 MODULE_SECONDS = 900
 
 

@@ -31,14 +31,17 @@ def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     render = scene.render
     render.threads_mode = "FIXED"
     render.threads = settings.threads
-    render.use_persistent_data = False
+    render.use_persistent_data = settings.persistent_data
     render.film_transparent = False
     render.filter_size = settings.pixel_filter_width
     if settings.engine == "cycles":
         cycles = scene.cycles
         cycles.device = "CPU"
         cycles.samples = settings.samples
-        cycles.use_adaptive_sampling = False
+        cycles.use_adaptive_sampling = settings.adaptive_threshold > 0
+        cycles.adaptive_threshold = settings.adaptive_threshold
+        cycles.adaptive_min_samples = settings.adaptive_min_samples
+        cycles.use_light_tree = settings.light_tree
         cycles.seed = settings.seed
         cycles.use_animated_seed = False
         cycles.use_denoising = settings.denoise

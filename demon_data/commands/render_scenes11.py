@@ -62,6 +62,8 @@ def register(subparsers) -> None:
     render.add_argument("--samples", type=common.count, default=defaults.samples, help=f"Cycles samples per pixel (default {defaults.samples})")
     render.add_argument("--bounces", type=common.non_negative, default=defaults.max_bounces, help=f"Cycles maximum light bounces (default {defaults.max_bounces})")
     render.add_argument("--denoise", action="store_true", help="run OpenImageDenoise on Cycles renders")
+    render.add_argument("--light-tree", action="store_true",
+                        help="Cycles' light tree (off by default: with one sun and a sky it only costs time)")
     render.add_argument("--workbench-aa", default=defaults.workbench_aa, choices=("OFF", "FXAA", "5", "8", "11", "16", "32"),
                         help=f"Workbench anti-aliasing samples (default {defaults.workbench_aa})")
     render.add_argument("--workbench-texture-size", type=common.non_negative, default=defaults.workbench_texture_size,
@@ -82,7 +84,7 @@ def job_params(args) -> dict:
     try:
         render = RenderSettings(engine=args.engine, samples=args.samples, max_bounces=args.bounces,
                                 diffuse_bounces=min(args.bounces, RenderSettings.diffuse_bounces),
-                                denoise=args.denoise, normals=args.normals, workbench_aa=args.workbench_aa,
+                                denoise=args.denoise, light_tree=args.light_tree, normals=args.normals, workbench_aa=args.workbench_aa,
                                 workbench_texture_size=args.workbench_texture_size)
     except ValueError as error:
         raise InputError(str(error)) from error

@@ -142,6 +142,10 @@ class RenderSettings:
     glossy_bounces: int = 1
     denoise: bool = False
     clamp_indirect: float = 5.0
+    persistent_data: bool = False  # keep Cycles' scene sync and BVH between the views of one scene
+    adaptive_threshold: float = 0.0  # Cycles' adaptive sampling noise threshold (0: every pixel gets all samples)
+    adaptive_min_samples: int = 0  # samples before adaptive sampling may stop a pixel (0: Cycles' automatic)
+    light_tree: bool = True  # Cycles' light tree: helps scenes with many lights (Scenes11, one sun and a sky, turns it off)
     workbench_aa: str = "FXAA"  # Workbench anti-aliasing: OFF, FXAA (one sample, filtered), 5, 8, 11, 16, 32
     workbench_texture_size: int = 256  # side of the baked texture atlas for Workbench (0: one flat colour per object)
     pixel_filter_width: float = 1.5

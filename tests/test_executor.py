@@ -175,6 +175,6 @@ def test_a_directory_written_before_stable_unit_ids_resumes_and_skips_its_finish
     (out / sorted(before)[-1]).unlink()
     capsys.readouterr()
     assert run_cli(*SYNTH, "--out", out, "--workers", 0) == 0
-    assert "1 new shards (2 already complete)" in capsys.readouterr().out
+    assert "1 new shard (2 already complete)" in capsys.readouterr().out
     assert _tars(out) == before
     assert json.loads(manifest_path.read_text())["job"]["unit"] == "synth"

@@ -105,3 +105,6 @@ def test_filter_rgbd_defaults_write_verified_pairs(tmp_path, capsys):
     assert len(samples) >= 10
     assert all(s.scores["pose_correction"] <= settings_for("paper").max_pose_correction for s in samples)
     assert cli.main(["verify", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert cli.main(["stats", str(out), "--quiet"]) == 0
+    assert "paper, rgbd: rotation 10.4" in capsys.readouterr().out  # TUM pairs beside Table 1's RGB-D row

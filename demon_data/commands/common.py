@@ -100,8 +100,9 @@ def add_executor_arguments(parser):
     group.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def run_with_executor(job, args, units_per_worker: int = 0):
-    """Run ``job`` with the command's execution and ``--codec`` options and print the summary.
+def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True):
+    """Run ``job`` with the command's execution and ``--codec`` options and print the summary
+    (without the counters' line where ``counts`` is false: the command prints its own table).
 
     A codec other than the default goes into the job's params (units encode with
     ``params.get("codec")``); the default leaves them as they were, so directories written
@@ -116,7 +117,7 @@ def run_with_executor(job, args, units_per_worker: int = 0):
         ray_address=args.ray_address, unit_timeout=args.unit_timeout, units_per_worker=units_per_worker,
         command=["demon-data", *sys.argv[1:]], progress=not args.quiet,
     )
-    print_summary(job, report)
+    print_summary(job, report, counts)
     return report
 
 
@@ -126,13 +127,17 @@ def units_per_shard(samples_per_shard: int, samples_per_unit: int) -> int:
     return max(1, samples_per_shard // max(1, samples_per_unit))
 
 
-def print_summary(job, report) -> None:
+def _plural(number: int, noun: str) -> str:
+    return f"{number} {noun}{'' if number == 1 else 's'}"
+
+
+def print_summary(job, report, counts: bool = True) -> None:
     lines = [
-        f"{job.name}-{job.split}: {report.samples} samples in {report.shards_written} new shards "
+        f"{job.name}-{job.split}: {_plural(report.samples, 'sample')} in {_plural(report.shards_written, 'new shard')} "
         f"({report.shards_skipped} already complete) in {report.seconds:.1f} s"
         + (f", {60 * report.samples / report.seconds:.1f} samples/min" if report.seconds > 0 and report.samples else ""),
     ]
-    if report.counters:
+    if counts and report.counters:
         lines.append("  counts: " + ", ".join(f"{key} {value}" for key, value in report.counters.items()))
     if report.timings:
         total = sum(report.timings.values()) or 1.0

@@ -106,7 +106,7 @@ def run(args) -> int:
               "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
               "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
     job = colmap_job.job(params)
-    report = run_with_executor(job, args)
+    report = run_with_executor(job, args, counts=False)
     print(rejection_table(report.counters))
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]

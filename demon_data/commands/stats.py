@@ -13,6 +13,17 @@ PAPER_TABLE1 = {
     "mvs": ((34.3, 24.7), (28.9, 17.5)),
     "blendswap": ((23.1, 17.1), (20.1, 13.6)),
 }
+#: Our source names where the paper (and DeMoN's h5 files) name the dataset otherwise.
+PAPER_NAMES = {"tum": "rgbd", "colmap": "mvs"}
+
+
+def paper_row(source: str) -> str | None:
+    """The paper's Table 1 line for the samples of ``source``, or None where it has none."""
+    name = PAPER_NAMES.get(source, source)
+    if name not in PAPER_TABLE1:
+        return None
+    (rotation, rotation_sd), (angle, angle_sd) = PAPER_TABLE1[name]
+    return f"paper, {name}: rotation {rotation} (sd {rotation_sd}) deg, triangulation angle {angle} (sd {angle_sd}) deg"
 
 
 def register(subparsers):
@@ -35,10 +46,14 @@ def run(args) -> int:
 
     from ..inspection.stats import plot_histograms, sample_statistics, summarise
     from ..shards.manifest import write_json_atomically
-    from ..shards.reader import iter_pair_samples
+    from ..shards.manifest import MANIFEST, read_manifest
+    from ..shards.reader import iter_pair_samples, resolve_shards
 
+    shards = resolve_shards(args.shards)  # a bad spec is a one-line error before the progress bar
+    manifest = Path(args.shards) / MANIFEST
+    total = sum(shard["samples"] for shard in read_manifest(manifest)["shards"]) if manifest.is_file() else None
     rows, sources, sizes = [], {}, {}
-    for sample in tqdm(iter_pair_samples(args.shards), unit="sample", desc="stats", disable=args.quiet):
+    for sample in tqdm(iter_pair_samples(shards), total=total, unit="sample", desc="stats", disable=args.quiet):
         rows.append(sample_statistics(sample))
         sources[sample.source] = sources.get(sample.source, 0) + 1
         size = "x".join(map(str, sample.image1.shape[1::-1]))
@@ -60,7 +75,5 @@ def _print(result, sources):
     print(f"{'statistic':<22}{'mean':>10}{'sd':>10}{'min':>10}{'median':>10}{'max':>10}")
     for name, values in result["statistics"].items():
         print(f"{name:<22}" + "".join(f"{values[key]:>10.3f}" for key in ("mean", "sd", "min", "median", "max")))
-    for source in sources:
-        if source in PAPER_TABLE1:
-            (rotation, rotation_sd), (angle, angle_sd) = PAPER_TABLE1[source]
-            print(f"paper, {source}: rotation {rotation} (sd {rotation_sd}) deg, triangulation angle {angle} (sd {angle_sd}) deg")
+    for row in filter(None, map(paper_row, sources)):
+        print(row)

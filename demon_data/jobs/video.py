@@ -193,4 +193,7 @@ def rejection_table(counters: dict) -> str:
                    key=lambda kv: -kv[1])
     rows += [("pairs kept", counters.get("pairs kept", 0)), ("samples written", counters.get("samples", 0))]
     width = max(len(k) for k, _ in rows)
-    return "\n".join(["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows])
+    lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
+    if any(k.startswith(("sequences skipped", "frames skipped")) for k in counters):
+        lines.append("bad input was skipped; --strict stops at the first bad file and names it")
+    return "\n".join(lines)

@@ -10,6 +10,7 @@ frame used by many candidate pairs is read from disk once.
 from __future__ import annotations
 
 import collections
+import os
 from dataclasses import dataclass
 from typing import Callable
 
@@ -164,6 +165,17 @@ def read_depth_png(path: str) -> np.ndarray:
     if raw is None or raw.dtype != np.uint16:
         raise FrameError("depth unreadable", f"{path}: not a 16-bit PNG")
     return raw
+
+
+def folders_two_levels_down(root: str, keep: Callable[[str], bool]) -> list[str]:
+    """``a/b`` for every folder ``root/a/b`` for which ``keep(path)`` holds, sorted by ``a`` then ``b``."""
+    found = []
+    for outer in sorted(os.listdir(root)):
+        outer_dir = os.path.join(root, outer)
+        if os.path.isdir(outer_dir):
+            found += [f"{outer}/{inner}" for inner in sorted(os.listdir(outer_dir))
+                      if os.path.isdir(os.path.join(outer_dir, inner)) and keep(os.path.join(outer_dir, inner))]
+    return found
 
 
 def camera_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from demon_data.sources.frames import (
     SequenceError,
     check_depth,
     check_image,
+    folders_two_levels_down,
     posed_frame,
     read_depth_png,
     read_pose_file,
@@ -183,15 +184,7 @@ class _Loader:
 
 def list_sequences(root: str) -> list[str]:
     """Every folder up to two levels under ``root`` that holds frame-*.color.* files."""
-    found = []
-    for scene in sorted(os.listdir(root)):
-        scene_dir = os.path.join(root, scene)
-        if not os.path.isdir(scene_dir):
-            continue
-        for seq in sorted(os.listdir(scene_dir)):
-            if os.path.isdir(os.path.join(scene_dir, seq)) and frame_ids(os.path.join(scene_dir, seq)):
-                found.append(f"{scene}/{seq}")
-    return found
+    return folders_two_levels_down(root, lambda folder: bool(frame_ids(folder)))
 
 
 def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[np.ndarray],

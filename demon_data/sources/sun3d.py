@@ -28,6 +28,7 @@ from demon_data.sources.frames import (
     camera_to_world,
     check_depth,
     check_image,
+    folders_two_levels_down,
     nearest_index,
     posed_frame,
     read_depth_png,
@@ -193,15 +194,7 @@ class _Loader:
 
 def list_sequences(root: str) -> list[str]:
     """All ``location/sequence`` folders under ``root`` that have an ``image/`` folder."""
-    found = []
-    for location in sorted(os.listdir(root)):
-        loc_dir = os.path.join(root, location)
-        if not os.path.isdir(loc_dir):
-            continue
-        for seq in sorted(os.listdir(loc_dir)):
-            if os.path.isdir(os.path.join(loc_dir, seq, "image")):
-                found.append(f"{location}/{seq}")
-    return found
+    return folders_two_levels_down(root, lambda folder: os.path.isdir(os.path.join(folder, "image")))
 
 
 def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[np.ndarray],

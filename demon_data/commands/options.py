@@ -40,13 +40,17 @@ def add_settings_options(group, settings_class, *, preset: bool = False, names=N
         else:
             kind = _option_type(kind, field.metadata)
             group.add_argument(flag, type=kind, default=default, help=text,
-                               metavar=field.metadata.get("metavar", None if preset else kind.__name__.upper()))
+                               metavar=field.metadata.get("metavar", _METAVARS.get(kind, kind.__name__.upper())))
 
 
 def settings_from_args(args, settings_class) -> dict:
     """The values of ``settings_class``'s options in the parsed ``args`` (for its constructor)."""
     return {field.name: getattr(args, field.name) for field in dataclasses.fields(settings_class)
             if hasattr(args, field.name)}
+
+
+#: The value's name in --help for the thresholds that can be turned off.
+_METAVARS = {number_or_off: "X|off", count_or_off: "N|off"}
 
 
 def _option_type(kind, limits):

@@ -127,7 +127,7 @@ class FilterSettings:
     baseline_bins: tuple[tuple[float, float], ...] | None = None
     max_axis_angle: float | None = _option(None, "degrees between the optical axes (released-code: 70)")
     # depth criteria
-    min_valid_depth: float | None = _option(0.5, "fraction of pixels with depth (0.5)")
+    min_valid_depth: float | None = _option(0.5, "fraction of pixels with depth (both presets: 0.5)")
     valid_depth_both: bool = False
     min_visibility: float | None = _option(0.5, "fraction of view 1 visible in view 2 (paper: 0.5)")
     depth_ratio: float | None = _option(None, "depth-consistency ratio (released-code: 0.9)")

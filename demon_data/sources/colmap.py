@@ -35,7 +35,6 @@ CAMERA_MODELS = {
     8: ("SIMPLE_RADIAL_FISHEYE", 4), 9: ("RADIAL_FISHEYE", 5), 10: ("THIN_PRISM_FISHEYE", 12),
 }
 MODEL_IDS = {name: (model_id, count) for model_id, (name, count) in CAMERA_MODELS.items()}
-PINHOLE_MODELS = ("SIMPLE_PINHOLE", "PINHOLE")
 
 
 @dataclass
@@ -297,9 +296,6 @@ def median_point_depth(model: Model) -> float | None:
 
 
 # ---------------------------------------------------------------- sequences for the pair filters
-
-DEPTH_KINDS = ("geometric", "photometric")
-
 
 def depth_map_path(depth_dir: str, image_name: str, kind: str) -> str:
     return os.path.join(depth_dir, f"{image_name}.{kind}.bin")

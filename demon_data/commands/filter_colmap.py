@@ -6,8 +6,9 @@ import os
 
 DESCRIPTION = """\
 Sample image pairs from a COLMAP reconstruction the way the paper built its MVS set
-("the same image pair sampling strategy" as SUN3D): the filters' paper preset
-(baseline, >= 50 % of view 1 visible in view 2, photo-consistency) on the undistorted
+("the same image pair sampling strategy" as SUN3D): baseline, >= 50 % of view 1 visible
+in view 2 and the absolute photo-consistency threshold --max-photo-error (the video
+filters' photometric pose check is not used on photo collections) on the undistorted
 images (--images, e.g. dense/images), the sparse model (--model: cameras, images,
 points3D, binary or text; e.g. dense/sparse) and the dense depth maps (--depth:
 stereo/depth_maps/{name}.geometric.bin). Depth is sparse, so visibility and
@@ -46,7 +47,7 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=non_negative, default=0, help="seed of the partner choice (default 0)")
     parser.add_argument("--strict", action="store_true", help="stop at the first bad image or depth map")
     parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
-    group = parser.add_argument_group("criteria and candidates (paper preset; 'off' disables a threshold)")
+    group = parser.add_argument_group("criteria and candidates ('off' disables a threshold)")
     add_settings_options(group, FilterSettings, preset=True, help={
         "window": "largest index offset between a reference and a candidate, in name order (default off: all)",
         "stride": "every N-th image is a reference (default 1)",
@@ -54,7 +55,7 @@ def register(subparsers) -> None:
         "min_baseline": f"model units (default {BASELINE_FRACTION:g} x median point depth)",
         "min_valid_depth": f"fraction of pixels with depth (default {MIN_VALID_DEPTH:g})",
         "min_visibility": "fraction of view 1's depth pixels visible in view 2 (paper: 0.5)",
-        "max_photo_error": f"mean |I1 - warped I2| on [0,1] (paper: {PHOTO_ERROR_DEFAULT})",
+        "max_photo_error": f"mean |I1 - warped I2| on [0,1] (default {PHOTO_ERROR_DEFAULT})",
     }, names=COLMAP_OPTIONS)
     add_executor_arguments(parser)
     parser.set_defaults(func=run)

@@ -137,11 +137,13 @@ def print_summary(job, report, counts: bool = True) -> None:
         f"({report.shards_skipped} already complete) in {report.seconds:.1f} s"
         + (f", {60 * report.samples / report.seconds:.1f} samples/min" if report.seconds > 0 and report.samples else ""),
     ]
+    # Counters and times are summed over every shard of the output, resumed ones included.
+    whole = " (all shards, those already complete included)" if report.shards_skipped else ""
     if counts and report.counters:
-        lines.append("  counts: " + ", ".join(f"{key} {value}" for key, value in report.counters.items()))
+        lines.append(f"  counts{whole}: " + ", ".join(f"{key} {value}" for key, value in report.counters.items()))
     if report.timings:
         total = sum(report.timings.values()) or 1.0
-        lines.append("  time per stage (worker seconds): " + ", ".join(
+        lines.append(f"  time per stage (worker seconds{whole and ', all shards'}): " + ", ".join(
             f"{key} {value:.1f} ({100 * value / total:.0f}%)" for key, value in report.timings.items()))
     if report.failed_units:
         lines.append(f"  FAILED units (left out, recorded in the manifest): {len(report.failed_units)}")

@@ -14,8 +14,9 @@ steps, so the recipe's schedule (ramps, learning-rate decay) fits the budget; tr
 stops at that step or when the budget is spent, whichever comes first.
 
 Writes to OUT: ``curve.csv`` and ``curve.png`` (training and validation loss, validation
-rotation and translation errors against CPU minutes), ``table.md`` (the test table),
-``eval.csv`` (per test pair) and ``run/`` (checkpoint and training log).
+rotation and translation errors against CPU minutes), ``table.md`` (the test table) and
+``eval.csv`` (per test pair); to WORK (default ``out/learn``, ignored by git) the synth
+shards (``data/``) and the run's checkpoint and training log (``run/``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from demon_model import checkpoint, data, evaluate, train
+from demon_model import checkpoint, data, evaluate, metrics, recipes, train
 from demon_model.networks import count_parameters
 from demon_model.stages import set_trainable
 
@@ -52,27 +53,34 @@ def make_synth(out: Path, size: str) -> dict[str, str]:
     return paths
 
 
-def trainer_args(args, out: Path, steps: int) -> argparse.Namespace:
-    argv = ["--shards", args.train, "--out", str(out), "--fresh", "--stage", args.stage, "--recipe", args.recipe,
-            "--steps", str(steps), "--batch-size", str(args.batch_size), "--width", str(args.width),
-            "--size", args.size, "--workers", "0", "--threads", str(args.threads), "--device", "cpu",
-            "--no-tensorboard", "--log-every", "10", "--checkpoint-every", "1000000", *args.train_option]
+def trainer_args(args, out: Path, steps: int, stage: str | None = None) -> argparse.Namespace:
+    argv = ["--shards", args.train, "--out", str(out), "--fresh", "--stage", stage or args.stage,
+            "--recipe", args.recipe, "--steps", str(steps), "--batch-size", str(args.batch_size),
+            "--width", str(args.width), "--size", args.size, "--workers", "0", "--threads", str(args.threads),
+            "--device", "cpu", "--no-tensorboard", "--log-every", "10", "--checkpoint-every", "1000000",
+            *args.train_option]
     return train.build_parser().parse_args(argv)
 
 
-def calibrate(args, out: Path) -> float:
-    """CPU seconds per training step, from a throw-away trainer."""
-    trainer = train.Trainer(trainer_args(args, out / "calibration", 1000))
-    batches = iter(trainer.loader())
+def calibrate(args, work: Path) -> float:
+    """CPU seconds per training step, from throw-away trainers: for ``--stage all`` each
+    stage's cost weighted by its share of the recipe (stages differ several-fold)."""
+    plan = recipes.stage_lengths(recipes.RECIPES[args.recipe], args.stage, None)
+    total = sum(n for _, n in plan)
     warm, timed = CALIBRATION_STEPS
-    for i in range(warm + timed):
-        if i == warm:
-            start = time.process_time()
-        batch = next(batches)
-        batch.pop("stream")
-        trainer.train_step(batch)
-        trainer.step += 1
-    return (time.process_time() - start) / timed
+    seconds = 0.0
+    for stage, n in plan:
+        trainer = train.Trainer(trainer_args(args, work / "calibration", 1000, stage))
+        batches = iter(trainer.loader())
+        for i in range(warm + timed):
+            if i == warm:
+                start = time.process_time()
+            batch = next(batches)
+            batch.pop("stream")
+            trainer.train_step(batch)
+            trainer.step += 1
+        seconds += (time.process_time() - start) / timed * n / total
+    return seconds
 
 
 class Validation:
@@ -89,6 +97,8 @@ class Validation:
             seen += len(batch["key"])
             if seen >= limit:
                 break
+        angles = [metrics.rotation_error_deg(np.eye(3), R.numpy()) for b in self.batches for R in b["R"].double()]
+        self.no_rotation_deg = float(np.mean(angles))
 
     @torch.no_grad()
     def __call__(self, trainer) -> dict[str, float]:
@@ -104,42 +114,48 @@ class Validation:
         set_trainable(model, trainer.stage)
         s = evaluate.summarize(rows)
         return {"val_loss": float(np.mean(losses)), "val_rot_deg": s["rot_deg"], "val_tran_deg": s["tran_deg"],
-                "val_l1_inv": s["l1_inv"], "val_sc_inv": s["sc_inv"]}
+                "val_l1_inv": s["l1_inv"], "val_sc_inv": s["sc_inv"], "val_no_rotation_deg": self.no_rotation_deg}
 
 
-def train_for_budget(args, out: Path) -> tuple[list[dict], object]:
-    seconds_per_step = calibrate(args, out)
+def train_for_budget(args, out: Path, work: Path) -> tuple[list[dict], object]:
+    seconds_per_step = calibrate(args, work)
     budget = args.minutes * 60
     steps = max(1, int(budget / seconds_per_step))
     print(f"calibration: {seconds_per_step:.2f} CPU s/step -> {steps} steps in {args.minutes:g} CPU minutes",
           file=sys.stderr)
-    trainer = train.Trainer(trainer_args(args, out / "run", steps))
+    trainer = train.Trainer(trainer_args(args, work / "run", steps))
     size = data.parse_size(args.size)
     validation = Validation(args.val, size, args.val_pairs)
     marks = [budget * (i + 1) / args.evals for i in range(args.evals)]
     curve, window, used = [], [], 0.0
     curve.append({"cpu_min": 0.0, "step": 0, "train_loss": math.nan, **validation(trainer)})
-    wall = time.time()
-    for batch in trainer.loader():
-        batch.pop("stream")
-        start = time.process_time()
-        window.append(float(trainer.train_step(batch)["loss"].detach()))
-        trainer.step += 1
-        used += time.process_time() - start
-        done = trainer.step >= steps or used >= budget
-        if used >= marks[0] or done:
-            while marks and used >= marks[0]:
-                marks.pop(0)
-            row = {"cpu_min": used / 60, "step": trainer.step, "train_loss": float(np.mean(window)),
-                   **validation(trainer)}
-            curve.append(row)
-            write_curve(out / "curve.csv", curve)
-            window = []
-            print(json.dumps({k: round(v, 4) for k, v in row.items()}), f"wall {time.time() - wall:.0f}s",
-                  file=sys.stderr, flush=True)
-            trainer.save()
-        if done:
-            break
+    wall, done = time.time(), False
+    while not done:
+        stage = trainer.stage
+        batches = iter(trainer.loader())
+        while True:
+            start = time.process_time()  # loading counts: the loader runs in this process
+            batch = next(batches)
+            batch.pop("stream")
+            window.append(float(trainer.train_step(batch)["loss"].detach()))
+            trainer.step += 1
+            used += time.process_time() - start
+            done = trainer.step >= steps or used >= budget
+            if used >= marks[0] or done:
+                while marks and used >= marks[0]:
+                    marks.pop(0)
+                row = {"cpu_min": used / 60, "step": trainer.step, "train_loss": float(np.mean(window)),
+                       **validation(trainer)}
+                curve.append(row)
+                write_curve(out / "curve.csv", curve)
+                window = []
+                print(json.dumps({k: round(v, 4) for k, v in row.items()}), f"wall {time.time() - wall:.0f}s",
+                      file=sys.stderr, flush=True)
+                trainer.save()
+            if done or trainer.stage_at(trainer.step)[0] != stage:
+                break
+        if not done:
+            trainer.enter_stage()
     return curve, trainer
 
 
@@ -188,14 +204,17 @@ def plot(curve: list[dict], path: Path, title: str) -> None:
     a.set_xlabel("CPU minutes")
     a.set_ylabel("total loss")
     a.legend()
-    b.plot(x, [r["val_rot_deg"] for r in curve], "o-", color="C2", label="rotation error (deg)")
+    b.plot(x, [r["val_rot_deg"] for r in curve], "o-", color="C2", label="rotation error")
+    if "val_no_rotation_deg" in curve[-1]:
+        b.axhline(curve[-1]["val_no_rotation_deg"], color="C2", ls=":", label="no rotation")
     b.set_xlabel("CPU minutes")
-    b.set_ylabel("rotation error (deg)")
+    b.set_ylabel("validation rotation error (deg)")
     b2 = b.twinx()
-    b2.plot(x, [r["val_tran_deg"] for r in curve], "s-", color="C3", label="translation error (deg)")
-    b2.set_ylabel("translation error (deg)")
-    b.legend(loc="upper left")
-    b2.legend(loc="upper right")
+    b2.plot(x, [r["val_tran_deg"] for r in curve], "s-", color="C3", label="translation error")
+    b2.axhline(90, color="C3", ls=":", label="random direction")
+    b2.set_ylabel("validation translation error (deg)")
+    b.legend(loc="lower left")
+    b2.legend(loc="lower right")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -219,34 +238,37 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--minutes", type=float, default=20.0, help="training budget in CPU minutes (default 20)")
     p.add_argument("--out", default="bench/results/learn", help="output directory")
-    p.add_argument("--train", help="training shards (default: synth pairs written to OUT/data)")
+    p.add_argument("--work", default="out/learn", help="synth shards and the run's checkpoint (default out/learn)")
+    p.add_argument("--train", help="training shards (default: synth pairs written to WORK/data)")
     p.add_argument("--val", help="validation shards for the curve")
     p.add_argument("--test", help="test shards (disjoint from training)")
     p.add_argument("--size", default="128x96")
     p.add_argument("--width", type=float, default=0.25)
     p.add_argument("--batch-size", type=int, default=8)
-    p.add_argument("--stage", default="joint", help="trainer stage (default joint: every encoder-decoder at once)")
+    p.add_argument("--stage", default="joint",
+                   help="trainer stage (default joint: every encoder-decoder at once; all: the recipe's stages)")
     p.add_argument("--recipe", default="released-v2")
     p.add_argument("--threads", type=int, default=1, help="torch threads (CPU time adds up over threads)")
     p.add_argument("--evals", type=int, default=10, help="validation points on the curve")
     p.add_argument("--val-pairs", type=int, default=64)
     p.add_argument("--test-pairs", type=int, default=200)
     p.add_argument("--evaluate-only", action="store_true",
-                   help="skip training: evaluate OUT/run/last.pt and plot OUT/curve.csv of an earlier run")
+                   help="skip training: evaluate WORK/run/last.pt and plot OUT/curve.csv of an earlier run")
     p.add_argument("--train-option", action="append", default=[], metavar="ARG",
                    help="extra argument for the trainer, e.g. --train-option=--lr=1e-4; repeatable")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    out = Path(args.out)
+    out, work = Path(args.out), Path(args.work)
     out.mkdir(parents=True, exist_ok=True)
+    work.mkdir(parents=True, exist_ok=True)
     if not (args.train and args.val and args.test):
-        synth = make_synth(out / "data", args.size)
+        synth = make_synth(work / "data", args.size)
         args.train, args.val, args.test = args.train or synth["train"], args.val or synth["val"], args.test or synth["test"]
     if args.evaluate_only:
         curve = read_curve(out / "curve.csv")
-        model, _ = checkpoint.load_model(out / "run" / "last.pt")
+        model, _ = checkpoint.load_model(work / "run" / "last.pt")
     else:
-        curve, trainer = train_for_budget(args, out)
+        curve, trainer = train_for_budget(args, out, work)
         model = trainer.model
     report(args, out, curve, model.eval())
 

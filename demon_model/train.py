@@ -192,7 +192,7 @@ class Trainer:
             self.model.load_state_dict(state["model"])
             self.scaler.load_state_dict(state["scaler"])
             self.step = state["step"]
-        self._enter_stage(state)
+        self.enter_stage(state)
         self.log = RunLog(self.out, tensorboard=not args.no_tensorboard,
                           header=self.config()) if self.rank == 0 else None
 
@@ -210,7 +210,7 @@ class Trainer:
         name, n = self.plan[-1]
         return name, n, n
 
-    def _enter_stage(self, state: dict | None = None) -> None:
+    def enter_stage(self, state: dict | None = None) -> None:
         """Set up the current stage's trainable parts, losses and optimiser, restoring the
         optimiser and iterative feedback from ``state`` when it was saved in this stage."""
         stage, _, length = self.stage_at(self.step)
@@ -353,7 +353,7 @@ class Trainer:
             if boundary:
                 break
         if self.step < self.end():
-            self._enter_stage()
+            self.enter_stage()
 
     def _log_window(self, sums: dict, steps: int, elapsed: float, bar) -> None:
         values = mean_over_ranks({k: v / steps for k, v in sums.items()}, self.world)

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from .. import geometry as g
 from ..sample import PairSample
+from ..shards.atomic import atomic_file
 
 PER_SAMPLE = ("baseline", "rotation_deg", "triangulation_deg", "visible_fraction", "sky_fraction",
               "valid_depth_fraction", "depth_min", "depth_median", "depth_max")
@@ -66,6 +68,7 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, dict[str, float]]:
 
 
 def plot_histograms(rows: list[dict[str, float]], path) -> None:
+    """Histograms of the main statistics as a PNG at ``path`` (written under a temporary name)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,5 +81,6 @@ def plot_histograms(rows: list[dict[str, float]], path) -> None:
         axis.hist(values[np.isfinite(values)], bins=30, color="#4472c4")
         axis.set_title(name.replace("_", " "))
     figure.tight_layout()
-    figure.savefig(path, dpi=80)
+    with atomic_file(Path(path), ".part", "wb") as file:
+        figure.savefig(file, dpi=80, format="png")
     pyplot.close(figure)

@@ -141,7 +141,8 @@ class FilterSettings:
                                  f"rotation (paper: {POSE_CORRECTION_DEFAULT})")
     max_photo_error: float | None = _option(
         None, "absolute photo-consistency criterion, mean |I1 - warped I2| on [0,1] (default off; "
-              f"{PHOTO_ERROR_DEFAULT} with --max-pose-correction off was the paper preset before the pose check)")
+              f"{PHOTO_ERROR_DEFAULT} with --max-pose-correction off: the threshold calibrated on synthetic video, "
+              "which filter-colmap uses)")
     gain_correction: bool = _option(True, "fit a gain per pair before the photo-consistency error, for "
                                           "auto-exposure (paper preset: on)")
 

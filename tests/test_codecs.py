@@ -13,9 +13,9 @@ from conftest import run_cli
 from demon_data import codecs
 from demon_data.shards.reader import iter_pair_samples, resolve_shards
 from demon_data.shards.writer import write_shard
+from realdata import TUM_SEQUENCE, needs_real_tum
 
 LOSSLESS = [name for name, codec in codecs.CODECS.items() if codec.lossless]
-REAL_TUM = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum" / "rgbd_dataset_freiburg1_rpy"
 
 
 def _round_trip(samples, codec: str, directory: Path) -> list:
@@ -73,15 +73,15 @@ def test_demon_h5_like_errors_are_bounded(tiny_synth, tmp_path):
         assert back.meta() == ours.meta()  # K, motion, scores: exact in every codec
 
 
-@pytest.mark.skipif(not REAL_TUM.is_dir(), reason="needs the real TUM frames in ../shared/realdata")
+@needs_real_tum
 def test_lossless_webp_is_exact_on_real_frames_and_depth(tmp_path):
     """Real images (noise, blur) and real Kinect depth (quantised to 1/5000 m, holes)."""
     from PIL import Image
 
     from demon_data.sample import PairSample
 
-    rgb = sorted((REAL_TUM / "rgb").glob("*.png"))[:2]
-    depth = sorted((REAL_TUM / "depth").glob("*.png"))[:1]
+    rgb = sorted((TUM_SEQUENCE / "rgb").glob("*.png"))[:2]
+    depth = sorted((TUM_SEQUENCE / "depth").glob("*.png"))[:1]
     images = [np.asarray(Image.open(path).convert("RGB")) for path in rgb]
     metres = np.asarray(Image.open(depth[0])).astype(np.float32) / 5000
     sample = PairSample(images[0], images[1], metres, np.eye(3), np.eye(3), np.zeros(3), "tum", "rpy", ("0", "1"))

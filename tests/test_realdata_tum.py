@@ -2,9 +2,6 @@
 
 These tests skip, saying why, where the folder is absent; they write only to tmp_path."""
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -14,15 +11,9 @@ from demon_data.pairs import criteria
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import settings_for
 from demon_data.sources import tum
+from realdata import TUM_NAME as NAME, TUM_ROOT as ROOT, needs_real_tum
 
-ROOT = Path(os.environ.get("DEMON_DATA_REAL_TUM", Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum"))
-NAME = "rgbd_dataset_freiburg1_rpy"
-
-pytestmark = [
-    pytest.mark.skipif(not (ROOT / NAME).is_dir(), reason=f"real TUM frames not found at {ROOT / NAME} "
-                                                           "(set DEMON_DATA_REAL_TUM to the folder holding it)"),
-    pytest.mark.usefixtures("one_torch_thread"),
-]
+pytestmark = [needs_real_tum, pytest.mark.usefixtures("one_torch_thread")]
 
 
 @pytest.fixture(scope="module")

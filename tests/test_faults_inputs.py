@@ -90,6 +90,11 @@ def truncated_shard_preview(inputs, tmp_path):
     return ["preview", shards, "--out", tmp_path / "p.png"], "error", _truncate(_first(shards, "*.tar")).name
 
 
+def preview_not_a_png_name(inputs, tmp_path):
+    shards = _copy(inputs, tmp_path, "shards")
+    return ["preview", shards, "--out", tmp_path / "sheet.jpg"], "error", "sheet.jpg"
+
+
 def corrupt_png_in_shard(inputs, tmp_path):
     shards = _copy(inputs, tmp_path, "shards")
     shard = _first(shards, "*.tar")
@@ -329,7 +334,8 @@ def bad_annotation_among_good_ones(inputs, tmp_path):
 
 
 CASES = [
-    truncated_shard_verify, truncated_shard_stats, truncated_shard_preview, corrupt_png_in_shard,
+    truncated_shard_verify, truncated_shard_stats, truncated_shard_preview, preview_not_a_png_name,
+    corrupt_png_in_shard,
     corrupt_png_in_shard_export_h5, unreadable_manifest, empty_directory_stats, corrupt_partial_manifest_merge,
     out_is_a_file, full_disk, truncated_jpeg, garbage_jpeg, garbage_jpeg_strict, missing_depth_folder,
     missing_depth_file, wrong_size_depth_strict, nan_pose, bad_intrinsics_strict, empty_video_root,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from .common import count
+
 
 def register(subparsers):
     parser = subparsers.add_parser(
@@ -15,8 +17,8 @@ def register(subparsers):
         "absolute difference to image 1 on visible pixels (x4). A correct pair shows a dark difference.",
     )
     parser.add_argument("shards", help="shard directory (with manifest.json), brace pattern or glob")
-    parser.add_argument("--out", type=Path, required=True, help="PNG to write")
-    parser.add_argument("--n", type=int, default=6, help="number of samples (default 6, from the start)")
+    parser.add_argument("--out", type=Path, required=True, help="PNG to write (.png)")
+    parser.add_argument("--n", type=count, default=6, help="number of samples (default 6, from the start)")
     parser.set_defaults(func=run)
 
 
@@ -28,7 +30,9 @@ def run(args) -> int:
     from ..inspection.preview import COLUMNS, contact_sheet
     from ..shards.reader import iter_pair_samples
 
-    samples = list(itertools.islice(iter_pair_samples(args.shards), max(1, args.n)))
+    if args.out.suffix.lower() != ".png":
+        raise InputError(f"{args.out}: the contact sheet is a PNG; give --out a .png name")
+    samples = list(itertools.islice(iter_pair_samples(args.shards), args.n))
     if not samples:
         raise InputError(f"{args.shards}: no samples")
     sheet = contact_sheet(samples)

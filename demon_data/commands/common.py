@@ -127,13 +127,14 @@ def units_per_shard(samples_per_shard: int, samples_per_unit: int) -> int:
     return max(1, samples_per_shard // max(1, samples_per_unit))
 
 
-def _plural(number: int, noun: str) -> str:
+def plural(number: int, noun: str) -> str:
+    """``1 shard``, ``2 shards``: a count with its noun."""
     return f"{number} {noun}{'' if number == 1 else 's'}"
 
 
 def print_summary(job, report, counts: bool = True) -> None:
     lines = [
-        f"{job.name}-{job.split}: {_plural(report.samples, 'sample')} in {_plural(report.shards_written, 'new shard')} "
+        f"{job.name}-{job.split}: {plural(report.samples, 'sample')} in {plural(report.shards_written, 'new shard')} "
         f"({report.shards_skipped} already complete) in {report.seconds:.1f} s"
         + (f", {60 * report.samples / report.seconds:.1f} samples/min" if report.seconds > 0 and report.samples else ""),
     ]

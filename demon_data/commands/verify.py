@@ -20,10 +20,12 @@ def register(subparsers):
 
 def run(args) -> int:
     from ..inspection.verify import verify
+    from .common import plural
 
     report = verify(args.shards, progress=not args.quiet)
     for problem in report.problems:
         print(problem, file=sys.stderr)
     status = "FAILED" if report.problems else "OK"
-    print(f"{status}: {report.samples} samples in {report.shards} shards, {len(report.problems)} problems")
+    print(f"{status}: {plural(report.samples, 'sample')} in {plural(report.shards, 'shard')}, "
+          f"{plural(len(report.problems), 'problem')}")
     return 1 if report.problems else 0

@@ -103,7 +103,8 @@ def merge(directory: Path) -> dict:
     refuse_if_running(directory, "merge")
     parts = sorted(directory.glob("manifest.task-*-of-*.json"))
     if not parts:
-        raise InputError(f"{directory}: no partial manifests (manifest.task-*-of-*.json) to merge")
+        done = " (manifest.json is there already: nothing to merge)" if (directory / MANIFEST).is_file() else ""
+        raise InputError(f"{directory}: no partial manifests (manifest.task-*-of-*.json) to merge{done}")
     manifests = [read_manifest(path) for path in parts]
     first = manifests[0]
     for path, manifest in zip(parts, manifests):

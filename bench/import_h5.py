@@ -113,8 +113,9 @@ def measure(quick: bool = True) -> list[dict]:
 
 
 def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--groups", type=int, default=20)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--groups", type=int, default=20,
+                        help="groups in the smaller synthetic file (the larger holds six times as many; default 20)")
     args = parser.parse_args()
     pairs_per_group = VIEWS * (VIEWS - 1)
     rows, decode_rate = _measure_files(args.groups)

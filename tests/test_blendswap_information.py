@@ -1,14 +1,14 @@
 """The information check of rendered views, against made images and real frames."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from PIL import Image
 
+from realdata import TUM_SEQUENCE, needs_real_tum
+
 from demon_data.blendswap.information import information, information_rejection
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum" / "rgbd_dataset_freiburg1_rpy" / "rgb"
+REAL = TUM_SEQUENCE / "rgb"
 
 
 def _texture(rng, shape=(192, 256)):
@@ -29,7 +29,7 @@ def test_black_white_and_flat_views_are_rejected():
     assert information(wall)["clipped"] == 0 and information_rejection(wall) == "flat_view"
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason=f"real TUM frames not found at {REAL}")
+@needs_real_tum
 def test_real_frames_pass():
     files = sorted(REAL.glob("*.png"))[::40]
     assert files

@@ -20,6 +20,7 @@ from pathlib import Path
 from render import require_bpy
 
 from ..errors import InputError
+from . import common
 from .options import add_settings_options, settings_from_args
 
 
@@ -42,12 +43,12 @@ def register(subparsers) -> None:
     parser.add_argument("--scene-file", default=None,
                         help="the scene's path relative to the scene directory given to render-blendswap (default: its file name)")
     parser.add_argument("--name", default=None, help="scene name in sample keys (default: the file's stem)")
-    parser.add_argument("--metres-per-unit", type=float, default=1.0,
+    parser.add_argument("--metres-per-unit", type=common.bounded(float, minimum=0), default=1.0,
                         help="metres per scene unit, or 0 when unknown (samples then say metric_scale false; default 1)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing annotation")
-    parser.add_argument("--preview-pairs", type=int, default=8, help="camera pairs drawn in the preview (default 8)")
-    parser.add_argument("--samples", type=int, default=16, help="Cycles samples of the preview view (default 16)")
-    parser.add_argument("--room", type=int, default=0,
+    parser.add_argument("--preview-pairs", type=common.count, default=8, help="camera pairs drawn in the preview (default 8)")
+    parser.add_argument("--samples", type=common.count, default=16, help="Cycles samples of the preview view (default 16)")
+    parser.add_argument("--room", type=common.non_negative, default=0,
                         help="which room to annotate, 0 = the largest (default 0; the summary lists them)")
     parser.add_argument("--outdoor", action="store_true",
                         help="ignore rooms: one camera volume over the free space above the floor")

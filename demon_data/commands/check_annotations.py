@@ -16,6 +16,7 @@ from tqdm import tqdm
 from render import require_bpy
 
 from ..errors import InputError
+from . import common
 
 
 def register(subparsers) -> None:
@@ -29,8 +30,8 @@ def register(subparsers) -> None:
     parser.add_argument("--previews", type=Path, default=None,
                         help="directory for the preview PNGs (default: ANNOTATIONS/previews)")
     parser.add_argument("--no-previews", action="store_true", help="check only, render nothing")
-    parser.add_argument("--pairs", type=int, default=8, help="camera pairs sampled per scene (default 8)")
-    parser.add_argument("--samples", type=int, default=16, help="Cycles samples of the preview view (default 16)")
+    parser.add_argument("--pairs", type=common.count, default=8, help="camera pairs sampled per scene (default 8)")
+    parser.add_argument("--samples", type=common.count, default=16, help="Cycles samples of the preview view (default 16)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 

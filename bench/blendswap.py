@@ -4,8 +4,8 @@ with denoising, 12 bounces), same pairs, same machine, one demo room, 128 x 96 b
 baseline takes minutes per view at 256 x 192 on 2 cores), in this process.
 
 With ``--real DIR`` (a folder holding bedroom.blend, e.g. ../shared/realscenes/engineer_sleep)
-it measures a real interior at 256 x 192 instead: the command's defaults against the previous
-ones (16 samples with OpenImageDenoise, 3 bounces, the scene synchronised anew for every view),
+it measures a real interior at 256 x 192 instead: the command's defaults against a reference
+setting (16 samples with OpenImageDenoise, 3 bounces, the scene synchronised anew for every view),
 same pairs (same seed), annotated automatically. It prints pairs per minute and pairs per
 CPU-minute (process time, which a shared machine disturbs less than the wall clock).
 
@@ -28,7 +28,7 @@ from demon_data.cli import main  # noqa: E402
 
 
 #: The settings render-blendswap used before the real-scene levers (bench --real's baseline).
-PREVIOUS_SETTINGS = ("--samples", "16", "--bounces", "3", "--denoise", "--no-persistent-data")
+REFERENCE_SETTINGS = ("--samples", "16", "--bounces", "3", "--denoise", "--no-persistent-data")
 
 
 def timed_run(scenes: Path, out: Path, pairs: int, size: str, *extra, annotations: Path | None = None,
@@ -58,16 +58,16 @@ def annotate_real(scene: Path, directory: Path) -> Path:
 
 
 def measure_real(scene: Path, pairs: int = 4, size: str = "256x192") -> list[dict]:
-    """Pairs per minute and per CPU-minute on a real interior: defaults vs PREVIOUS_SETTINGS."""
+    """Pairs per minute and per CPU-minute on a real interior: defaults vs REFERENCE_SETTINGS."""
     with tempfile.TemporaryDirectory() as directory:
         annotations = annotate_real(scene, Path(directory) / "annotations")
         ours = timed_run(scene, Path(directory) / "ours", pairs, size, annotations=annotations, cpu=True)
-        baseline = timed_run(scene, Path(directory) / "baseline", pairs, size, *PREVIOUS_SETTINGS,
+        baseline = timed_run(scene, Path(directory) / "baseline", pairs, size, *REFERENCE_SETTINGS,
                              annotations=annotations, cpu=True)
     name = f"render-blendswap {scene.name} {size}"
-    return [{"stage": f"{name}, pairs/min (vs the previous settings)", "ours": 60 * pairs / ours[0],
+    return [{"stage": f"{name}, pairs/min (vs 16 samples, per-view sync)", "ours": 60 * pairs / ours[0],
              "baseline": 60 * pairs / baseline[0]},
-            {"stage": f"{name}, pairs per CPU-minute (vs the previous settings)", "ours": 60 * pairs / ours[1],
+            {"stage": f"{name}, pairs per CPU-minute (vs 16 samples, per-view sync)", "ours": 60 * pairs / ours[1],
              "baseline": 60 * pairs / baseline[1]}]
 
 

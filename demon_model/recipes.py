@@ -13,9 +13,11 @@ half weight over refine's.
 
 ``paper`` follows the paper's text (Sec. 5.2, supplementary B): 250k iterations for each
 of the four bootstrap/iterative encoder-decoders, 1.6M for the iterative pair, 600k for
-refinement, the paper's loss weights, a multistep learning rate (each step -20 %), the
-flow gradient loss switched on after 10k of a flow stage's 250k iterations, no
-confidence gradient loss, and the confidence target exp(-|w - w_gt|).
+refinement, the paper's loss weights, a multistep learning rate (each step -20 %; the
+supplementary's figure of the schedule is not in its text, so the base rates 1.5e-4 and
+1e-4 come from the paper's commented-out text and the drops at 40/55/70/85 % are this
+project's choice), the flow gradient loss switched on after 10k of a flow stage's 250k
+iterations, no confidence gradient loss, and the confidence target exp(-|w - w_gt|).
 
 ``joint`` (all encoder-decoders at once, this project's short-budget stage) takes the
 recipe's weights with every ramp over its first third.

@@ -4,10 +4,10 @@
 
 One Scenes11 scene (unit 0 of the command's default job) and its first ``--pairs`` camera
 pairs are rendered at 256 x 192 on one thread, as a worker renders them, once per setting:
-the settings the command had before (``before``), each lever on its own on top of them,
-and the combination the command now uses. Each row gives the median over ``--rounds``
+a reference (``reference``: 12 samples, 2 bounces, no reuse, light tree on), each lever on
+its own on top of it, and the combination the command uses. Each row gives the median over ``--rounds``
 interleaved rounds of the CPU seconds per view (process time; on a machine shared with
-other work even it varies by up to 2x between runs, hence the rounds), the ratio to ``before``
+other work even it varies by up to 2x between runs, hence the rounds), the ratio to ``reference``
 measured in the same run, and the mean PSNR against a ``--reference-samples`` render with 4
 bounces of the same views. The PSNR target is 32 dB; the speed target is 45 pairs/min on
 the 2 cores, i.e. at most 2 * 60 / 45 = 2.67 CPU seconds per pair, sampling and encoding
@@ -30,8 +30,8 @@ from demon_data.cli import build_parser  # noqa: E402
 from demon_data.commands.render_scenes11 import job_params  # noqa: E402
 from demon_data.scenes import RenderSettings  # noqa: E402
 
-#: The command's Cycles settings before the lever study (12 samples, 2 bounces, no reuse).
-BEFORE = RenderSettings(samples=12, max_bounces=2, diffuse_bounces=1, glossy_bounces=1, persistent_data=False,
+#: The reference Cycles settings each lever changes (12 samples, 2 bounces, no reuse, light tree on).
+REFERENCE = RenderSettings(samples=12, max_bounces=2, diffuse_bounces=1, glossy_bounces=1, persistent_data=False,
                         adaptive_threshold=0.0, light_tree=True, threads=1)
 LEVERS = {
     "persistent data (one scene sync for all views)": dict(persistent_data=True),
@@ -68,9 +68,9 @@ def study(pairs: int = 4, reference_samples: int = 64, seed: int = 0, rounds: in
     scene, _, scene_pairs = sample_unit(params, 0)
     cameras = [c for p in scene_pairs[:pairs] for c in (p.camera1, p.camera2)]
     reference, _ = render(scene, cameras, dataclasses.replace(
-        BEFORE, samples=reference_samples, max_bounces=4, diffuse_bounces=4, glossy_bounces=4))
+        REFERENCE, samples=reference_samples, max_bounces=4, diffuse_bounces=4, glossy_bounces=4))
     current = RenderSettings(**params["render"], threads=1)
-    settings = {"before": BEFORE, **{name: dataclasses.replace(BEFORE, **change) for name, change in LEVERS.items()},
+    settings = {"reference": REFERENCE, **{name: dataclasses.replace(REFERENCE, **change) for name, change in LEVERS.items()},
                 "the command's defaults now": current}
     seconds = {name: [] for name in settings}
     quality = {}
@@ -87,15 +87,15 @@ def study(pairs: int = 4, reference_samples: int = 64, seed: int = 0, rounds: in
 
 
 def measure(quick: bool = True) -> list[dict]:
-    """Rows for ``bench/run.py``: CPU seconds per view of each setting against ``before``."""
+    """Rows for ``bench/run.py``: CPU seconds per view of each setting against ``reference``."""
     import importlib.util
 
     if importlib.util.find_spec("bpy") is None:
         raise ImportError("bench/cycles_levers.py needs bpy")
     rows = study(pairs=2 if quick else 4, rounds=2 if quick else 3, report=lambda line: print(line, file=sys.stderr))
-    before = rows[0]
-    table = [{"stage": f"cycles 256x192 CPU s/view: {row['setting']} ({row['psnr']:.1f} dB; before "
-                       f"{before['psnr']:.1f} dB)", "ours": row["cpu_per_view"], "baseline": before["cpu_per_view"],
+    reference = rows[0]
+    table = [{"stage": f"cycles 256x192 CPU s/view: {row['setting']} ({row['psnr']:.1f} dB; reference "
+                       f"{reference['psnr']:.1f} dB)", "ours": row["cpu_per_view"], "baseline": reference["cpu_per_view"],
               "higher_is_better": False} for row in rows[1:]]
     return table
 
@@ -107,7 +107,7 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
-    print(f"{'setting':58s} CPU s/view  vs before  PSNR")
+    print(f"{'setting':58s} CPU s/view  vs reference  PSNR")
     study(args.pairs, args.reference_samples, args.seed, args.rounds)
 
 

@@ -46,8 +46,8 @@ from demon_data.scenes.scenes11 import SceneOptions, sample_scene  # noqa: E402
 from demon_data.shards.reader import iter_pair_samples  # noqa: E402
 
 
-#: The Cycles options of the settings before the lever study (bench/cycles_levers.py).
-CYCLES_BEFORE = ("--light-tree",)
+#: The reference Cycles options: the defaults with the light tree on (bench/cycles_levers.py).
+CYCLES_LIGHT_TREE = ("--light-tree",)
 
 
 def gradient_energy(samples, count: int) -> float:
@@ -168,13 +168,13 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
     with tempfile.TemporaryDirectory() as directory:
         cycles = throughput(Path(directory) / "cycles", pairs, *common)
         print_run("cycles (defaults)", cycles, workers)
-        cycles_before = throughput(Path(directory) / "cycles-before", pairs, *common, *CYCLES_BEFORE)
-        print_run("cycles (settings before the lever study: " + " ".join(CYCLES_BEFORE) + ")", cycles_before, workers)
+        cycles_light_tree = throughput(Path(directory) / "cycles-light-tree", pairs, *common, *CYCLES_LIGHT_TREE)
+        print_run("cycles (reference: defaults with " + " ".join(CYCLES_LIGHT_TREE) + ")", cycles_light_tree, workers)
         workbench = throughput(Path(directory) / "workbench", workbench_pairs, *common, "--engine", "workbench")
         print_run("workbench (textures baked)", workbench, workers)
         flat = throughput(Path(directory) / "flat", workbench_pairs, *common, "--engine", "workbench",
                           "--workbench-texture-size", "0")
-        print_run("workbench (flat colours, as before)", flat, workers)
+        print_run("workbench (flat colours)", flat, workers)
         texture = {name: gradient_energy(iter_pair_samples(str(Path(directory) / name)), pairs)
                    for name in ("cycles", "workbench", "flat")}
     report("texture content (mean grey gradient on 2 x 2 block means) of the first "
@@ -204,7 +204,7 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
            + ", ".join(f"{q:.2f} dB" for q in base_quality))
     report(f"ratio ours / baseline (cycles): {cycles['wall_rate'] / base['wall_rate']:.1f}x in wall-clock "
            f"pairs/min, {base['cpu_per_pair'] / cycles['cpu_per_pair']:.1f}x in CPU seconds per pair")
-    return {"cycles": cycles, "cycles_before": cycles_before, "workbench": workbench, "flat": flat,
+    return {"cycles": cycles, "cycles_light_tree": cycles_light_tree, "workbench": workbench, "flat": flat,
             "texture": texture, "baseline": base, "psnr": quality, "baseline_psnr": base_quality,
             "reference_samples": reference_samples, "workers": workers}
 
@@ -228,13 +228,13 @@ def measure(quick: bool = True) -> list[dict]:
          "ours": workbench["idle_rate"], "baseline": base["idle_rate"]},
         {"stage": f"render-scenes11 cycles PSNR dB vs {result['reference_samples']} samples (vs Blender defaults)",
          "ours": float(np.mean(result["psnr"])), "baseline": float(np.mean(result["baseline_psnr"]))},
-        {"stage": f"render-scenes11 cycles, pairs/min on {cores} idle cores from CPU s (vs the settings before, "
-                  "same run; target 45)", "ours": cycles["idle_rate"], "baseline": result["cycles_before"]["idle_rate"]},
+        {"stage": f"render-scenes11 cycles, pairs/min on {cores} idle cores from CPU s (vs the light tree on, "
+                  "same run; target 45)", "ours": cycles["idle_rate"], "baseline": result["cycles_light_tree"]["idle_rate"]},
         {"stage": f"render-scenes11 workbench textured, pairs/min on {cores} idle cores from CPU s (vs flat "
                   "colours, same run; target 200)", "ours": workbench["idle_rate"], "baseline": result["flat"]["idle_rate"]},
         {"stage": "render-scenes11 texture content, mean gradient: workbench textured (vs cycles, same scenes)",
          "ours": result["texture"]["workbench"], "baseline": result["texture"]["cycles"]},
-        {"stage": "render-scenes11 texture content, mean gradient: workbench flat, as before (vs cycles)",
+        {"stage": "render-scenes11 texture content, mean gradient: workbench flat colours (vs cycles)",
          "ours": result["texture"]["flat"], "baseline": result["texture"]["cycles"]},
     ]
 

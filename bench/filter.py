@@ -42,7 +42,7 @@ Measured (``--pose-study --videos 2 --frames 40``, shared machine), % of correct
 =========================================  =====  ======  ======  ======  ======
 criterion (real TUM fr1/rpy, 227 pairs)    limit  kept 0  rej 1   rej 2   rej 4
 =========================================  =====  ======  ======  ======  ======
-absolute photo error (former paper preset) 0.045     1.8    99.6   100.0   100.0
+absolute photo error, --max-photo-error    0.045     1.8    99.6   100.0   100.0
 absolute photo error                       0.07     39.6    82.8    97.4   100.0
 median photo error, half 1 (0.045 either)  0.045    74.1    38.8    72.9    91.8
 median photo error, half 2                 0.045    58.5    58.5    78.9    94.4
@@ -58,7 +58,7 @@ absolute photo error, synthetic            0.045    98.2    32.2    80.6    98.7
 =========================================  =====  ======  ======  ======  ======
 
 Speed on the real frames (one core, process time): paper preset 192-233 candidates per
-CPU-second, the former absolute preset 224-249 in the same runs; the pose check costs
+CPU-second, the absolute criterion 224-249 in the same runs; the pose check costs
 15-18 ms of CPU per candidate that reaches it.
 
 Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
@@ -384,7 +384,7 @@ def engine_speed(sequence):
     image stage's cost per candidate)."""
     dense = {"stride": 1, "max_partners": 10 ** 9}
     runs = (("pose check (paper preset)", settings_for("paper")),
-            ("absolute photo error 0.045 (old preset)", settings_for("paper", max_pose_correction=OFF,
+            ("absolute photo error 0.045", settings_for("paper", max_pose_correction=OFF,
                                                                      max_photo_error=0.045)),
             ("pose check, all candidates measured", settings_for("paper", **dense)),
             ("absolute error, all candidates measured", settings_for("paper", max_pose_correction=OFF,

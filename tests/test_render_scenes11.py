@@ -187,4 +187,4 @@ def test_workbench_images_carry_the_texture_of_cycles_images(tmp_path):
         assert _run(tmp_path / name, *common, *options) == 0
         energy[name] = _gradient_energy(iter_pair_samples(str(tmp_path / name)))
     assert 0.5 < energy["workbench"] / energy["cycles"] < 2, energy
-    assert energy["flat"] < 0.5 * energy["cycles"], energy  # one colour per object: the old fast engine
+    assert energy["flat"] < 0.5 * energy["cycles"], energy  # one colour per object: --workbench-texture-size 0

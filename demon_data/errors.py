@@ -1,4 +1,5 @@
-"""Errors that the command line reports as one line instead of a traceback."""
+"""Errors that the command line reports as one line instead of a traceback, and the record of
+the bad input a writer skipped."""
 
 
 class InputError(Exception):
@@ -19,3 +20,17 @@ class Skip(InputError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
+
+
+#: How many skipped files a run names per skip reason (its summary and the manifest's
+#: ``skip_examples``): enough to find the pattern, few enough to stay short.
+EXAMPLES_KEPT = 3
+
+
+def count_skip(counters, examples: dict[str, list[str]], counter: str, error: Skip | str) -> None:
+    """Count ``error`` (a :class:`Skip` or its message, which names the file) under ``counter``
+    and keep the message among the first :data:`EXAMPLES_KEPT` examples of that counter."""
+    counters[counter] += 1
+    kept = examples.setdefault(counter, [])
+    if len(kept) < EXAMPLES_KEPT:
+        kept.append(str(error))

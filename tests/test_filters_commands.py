@@ -151,3 +151,51 @@ def test_released_code_preset_writes_groups(roots, tmp_path, capsys):
     assert samples and all(s.depth2 is not None and s.image1.shape == (60, 80, 3) for s in samples)
     assert {s.scores["tested"] for s in samples} >= {"reference-partner", "partner-reference"}
     assert cli.main(["verify", str(out), "--quiet"]) == 0
+
+
+def _small_sun3d(root, names, seed=10):
+    """Short 64x48 SUN3D-layout videos under ``root``; returns their folders."""
+    for offset, name in enumerate(names):
+        K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=seed + offset)
+        sun3d.write_sequence(str(root), name, images, depths, K, R, t)
+    return [root / name for name in names]
+
+
+def _drop_extrinsics(take):
+    for entry in os.listdir(take / "extrinsics"):
+        os.remove(take / "extrinsics" / entry)
+
+
+SMALL_RUN = ["--workers", "0", "--quiet", "--size", "64x48", "--stride", "3", "--window", "8"]
+
+
+def test_skips_name_their_first_files_in_summary_and_manifest(tmp_path, capsys):
+    root = tmp_path / "root"
+    good, no_poses, bad_depth = _small_sun3d(root, ("a/take", "b/take", "c/take"))
+    _drop_extrinsics(no_poses)
+    broken = sorted(os.listdir(bad_depth / "depthTSDF"))[2:8]
+    for name in broken:
+        (bad_depth / "depthTSDF" / name).write_bytes(b"\x89PNG broken")
+    out = tmp_path / "one"
+    status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(out), *SMALL_RUN)
+    assert status == 0
+    line = next(line for line in stdout.splitlines() if line.startswith("skipped 1 sequence: no extrinsics"))
+    assert f"(first: {no_poses.resolve() / 'extrinsics'}" in line
+    depth_line = next(line for line in stdout.splitlines() if line.startswith("skipped ") and "depth unreadable" in line)
+    assert str(bad_depth.resolve() / "depthTSDF") in depth_line
+    manifest = json.loads((out / "manifest.json").read_text())
+    examples = manifest["skip_examples"]
+    assert examples["sequences skipped: no extrinsics"][0].startswith(str(no_poses.resolve() / "extrinsics"))
+    depth_examples = examples["frames skipped: depth unreadable"]
+    count = manifest["counters"]["frames skipped: depth unreadable"]
+    assert len(depth_examples) == min(count, 3) >= 2 and len(set(depth_examples)) == len(depth_examples)
+    assert all(os.path.basename(m.split(":")[0]) in broken for m in depth_examples)
+    # Resumed and job-array runs keep the same examples: a rerun, three tasks merged.
+    status, stdout_again, _ = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(out), *SMALL_RUN)
+    assert status == 0 and "3 already complete" in stdout_again and line in stdout_again
+    array = tmp_path / "array"
+    for task in range(3):
+        assert _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(array), *SMALL_RUN,
+                    "--task-index", str(task), "--num-tasks", "3")[0] == 0
+    assert _run(capsys, "merge", str(array))[0] == 0
+    assert json.loads((array / "manifest.json").read_text())["skip_examples"] == examples

@@ -108,7 +108,7 @@ def run(args) -> int:
               "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device}
     job = colmap_job.job(params)
     report = run_with_executor(job, args, counts=False)
-    print(rejection_table(report.counters))
+    print(rejection_table(report.counters, report.examples))
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]
         raise InputError(error.split(": ", 1)[1] if ": " in error else error)

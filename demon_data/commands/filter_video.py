@@ -77,5 +77,5 @@ def run(args) -> int:
     params = video.job_params(source.name, str(args.root.resolve()), names, reader, filter_settings(args, args.preset),
                               args.size, args.split, args.seed, args.strict, args.device, args.test_pairs)
     report = common.run_with_executor(video.job(params), args, counts=False)
-    print(video.rejection_table(report.counters))
+    print(video.rejection_table(report.counters, report.examples))
     return 1 if report.failed_units else 0

@@ -36,6 +36,7 @@ class RunReport:
     failed_units: list = dataclasses.field(default_factory=list)
     counters: dict = dataclasses.field(default_factory=dict)
     timings: dict = dataclasses.field(default_factory=dict)
+    examples: dict = dataclasses.field(default_factory=dict)  # first skipped files per skip counter
     seconds: float = 0.0
     manifest: Path | None = None
 
@@ -176,14 +177,20 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
     save(complete=True)
     totals = _totals(shards.values())
     report.counters, report.timings = totals["counters"], totals["timings"]
+    report.examples = totals.get(manifests.SKIP_EXAMPLES, {})
     report.seconds = time.monotonic() - start
     return report
 
 
 def _totals(entries) -> dict:
-    """Counters and timings summed over shard entries (what a manifest and a report show)."""
-    entries = list(entries)
-    return {key: manifests.sum_counters(entry.get(key, {}) for entry in entries) for key in ("counters", "timings")}
+    """Counters and timings summed over shard entries, and their first skip examples (what a
+    manifest and a report show)."""
+    entries = sorted(entries, key=lambda entry: entry["index"])
+    totals = {key: manifests.sum_counters(entry.get(key, {}) for entry in entries) for key in ("counters", "timings")}
+    examples = manifests.merge_examples(entry.get(manifests.SKIP_EXAMPLES, {}) for entry in entries)
+    if examples:
+        totals[manifests.SKIP_EXAMPLES] = examples
+    return totals
 
 
 def _run_units(backend, job: Job, units: list[int], retries: int):
@@ -216,7 +223,7 @@ def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
     info = write_shard(out / name, buffer.records())
     counters = manifests.sum_counters(result.counters for result in buffer.results.values())
     timings = manifests.sum_counters(result.timings for result in buffer.results.values())
-    return {
+    entry = {
         "file": name,
         "index": shard,
         "units": [buffer.units[0], buffer.units[-1] + 1],
@@ -225,6 +232,10 @@ def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
         "counters": counters,
         "timings": {key: round(value, 3) for key, value in timings.items()},
     }
+    examples = manifests.merge_examples(buffer.results[unit].examples for unit in buffer.units if unit in buffer.results)
+    if examples:
+        entry[manifests.SKIP_EXAMPLES] = examples
+    return entry
 
 
 def _finished_shards(manifest_path: Path, out: Path, job: Job) -> dict[int, dict]:

@@ -56,4 +56,4 @@ def colmap_unit(params: dict, unit: int):
     counters["samples"] += len(records)
     counters["frames decoded"] = result.cache.decodes
     return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
-                                                "encode": time.perf_counter() - filtered})
+                                                "encode": time.perf_counter() - filtered}, result.examples)

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from .. import geometry
-from ..errors import InputError
+from ..errors import EXAMPLES_KEPT, InputError, count_skip
 from ..executors import Job, UnitResult
 from ..pairs.engine import filter_sequence
 from ..pairs.presets import FilterSettings
@@ -77,14 +77,14 @@ def filter_unit(params: dict, unit: int):
     """Work unit: filter sequence ``params['sequences'][unit]`` into encoded pair records."""
     start = time.perf_counter()
     name = params["sequences"][unit]
-    counters = collections.Counter(sequences=1)
+    counters, examples = collections.Counter(sequences=1), {}
     try:
         sequence = get_source(params["source"]).read(params["root"], name, params["reader"])
     except SequenceError as error:
         if params["strict"]:
             raise InputError(str(error)) from None
-        counters[f"sequences skipped: {error.reason}"] += 1
-        return UnitResult([], dict(counters), {"read": time.perf_counter() - start})
+        count_skip(counters, examples, f"sequences skipped: {error.reason}", error)
+        return UnitResult([], dict(counters), {"read": time.perf_counter() - start}, examples)
     read_done = time.perf_counter()
     settings = FilterSettings.from_dict(params["settings"])
     result = filter_sequence(sequence, settings, np.random.SeedSequence([params["seed"], unit]),
@@ -107,7 +107,8 @@ def filter_unit(params: dict, unit: int):
     counters["samples"] += len(records)
     counters["frames decoded"] = result.cache.decodes
     return UnitResult(records, dict(counters), {
-        "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered})
+        "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered},
+        result.examples)
 
 
 # -- choosing sequences ---------------------------------------------------------------------------
@@ -176,8 +177,9 @@ def check_metadata(source: str, root: str, reader: dict, names: list[str]) -> No
 
 # -- the summary ----------------------------------------------------------------------------------
 
-def rejection_table(counters: dict) -> str:
-    """The summary table: sequences and frames skipped, candidates rejected per criterion."""
+def rejection_table(counters: dict, examples: dict | None = None) -> str:
+    """The summary table: sequences and frames skipped, candidates rejected per criterion; then
+    a line per skip reason naming its first file (``examples``, as the manifest keeps them)."""
     rows = [("sequences", counters.get("sequences", 0))]
     rows += sorted((k, v) for k, v in counters.items() if k.startswith("sequences skipped"))
     rows += [("frames", counters.get("frames", 0)), ("frames decoded", counters.get("frames decoded", 0))]
@@ -194,6 +196,27 @@ def rejection_table(counters: dict) -> str:
     rows += [("pairs kept", counters.get("pairs kept", 0)), ("samples written", counters.get("samples", 0))]
     width = max(len(k) for k, _ in rows)
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
-    if any(k.startswith(("sequences skipped", "frames skipped")) for k in counters):
-        lines.append("bad input was skipped; --strict stops at the first bad file and names it")
+    skips = skip_lines(counters, examples or {})
+    if skips:
+        lines += skips + [f"bad input was skipped (the manifest names the first {EXAMPLES_KEPT} files of each "
+                          "reason under skip_examples); --strict stops at the first bad file instead"]
     return "\n".join(lines)
+
+
+def _skip_counters(counters: dict, what: str) -> dict:
+    """The ``<what> skipped: <reason>`` counters (``what``: sequences or frames)."""
+    return {key: value for key, value in counters.items() if key.startswith(f"{what} skipped: ")}
+
+
+def _skipped(count: int, key: str, examples: dict) -> str:
+    """``3 sequences: no extrinsics (first: <message naming the file>)``."""
+    what, reason = key.split(" skipped: ", 1)
+    first = examples.get(key)
+    return f"{count} {what if count != 1 else what[:-1]}: {reason}" + (f" (first: {first[0]})" if first else "")
+
+
+def skip_lines(counters: dict, examples: dict) -> list[str]:
+    """One line per skip reason, sequences then frames, each naming the first file skipped."""
+    return [f"skipped {_skipped(count, key, examples)}" for what in ("sequences", "frames")
+            for key, count in sorted(_skip_counters(counters, what).items())]
+

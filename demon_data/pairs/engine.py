@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from demon_data.errors import InputError
+from demon_data.errors import InputError, count_skip
 from demon_data.pairs import alignment, criteria
 from demon_data.pairs.presets import FilterSettings
 from demon_data.sources.frames import FrameCache, FrameError, Sequence
@@ -43,6 +43,8 @@ class FilterResult:
     counters: collections.Counter
     cache: FrameCache
     sharpness: dict = field(default_factory=dict)
+    #: The first skipped frames of each ``frames skipped: <reason>`` counter, by message.
+    examples: dict = field(default_factory=dict)
 
 
 class _Views:
@@ -50,8 +52,8 @@ class _Views:
     memory with the decoded numpy arrays, which come along), through one bounded cache;
     records frame failures once."""
 
-    def __init__(self, sequence: Sequence, capacity: int, device, counters, strict):
-        self.device, self.counters, self.strict = device, counters, strict
+    def __init__(self, sequence: Sequence, capacity: int, device, counters, examples, strict):
+        self.device, self.counters, self.examples, self.strict = device, counters, examples, strict
         self.cache = FrameCache(sequence, capacity, convert=self._convert)
         self.valid_fraction: dict[int, float] = {}
 
@@ -67,7 +69,7 @@ class _Views:
             if self.strict:
                 raise InputError(str(error)) from None
             if index not in self.valid_fraction:
-                self.counters[f"frames skipped: {error.reason}"] += 1
+                count_skip(self.counters, self.examples, f"frames skipped: {error.reason}", error)
                 self.valid_fraction[index] = -1.0
             return None
 
@@ -91,8 +93,9 @@ class SequenceFilter:
         self.decisions: list[tuple[int, int, str]] | None = [] if record else None
         self.rng = np.random.default_rng(seed_sequence)
         self.counters = collections.Counter()
+        self.examples: dict[str, list[str]] = {}
         capacity = cache_frames or 2 * (settings.window or 32) + 8
-        self.views = _Views(sequence, capacity, device, self.counters, strict)
+        self.views = _Views(sequence, capacity, device, self.counters, self.examples, strict)
         self.K = torch.as_tensor(sequence.K, dtype=torch.float32, device=device)
         self._aligned_reference: tuple[int, alignment.Reference] | None = None
         self.usable = self._usable_frames(strict)
@@ -113,7 +116,7 @@ class SequenceFilter:
                 continue
             if strict:
                 raise InputError(frame.problem[1])
-            self.counters[f"frames skipped: {frame.problem[0]}"] += 1
+            count_skip(self.counters, self.examples, f"frames skipped: {frame.problem[0]}", frame.problem[1])
         return usable
 
     # -- pose stage -------------------------------------------------------------------
@@ -323,7 +326,7 @@ class SequenceFilter:
                 pair.scores["sharpness1"], pair.scores["sharpness2"] = sharpness[pair.i], sharpness[pair.j]
         self.counters["pairs kept"] += len(pairs)
         self.counters["frames decoded"] += self.views.cache.decodes
-        return FilterResult(pairs, self.counters, self.views.cache, sharpness)
+        return FilterResult(pairs, self.counters, self.views.cache, sharpness, self.examples)
 
     def _sharp_frames(self):
         values = np.full(len(self.sequence.frames), -np.inf)

@@ -12,7 +12,7 @@ import platform
 from importlib import metadata
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import EXAMPLES_KEPT, InputError
 from .atomic import atomic_file, remove_temporaries
 
 MANIFEST = "manifest.json"
@@ -130,10 +130,14 @@ def merge(directory: Path) -> dict:
     for shard in shards.values():
         if not (directory / shard["file"]).is_file():
             raise InputError(f"{directory / shard['file']}: listed in {owner[shard['index']]} but missing")
-    merged = {key: value for key, value in first.items() if key not in ("task", "shards", "counters", "timings")}
+    merged = {key: value for key, value in first.items()
+              if key not in ("task", "shards", "counters", "timings", SKIP_EXAMPLES)}
     merged["shards"] = [shards[index] for index in sorted(shards)]
     merged["counters"] = sum_counters(manifest.get("counters", {}) for manifest in manifests)
     merged["timings"] = sum_counters(manifest.get("timings", {}) for manifest in manifests)
+    examples = merge_examples(shard.get(SKIP_EXAMPLES, {}) for shard in merged["shards"])
+    if examples:
+        merged[SKIP_EXAMPLES] = examples
     merged["complete"] = True
     write_json_atomically(directory / MANIFEST, merged)
     for path in parts:
@@ -155,3 +159,20 @@ def sum_counters(dicts) -> dict:
             else:
                 total[key] = total.get(key, 0) + value
     return dict(sorted(total.items()))
+
+
+#: The manifest key (of the run and of each shard) that names the first skipped files of each
+#: ``... skipped: <reason>`` counter.
+SKIP_EXAMPLES = "skip_examples"
+
+
+def merge_examples(dicts) -> dict[str, list[str]]:
+    """Skip examples of many units or shards, in their order: the first :data:`EXAMPLES_KEPT`
+    of each counter. Merging shards in index order gives what one task running them all
+    would have kept, so a job array's merged manifest equals a single run's."""
+    merged: dict[str, list[str]] = {}
+    for examples in dicts:
+        for key, messages in examples.items():
+            kept = merged.setdefault(key, [])
+            kept.extend(messages[:EXAMPLES_KEPT - len(kept)])
+    return dict(sorted(merged.items()))

@@ -172,6 +172,13 @@ def missing_depth_folder(inputs, tmp_path):
     return ["filter-sun3d", "--root", root, "--out", tmp_path / "o", *FILTER], "skip", "sequences skipped"
 
 
+def every_sequence_unusable(inputs, tmp_path):
+    root = _copy(inputs, tmp_path, "sun3d")
+    for take in (root / "room" / "take", root / "hall" / "take"):
+        shutil.rmtree(take / "depthTSDF")
+    return ["filter-sun3d", "--root", root, "--out", tmp_path / "o", *FILTER], "error", "depthTSDF"
+
+
 def missing_depth_file(inputs, tmp_path):
     root = _copy(inputs, tmp_path, "tum")
     _first(root / "rgbd_dataset_freiburg3_office" / "depth", "*.png").unlink()
@@ -338,7 +345,8 @@ CASES = [
     corrupt_png_in_shard,
     corrupt_png_in_shard_export_h5, unreadable_manifest, empty_directory_stats, corrupt_partial_manifest_merge,
     out_is_a_file, full_disk, truncated_jpeg, garbage_jpeg, garbage_jpeg_strict, missing_depth_folder,
-    missing_depth_file, wrong_size_depth_strict, nan_pose, bad_intrinsics_strict, empty_video_root,
+    every_sequence_unusable, missing_depth_file, wrong_size_depth_strict, nan_pose, bad_intrinsics_strict,
+    empty_video_root,
     bad_groundtruth_line_strict, nan_quaternion, corrupt_depth_png, truncated_h5, h5_group_without_depth_strict,
     unreadable_nyu_labeled, colmap_without_images_bin, corrupt_texture_image, corrupt_mesh_asset, truncated_blend,
     annotation_not_json, bad_annotation_among_good_ones,
@@ -376,3 +384,4 @@ def test_bad_input(case, inputs, tmp_path):
         assert status == 0 and needle in out, (status, out[-2000:])
     else:
         assert status == 1 and needle in out + err, (status, out[-2000:])
+

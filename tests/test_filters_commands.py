@@ -181,7 +181,8 @@ def test_skips_name_their_first_files_in_summary_and_manifest(tmp_path, capsys):
     assert status == 0
     line = next(line for line in stdout.splitlines() if line.startswith("skipped 1 sequence: no extrinsics"))
     assert f"(first: {no_poses.resolve() / 'extrinsics'}" in line
-    depth_line = next(line for line in stdout.splitlines() if line.startswith("skipped ") and "depth unreadable" in line)
+    depth_line = next(line for line in stdout.splitlines()
+                      if line.startswith("skipped ") and "depth unreadable" in line)
     assert str(bad_depth.resolve() / "depthTSDF") in depth_line
     manifest = json.loads((out / "manifest.json").read_text())
     examples = manifest["skip_examples"]
@@ -199,3 +200,29 @@ def test_skips_name_their_first_files_in_summary_and_manifest(tmp_path, capsys):
                     "--task-index", str(task), "--num-tasks", "3")[0] == 0
     assert _run(capsys, "merge", str(array))[0] == 0
     assert json.loads((array / "manifest.json").read_text())["skip_examples"] == examples
+
+
+def test_nothing_usable_is_an_error_but_nothing_kept_is_not(tmp_path, capsys):
+    root = tmp_path / "root"
+    takes = _small_sun3d(root, ("a/take", "b/take"))
+    for take in takes:
+        _drop_extrinsics(take)
+    status, stdout, stderr = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(tmp_path / "o"), *SMALL_RUN)
+    lines = stderr.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and lines[0].startswith(f"demon-data: error: {root}: nothing usable")
+    assert "no extrinsics" in lines[0] and str(takes[0].resolve() / "extrinsics") in lines[0]
+    assert "skipped 2 sequences: no extrinsics" in stdout  # the summary still comes first
+    # A task of a job array that got only bad sequences is no error: the others may have data.
+    status, _, _ = _run(capsys, "filter-sun3d", "--root", str(root), "--out", str(tmp_path / "t"), *SMALL_RUN,
+                        "--task-index", "0", "--num-tasks", "2")
+    assert status == 0
+    # Usable frames whose candidates all fail a criterion: a run that keeps nothing, and says why.
+    _small_sun3d(tmp_path / "good", ("a/take",))
+    status, stdout, stderr = _run(capsys, "filter-sun3d", "--root", str(tmp_path / "good"), "--out",
+                                  str(tmp_path / "none"), *SMALL_RUN, "--min-baseline", "100")
+    assert status == 0 and not stderr.strip(), stderr
+    assert "rejected: baseline" in stdout and manifest_counter(tmp_path / "none", "pairs kept") == 0
+
+
+def manifest_counter(out, name):
+    return json.loads((out / "manifest.json").read_text())["counters"].get(name, 0)

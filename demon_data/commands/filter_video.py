@@ -78,4 +78,11 @@ def run(args) -> int:
                               args.size, args.split, args.seed, args.strict, args.device, args.test_pairs)
     report = common.run_with_executor(video.job(params), args, counts=False)
     print(video.rejection_table(report.counters, report.examples))
-    return 1 if report.failed_units else 0
+    if report.failed_units:
+        return 1
+    # A task of a job array sees only its own sequences: nothing usable there is no error.
+    if common.resolve_task(args.task_index, args.num_tasks)[1] == 1:
+        problem = video.nothing_usable(args.root, report.counters, report.examples)
+        if problem:
+            raise InputError(problem)
+    return 0

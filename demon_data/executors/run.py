@@ -232,7 +232,8 @@ def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
         "counters": counters,
         "timings": {key: round(value, 3) for key, value in timings.items()},
     }
-    examples = manifests.merge_examples(buffer.results[unit].examples for unit in buffer.units if unit in buffer.results)
+    examples = manifests.merge_examples(buffer.results[unit].examples
+                                        for unit in buffer.units if unit in buffer.results)
     if examples:
         entry[manifests.SKIP_EXAMPLES] = examples
     return entry

@@ -220,3 +220,20 @@ def skip_lines(counters: dict, examples: dict) -> list[str]:
     return [f"skipped {_skipped(count, key, examples)}" for what in ("sequences", "frames")
             for key, count in sorted(_skip_counters(counters, what).items())]
 
+
+def nothing_usable(root, counters: dict, examples: dict) -> str | None:
+    """The one-line error of a run that found nothing usable under ``root``, else None.
+
+    Nothing usable is every sequence skipped, or every frame of the sequences that were read;
+    the error names the most common reason (ties: the first by name) and its first file. A run
+    whose frames were usable but whose candidates all failed the criteria is not an error: its
+    summary says which criteria rejected them.
+    """
+    for what in ("sequences", "frames"):
+        total, skips = counters.get(what, 0), _skip_counters(counters, what)
+        if total and sum(skips.values()) >= total:
+            common = max(sorted(skips), key=skips.get)
+            every = f"all {total} {what}" if total != 1 else f"the one {what[:-1]}"
+            return (f"{root}: nothing usable ({every} skipped); "
+                    f"most common: {_skipped(skips[common], common, examples)}")
+    return None

@@ -20,9 +20,14 @@ write byte-identical shards.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import json
+import os
+import sys
+import tempfile
+import threading
 
 import numpy as np
 import OpenEXR
@@ -110,9 +115,79 @@ def encode_exr(channels: dict[str, np.ndarray]) -> bytes:
 
 
 def decode_exr(data: bytes) -> dict[str, np.ndarray]:
-    """The channels of an EXR (float32 or float16) as float32 arrays, by name."""
-    exr = OpenEXR.File(io.BytesIO(data), separate_channels=True)
+    """The channels of an EXR (float32 or float16) as float32 arrays, by name; a ValueError
+    with OpenEXR's reason where the bytes are not a readable EXR."""
+    if not data.startswith(EXR_MAGIC):
+        raise ValueError(f"not an EXR file (it starts with {bytes(data[:4])!r})")
+    exr = open_exr(io.BytesIO(data))
     return {name: np.asarray(channel.pixels, dtype=np.float32) for name, channel in exr.channels().items()}
+
+
+#: The first four bytes of every OpenEXR file.
+EXR_MAGIC = b"\x76\x2f\x31\x01"
+_STDERR_SWAP = threading.Lock()
+_capture_files: dict[int, object] = {}  # per process: a forked child must not share the parent's file
+
+
+def open_exr(source) -> OpenEXR.File:
+    """``OpenEXR.File(source, separate_channels=True)`` (a path or a binary stream), with what
+    the library prints kept off the terminal; a ValueError with its reason where it fails.
+
+    On a corrupt chunk OpenEXR's C core prints a line to the process's standard error (file
+    descriptor 2, beneath Python's ``sys.stderr``), its Python binding prints a warning to
+    ``sys.stdout`` and hands back a file without parts, whose first use fails vaguely ("file
+    has 0 parts"): a user would see two stray lines around the command's one-line error.
+    Checking the bytes first would mean re-reading EXR headers and chunk tables for every
+    compression and part type, and would still miss whatever else the library reports;
+    instead, during the call, file descriptor 2 points at a scratch file and ``sys.stdout``
+    at a buffer (about 14 us of CPU per call, under 1 % of reading a 256x192 sample), and the
+    C core's line becomes the reason in our error. What a call that succeeds prints is passed
+    on. The swap is process-wide, so a lock keeps two threads from interleaving it.
+    """
+    printed_out = io.StringIO()
+    with _STDERR_SWAP, _c_stderr_captured() as captured, contextlib.redirect_stdout(printed_out):
+        try:
+            exr, failure = OpenEXR.File(source, separate_channels=True), None
+        except Exception as error:  # the binding raises RuntimeError or ValueError
+            exr, failure = None, str(error)
+    if exr is not None and not exr.parts:  # unreadable pixel data: the binding warns and drops the part
+        failure = printed_out.getvalue().strip() or "no readable part"
+    if failure is None:
+        if captured.text:
+            os.write(2, captured.text.encode())
+        sys.stdout.write(printed_out.getvalue())
+        return exr
+    printed = captured.text.strip().splitlines()
+    reason = (printed[0].split(": ", 1)[-1] if printed else failure).replace("'<python_buffer>'", "the data")
+    raise ValueError(f"corrupt EXR: {reason}") from None
+
+
+class _Captured:
+    """What C code wrote to file descriptor 2 inside :func:`_c_stderr_captured`."""
+
+    text = ""
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():
+    """Send file descriptor 2 to a scratch file inside the block; ``.text`` holds what was written."""
+    scratch = _capture_files.get(os.getpid())
+    if scratch is None:
+        _capture_files.clear()
+        scratch = _capture_files[os.getpid()] = tempfile.TemporaryFile()
+    captured = _Captured()
+    sys.stderr.flush()  # what Python already wrote goes to the terminal, not into the capture
+    saved = os.dup(2)
+    os.dup2(scratch.fileno(), 2)
+    try:
+        yield captured
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        if os.fstat(scratch.fileno()).st_size:
+            captured.text = os.pread(scratch.fileno(), 65536, 0).decode(errors="replace")
+            os.ftruncate(scratch.fileno(), 0)
+            os.lseek(scratch.fileno(), 0, os.SEEK_SET)
 
 
 def encode_depth(depth: np.ndarray, codec: Codec = CODECS[DEFAULT_CODEC]) -> bytes:

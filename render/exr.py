@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import OpenEXR
 
+from demon_data.codecs import open_exr
 from demon_data.scenes.description import Camera
 
 #: Z values at or beyond this are the background (Blender writes about 1e10 there).
@@ -30,7 +30,7 @@ class RenderedView:
 def read_channels(path) -> dict[str, np.ndarray]:
     """All channels of a multilayer EXR as ``{"Layer.Pass.C": [H, W] float32}``."""
     channels = {}
-    with OpenEXR.File(str(path), separate_channels=True) as exr:
+    with open_exr(str(path)) as exr:
         for part in exr.parts:
             for name, channel in part.channels.items():
                 channels[name] = np.asarray(channel.pixels, dtype=np.float32)

@@ -2,6 +2,7 @@
 any reader decodes (ours and plain webdataset), the codec in the manifest and the resume key."""
 
 import json
+import os
 import tarfile
 from pathlib import Path
 
@@ -151,3 +152,17 @@ def test_every_kind_of_writer_stores_with_the_chosen_codec(writer_inputs, tmp_pa
     assert {"image1.webp", "image2.webp", "depth1.exr"} <= members and "image1.png" not in members
     assert json.loads((out / "manifest.json").read_text())["codec"] == "demon-h5-like"
     assert run_cli("verify", out, "--quiet") == 0
+
+
+def test_corrupt_exr_bytes_are_one_value_error_and_the_terminal_stays_as_it_was(capfd):
+    depth = np.random.default_rng(0).random((48, 64), dtype=np.float32)
+    data = codecs.encode_depth(depth)
+    stderr_before = os.fstat(2).st_ino
+    for broken, reason in ((data[: len(data) // 2], "EXR_ERR_BAD_CHUNK_LEADER"), (data[:300], "corrupt EXR"),
+                           (b"not an exr at all", "not an EXR file")):
+        with pytest.raises(ValueError, match=reason):
+            codecs.decode_depth(broken)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    assert os.fstat(2).st_ino == stderr_before  # file descriptor 2 points where it did
+    np.testing.assert_array_equal(codecs.decode_depth(data), depth)  # and good bytes still decode exactly

@@ -60,15 +60,16 @@ def _truncate(path: Path, keep: float = 0.5) -> Path:
     return path
 
 
-def _garble_member(shard: Path, suffix: str) -> None:
-    """Rewrite ``shard`` with the first member ending in ``suffix`` replaced by garbage."""
+def _garble_member(shard: Path, suffix: str, garble=lambda data: b"\x89PNG\r\n\x1a\n" + b"\x00garbage" * 8) -> None:
+    """Rewrite ``shard`` with the first member ending in ``suffix`` replaced by ``garble(its bytes)``
+    (default: garbage behind a PNG signature)."""
     with tarfile.open(shard) as tar:
         members = [(info, tar.extractfile(info).read()) for info in tar.getmembers()]
     with tarfile.open(shard, "w", format=tarfile.PAX_FORMAT) as tar:
         garbled = False
         for info, data in members:
             if not garbled and info.name.endswith(suffix):
-                data, garbled = b"\x89PNG\r\n\x1a\n" + b"\x00garbage" * 8, True
+                data, garbled = garble(data), True
                 info.size = len(data)
             tar.addfile(info, io.BytesIO(data))
 
@@ -385,3 +386,18 @@ def test_bad_input(case, inputs, tmp_path):
     else:
         assert status == 1 and needle in out + err, (status, out[-2000:])
 
+
+@pytest.mark.parametrize("command", ["stats", "export-h5"])
+def test_corrupt_depth_exr_in_shard_prints_only_our_line(command, inputs, tmp_path, capfd):
+    """A truncated depth EXR: OpenEXR's own messages (its C core writes to file descriptor 2,
+    its binding to stdout) stay off the terminal; the one line names shard, key and member."""
+    shards = _copy(inputs, tmp_path, "shards")
+    shard = _first(shards, "*.tar")
+    _garble_member(shard, ".depth1.exr", lambda data: data[: len(data) // 2])
+    argv = [command, str(shards)] + (["--out", str(tmp_path / "x.h5")] if command == "export-h5" else [])
+    status = main([*argv, "--quiet"])
+    out, err = capfd.readouterr()
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and lines[0].startswith("demon-data: error: "), err
+    assert shard.name in lines[0] and "depth1.exr" in lines[0] and "corrupt EXR" in lines[0]
+    assert "EXR_ERR" not in out and "Warning" not in out

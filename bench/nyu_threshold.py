@@ -8,6 +8,8 @@ difference after a horizontal image motion of d pixels, and the ratio of the def
 threshold to the noise floor. Run: ``.venv/bin/python bench/nyu_threshold.py``.
 """
 
+import argparse
+
 import cv2
 import numpy as np
 
@@ -37,13 +39,13 @@ def capture(base: np.ndarray, shift: float, rng) -> np.ndarray:
     return np.repeat(noisy[..., None], 3, axis=2)
 
 
-def main():
+def main(images: int = 3):
     rng = np.random.default_rng(1)
-    print(f"threshold {DEFAULT_THRESHOLD} grey levels; noise sigma {NOISE}")
+    print(f"threshold {DEFAULT_THRESHOLD} grey levels; noise sigma {NOISE}; {images} images per contrast")
     print("contrast  floor  " + "  ".join(f"{d:>5}px" for d in SHIFTS) + "  threshold/floor")
     for contrast in (30.0, 50.0):
         floors, rows = [], []
-        for seed in range(3):
+        for seed in range(images):
             base = np.clip(120 + contrast * natural_image(seed), 0, 255).astype(np.float32)
             reference = capture(base, 0.0, rng)
             floors.append(frame_difference(reference, capture(base, 0.0, rng)))
@@ -54,4 +56,7 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--images", type=int, default=3, metavar="N",
+                        help="synthetic images per contrast, averaged (default 3)")
+    main(parser.parse_args().images)

@@ -53,3 +53,14 @@ def test_table_ratios_favour_the_better_figure(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[2] == "| rate | 30 | 10 | 3.00x |" and lines[3] == "| memory | 50 | 200 | 4.00x |"
     assert lines[4] == "| broken: no measure() |  |  |  |"
+
+
+def test_nyu_threshold_bench_explains_itself_with_help():
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, str(BENCH / "nyu_threshold.py"), "--help"], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0 and result.stdout.startswith("usage: nyu_threshold.py"), result.stderr[-500:]
+    assert "noise floor" in result.stdout and "--images" in result.stdout
+    assert "threshold/floor" not in result.stdout  # --help measures nothing

@@ -20,6 +20,7 @@ write byte-identical shards.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import dataclasses
 import io
@@ -173,8 +174,11 @@ def _c_stderr_captured():
     """Send file descriptor 2 to a scratch file inside the block; ``.text`` holds what was written."""
     scratch = _capture_files.get(os.getpid())
     if scratch is None:
+        for inherited in _capture_files.values():  # a forked child closes its copy of the parent's
+            inherited.close()
         _capture_files.clear()
         scratch = _capture_files[os.getpid()] = tempfile.TemporaryFile()
+        atexit.register(scratch.close)
     captured = _Captured()
     sys.stderr.flush()  # what Python already wrote goes to the terminal, not into the capture
     saved = os.dup(2)

@@ -226,3 +226,12 @@ def test_nothing_usable_is_an_error_but_nothing_kept_is_not(tmp_path, capsys):
 
 def manifest_counter(out, name):
     return json.loads((out / "manifest.json").read_text())["counters"].get(name, 0)
+
+
+def test_a_tum_folder_of_unknown_camera_is_named_by_its_path(tmp_path, capsys):
+    K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=3, K=tum.camera_matrix("fr3", (64, 48)))
+    tum.write_sequence(str(tmp_path / "tum"), "rgbd_dataset_freiburg3_office", images, depths, R, t)
+    os.rename(tmp_path / "tum" / "rgbd_dataset_freiburg3_office", tmp_path / "tum" / "my_office")
+    status, _, stderr = _run(capsys, "filter-rgbd", "--root", str(tmp_path / "tum"), "--out", str(tmp_path / "o"),
+                             *SMALL_RUN)
+    assert status == 2 and "unknown camera" in stderr and str((tmp_path / "tum" / "my_office").resolve()) in stderr

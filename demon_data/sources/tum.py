@@ -73,10 +73,11 @@ def short_name(sequence: str) -> str:
 
 
 def camera_of(sequence: str) -> str:
-    """Which calibration a sequence uses, from its name."""
+    """Which calibration a sequence uses, from its (folder's) name."""
     match = re.match(r"fr(\d)_", short_name(sequence))
     if not match or f"fr{match.group(1)}" not in CALIBRATIONS:
-        raise SequenceError("unknown camera", f"{sequence}: name names none of fr1, fr2, fr3")
+        raise SequenceError("unknown camera", f"{sequence}: the folder name names none of fr1, fr2, fr3 "
+                                              "(freiburg1_..., fr2_...)")
     return f"fr{match.group(1)}"
 
 
@@ -186,7 +187,7 @@ def read_sequence(root: str, name: str, max_depth_dt: float = 0.02, max_pose_dt:
     gt_path = os.path.join(seq_dir, "groundtruth.txt")
     gt_times, gt_rows = read_list(gt_path, 7)
     gt_values = np.array(gt_rows, dtype=np.float64)
-    camera = camera or camera_of(name)
+    camera = camera or camera_of(seq_dir)
     first = cv2.imread(os.path.join(seq_dir, rgb_rows[0][0]), cv2.IMREAD_COLOR)
     size = CALIBRATED_SIZE if first is None else (first.shape[1], first.shape[0])
     K_cv, distortion = intrinsics(camera, size)

@@ -34,3 +34,46 @@ def count_skip(counters, examples: dict[str, list[str]], counter: str, error: Sk
     kept = examples.setdefault(counter, [])
     if len(kept) < EXAMPLES_KEPT:
         kept.append(str(error))
+
+
+def _skip_counters(counters: dict, what: str) -> dict:
+    """The ``<what> skipped: <reason>`` counters (``what``: sequences, frames, groups)."""
+    return {key: value for key, value in counters.items() if key.startswith(f"{what} skipped: ")}
+
+
+def _skipped(count: int, key: str, examples: dict) -> str:
+    """``3 sequences: no extrinsics (first: <message naming the file>)``."""
+    what, reason = key.split(" skipped: ", 1)
+    first = examples.get(key)
+    return f"{count} {what if count != 1 else what[:-1]}: {reason}" + (f" (first: {first[0]})" if first else "")
+
+
+def skip_lines(counters: dict, examples: dict, whats: tuple[str, ...]) -> list[str]:
+    """The summary's lines on skipped input: one per skip reason, in the order of ``whats``
+    (the plural nouns of the counters, ``("sequences", "frames")``), each naming the first
+    file skipped; then how to find the others. Empty when nothing was skipped."""
+    lines = [f"skipped {_skipped(count, key, examples)}" for what in whats
+             for key, count in sorted(_skip_counters(counters, what).items())]
+    if lines:
+        lines.append(f"bad input was skipped (the manifest names the first {EXAMPLES_KEPT} files of each "
+                     "reason under skip_examples); --strict stops at the first bad file instead")
+    return lines
+
+
+def nothing_usable(where, counters: dict, examples: dict, whats: tuple[str, ...]) -> str | None:
+    """The one-line error of a run that found nothing usable in ``where`` (a root folder, a
+    model, input files), else None.
+
+    Nothing usable is every item of one of ``whats`` skipped (every sequence, or every frame
+    of the sequences read; every h5 group); the error names the most common reason (ties:
+    the first by name) and its first file. A run whose input was usable but whose candidates
+    all failed the criteria is not an error: its summary says which criteria rejected them.
+    """
+    for what in whats:
+        total, skips = counters.get(what, 0), _skip_counters(counters, what)
+        if total and sum(skips.values()) >= total:
+            common = max(sorted(skips), key=skips.get)
+            every = f"all {total} {what}" if total != 1 else f"the one {what[:-1]}"
+            return (f"{where}: nothing usable ({every} skipped); "
+                    f"most common: {_skipped(skips[common], common, examples)}")
+    return None

@@ -164,3 +164,37 @@ def test_units_are_bounded_blocks_of_groups(tmp_path):
     units = import_h5.plan_units([str(path)], "all", limit=32)
     assert units == [[0, 0, 16], [0, 16, 32], [0, 32, 40]]
     assert import_h5.plan_units([str(path)], "first", limit=32) == [[0, 0, 32], [0, 32, 40]]
+
+
+def test_skipped_groups_are_named_and_a_file_of_only_bad_groups_is_an_error(files, capsys):
+    with h5py.File(files["sun3d"], "a") as h5:
+        del h5["mit_32_d463.d463_1-0000123/frames/t0/v2/depth"]
+    capsys.readouterr()
+    out = files["tmp"] / "some"
+    assert _import([files["sun3d"]], out, "--size", "native") == 0
+    stdout = capsys.readouterr().out
+    first = f"{files['sun3d']}:mit_32_d463.d463_1-0000123/frames/t0/v2: no depth dataset"
+    assert f"skipped 1 group: no depth (first: {first}" in stdout
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["skip_examples"] == {"groups skipped: no depth": [first]}
+    assert manifest["shards"][0]["skip_examples"] == manifest["skip_examples"]
+    # Every group bad: the summary, then one error line naming the file, the most common
+    # reason and its first group.
+    rng = np.random.default_rng(3)
+    bad = str(files["tmp"] / "mvs_bad.h5")
+    write_demon_file(bad, {name: ([make_view(rng), make_view(rng)], [0, 1], "camera_z")
+                           for name in ("a-0001", "b-0002", "c-0003")})
+    with h5py.File(bad, "a") as h5:
+        del h5["a-0001/frames"], h5["b-0002/frames/t0/v0/depth"], h5["c-0003/frames/t0/v0/depth"]
+    status = _import([bad], files["tmp"] / "none", "--size", "native")
+    stdout, stderr = capsys.readouterr()
+    error = stderr.strip().splitlines()[-1]
+    assert status == 2, stderr
+    assert error == (f"demon-data: error: {bad}: nothing usable (all 3 groups skipped); most common: "
+                     f"2 groups: no depth (first: {bad}:b-0002/frames/t0/v0: no depth dataset)")
+    assert f"skipped 1 group: no frames (first: {bad}:a-0001: no frames/t0 group)" in stdout
+    assert json.loads((files["tmp"] / "none" / "manifest.json").read_text())["counters"].get("samples", 0) == 0
+    # A task of a job array sees only its share: nothing usable there is no error.
+    assert _import([bad], files["tmp"] / "task", "--size", "native", "--task-index", "0", "--num-tasks", "2") == 0
+    # Beside a good file, the bad one's groups are only skipped.
+    assert _import([bad, files["nyu"]], files["tmp"] / "both", "--size", "native") == 0

@@ -8,7 +8,7 @@ import re
 import sys
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, nothing_usable
 from ..executors import resolve_task, run_job
 
 DEFAULT_SIZE = (256, 192)
@@ -119,6 +119,16 @@ def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True)
     )
     print_summary(job, report, counts)
     return report
+
+
+def check_something_usable(args, where, report, whats: tuple[str, ...]) -> None:
+    """Raise the one-line InputError of a run that found nothing usable in ``where``
+    (:func:`demon_data.errors.nothing_usable`). A task of a job array sees only its share of
+    the input, the other tasks may hold the data: nothing usable there is no error."""
+    if resolve_task(args.task_index, args.num_tasks)[1] == 1:
+        problem = nothing_usable(where, report.counters, report.examples, whats)
+        if problem:
+            raise InputError(problem)
 
 
 def units_per_shard(samples_per_shard: int, samples_per_unit: int) -> int:

@@ -80,9 +80,5 @@ def run(args) -> int:
     print(video.rejection_table(report.counters, report.examples))
     if report.failed_units:
         return 1
-    # A task of a job array sees only its own sequences: nothing usable there is no error.
-    if common.resolve_task(args.task_index, args.num_tasks)[1] == 1:
-        problem = video.nothing_usable(args.root, report.counters, report.examples)
-        if problem:
-            raise InputError(problem)
+    common.check_something_usable(args, args.root, report, video.SKIPPED_UNITS)
     return 0

@@ -12,7 +12,9 @@ decoded from WebP, depth from raw LZ4 blocks of float16 (ray_length becomes came
 cameras from the 17 numbers; depth2 is kept. nyu2 files have no motion (R, t null).
 metric_scale follows the file name (sun3d, rgbd, nyu2: metres; mvs, scenes11: not).
 Groups are read one block at a time, so a 10 GB file needs little memory. A malformed
-group is skipped and counted, with a line naming file and group (--strict: an error)."""
+group is skipped and counted, with a line naming file and group (--strict: an error);
+the summary names the first group of each reason, and a run in which every group was
+skipped exits 2."""
 
 
 def register(subparsers) -> None:
@@ -33,8 +35,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from demon_data.commands.common import run_with_executor, units_per_shard
-    from demon_data.errors import InputError
+    from demon_data.commands.common import check_something_usable, run_with_executor, units_per_shard
+    from demon_data.errors import InputError, skip_lines
     from demon_data.jobs import h5_import
 
     files = [os.path.abspath(f) for f in args.files]
@@ -51,7 +53,13 @@ def run(args) -> int:
     job = h5_import.job(params, args.name, args.split or h5_import.default_split(files),
                         units_per_shard(args.samples_per_shard, h5_import.SAMPLES_PER_UNIT))
     report = run_with_executor(job, args)
+    skips = skip_lines(report.counters, report.examples, h5_import.SKIPPED_UNITS)
+    if skips:
+        print("\n".join(skips))
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]
         raise InputError(error.split(": ", 1)[1] if ": " in error else error)
-    return 1 if report.failed_units else 0
+    if report.failed_units:
+        return 1
+    check_something_usable(args, ", ".join(args.files), report, h5_import.SKIPPED_UNITS)
+    return 0

@@ -7,9 +7,12 @@ import os
 import sys
 import time
 
-from ..errors import InputError
+from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
 from ..sources import demon_h5
+
+#: What the job skips and counts (``groups skipped: <reason>``).
+SKIPPED_UNITS = ("groups",)
 
 #: Upper bound on the samples one work unit decodes and holds.
 SAMPLES_PER_UNIT = 32
@@ -72,7 +75,7 @@ def import_unit(params: dict, unit: int):
     path = params["files"][file_index]
     h5, groups = _open(path)
     size = None if params["size"] is None else tuple(params["size"])
-    counters = collections.Counter()
+    counters, examples = collections.Counter(), {}
     records, decode, encode = [], 0.0, 0.0
     for group in groups[start:end]:
         counters["groups"] += 1
@@ -82,7 +85,7 @@ def import_unit(params: dict, unit: int):
         except demon_h5.GroupError as error:
             if params["strict"]:
                 raise InputError(str(error)) from None
-            counters[f"groups skipped: {error.reason}"] += 1
+            count_skip(counters, examples, f"groups skipped: {error.reason}", error)
             print(f"demon-data: skipped {error}", file=sys.stderr)
             continue
         middle = time.perf_counter()
@@ -93,7 +96,7 @@ def import_unit(params: dict, unit: int):
         counters["samples without motion"] += sum(not s.motion_known for s in samples)
         decode += middle - began
         encode += time.perf_counter() - middle
-    return UnitResult(records, dict(counters), {"decode": decode, "encode": encode})
+    return UnitResult(records, dict(counters), {"decode": decode, "encode": encode}, examples)
 
 
 def default_split(files: list[str]) -> str:

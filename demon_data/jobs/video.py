@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from .. import geometry
-from ..errors import EXAMPLES_KEPT, InputError, count_skip
+from ..errors import InputError, count_skip, skip_lines
 from ..executors import Job, UnitResult
 from ..pairs.engine import filter_sequence
 from ..pairs.presets import FilterSettings
@@ -177,6 +177,10 @@ def check_metadata(source: str, root: str, reader: dict, names: list[str]) -> No
 
 # -- the summary ----------------------------------------------------------------------------------
 
+#: What a video filter skips and counts (``sequences skipped: <reason>``, ``frames skipped: ...``).
+SKIPPED_UNITS = ("sequences", "frames")
+
+
 def rejection_table(counters: dict, examples: dict | None = None) -> str:
     """The summary table: sequences and frames skipped, candidates rejected per criterion; then
     a line per skip reason naming its first file (``examples``, as the manifest keeps them)."""
@@ -196,44 +200,6 @@ def rejection_table(counters: dict, examples: dict | None = None) -> str:
     rows += [("pairs kept", counters.get("pairs kept", 0)), ("samples written", counters.get("samples", 0))]
     width = max(len(k) for k, _ in rows)
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
-    skips = skip_lines(counters, examples or {})
-    if skips:
-        lines += skips + [f"bad input was skipped (the manifest names the first {EXAMPLES_KEPT} files of each "
-                          "reason under skip_examples); --strict stops at the first bad file instead"]
+    lines += skip_lines(counters, examples or {}, SKIPPED_UNITS)
     return "\n".join(lines)
 
-
-def _skip_counters(counters: dict, what: str) -> dict:
-    """The ``<what> skipped: <reason>`` counters (``what``: sequences or frames)."""
-    return {key: value for key, value in counters.items() if key.startswith(f"{what} skipped: ")}
-
-
-def _skipped(count: int, key: str, examples: dict) -> str:
-    """``3 sequences: no extrinsics (first: <message naming the file>)``."""
-    what, reason = key.split(" skipped: ", 1)
-    first = examples.get(key)
-    return f"{count} {what if count != 1 else what[:-1]}: {reason}" + (f" (first: {first[0]})" if first else "")
-
-
-def skip_lines(counters: dict, examples: dict) -> list[str]:
-    """One line per skip reason, sequences then frames, each naming the first file skipped."""
-    return [f"skipped {_skipped(count, key, examples)}" for what in ("sequences", "frames")
-            for key, count in sorted(_skip_counters(counters, what).items())]
-
-
-def nothing_usable(root, counters: dict, examples: dict) -> str | None:
-    """The one-line error of a run that found nothing usable under ``root``, else None.
-
-    Nothing usable is every sequence skipped, or every frame of the sequences that were read;
-    the error names the most common reason (ties: the first by name) and its first file. A run
-    whose frames were usable but whose candidates all failed the criteria is not an error: its
-    summary says which criteria rejected them.
-    """
-    for what in ("sequences", "frames"):
-        total, skips = counters.get(what, 0), _skip_counters(counters, what)
-        if total and sum(skips.values()) >= total:
-            common = max(sorted(skips), key=skips.get)
-            every = f"all {total} {what}" if total != 1 else f"the one {what[:-1]}"
-            return (f"{root}: nothing usable ({every} skipped); "
-                    f"most common: {_skipped(skips[common], common, examples)}")
-    return None

@@ -225,3 +225,23 @@ def test_distorted_cameras_and_broken_files_are_input_errors(tmp_path, capsys):
         colmap.read_depth_map(str(bad))
     assert main(["filter-colmap", "--model", str(tmp_path / "none"), "--images", ".", "--depth", ".",
                  "--out", str(tmp_path / "o")]) == 2
+
+
+def test_a_reconstruction_without_usable_images_is_an_error_but_one_that_keeps_nothing_is_not(tmp_path, capsys):
+    dense, _, _, _ = write_reconstruction(tmp_path)
+    depth_maps = dense / "stereo" / "depth_maps"
+    # Candidates all rejected by a criterion: a run that keeps nothing, and says why.
+    assert _filter(dense, tmp_path / "far", "--size", "native", "--min-baseline", "100") == 0
+    stdout = capsys.readouterr().out
+    assert "rejected: baseline" in stdout
+    assert json.loads((tmp_path / "far" / "manifest.json").read_text())["counters"]["pairs kept"] == 0
+    # No image has a depth map: one error line naming the model, the reason and the first image.
+    for path in depth_maps.iterdir():
+        path.unlink()
+    status = _filter(dense, tmp_path / "none", "--size", "native")
+    stdout, stderr = capsys.readouterr()
+    lines = stderr.strip().splitlines()
+    assert status == 2 and len(lines) == 1, stderr
+    assert lines[0] == (f"demon-data: error: {dense / 'sparse'}: nothing usable (all 7 frames skipped); most common: "
+                        f"7 frames: depth missing (first: {depth_maps / 'IMG_0000.JPG.geometric.bin'}: depth map missing)")
+    assert "skipped 7 frames: depth missing" in stdout  # the summary still comes first

@@ -17,7 +17,8 @@ photo-consistency count pixels with depth only, and a view needs depth on
 arbitrary: the default --min-baseline is 2 % of the median depth of the model's 3-D
 points (5 cm is 2 % of a 2.5 m SUN3D room), metric_scale is false, and t12 and depth
 stay in model units. The images are a photo collection, not a video: every image is a
-candidate partner of every other (--window off, --stride 1)."""
+candidate partner of every other (--window off, --stride 1). Images without a depth map
+or unreadable are skipped and counted; a run in which every image was skipped exits 2."""
 
 #: Default smallest baseline as a fraction of the median point depth of the model.
 BASELINE_FRACTION = 0.02
@@ -72,10 +73,10 @@ def scene_name(model_dir: str) -> str:
 
 
 def run(args) -> int:
-    from demon_data.commands.common import run_with_executor
+    from demon_data.commands.common import check_something_usable, run_with_executor
     from demon_data.errors import InputError
     from demon_data.jobs import colmap as colmap_job
-    from demon_data.jobs.video import rejection_table
+    from demon_data.jobs.video import SKIPPED_UNITS, rejection_table
     from demon_data.pairs.presets import OFF, PHOTO_ERROR_DEFAULT, settings_for
     from demon_data.sources import colmap
 
@@ -112,4 +113,7 @@ def run(args) -> int:
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]
         raise InputError(error.split(": ", 1)[1] if ": " in error else error)
-    return 1 if report.failed_units else 0
+    if report.failed_units:
+        return 1
+    check_something_usable(args, args.model, report, SKIPPED_UNITS)
+    return 0

@@ -68,14 +68,22 @@ def test_resampled_pairs_and_split_file(nyu_files, tmp_path):
     assert set(sample.depth1.ravel().tolist()) - {0.0} <= stored
 
 
-def test_missing_scene_folder_is_counted(nyu_files, tmp_path, capsys):
+def test_no_usable_labeled_frame_is_an_error_naming_the_raw_root(nyu_files, tmp_path, capsys):
     shutil.rmtree(os.path.join(nyu_files["raw"], "bedroom_0001a"))
     os.makedirs(os.path.join(nyu_files["raw"], "kitchen_0003"))
     out = tmp_path / "out"
-    assert _select(nyu_files, out, "--size", "native") == 0
-    counters = json.loads((out / "manifest.json").read_text())["counters"]
-    assert counters["pairs skipped: raw scene folder missing"] == 2
-    assert "bedroom_0001a: raw scene folder missing" in capsys.readouterr().err
+    assert _select(nyu_files, out, "--size", "native") == 2
+    stdout, stderr = capsys.readouterr()
+    first = os.path.join(nyu_files["raw"], "bedroom_0001a") + ": raw scene folder missing (labeled frame 1)"
+    assert stderr.strip().splitlines()[-1] == (
+        f"demon-data: error: {nyu_files['raw']}: nothing usable (all 2 labeled frames skipped); "
+        f"most common: 2 labeled frames: raw scene folder missing (first: {first})")
+    assert f"skipped 2 labeled frames: raw scene folder missing (first: {first})" in stdout
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["counters"]["labeled frames skipped: raw scene folder missing"] == 2
+    assert manifest["skip_examples"]["labeled frames skipped: raw scene folder missing"][0] == first
+    # A task of a job array sees only its share: nothing usable there is no error.
+    assert _select(nyu_files, tmp_path / "task", "--size", "native", "--task-index", "1", "--num-tasks", "2") == 0
 
 
 def test_bad_inputs_stop_with_one_line(nyu_files, tmp_path, capsys):
@@ -96,9 +104,9 @@ def test_threshold_moves_the_choice(nyu_files, tmp_path, threshold, offset):
     out = tmp_path / "out"
     assert _select(nyu_files, out, "--size", "native", "--threshold", str(threshold), "--max-offset", "5") == 0
     counters = json.loads((out / "manifest.json").read_text())["counters"]
-    if offset is None:
-        assert counters["pairs skipped: no frame over the threshold within 5"] == 2
-        assert "pairs" not in counters
+    if offset is None:  # frames all rejected by the threshold: no pairs, and no error
+        assert counters["rejected: no frame over the threshold within 5"] == 2
+        assert "pairs" not in counters and not any("skipped" in key for key in counters)
     else:
         samples = [s for s in iter_pair_samples(str(out)) if s.extra["labeled_index"] == 1]
         assert samples[0].scores["offset"] == offset  # the 0.5 px move already passes
@@ -111,4 +119,4 @@ def test_unreadable_reference_frame_is_counted(nyu_files, tmp_path):
     out = tmp_path / "out"
     assert _select(nyu_files, out, "--size", "native") == 0
     counters = json.loads((out / "manifest.json").read_text())["counters"]
-    assert counters["pairs skipped: raw frame unreadable"] == 1 and counters["pairs"] == 1
+    assert counters["labeled frames skipped: raw frame unreadable"] == 1 and counters["pairs"] == 1

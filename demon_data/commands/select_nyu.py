@@ -14,7 +14,9 @@ unreadable frames are skipped. Image 2 is undistorted with NYU's RGB calibration
 labeled images; both are resampled to DeMoN's intrinsics (--size). NYU has no poses:
 motion_known is false, R and t are null; the difference score, the frame offset and the
 raw file names are in meta.json. With --split (Eigen's splits.mat) only its 654 test
-frames are used, else every labeled frame."""
+frames are used, else every labeled frame. A labeled frame whose raw scene folder or
+raw frame is missing or unreadable is skipped, the summary naming the first of each
+reason; a run in which every labeled frame was skipped (a wrong --raw) exits 2."""
 
 
 def register(subparsers) -> None:
@@ -42,8 +44,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from demon_data.commands.common import run_with_executor, units_per_shard
-    from demon_data.errors import InputError
+    from demon_data.commands.common import check_something_usable, run_with_executor, units_per_shard
+    from demon_data.errors import InputError, skip_lines
     from demon_data.jobs import nyu as nyu_job
     from demon_data.sources import nyu
 
@@ -66,5 +68,9 @@ def run(args) -> int:
               "size": None if args.size is None else list(args.size)}
     job = nyu_job.job(params, units_per_shard(args.samples_per_shard, 1))
     report = run_with_executor(job, args)
-    print(nyu_job.offset_summary(report.counters))
-    return 1 if report.failed_units else 0
+    print("\n".join([nyu_job.offset_summary(report.counters),
+                     *skip_lines(report.counters, report.examples, nyu_job.SKIPPED_UNITS)]))
+    if report.failed_units:
+        return 1
+    check_something_usable(args, args.raw, report, nyu_job.SKIPPED_UNITS)
+    return 0

@@ -6,8 +6,15 @@ import collections
 import sys
 import time
 
+from ..errors import count_skip
 from ..executors import Job, UnitResult
 from ..sources import nyu
+
+
+#: What the job skips and counts: labeled frames whose raw input is missing or unreadable
+#: (``labeled frames skipped: <reason>``); frames with no raw frame over the threshold are
+#: ``rejected: ...``, a criterion, not bad input.
+SKIPPED_UNITS = ("labeled frames",)
 
 
 def job(params: dict, units_per_shard: int) -> Job:
@@ -32,15 +39,18 @@ def select_unit(params: dict, unit: int):
     """Work unit: the test pair of one labeled frame."""
     start = time.perf_counter()
     index = params["indices"][unit]
-    counters = collections.Counter(frames=1)
+    counters, examples = collections.Counter({"labeled frames": 1}), {}
     size = None if params["size"] is None else tuple(params["size"])
     try:
         sample, selection = nyu.select_pair(_labeled(params["labeled"], params["depth"]), index, params["raw"],
                                             params["threshold"], params["max_offset"], size)
-    except nyu.PairSkipped as error:
-        counters[f"pairs skipped: {error.reason}"] += 1
-        print(f"demon-data: skipped {error}", file=sys.stderr)
+    except nyu.NoDifferentFrame as error:
+        counters[f"rejected: {error.reason}"] += 1
         return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
+    except nyu.PairSkipped as error:
+        count_skip(counters, examples, f"labeled frames skipped: {error.reason}", error)
+        print(f"demon-data: skipped {error}", file=sys.stderr)
+        return UnitResult([], dict(counters), {"select": time.perf_counter() - start}, examples)
     sample.generator = {key: params[key] for key in ("threshold", "max_offset", "depth", "size")}
     counters.update({f"raw frames skipped: {k}": v for k, v in selection.skipped.items() if v})
     counters[f"offset {selection.offset:03d}"] += 1

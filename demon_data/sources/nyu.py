@@ -228,7 +228,12 @@ def frame_difference(reference: np.ndarray, other: np.ndarray) -> float:
 
 
 class PairSkipped(Skip):
-    """A labeled frame gives no pair."""
+    """A labeled frame gives no pair: its raw input is missing or unreadable."""
+
+
+class NoDifferentFrame(PairSkipped):
+    """A labeled frame gives no pair because no raw frame within reach passes the threshold:
+    the input is fine, the criterion rejected it."""
 
 
 @dataclass
@@ -294,14 +299,15 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
     Image 1 and depth 1 come from the labeled file; image 2 is the selected raw frame,
     undistorted like the labeled images, so both share NYU's RGB K. Both are resampled to
     DeMoN's intrinsics at ``size`` (None keeps 640 x 480 and NYU's K). Raises
-    :class:`PairSkipped` when there is no pair.
+    :class:`PairSkipped` when there is no pair (:class:`NoDifferentFrame` when only the threshold
+    stands in the way).
     """
     from demon_data.sample import PairSample
 
     folder, scene, frames, start = _raw_frames_for(labeled, index, raw_root)
     selection = select_next_frame(frames, start, threshold, max_offset)
     if selection.frame is None:
-        raise PairSkipped(f"no frame over the threshold within {max_offset}",
+        raise NoDifferentFrame(f"no frame over the threshold within {max_offset}",
                           f"{frames[start].path}: no frame within {max_offset} differs by more than {threshold}")
     image1, depth1, K = labeled.image(index), labeled.depth(index), rgb_intrinsics()
     image2 = undistort(selection.image)

@@ -29,10 +29,10 @@ EXAMPLES_KEPT = 3
 
 def count_skip(counters, examples: dict[str, list[str]], counter: str, error: Skip | str) -> None:
     """Count ``error`` (a :class:`Skip` or its message, which names the file) under ``counter``
-    and keep the message among the first :data:`EXAMPLES_KEPT` examples of that counter."""
+    and keep the message among the first :data:`EXAMPLES_KEPT` distinct examples of that counter."""
     counters[counter] += 1
     kept = examples.setdefault(counter, [])
-    if len(kept) < EXAMPLES_KEPT:
+    if len(kept) < EXAMPLES_KEPT and str(error) not in kept:
         kept.append(str(error))
 
 
@@ -48,15 +48,17 @@ def _skipped(count: int, key: str, examples: dict) -> str:
     return f"{count} {what if count != 1 else what[:-1]}: {reason}" + (f" (first: {first[0]})" if first else "")
 
 
-def skip_lines(counters: dict, examples: dict, whats: tuple[str, ...]) -> list[str]:
+def skip_lines(counters: dict, examples: dict, whats: tuple[str, ...], strict_option: bool = True) -> list[str]:
     """The summary's lines on skipped input: one per skip reason, in the order of ``whats``
     (the plural nouns of the counters, ``("sequences", "frames")``), each naming the first
-    file skipped; then how to find the others. Empty when nothing was skipped."""
+    file skipped; then how to find the others (and, for a command with ``--strict``, how to
+    stop at the first). Empty when nothing was skipped."""
     lines = [f"skipped {_skipped(count, key, examples)}" for what in whats
              for key, count in sorted(_skip_counters(counters, what).items())]
     if lines:
         lines.append(f"bad input was skipped (the manifest names the first {EXAMPLES_KEPT} files of each "
-                     "reason under skip_examples); --strict stops at the first bad file instead")
+                     "reason under skip_examples)"
+                     + ("; --strict stops at the first bad file instead" if strict_option else ""))
     return lines
 
 

@@ -164,8 +164,34 @@ def test_multi_scene_run_skips_and_counts_bad_scenes(scenes, tmp_path, capsys):
     assert status == 0
     assert "skipped: " in printed and "typo.json: (top level): unknown field 'camera_volume'" in printed
     assert "blocks skipped: look at outside scene 1" in printed
+    far_away = mixed / "annotations" / "far_away.json"
+    assert f"skipped 1 block: look at outside scene (first: {far_away}: look_at_volumes[0]: reaches outside" in printed
     samples = list(iter_pair_samples(str(out)))
     assert [s.scene for s in samples] == ["kitchen"]  # far_away's block is an empty, recorded skip
+
+
+def test_a_scene_that_does_not_open_is_named_once_and_alone_is_an_error(scenes, tmp_path, capsys):
+    broken = _copy_scenes(scenes, tmp_path / "broken")
+    blend = broken / "kitchen.blend"
+    blend.write_bytes(blend.read_bytes()[:4096])  # the header still says BLENDER
+    notes = json.loads((broken / "annotations" / "kitchen.json").read_text())
+    notes["scene"]["sha256"] = file_sha256(blend)
+    (broken / "annotations" / "kitchen.json").write_text(json.dumps(notes))
+    argv = ["render-blendswap", "--scenes", broken, "--annotations", broken / "annotations", "--n", "3",
+            "--pairs-per-unit", "1", "--size", "64x48", "--samples", "1", "--workers", "0", "--quiet"]
+    status = run_cli(*argv, "--out", tmp_path / "o")
+    printed, err = capsys.readouterr()
+    assert status == 2, err
+    first = f"{blend}: Blender cannot open it"
+    assert err.strip().splitlines()[-1].startswith(
+        f"demon-data: error: {broken}: nothing usable (all 3 blocks skipped); most common: 3 blocks: unreadable blend "
+        f"(first: {first}")
+    assert f"skipped 3 blocks: unreadable blend (first: {first}" in printed
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    (message,) = manifest["skip_examples"]["blocks skipped: unreadable blend"]  # one file, named once
+    assert message.startswith(first)
+    # A task of a job array sees only its share: nothing usable there is no error.
+    assert run_cli(*argv, "--out", tmp_path / "task", "--task-index", "0", "--num-tasks", "2") == 0
 
 
 def test_annotate_writes_a_valid_annotation_and_preview(scenes, tmp_path):

@@ -321,7 +321,8 @@ def truncated_blend(inputs, tmp_path):
     notes = json.loads((scenes / "annotations" / "kitchen.json").read_text())
     notes["scene"]["sha256"] = file_sha256(blend)
     (scenes / "annotations" / "kitchen.json").write_text(json.dumps(notes))
-    return _blendswap(scenes, tmp_path), "skip", "blocks skipped: unreadable blend"
+    # The only scene does not open: nothing usable, one line naming the .blend.
+    return _blendswap(scenes, tmp_path), "error", f"unreadable blend (first: {blend}: Blender cannot open it"
 
 
 def annotation_not_json(inputs, tmp_path):

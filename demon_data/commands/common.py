@@ -8,7 +8,7 @@ import re
 import sys
 from pathlib import Path
 
-from ..errors import InputError, nothing_usable
+from ..errors import InputError, nothing_usable, skip_lines
 from ..executors import resolve_task, run_job
 
 DEFAULT_SIZE = (256, 192)
@@ -119,6 +119,13 @@ def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True)
     )
     print_summary(job, report, counts)
     return report
+
+
+def print_skips(args, report, whats: tuple[str, ...]) -> None:
+    """Print the summary's lines naming the skipped input (:func:`demon_data.errors.skip_lines`)."""
+    lines = skip_lines(report.counters, report.examples, whats, strict_option=hasattr(args, "strict"))
+    if lines:
+        print("\n".join(lines))
 
 
 def check_something_usable(args, where, report, whats: tuple[str, ...]) -> None:

@@ -35,8 +35,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from demon_data.commands.common import check_something_usable, run_with_executor, units_per_shard
-    from demon_data.errors import InputError, skip_lines
+    from demon_data.commands.common import check_something_usable, print_skips, run_with_executor, units_per_shard
+    from demon_data.errors import InputError
     from demon_data.jobs import h5_import
 
     files = [os.path.abspath(f) for f in args.files]
@@ -53,9 +53,7 @@ def run(args) -> int:
     job = h5_import.job(params, args.name, args.split or h5_import.default_split(files),
                         units_per_shard(args.samples_per_shard, h5_import.SAMPLES_PER_UNIT))
     report = run_with_executor(job, args)
-    skips = skip_lines(report.counters, report.examples, h5_import.SKIPPED_UNITS)
-    if skips:
-        print("\n".join(skips))
+    print_skips(args, report, h5_import.SKIPPED_UNITS)
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]
         raise InputError(error.split(": ", 1)[1] if ": " in error else error)

@@ -160,4 +160,8 @@ def run(args) -> int:
     report = common.run_with_executor(job, args, units_per_worker=UNITS_PER_WORKER)
     for line in plan.skipped:
         print(f"  skipped: {line}")
-    return 1 if report.failed_units else 0
+    common.print_skips(args, report, blendswap.SKIPPED_UNITS)
+    if report.failed_units:
+        return 1
+    common.check_something_usable(args, args.scenes, report, blendswap.SKIPPED_UNITS)
+    return 0

@@ -44,8 +44,8 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from demon_data.commands.common import check_something_usable, run_with_executor, units_per_shard
-    from demon_data.errors import InputError, skip_lines
+    from demon_data.commands.common import check_something_usable, print_skips, run_with_executor, units_per_shard
+    from demon_data.errors import InputError
     from demon_data.jobs import nyu as nyu_job
     from demon_data.sources import nyu
 
@@ -68,8 +68,8 @@ def run(args) -> int:
               "size": None if args.size is None else list(args.size)}
     job = nyu_job.job(params, units_per_shard(args.samples_per_shard, 1))
     report = run_with_executor(job, args)
-    print("\n".join([nyu_job.offset_summary(report.counters),
-                     *skip_lines(report.counters, report.examples, nyu_job.SKIPPED_UNITS)]))
+    print(nyu_job.offset_summary(report.counters))
+    print_skips(args, report, nyu_job.SKIPPED_UNITS)
     if report.failed_units:
         return 1
     check_something_usable(args, args.raw, report, nyu_job.SKIPPED_UNITS)

@@ -10,6 +10,7 @@ changed, does not open or fails its annotation's checks is skipped with its reas
 
 from __future__ import annotations
 
+import collections
 from dataclasses import replace
 
 import numpy as np
@@ -19,12 +20,17 @@ from ..annotations.format import Annotation, file_sha256, parse_annotation
 from ..blendswap.information import information_rejection
 from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
 from ..blendswap.space import SceneSpace
+from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..sample import PairSample, pair_scores, pose_matrix
 from ..scenes.description import RenderSettings
 
 SOURCE = "blendswap"
+
+
+#: What the job skips and counts (``blocks skipped: <reason>``, a block being a unit).
+SKIPPED_UNITS = ("blocks",)
 
 
 def job(params: dict, units_per_shard: int) -> Job:
@@ -56,18 +62,19 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
     timings: dict[str, float] = {}
     with timed(timings, "load"):
         if file_sha256(entry["file"]) != annotation.sha256:
-            return _skipped("scene_changed")
+            return _skipped("scene_changed", f"{entry['file']}: changed since it was annotated (sha256 differs "
+                                             f"from {entry['annotation_file']})")
         try:
             state = blender.open_scene(entry["file"])
-        except blender.SceneLoadError:
-            return _skipped("unreadable_blend")
+        except blender.SceneLoadError as error:
+            return _skipped("unreadable_blend", str(error))
         fixes = prepare_for_cycles(state)
         mesh, _, _ = blender.scene_triangles(state, fixes.see_through)
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
-        problems = scene_problems(annotation, space, mesh.bounds if space else None)
+        problems = scene_problems(annotation, space, mesh.bounds if space else None, entry["annotation_file"])
         if problems:
-            return _skipped(problems[0].reason)
+            return _skipped(problems[0].reason, problems[0].message)
         width, height = params["size"]
         options = PairOptions(**params["cameras"])
         sampler = PairSampler(space, annotation, width, height, options)
@@ -85,7 +92,7 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             sample = pair_sample(params, unit, block["first"] + index, annotation, pair, view1, view2,
                                  {"exposure": exposure, "scene_fixes": fixes.summary})
             records.append(sample.encode(params.get("codec")))
-    counters = {"pairs": len(records), **rejection_counters(sampler.rejections)}
+    counters = {"blocks": 1, "pairs": len(records), **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
 
 
@@ -113,8 +120,11 @@ def render_informative_pairs(state, sampler, rng, wanted: int, settings, timings
     return kept
 
 
-def _skipped(reason: str) -> UnitResult:
-    return UnitResult(counters={f"blocks skipped: {reason.replace('_', ' ')}": 1})
+def _skipped(reason: str, message: str) -> UnitResult:
+    """A block not rendered because its scene is bad; ``message`` names the file."""
+    counters, examples = collections.Counter(blocks=1), {}
+    count_skip(counters, examples, f"blocks skipped: {reason.replace('_', ' ')}", message)
+    return UnitResult(counters=dict(counters), examples=examples)
 
 
 def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2,

@@ -168,11 +168,12 @@ SKIP_EXAMPLES = "skip_examples"
 
 def merge_examples(dicts) -> dict[str, list[str]]:
     """Skip examples of many units or shards, in their order: the first :data:`EXAMPLES_KEPT`
-    of each counter. Merging shards in index order gives what one task running them all
-    would have kept, so a job array's merged manifest equals a single run's."""
+    distinct ones of each counter (the blocks of one bad scene all name its file). Merging
+    shards in index order gives what one task running them all would have kept, so a job
+    array's merged manifest equals a single run's."""
     merged: dict[str, list[str]] = {}
     for examples in dicts:
         for key, messages in examples.items():
             kept = merged.setdefault(key, [])
-            kept.extend(messages[:EXAMPLES_KEPT - len(kept)])
+            kept.extend([m for m in dict.fromkeys(messages) if m not in kept][:EXAMPLES_KEPT - len(kept)])
     return dict(sorted(merged.items()))

@@ -97,6 +97,16 @@ def test_bad_inputs_stop_with_one_line(nyu_files, tmp_path, capsys):
     assert main(["select-nyu", "--labeled", str(broken), "--raw", f["raw"], "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "broken.mat" in err and "rawRgbFilenames" in err
+    # Nothing to pair is an error, not an empty output.
+    empty = tmp_path / "empty.mat"
+    write_labeled(str(empty), np.zeros((0, *f["images"][0].shape), np.uint8), f["depths"][:0], f["raw_depths"][:0],
+                  [], [])
+    assert main(["select-nyu", "--labeled", str(empty), "--raw", f["raw"], "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.strip() == f"demon-data: error: {empty}: the labeled file holds no frames"
+    split = tmp_path / "splits.mat"
+    scipy.io.savemat(str(split), {"testNdxs": np.zeros((0, 1))})
+    assert _select(f, tmp_path / "o", "--split", str(split)) == 2
+    assert capsys.readouterr().err.strip() == f"demon-data: error: {split}: 'testNdxs' lists no frames"
 
 
 @pytest.mark.parametrize("threshold, offset", [(1.0, 3), (30.0, None)])

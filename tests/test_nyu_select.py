@@ -212,6 +212,19 @@ def test_split_file_is_one_based(tmp_path):
     assert nyu.read_split(str(path)) == [0, 1, 4]
 
 
+def test_a_split_file_unreadable_or_without_frames_is_an_input_error(tmp_path):
+    import scipy.io
+
+    empty = tmp_path / "empty.mat"
+    scipy.io.savemat(str(empty), {"testNdxs": np.zeros((0, 1))})
+    with pytest.raises(InputError, match=r"empty\.mat: 'testNdxs' lists no frames"):
+        nyu.read_split(str(empty))
+    truncated = tmp_path / "truncated.mat"
+    truncated.write_bytes(b"")
+    with pytest.raises(InputError, match=r"truncated\.mat: cannot read split file"):
+        nyu.read_split(str(truncated))
+
+
 def test_rgb_intrinsics_move_to_pixel_centres():
     K = nyu.rgb_intrinsics()
     assert K[0, 2] == pytest.approx(nyu.RGB_INTRINSICS[2] + 0.5)

@@ -59,6 +59,8 @@ def run(args) -> int:
     labeled = nyu.LabeledFile(labeled_path, args.depth)
     count = labeled.count
     labeled.close()
+    if not count:
+        raise InputError(f"{args.labeled}: the labeled file holds no frames")
     indices = nyu.read_split(args.split, args.split_key) if args.split else list(range(count))
     bad = [i + 1 for i in indices if not 0 <= i < count]
     if bad:

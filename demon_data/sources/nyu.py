@@ -125,20 +125,24 @@ class LabeledFile:
 
 def read_split(path: str, key: str = "testNdxs") -> list[int]:
     """0-based frame indices from a split file such as Eigen's ``splits.mat`` (1-based
-    ``testNdxs``), MATLAB v5 or v7.3."""
+    ``testNdxs``), MATLAB v5 or v7.3; at least one."""
+    import scipy.io
+    from scipy.io.matlab import MatReadError
+
     try:
         if h5py.is_hdf5(path):
             with h5py.File(path, "r") as h5:
                 values = h5[key][()] if key in h5 else None
         else:
-            import scipy.io
-
             values = scipy.io.loadmat(path).get(key)
-    except (OSError, ValueError) as error:
+    except (OSError, ValueError, MatReadError) as error:
         raise InputError(f"{path}: cannot read split file ({error})") from None
     if values is None:
         raise InputError(f"{path}: no '{key}' in the split file")
-    return [int(v) - 1 for v in np.asarray(values).ravel()]
+    indices = [int(v) - 1 for v in np.asarray(values).ravel()]
+    if not indices:
+        raise InputError(f"{path}: '{key}' lists no frames")
+    return indices
 
 
 # ---------------------------------------------------------------- raw scene folders

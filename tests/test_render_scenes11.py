@@ -130,6 +130,12 @@ def test_bad_inputs_exit_with_one_line(tmp_path, capsys):
     assert "missing" in capsys.readouterr().err
     assert _run(tmp_path / "x", "--n", "2", "--engine", "workbench", "--normals", *TINY) == 2
     assert "normal" in capsys.readouterr().err
+    # An empty range is an error before any work, not a failure of every scene.
+    assert _run(tmp_path / "x", "--n", "2", "--objects-min", "5", "--objects-max", "2", *TINY) == 2
+    assert capsys.readouterr().err.strip() == "demon-data: error: bad scene option: objects_min 5 is above objects_max 2"
+    assert _run(tmp_path / "x", "--n", "2", "--distance-min", "9", *TINY) == 2
+    assert "distance_min 9.0 is above distance_max 8.0" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
 
 
 def _tar_hashes(out):

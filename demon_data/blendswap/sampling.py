@@ -32,6 +32,7 @@ from ..geometry import np as geometry
 from ..scenes import raycast
 from ..scenes.cameras import CameraChecks, draw_pairs, relative_visibility
 from ..scenes.description import Camera
+from ..settings import FRACTION, NON_NEGATIVE, limited
 from .space import SceneSpace
 from .volumes import Region
 
@@ -45,15 +46,19 @@ class PairOptions(CameraChecks):
     room-sized volumes.
     """
 
-    clearance: float = 0.2
-    max_attempts: int = 400
-    noise_factor: float = 0.05  # target noise half-width per unit of camera-target distance
-    min_target_distance: float = 0.5  # a camera nearer its target than this is rejected
-    max_vertical: float = 0.97  # reject a view whose optical axis has |z| above this (roll undefined)
-    max_baseline_ratio: float = 0.9  # reject pairs whose baseline exceeds this times the mean target distance (0: off)
-    retries_per_target: int = 20
-    max_clipped: float = 0.5  # reject a rendered view with a larger share of near-black or near-white pixels
-    min_gradient: float = 0.005  # reject a rendered view whose mean grey gradient is below this (flat)
+    clearance: float = limited(0.2, NON_NEGATIVE)
+    max_attempts: int = limited(400, {"minimum": 1})
+    noise_factor: float = limited(0.05, NON_NEGATIVE)  # target noise half-width per unit of camera-target distance
+    min_target_distance: float = limited(0.5, NON_NEGATIVE)  # a camera nearer its target than this is rejected
+    # reject a view whose optical axis has |z| above this (roll undefined)
+    max_vertical: float = limited(0.97, FRACTION)
+    # reject pairs whose baseline exceeds this times the mean target distance (0: off)
+    max_baseline_ratio: float = limited(0.9, NON_NEGATIVE)
+    retries_per_target: int = limited(20, {"minimum": 1})
+    # reject a rendered view with a larger share of near-black or near-white pixels
+    max_clipped: float = limited(0.5, FRACTION)
+    # reject a rendered view whose mean grey gradient is below this (flat)
+    min_gradient: float = limited(0.005, NON_NEGATIVE)
 
 
 @dataclass

@@ -24,6 +24,7 @@ import numpy as np
 import scipy.optimize
 
 from demon_data.geometry import np as geometry
+from demon_data.settings import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
 from . import raycast
 from .description import Camera, SceneDescription
@@ -32,6 +33,8 @@ from .description import Camera, SceneDescription
 #: Proposals whose check-resolution visibility lies this close above ``min_visible`` are
 #: re-measured at the output size (the coarse grid is off by a few per cent at most).
 RECHECK_BAND = 0.1
+#: Degrees above the horizon.
+ELEVATION = {"minimum": -90, "maximum": 90}
 
 
 @dataclass
@@ -41,13 +44,16 @@ class CameraChecks:
     resolution; lengths in scene units. Each sampler keeps its own default ``clearance`` and
     ``max_attempts`` (see its options class)."""
 
-    clearance: float = 0.3  # minimum distance of a camera centre to any surface
-    max_sky: float = 0.5  # reject views with a larger share of sky (rays that escape)
-    max_back_facing: float = 0.2  # a larger share of back-face hits means "inside geometry"
-    min_visible: float = 0.5  # share of view 1 visible in view 2
-    check_width: int = 64  # ray-cast resolution of the checks
-    check_height: int = 48
-    max_attempts: int = 200  # proposals per pair before the pair is given up
+    clearance: float = limited(0.3, NON_NEGATIVE)  # minimum distance of a camera centre to any surface
+    max_sky: float = limited(0.5, FRACTION)  # reject views with a larger share of sky (rays that escape)
+    max_back_facing: float = limited(0.2, FRACTION)  # a larger share of back-face hits means "inside geometry"
+    min_visible: float = limited(0.5, FRACTION)  # share of view 1 visible in view 2
+    check_width: int = limited(64, {"minimum": 4})  # ray-cast resolution of the checks
+    check_height: int = limited(48, {"minimum": 3})
+    max_attempts: int = limited(200, {"minimum": 1})  # proposals per pair before the pair is given up
+
+    def __post_init__(self):
+        check_min_max(self)
 
 
 @dataclass
@@ -59,18 +65,18 @@ class CameraOptions(CameraChecks):
     proposals; ``clearance`` 0.3 keeps cameras off the objects that stand in the open.
     """
 
-    distance_min: float = 2.5  # camera 1 to its look-at point, uniform
-    distance_max: float = 8.0
-    elevation_mean: float = 15.0  # degrees above the horizon, Gaussian, clipped
-    elevation_sd: float = 10.0
-    elevation_min: float = 2.0
-    elevation_max: float = 70.0
-    target_sd: float = 0.3  # Gaussian jitter of the look-at point off the surface
-    roll_sd: float = 0.0  # degrees
-    rotation_mean: float = 3.3  # degrees, gamma distributed (Table 1, Scenes11)
-    rotation_sd: float = 2.1
-    triangulation_mean: float = 5.3  # degrees, gamma distributed (Table 1, Scenes11)
-    triangulation_sd: float = 4.4
+    distance_min: float = limited(2.5, POSITIVE)  # camera 1 to its look-at point, uniform
+    distance_max: float = limited(8.0, POSITIVE)
+    elevation_mean: float = limited(15.0, ELEVATION)  # degrees above the horizon, Gaussian, clipped
+    elevation_sd: float = limited(10.0, NON_NEGATIVE)
+    elevation_min: float = limited(2.0, ELEVATION)
+    elevation_max: float = limited(70.0, ELEVATION)
+    target_sd: float = limited(0.3, NON_NEGATIVE)  # Gaussian jitter of the look-at point off the surface
+    roll_sd: float = limited(0.0, NON_NEGATIVE)  # degrees
+    rotation_mean: float = limited(3.3, POSITIVE)  # degrees, gamma distributed (Table 1, Scenes11)
+    rotation_sd: float = limited(2.1, POSITIVE)
+    triangulation_mean: float = limited(5.3, POSITIVE)  # degrees, gamma distributed (Table 1, Scenes11)
+    triangulation_sd: float = limited(4.4, POSITIVE)
 
 
 @dataclass

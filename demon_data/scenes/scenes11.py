@@ -18,39 +18,48 @@ import numpy as np
 import trimesh
 
 from demon_data.errors import InputError
+from demon_data.settings import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
 from .assets import asset_name, load_asset
 from .description import Material, MeshObject, SceneDescription, Sun, World
 from .shapes import SHAPES
 
+#: Degrees above the horizon.
+SUN_ELEVATION = {"minimum": 0, "maximum": 90}
 PROCEDURAL_PATTERNS = ("noise", "voronoi", "checker", "wave", "brick", "magic")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 
 
 @dataclass
 class SceneOptions:
-    objects_min: int = 8
-    objects_max: int = 20
-    layout_radius: float = 5.0  # objects are placed uniformly in a disc of this radius
-    size_median: float = 1.0  # log-normal object size (largest extent, scene units)
-    size_sigma: float = 0.5
-    floating_fraction: float = 0.3
-    float_height_min: float = 0.3
-    float_height_max: float = 3.0
-    asset_fraction: float = 0.5  # share of objects drawn from --assets, when given
-    ground_size: float = 200.0
-    ground_texture_scale_max: float = 2.0  # the ground is seen at grazing angles: coarser
-    texture_scale_min: float = 0.5  # texture frequency, log-uniform, cycles per unit
-    texture_scale_max: float = 8.0
-    image_fraction: float = 0.7  # share of materials using --textures images, when given
-    roughness_min: float = 0.4
-    specular_max: float = 0.4
-    sun_elevation_min: float = 20.0  # degrees
-    sun_elevation_max: float = 80.0
-    sun_strength_min: float = 2.0
-    sun_strength_max: float = 5.0
-    sky_strength_min: float = 0.3
-    sky_strength_max: float = 1.0
+    """The scene distributions; the limits are those of their options (objects are needed:
+    camera 1 looks at one)."""
+
+    objects_min: int = limited(8, {"minimum": 1})
+    objects_max: int = limited(20, {"minimum": 1})
+    layout_radius: float = limited(5.0, POSITIVE)  # objects are placed uniformly in a disc of this radius
+    size_median: float = limited(1.0, POSITIVE)  # log-normal object size (largest extent, scene units)
+    size_sigma: float = limited(0.5, NON_NEGATIVE)
+    floating_fraction: float = limited(0.3, FRACTION)
+    float_height_min: float = limited(0.3, NON_NEGATIVE)
+    float_height_max: float = limited(3.0, NON_NEGATIVE)
+    asset_fraction: float = limited(0.5, FRACTION)  # share of objects drawn from --assets, when given
+    ground_size: float = limited(200.0, POSITIVE)
+    ground_texture_scale_max: float = limited(2.0, POSITIVE)  # the ground is seen at grazing angles: coarser
+    texture_scale_min: float = limited(0.5, POSITIVE)  # texture frequency, log-uniform, cycles per unit
+    texture_scale_max: float = limited(8.0, POSITIVE)
+    image_fraction: float = limited(0.7, FRACTION)  # share of materials using --textures images, when given
+    roughness_min: float = limited(0.4, FRACTION)
+    specular_max: float = limited(0.4, FRACTION)
+    sun_elevation_min: float = limited(20.0, SUN_ELEVATION)  # degrees
+    sun_elevation_max: float = limited(80.0, SUN_ELEVATION)
+    sun_strength_min: float = limited(2.0, NON_NEGATIVE)
+    sun_strength_max: float = limited(5.0, NON_NEGATIVE)
+    sky_strength_min: float = limited(0.3, NON_NEGATIVE)
+    sky_strength_max: float = limited(1.0, NON_NEGATIVE)
+
+    def __post_init__(self):
+        check_min_max(self)
 
 
 @functools.lru_cache(maxsize=4)

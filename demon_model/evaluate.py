@@ -128,9 +128,13 @@ def native_arrays(sample) -> dict:
 
 
 @torch.no_grad()
-def predict_arrays(model: DeMoN, items: list[dict], device, iterations: int = 3) -> list[dict]:
+def predict_arrays(model: DeMoN, items: list[dict], device, iterations: int = 3, refine: bool = True) -> list[dict]:
     """Network predictions for samples at the network's size: depth (H,W) in units of the
-    unit translation, R (3x3), t (3), normalised flow upsampled to (2,H,W)."""
+    unit translation, R (3x3), t (3), normalised flow upsampled to (2,H,W).
+
+    ``refine=False`` scores the last encoder-decoder's quarter-resolution depth, upsampled
+    bilinearly, instead of the refinement net's: for checkpoints trained without the
+    ``refine`` stage, whose refinement net is still untrained."""
     image = lambda n: torch.from_numpy(np.stack([i[n] for i in items])).permute(0, 3, 1, 2).float().div(255)  # noqa: E731
     h, w = items[0]["depth1"].shape
     K = torch.from_numpy(np.stack([i["K"] for i in items])).float()
@@ -139,7 +143,10 @@ def predict_arrays(model: DeMoN, items: list[dict], device, iterations: int = 3)
     out = model(x, iterations=iterations)
     flow = F.interpolate(out["flow"].float(), size=(h, w), mode="bilinear", align_corners=False)
     R = geometry.angle_axis_to_matrix(out["rotation"].double())
-    inv = out["depth_full"].double()
+    if refine:
+        inv = out["depth_full"].double()
+    else:
+        inv = F.interpolate(out["depth"][:, None].float(), size=(h, w), mode="bilinear", align_corners=False)[:, 0].double()
     depth = torch.where(inv > 0, 1.0 / inv, torch.full_like(inv, float("nan")))
     return [{"depth": depth[i].cpu().numpy(), "R": R[i].cpu().numpy(), "t": out["translation"][i].double().cpu().numpy(),
              "flow": flow[i].double().cpu().numpy()} for i in range(len(items))]
@@ -165,12 +172,12 @@ def _batches(spec: str, size, batch_size: int, limit: int | None):
 
 
 def evaluate_network(model, spec, size, device, limit=None, iterations=3, batch_size=8, with_baseline=False,
-                     progress=False, protocol="two-view", at_gt_resolution=False) -> list[dict]:
+                     progress=False, protocol="two-view", at_gt_resolution=False, refine=True) -> list[dict]:
     """Per-sample rows (``method``, ``key``, ``source``, measures) for DeMoN and, optionally, the baseline."""
     rows = []
     bar = tqdm(desc=f"evaluate {spec}", unit="pair", disable=not progress)
     for batch in _batches(spec, size, batch_size, limit):
-        preds = predict_arrays(model, [a for _, a in batch], device, iterations)
+        preds = predict_arrays(model, [a for _, a in batch], device, iterations, refine)
         for (sample, arrays), pred in zip(batch, preds):
             gt = ground_truth(native_arrays(sample) if at_gt_resolution else arrays)
             gt_size = gt["depth"].shape[::-1]
@@ -222,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shards", action="append", required=True, help="shard directory, brace pattern or glob; repeatable")
     p.add_argument("--csv", help="per-sample CSV (default: eval.csv beside the checkpoint)")
     p.add_argument("--iterations", type=int, default=3, help="iterative net applications (paper: 3)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="score the last encoder-decoder's depth, upsampled bilinearly, not the refinement net's "
+                   "(for a checkpoint trained without the refine stage, e.g. the bootstrap net alone with "
+                   "--iterations 0)")
     p.add_argument("--size", help="network input WxH (default: the training size)")
     p.add_argument("--limit", type=int, help="at most this many pairs per shard spec")
     p.add_argument("--batch-size", type=int, default=8)
@@ -255,7 +266,7 @@ def run(args) -> None:
     for spec in args.shards:
         rows = evaluate_network(model, spec, size, device, args.limit, args.iterations, args.batch_size,
                                 with_baseline=not args.no_baseline, progress=True, protocol=args.protocol,
-                                at_gt_resolution=args.at_gt_resolution)
+                                at_gt_resolution=args.at_gt_resolution, refine=not args.no_refine)
         for r in rows:
             r["dataset"] = spec
         all_rows += rows

@@ -101,3 +101,34 @@ def test_single_image_protocol_scores_sc_inv_inside_eigens_crop():
     expected = math.sqrt(np.mean(d**2) - np.mean(d) ** 2)
     row = evaluate.score(pred, None, None, None, {"motion_known": False, "depth": gt_depth}, "single-image")
     assert list(row) == ["sc_inv"] and row["sc_inv"] == pytest.approx(expected)
+
+
+def test_without_refinement_the_last_depth_upsampled_is_scored():
+    """--no-refine: the depth scored is the encoder-decoder's quarter-resolution one, upsampled
+    bilinearly; motion and flow are the same as with refinement."""
+    import torch
+    from torch.nn import functional as F
+
+    from demon_data import geometry
+    from demon_model.networks import DeMoN, Inputs
+
+    torch.manual_seed(0)
+    model = DeMoN(0.125).eval()
+    rng = np.random.default_rng(0)
+    h, w = 64, 96
+    K = np.array([[0.89115971 * w, 0, w / 2], [0, 1.18821287 * h, h / 2], [0, 0, 1]])
+    items = [{"image1": rng.integers(0, 256, (h, w, 3), dtype=np.uint8),
+              "image2": rng.integers(0, 256, (h, w, 3), dtype=np.uint8), "depth1": np.ones((h, w)), "K": K}]
+    refined = evaluate.predict_arrays(model, items, torch.device("cpu"), iterations=0)
+    plain = evaluate.predict_arrays(model, items, torch.device("cpu"), iterations=0, refine=False)
+
+    image = lambda n: torch.from_numpy(items[0][n][None]).permute(0, 3, 1, 2).float() / 255  # noqa: E731
+    x = Inputs(image("image1"), image("image2"), geometry.normalize_intrinsics(torch.tensor(K[None]).float(), w, h))
+    with torch.no_grad():
+        inv = F.interpolate(model(x, iterations=0)["depth"][:, None], size=(h, w), mode="bilinear")[0, 0].double()
+    expected = torch.where(inv > 0, 1.0 / inv, torch.full_like(inv, math.nan)).numpy()
+    assert np.isfinite(expected).any()
+    np.testing.assert_allclose(plain[0]["depth"], expected, rtol=1e-6, equal_nan=True)
+    assert not np.allclose(refined[0]["depth"], plain[0]["depth"], equal_nan=True)
+    np.testing.assert_allclose(plain[0]["R"], refined[0]["R"])
+    np.testing.assert_allclose(plain[0]["flow"], refined[0]["flow"])

@@ -84,20 +84,21 @@ def motion_errors(rotation: torch.Tensor, translation: torch.Tensor, gt: dict) -
 
 
 def pooled_flow(gt: dict) -> torch.Tensor:
-    return F.adaptive_avg_pool2d(torch.nan_to_num(gt["low"]["flow"], nan=0.0), MOTION_GRID).flatten(1).double()
+    """The regression's inputs: the ground-truth flow on the motion grid, and a constant 1."""
+    flow = F.adaptive_avg_pool2d(torch.nan_to_num(gt["low"]["flow"], nan=0.0), MOTION_GRID).flatten(1).double()
+    return torch.cat([flow, torch.ones(len(flow), 1, dtype=flow.dtype)], 1)
 
 
 def linear_motion(args) -> None:
     """Fit motion = [pooled flow, 1] W by ridge regression (``--ridge``) and print its errors."""
     train_set = [(pooled_flow(gt), torch.cat([gt["rotation"], gt["translation"]], 1).double())
                  for x, gt in limited(batches(args.train, 8, False), args.train_pairs)]
-    X = torch.cat([torch.cat([f, torch.ones(len(f), 1, dtype=f.dtype)], 1) for f, _ in train_set])
+    X = torch.cat([f for f, _ in train_set])
     Y = torch.cat([y for _, y in train_set])
     W = torch.linalg.solve(X.T @ X + args.ridge * torch.eye(X.shape[1], dtype=X.dtype), X.T @ Y)
     rows = []
     for x, gt in limited(batches(args.val, 8, False), args.val_pairs):
-        f = pooled_flow(gt)
-        motion = torch.cat([f, torch.ones(len(f), 1, dtype=f.dtype)], 1) @ W
+        motion = pooled_flow(gt) @ W
         rows.append(motion_errors(motion[:, :3], motion[:, 3:], gt))
     cells = " ".join(f"{k} {np.mean([r[k] for r in rows]):.4g}" for k in rows[0])
     print(f"linear map from ground-truth flow ({len(X)} training pairs, ridge {args.ridge:g}): {cells}")

@@ -202,4 +202,3 @@ def rejection_table(counters: dict, examples: dict | None = None) -> str:
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
     lines += skip_lines(counters, examples or {}, SKIPPED_UNITS)
     return "\n".join(lines)
-

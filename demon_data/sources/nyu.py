@@ -312,7 +312,7 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
     selection = select_next_frame(frames, start, threshold, max_offset)
     if selection.frame is None:
         raise NoDifferentFrame(f"no frame over the threshold within {max_offset}",
-                          f"{frames[start].path}: no frame within {max_offset} differs by more than {threshold}")
+                               f"{frames[start].path}: no frame within {max_offset} differs by more than {threshold}")
     image1, depth1, K = labeled.image(index), labeled.depth(index), rgb_intrinsics()
     image2 = undistort(selection.image)
     if size is not None:

@@ -91,9 +91,6 @@ class Recipe:
     step_ramp: bool = False  # paper: a gradient loss switches on at its ramp point instead of easing in
     sequence: tuple[str, ...] = SEQUENCE  # the stages of --stage all, in order
 
-    def total_iterations(self) -> int:
-        return sum(self.stages[s].iterations for s in self.sequence)
-
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -185,8 +185,8 @@ def test_culled_caster_gives_the_previous_casters_depth_normals_and_images(one_t
             assert np.abs(image.astype(int) - old_image).max() <= 1
 
 
-def test_cast_of_arbitrary_rays_and_shade_agree_with_the_previous_caster(one_torch_thread):
-    from demon_data.synth.raycast import cast, shade
+def test_cast_of_arbitrary_rays_agrees_with_the_previous_caster(one_torch_thread):
+    from demon_data.synth.raycast import cast
 
     previous = _previous_caster()
     scene = sample_scene(np.random.default_rng(5))
@@ -201,10 +201,6 @@ def test_cast_of_arbitrary_rays_and_shade_agree_with_the_previous_caster(one_tor
     finite = torch.isfinite(distance)
     torch.testing.assert_close(hits.distance[finite], distance[finite], rtol=1e-9, atol=0)
     torch.testing.assert_close(hits.normal[finite], normal[finite], rtol=0, atol=1e-9)
-    colour = shade(scene, origins.float(), directions.float(), cast(scene, origins.float(), directions.float()))
-    old_hits = previous.previous_cast(scene, origins.float(), directions.float())
-    old_colour = previous._previous_shade(scene, origins.float(), directions.float(), old_hits)
-    torch.testing.assert_close(colour, old_colour, rtol=0, atol=1e-5)
 
 
 def test_the_benchmark_swaps_in_the_previous_caster_for_every_ray_the_command_casts():

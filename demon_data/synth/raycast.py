@@ -165,13 +165,12 @@ def _light(scene: SynthScene, cosine):
     return dtype(scene.ambient) + dtype(1 - scene.ambient) * np.maximum(cosine, 0)
 
 
-def _shade(scene: SynthScene, rays: _Rays, hits: _FirstHits, blocks, light=None) -> np.ndarray:
+def _shade(scene: SynthScene, rays: _Rays, hits: _FirstHits, blocks) -> np.ndarray:
     """Linear RGB channels (three arrays of the rays' shape) in [0, 1]: textured Lambertian
     surfaces, a sky gradient.
 
     Each surface is shaded in its block of rays (``blocks`` as for :func:`_first_hits`) with
-    its own texture constants; ``light`` per ray where the normals are given, else each
-    surface's own (a box face's is a constant)."""
+    its own texture constants and light (a box face's is a constant)."""
     dtype = rays.direction[0].dtype
     texture, sun = scene.texture, scene.sun.astype(dtype)
     waves, phases = texture.waves.astype(dtype), texture.phases.astype(dtype)
@@ -191,9 +190,7 @@ def _shade(scene: SynthScene, rays: _Rays, hits: _FirstHits, blocks, light=None)
             points = tuple(o + distance * d for o, d in zip(origin, direction))
             waves_dot = [sum(waves[row, k, j] * points[j] for j in range(3)) + phases[row, k] for k in range(2)]
             pattern = dtype.type(0.5) + dtype.type(0.25) * (np.sin(waves_dot[0]) + np.sin(waves_dot[1]))
-        if light is not None:
-            lit = light[index]
-        elif row <= box_count:
+        if row <= box_count:
             lit = face_light[0] if row == 0 else np.take(face_light[6 * row - 5: 6 * row + 1], hits.face[index])
         else:
             sphere = row - 1 - box_count
@@ -221,15 +218,6 @@ def cast(scene: SynthScene, origins: torch.Tensor, directions: torch.Tensor) -> 
     hits = _first_hits(scene, rays, _every_ray(scene))
     normal = np.stack(_normals(scene, rays, hits, _points(rays, hits.distance)), -1)
     return Hits(torch.from_numpy(hits.distance), torch.from_numpy(normal), torch.from_numpy(hits.surface))
-
-
-def shade(scene: SynthScene, origins, directions, hits: Hits) -> torch.Tensor:
-    """Linear RGB ``[N, 3]`` in [0, 1]: textured Lambertian surfaces, a sky gradient."""
-    rays = _torch_rays(origins, directions)
-    normal = hits.normal.numpy().astype(rays.direction[0].dtype)
-    light = _light(scene, normal @ scene.sun.astype(normal.dtype))
-    first = _FirstHits(hits.distance.numpy().astype(normal.dtype), hits.surface.numpy(), None)
-    return torch.from_numpy(np.stack(_shade(scene, rays, first, _every_ray(scene), light), -1))
 
 
 def _object_corners(scene: SynthScene) -> np.ndarray:

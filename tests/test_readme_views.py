@@ -1,4 +1,4 @@
-"""The README's multi-view torch datasets run on synth --views shards and agree with the samples."""
+"""The multi-view torch datasets of docs/reading.md run on synth --views shards and agree with the samples."""
 
 import re
 from pathlib import Path
@@ -9,16 +9,16 @@ import pytest
 from conftest import run_cli
 from demon_data.shards.reader import iter_samples
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "reading.md"
 
 
 @pytest.fixture(scope="module")
 def recipes():
-    text = README.read_text()
-    section = text[text.index("## Multi-view samples in torch"):text.index("## Training")]
+    text = PAGE.read_text()
+    section = text[text.index("## Multi-view samples in torch"):]
     namespace: dict = {}
     for block in re.findall(r"```python\n(.*?)```", section, re.S):
-        exec(compile(block, str(README), "exec"), namespace)
+        exec(compile(block, str(PAGE), "exec"), namespace)
     return namespace
 
 

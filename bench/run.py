@@ -1,15 +1,16 @@
 """The benchmark suite: every stage's benchmark at a size that fits a few minutes, one table.
 
-    .venv/bin/python bench/run.py [--only read,train] [--full] [--markdown] [--readme README.md]
+    .venv/bin/python bench/run.py [--only read,train] [--full] [--markdown] [--page [docs/performance.md]]
 
 Each bench/<area>.py has ``measure(quick: bool) -> list[dict]`` returning rows
 ``{"stage", "ours", "baseline"}`` (and ``"higher_is_better": False`` where lower wins), the
 baseline measured in the same call. Each module runs in its own process (Blender and torch
 keep global state), and a module that fails or is missing gives a row saying why instead of
 stopping the table. The ratio is ours / baseline, inverted where lower is better, so a ratio
-above 1 always means ours is better. ``--readme README.md`` regenerates the README's
-performance table from the run: the rows of the benchmarks run replace theirs (each row names
-its script), so one stage can be remeasured without rerunning them all.
+above 1 always means ours is better. ``--page`` regenerates the table of the performance
+page (docs/performance.md, or the page named) from the run: the rows of the benchmarks run
+replace theirs (each row names its script), so one stage can be remeasured without rerunning
+them all.
 """
 
 from __future__ import annotations
@@ -95,7 +96,9 @@ def print_table(rows: list[dict], markdown: bool = False) -> None:
     print("\n".join(table_lines(rows, markdown)))
 
 
-README_BEGIN, README_END = "<!-- bench/run.py --readme: begin -->", "<!-- bench/run.py --readme: end -->"
+#: The page whose table ``--page`` regenerates, and the markers around that table.
+PAGE = HERE.parent / "docs" / "performance.md"
+TABLE_BEGIN, TABLE_END = "<!-- bench/run.py --page: begin -->", "<!-- bench/run.py --page: end -->"
 
 
 def _bench_of(line: str) -> str:
@@ -103,12 +106,12 @@ def _bench_of(line: str) -> str:
     return line.rstrip().rstrip("|").rsplit("|", 1)[-1].strip().removeprefix("bench/").removesuffix(".py")
 
 
-def update_readme(text: str, rows: list[dict]) -> str:
-    """``text`` (the README) with the table between the markers regenerated: the rows of each
-    benchmark measured now replace that benchmark's rows, the others stay; a benchmark that
-    failed keeps its previous rows."""
-    head, rest = text.split(README_BEGIN + "\n", 1)
-    block, tail = rest.split(README_END, 1)
+def update_page(text: str, rows: list[dict]) -> str:
+    """``text`` (the performance page) with the table between the markers regenerated: the
+    rows of each benchmark measured now replace that benchmark's rows, the others stay; a
+    benchmark that failed keeps its previous rows."""
+    head, rest = text.split(TABLE_BEGIN + "\n", 1)
+    block, tail = rest.split(TABLE_END, 1)
     lines: dict[str, list[str]] = {}
     for line in block.splitlines()[2:]:
         lines.setdefault(_bench_of(line), []).append(line)
@@ -119,7 +122,7 @@ def update_readme(text: str, rows: list[dict]) -> str:
         lines[row["bench"]].append(line)
     header = table_lines([{"stage": "", "bench": ""}], markdown=True)[:2]
     body = [line for name in [*MODULES, *sorted(set(lines) - set(MODULES))] for line in lines.get(name, [])]
-    return head + README_BEGIN + "\n" + "\n".join(header + body) + "\n" + README_END + tail
+    return head + TABLE_BEGIN + "\n" + "\n".join(header + body) + "\n" + TABLE_END + tail
 
 
 def main() -> None:
@@ -127,9 +130,9 @@ def main() -> None:
     parser.add_argument("--only", default=",".join(MODULES), help=f"comma-separated subset of {', '.join(MODULES)}")
     parser.add_argument("--full", action="store_true", help="each benchmark's full size (much longer)")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
-    parser.add_argument("--readme", type=Path, metavar="README.md",
-                        help="also rewrite the performance table in this file: the rows of the benchmarks run now "
-                        "replace theirs, the other rows stay")
+    parser.add_argument("--page", type=Path, nargs="?", const=PAGE, metavar="PAGE.md",
+                        help=f"also rewrite the table in this page ({PAGE.relative_to(HERE.parent)} when none is "
+                        "named): the rows of the benchmarks run now replace theirs, the other rows stay")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -145,9 +148,9 @@ def main() -> None:
     rows = [row for name in names for row in measure(name, quick=not args.full)]
     print(f"machine: {machine()}; total {time.monotonic() - start:.0f} s")
     print_table(rows, markdown=args.markdown)
-    if args.readme:
-        args.readme.write_text(update_readme(args.readme.read_text(), rows))
-        print(f"{args.readme}: table rows of {', '.join(sorted({row['bench'] for row in rows}))} regenerated")
+    if args.page:
+        args.page.write_text(update_page(args.page.read_text(), rows))
+        print(f"{args.page}: table rows of {', '.join(sorted({row['bench'] for row in rows}))} regenerated")
 
 
 if __name__ == "__main__":

@@ -66,16 +66,23 @@ def test_nyu_threshold_bench_explains_itself_with_help():
     assert "threshold/floor" not in result.stdout  # --help measures nothing
 
 
-def test_readme_table_is_regenerated_for_the_benchmarks_run_only():
+def test_performance_table_is_regenerated_for_the_benchmarks_run_only():
     run = _load("run")
-    readme = "\n".join(["# Performance", run.README_BEGIN, "| stage | ours | baseline | ratio | bench |",
-                        "|---|---:|---:|---:|---|", "| rendering | 30 | 3 | 10.00x | bench/render.py |",
-                        "| old synth | 2 | 1 | 2.00x | bench/synth.py |", "| loader | 9 | 3 | 3.00x | bench/train.py |",
-                        run.README_END, "text after"])
+    page = "\n".join(["# Performance", run.TABLE_BEGIN, "| stage | ours | baseline | ratio | bench |",
+                      "|---|---:|---:|---:|---|", "| rendering | 30 | 3 | 10.00x | bench/render.py |",
+                      "| old synth | 2 | 1 | 2.00x | bench/synth.py |", "| loader | 9 | 3 | 3.00x | bench/train.py |",
+                      run.TABLE_END, "text after"])
     rows = [{"stage": "synth, pairs/s", "ours": 12.0, "baseline": 1.5, "bench": "synth"},
             {"stage": "train: failed (no torch)", "error": True, "bench": "train"}]
-    lines = run.update_readme(readme, rows).splitlines()
+    lines = run.update_page(page, rows).splitlines()
     assert lines[4:7] == ["| rendering | 30 | 3 | 10.00x | bench/render.py |",
                           "| synth, pairs/s | 12 | 1.5 | 8.00x | bench/synth.py |",
                           "| loader | 9 | 3 | 3.00x | bench/train.py |"]  # a failed benchmark keeps its rows
-    assert lines[:4] == readme.splitlines()[:4] and lines[7:] == [run.README_END, "text after"]
+    assert lines[:4] == page.splitlines()[:4] and lines[7:] == [run.TABLE_END, "text after"]
+
+
+def test_the_performance_page_holds_the_table_that_run_regenerates():
+    run = _load("run")
+    text = run.PAGE.read_text()
+    assert run.PAGE.name == "performance.md" and run.TABLE_BEGIN in text and run.TABLE_END in text
+    assert run.update_page(text, []) == text  # nothing measured: every row stays as it is

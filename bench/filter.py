@@ -68,7 +68,7 @@ late), on the real frames of ``--real`` (where the speed, uncertainty and spread
 chosen), on ``--real-report`` (``tum-fast``, reported) and on ``--videos`` synthetic
 fast-turning sensor videos (``synth/video.py:sensor_video``; the shutter-skew limit chosen on
 video 0, reported on the others). Tables per injected error and per rotation bin: judged,
-kept of judged, kept of all, and why the others cannot be judged (README, "Where the pose
+kept of judged, kept of all, and why the others cannot be judged (docs/writers.md, "Where the pose
 check cannot judge"). ``--data DIR`` keeps the measured rows for a rerun.
 
 Run: ``.venv/bin/python bench/filter.py [--frames 60]``,

@@ -73,7 +73,7 @@ class Codec:
         return np.ascontiguousarray(value, dtype=self.float_dtype)
 
 
-#: The ``--codec`` choices. Sizes and read speeds: README, "Storage and reading" (bench/read.py).
+#: The ``--codec`` choices. Sizes and read speeds: docs/shards.md, "Storage and reading" (bench/read.py).
 CODECS = {codec.name: codec for codec in (
     Codec("png", "png", {"compress_level": PNG_COMPRESSION}, "ZIP", "float32", True,
           "PNG images, float32 EXR depth (ZIP): exact (default)"),
@@ -101,7 +101,7 @@ def decode_image(data: bytes) -> np.ndarray:
     """PNG or WebP bytes as an ``[H, W, 3]`` uint8 RGB array.
 
     OpenCV's decoder: it costs about 20 % less CPU than Pillow's for 256 x 192 images, which
-    is most of what reading a sample costs (README, "Storage and reading")."""
+    is most of what reading a sample costs (docs/shards.md, "Storage and reading")."""
     import cv2  # here, so that importing the sample format needs no OpenCV
 
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)

@@ -24,8 +24,8 @@ alone: ``flow1`` at lr 1e-3 without the flow gradient loss, then ``dm1`` with th
 and translation weights 10x the released ones, batch 8, every other value the released
 code's. The flow net needs about 4,000 steps at 1e-3 before it leaves zero flow, and the
 depth-motion net reads motion only from informative flow; a proportional share of the
-released recipe gives flow1 a fraction of those steps at a quarter of the rate (see the
-README, "Where the time goes"). Its lengths, 7,500 and 4,000 steps, are the run measured
+released recipe gives flow1 a fraction of those steps at a quarter of the rate (see
+docs/training.md, "Where the time goes"). Its lengths, 7,500 and 4,000 steps, are the run measured
 there at 20.8 CPU minutes.
 
 ``joint`` (all encoder-decoders at once, this project's short-budget stage) takes the

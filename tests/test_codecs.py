@@ -59,7 +59,7 @@ def test_demon_h5_like_errors_are_bounded(tiny_synth, tmp_path):
         for name in ("image1", "image2"):
             difference = getattr(back, name).astype(float) - getattr(ours, name)
             psnr = 10 * np.log10(255 ** 2 / np.mean(difference ** 2))
-            assert psnr > 24, name  # WebP quality 90 on 64 x 48 textures (about 36 dB at 256 x 192: README)
+            assert psnr > 24, name  # WebP quality 90 on 64 x 48 textures (about 36 dB at 256 x 192: docs/shards.md)
         for name in ("depth1", "depth2"):
             original, decoded = getattr(ours, name), getattr(back, name)
             assert decoded.dtype == np.float32

@@ -88,10 +88,10 @@ class JudgeLimits:
 
 
 #: The filters' defaults, measured by ``bench/filter.py --judge-study``: the speed, uncertainty
-#: and spread limits chosen on 200 real TUM fr1/rpy frames (the README's --judge-study table; the
+#: and spread limits chosen on 200 real TUM fr1/rpy frames (the --judge-study table of docs/writers.md; the
 #: fastest frame they hold; the correct pairs' 99th percentile of the uncertainty and 1st of
 #: the spread), the skew on synthetic sensor video (which knows its readout); reported on the
-#: faster part of the recording (``tum-fast``) and on other synthetic videos (README).
+#: faster part of the recording (``tum-fast``) and on other synthetic videos (docs/writers.md).
 DEFAULT_LIMITS = JudgeLimits(max_angular_speed=90.0, max_shutter_skew=1.3, max_rotation_sd=0.12, min_spread=0.375)
 
 

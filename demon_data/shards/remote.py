@@ -14,7 +14,7 @@ mid-shard is resumed where it stopped (an HTTP ``Range`` request; a server witho
 sends the shard again and the part already read is skipped), up to :data:`ATTEMPTS` tries.
 Importing :mod:`demon_data.shards.reader` installs these openers in WebDataset's URL
 table, so plain ``webdataset.WebDataset`` pipelines over such URLs (the trainer's, the
-README's recipe) are checked the same way.
+recipe of docs/reading.md) are checked the same way.
 """
 
 from __future__ import annotations

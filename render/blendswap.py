@@ -2,10 +2,15 @@
 
 :class:`render.blender.BlenderRenderer` opens and configures a scene with these; the camera
 checks get its render-visible triangles (world coordinates) from :func:`scene_triangles`.
-Importing this module does not import bpy.
+Opening a scene keeps its settings as loaded (:class:`AsLoaded`) on it, so that configuring it
+starts from the file's values whatever configured it before. Importing this module does not
+import bpy.
 """
 
 from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -17,15 +22,50 @@ class SceneLoadError(Exception):
     """The .blend file does not open."""
 
 
+#: The scene's custom property that holds its :class:`AsLoaded` (JSON).
+AS_LOADED_PROPERTY = "demon_data_as_loaded"
+
+
+@dataclass
+class AsLoaded:
+    """What configuring a scene may change, as the file had it: every property a Cycles configure
+    sets (``"owner.name"`` -> value, :func:`render.blender_render.assign`), the energy of each lamp
+    and the strength of each background node of the world."""
+
+    fields: dict
+    lights: dict  # light name -> energy
+    world: dict  # background node name -> strength
+
+    @classmethod
+    def capture(cls, scene) -> "AsLoaded":
+        import bpy
+
+        from . import blender_render
+
+        world = {} if scene.world is None or scene.world.node_tree is None else {
+            node.name: node.inputs["Strength"].default_value for node in _backgrounds(scene.world)}
+        return cls(blender_render.read(scene, blender_render.configured_paths()),
+                   {light.name: light.energy for light in bpy.data.lights}, world)
+
+    @classmethod
+    def of(cls, scene) -> "AsLoaded":
+        """The settings :func:`open_scene` kept on ``scene``."""
+        if AS_LOADED_PROPERTY not in scene:
+            raise ValueError(f"scene {scene.name!r} was not opened by render.blendswap.open_scene")
+        return cls(**json.loads(scene[AS_LOADED_PROPERTY]))
+
+
 def open_scene(path):
-    """Open ``path`` (replacing Blender's state) and return its active scene."""
+    """Open ``path`` (replacing Blender's state) and return its active scene, its settings as loaded kept on it."""
     from . import blender_render, blender_state
 
     try:
         with blender_render.silenced():  # "Read blend: ..." would break the progress bars
-            return blender_state.load_blend(path)
+            scene = blender_state.load_blend(path)
     except RuntimeError as error:
         raise SceneLoadError(f"{path}: Blender cannot open it: {str(error).strip().splitlines()[-1]}") from None
+    scene[AS_LOADED_PROPERTY] = json.dumps(asdict(AsLoaded.capture(scene)))
+    return scene
 
 
 def scene_triangles(scene, skip_materials=frozenset()):
@@ -84,20 +124,43 @@ def scene_cameras(scene) -> list[tuple]:
     """The perspective cameras of ``scene``, the active one first, then by name: where the author
     meant the scene to be seen from. Each is ``(name, position, rotation, tan_half_fov)``, the
     fields of :class:`demon_data.blendswap.stage.SceneCamera` (Blender's convention: ``rotation``
-    is camera-to-world, looking along its -z with +y up)."""
+    is camera-to-world, looking along its -z with +y up). Other cameras are in :func:`other_cameras`."""
+    render = scene.render
+    aspect = (render.resolution_x * render.pixel_aspect_x) / max(render.resolution_y * render.pixel_aspect_y, 1e-9)
+    cameras = []
+    for name, obj, matrix in _camera_objects(scene):
+        if obj.data.type == "PERSP":
+            rotation = matrix[:3, :3] / np.linalg.norm(matrix[:3, :3], axis=0)
+            cameras.append((name, tuple(matrix[:3, 3]), rotation, _tan_half_fov(obj.data, aspect)))
+    return cameras
+
+
+def other_cameras(scene) -> list[str]:
+    """``"NAME (orthographic)"`` or ``"NAME (panoramic)"`` for each camera :func:`scene_cameras` leaves out."""
+    kinds = {"ORTHO": "orthographic", "PANO": "panoramic"}
+    return [f"{name} ({kinds.get(obj.data.type, obj.data.type.lower())})"
+            for name, obj, _ in _camera_objects(scene) if obj.data.type != "PERSP"]
+
+
+def _camera_objects(scene) -> list[tuple]:
+    """``(name, object, world matrix)`` of every camera of ``scene``, the active one first, then by
+    name: those linked into its collections (excluded ones too), those a collection instance
+    places (a set linked from a library brings its camera so; the instance's placement is
+    where it stands), and the active camera even where it is linked nowhere in the scene (Blender
+    renders from it all the same)."""
     import bpy
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    render = scene.render
-    aspect = (render.resolution_x * render.pixel_aspect_x) / max(render.resolution_y * render.pixel_aspect_y, 1e-9)
-    objects = [obj for obj in scene.objects if obj.type == "CAMERA" and obj.data.type == "PERSP"]
-    objects.sort(key=lambda obj: (obj != scene.camera, obj.name))
-    cameras = []
-    for obj in objects:
-        matrix = np.array(obj.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
-        rotation = matrix[:3, :3] / np.linalg.norm(matrix[:3, :3], axis=0)
-        cameras.append((obj.name, tuple(matrix[:3, 3]), rotation, _tan_half_fov(obj.data, aspect)))
-    return cameras
+    found = {}
+    own = [scene.camera] if scene.camera is not None and scene.camera.type == "CAMERA" else []
+    for obj in own + [obj for obj in scene.objects if obj.type == "CAMERA"]:
+        found.setdefault(obj.name, (obj, np.array(obj.evaluated_get(depsgraph).matrix_world, dtype=np.float64)))
+    for instance in depsgraph.object_instances:
+        if instance.is_instance and instance.object.type == "CAMERA":
+            found.setdefault(instance.object.original.name,
+                             (instance.object.original, np.array(instance.matrix_world, dtype=np.float64)))
+    active = scene.camera.name if own else None
+    return [(name, obj, matrix) for name, (obj, matrix) in sorted(found.items(), key=lambda item: (item[0] != active, item[0]))]
 
 
 def _tan_half_fov(data, aspect: float) -> tuple[float, float]:
@@ -134,18 +197,22 @@ def _show_render_visible(view_layer) -> set[str]:
     return hidden
 
 
-def apply_overrides(scene, overrides) -> None:
-    """The annotation's exposure, lamp and sky scales (:class:`demon_data.annotations.format.Overrides`)."""
+def apply_overrides(scene, overrides, loaded: AsLoaded) -> None:
+    """The annotation's exposure, lamp and sky scales (:class:`demon_data.annotations.format.Overrides`),
+    each of the value ``loaded`` (the file's), which stays where the annotation sets none."""
     import bpy
 
-    if overrides.exposure is not None:
-        # Film exposure scales the rendered radiance itself; the view transform's exposure would
-        # not reach the linear EXR that the views are read from.
-        scene.cycles.film_exposure = 2.0 ** overrides.exposure
-    if overrides.light_scale is not None:
-        for light in bpy.data.lights:
-            light.energy *= overrides.light_scale
-    if overrides.world_scale is not None and scene.world is not None:
-        for node in scene.world.node_tree.nodes:
-            if node.type == "BACKGROUND":
-                node.inputs["Strength"].default_value *= overrides.world_scale
+    # Film exposure scales the rendered radiance itself; the view transform's exposure would
+    # not reach the linear EXR that the views are read from.
+    scene.cycles.film_exposure = (loaded.fields["cycles.film_exposure"] if overrides.exposure is None
+                                  else 2.0 ** overrides.exposure)
+    light_scale = 1.0 if overrides.light_scale is None else overrides.light_scale
+    for name, energy in loaded.lights.items():
+        bpy.data.lights[name].energy = energy * light_scale
+    world_scale = 1.0 if overrides.world_scale is None else overrides.world_scale
+    for node in _backgrounds(scene.world) if loaded.world else ():
+        node.inputs["Strength"].default_value = loaded.world[node.name] * world_scale
+
+
+def _backgrounds(world) -> list:
+    return [node for node in world.node_tree.nodes if node.type == "BACKGROUND"]

@@ -2,7 +2,8 @@
 unit is one sequence.
 
 A unit reads its sequence with the source's reader (:mod:`demon_data.sources.registry`),
-runs :mod:`demon_data.pairs.engine` on it, resamples each kept pair to DeMoN's intrinsics
+counts what the reader assumed about it (``assumed: <line>``), runs
+:mod:`demon_data.pairs.engine` on it, resamples each kept pair to DeMoN's intrinsics
 (or keeps it native) and encodes it. Bad input is counted as a skipped sequence or frame;
 with ``strict`` the first one stops the run with a one-line error naming the file.
 """
@@ -21,6 +22,7 @@ from ..pairs.presets import FilterSettings
 from ..pairs.samples import make_sample, make_views_sample
 from ..pairs.testset import diverse_pairs, quotas
 from ..pairs.views import SOURCE_VIEWS, view_groups
+from ..sources import assumptions
 from ..sources.frames import SequenceError
 from ..sources.registry import get_source
 
@@ -63,6 +65,7 @@ def filter_unit(params: dict, unit: int):
         count_skip(counters, examples, f"sequences skipped: {error.reason}", error)
         return UnitResult([], dict(counters), {"read": time.perf_counter() - start}, examples)
     read_done = time.perf_counter()
+    counters.update(assumptions.counted(sequence.assumptions))
     settings = FilterSettings.from_dict(params["settings"])
     result = filter_sequence(sequence, settings, np.random.SeedSequence([params["seed"], unit]),
                              strict=params["strict"], device=params.get("device", "cpu"))

@@ -46,8 +46,8 @@ def angular_velocity_deg(R: np.ndarray, timestamps: np.ndarray) -> np.ndarray:
     of a video from its world-to-camera rotations ``R [N, 3, 3]`` and ``timestamps [N]``
     (seconds): of the turns from the frame before and to the frame after it, over their time
     apart, the slower one (one wrong neighbouring pose does not make a frame fast; at the ends
-    the one there is; NaN where a video has one frame, frames share a time or a pose around the
-    frame is not finite)."""
+    the one there is; NaN where a video has one frame, frames share a time, a frame has no time
+    (NaN: the recording gives none) or a pose around the frame is not finite)."""
     from scipy.spatial.transform import Rotation
 
     R, timestamps = np.array(R, np.float64), np.asarray(timestamps, np.float64)

@@ -1,6 +1,7 @@
 """The summary of a pair-filter run: what was skipped, how many candidates each stage measured
 and each criterion rejected (:data:`demon_data.pairs.declaration.STAGES`, the ``rejected:
-<criterion>`` counters of :mod:`demon_data.pairs.engine`). Printed by every command that runs
+<criterion>`` counters of :mod:`demon_data.pairs.engine`), and what the readers assumed about
+the input (:mod:`demon_data.sources.assumptions`). Printed by every command that runs
 the filter (the video filters, ``filter-colmap``)."""
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from demon_data.errors import skip_lines
 from demon_data.pairs.declaration import STAGES
 from demon_data.pairs.engine import LARGEST_CORRECTION, ROTATION_BINS, rotation_bin
 from demon_data.pairs.views import LEFT_OUT, SOURCE_VIEWS
+from demon_data.sources.assumptions import COUNTER
 
 #: What a pair filter skips and counts (``sequences skipped: <reason>``, ``frames skipped: ...``).
 SKIPPED_UNITS = ("sequences", "frames")
@@ -36,8 +38,19 @@ def rejection_table(counters: dict, examples: dict | None = None) -> str:
     width = max(len(k) for k, _ in rows)
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
     lines += rotation_lines(counters)
+    lines += assumption_lines(counters)
     lines += skip_lines(counters, examples or {}, SKIPPED_UNITS)
     return "\n".join(lines)
+
+
+def assumption_lines(counters: dict) -> list[str]:
+    """What the readers assumed about the input (the ``assumed: <line>`` counters), each with
+    the number of sequences that assumed it."""
+    found = sorted((key[len(COUNTER):], count) for key, count in counters.items() if key.startswith(COUNTER))
+    if not found:
+        return []
+    return ["assumed (what the input does not say; each line names the option that says otherwise):"] + [
+        f"  {line} [{count} sequence{'' if count == 1 else 's'}]" for line, count in found]
 
 
 def rotation_lines(counters: dict) -> list[str]:

@@ -38,7 +38,8 @@ class Frame:
 
     ``R``, ``t``: world-to-camera (``X_cam = R X_world + t``), float64; None where unknown.
     ``problem``: None for a usable frame, else ``(reason, message naming the file)``.
-    ``timestamp``: seconds (the pose check's angular speeds are per second).
+    ``timestamp``: seconds (the pose check's angular speeds are per second); NaN where the
+    recording gives no time (docs/conventions.md: no reader invents a frame rate).
     """
 
     name: str
@@ -62,6 +63,8 @@ class Sequence:
 
     ``load(frame) -> (image HxWx3 uint8, depth HxW float32 metres, 0 = unknown)`` decodes one
     frame (undistorting where the source needs it); it raises :class:`FrameError`.
+    ``assumptions``: what the reader took about this input where its layout does not say
+    (:mod:`demon_data.sources.assumptions`), one line each.
     """
 
     source: str
@@ -70,6 +73,7 @@ class Sequence:
     size: tuple[int, int]
     frames: list[Frame]
     load: Callable[[Frame], tuple[np.ndarray, np.ndarray]]
+    assumptions: tuple[str, ...] = ()
 
     @property
     def usable(self) -> list[int]:
@@ -121,6 +125,12 @@ def posed_frame(frame: Frame, R: np.ndarray, t: np.ndarray, where: str) -> Frame
     if problem:
         frame.problem = (problem, f"{where}: {problem}")
     return frame
+
+
+def check_frame_rate(rate: float | None) -> None:
+    """Raise :class:`SequenceError` unless a given ``--frame-rate`` is a positive number."""
+    if rate is not None and not (np.isfinite(rate) and rate > 0):
+        raise SequenceError("bad frame rate", f"--frame-rate {rate}: frames per second must be a number above 0")
 
 
 def read_pose_file(path: str) -> np.ndarray:

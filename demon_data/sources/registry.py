@@ -122,7 +122,9 @@ filter-sun3d). K comes from camera-intrinsics.txt in the sequence or scene folde
 cameras are not registered: the depth camera's K and poses are used for both, so colour
 lies a few pixels off its depth (--depth-suffix reads registered depth where you have it;
 --color-intrinsics and --color-offset reproject depth into a colour camera you calibrated).
-Lost tracking (infinite poses) and missing or broken pose files are skipped and counted.""",
+Lost tracking (infinite poses) and missing or broken pose files are skipped and counted.
+The layout has no frame times: give --frame-rate where you know it, else the pose check's
+angular-speed and shutter-skew rules are not applied (the summary says so).""",
     list_sequences=sevenscenes.list_sequences,
     read_sequence=sevenscenes.read_sequence,
     options=sevenscenes.SevenScenesOptions,

@@ -13,7 +13,8 @@ another K and size), so each colour image is resampled into the depth camera (ar
 averaging, then the exact affine map between the two K): image and depth of a frame share
 the depth camera's K and 640 x 480 pixels, as DeMoN's successors train on ScanNet.
 Intrinsics files use OpenCV's integer pixel centres (+0.5 px to ours). Frames whose pose
-is not finite (lost tracking) are skipped and counted as ``lost tracking``.
+is not finite (lost tracking) are skipped and counted as ``lost tracking``. Frame times are the
+frame numbers at ScanNet's 30 Hz (``frame_rate`` for other recordings in this layout).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from demon_data.sources.assumptions import depth_unit, frame_rate, pixel_centres, pose_direction
 from demon_data.sources.frames import (
     Frame,
     FrameError,
@@ -36,9 +38,12 @@ from demon_data.sources.frames import (
     read_pose_file,
     world_to_camera,
 )
+from demon_data.sources.options import reader_option
 
 DEPTH_UNIT = 1000.0  # depth PNG values per metre
-FRAME_RATE = 30.0  # frames per second of ScanNet's colour stream: frame n is stamped n / FRAME_RATE seconds
+#: Frames per second of ScanNet's streams. SensReader names an exported frame by its number in the
+#: recorded stream (every one, or every k-th with --frame_skip), so frame n is at n / FRAME_RATE s.
+FRAME_RATE = 30.0
 
 
 def read_intrinsics(path: str) -> np.ndarray:
@@ -67,11 +72,22 @@ def frame_numbers(color_dir: str) -> list[int]:
 
 @dataclass(frozen=True)
 class ScanNetOptions:
-    """ScanNet's exported layout needs no reader options."""
+    frame_rate: float = reader_option(FRAME_RATE, "frames per second of the recorded stream: frame N is at N / RATE "
+                                      "s (ScanNet's streams: 30)", "RATE", above=0)
 
 
-def read_sequence(root: str, name: str) -> Sequence:
-    """Read one exported ScanNet scene ``{root}/{name}``; raises :class:`SequenceError`."""
+#: What the reader takes about every exported scene (its layout's definitions).
+LAYOUT_ASSUMPTIONS = (
+    depth_unit(DEPTH_UNIT, "ScanNet's millimetres", None),
+    pose_direction("camera-to-world", "ScanNet layout"),
+    pixel_centres("integer (OpenCV)", "ScanNet's intrinsic_*.txt"),
+)
+
+
+def read_sequence(root: str, name: str, **options) -> Sequence:
+    """Read one exported ScanNet scene ``{root}/{name}``; raises :class:`SequenceError`.
+    ``options``: fields of :class:`ScanNetOptions`."""
+    options = ScanNetOptions(**options)
     scene_dir = os.path.join(root, name)
     color_dir = os.path.join(scene_dir, "color")
     if not os.path.isdir(color_dir):
@@ -91,12 +107,14 @@ def read_sequence(root: str, name: str) -> Sequence:
         pose_path = os.path.join(scene_dir, "pose", f"{n}.txt")
         R, t = world_to_camera(read_pose_file(pose_path)[None])
         frame = posed_frame(Frame(str(n), os.path.join(color_dir, f"{n}.jpg"),
-                                  os.path.join(scene_dir, "depth", f"{n}.png"), n / FRAME_RATE), R[0], t[0],
+                                  os.path.join(scene_dir, "depth", f"{n}.png"), n / options.frame_rate), R[0], t[0],
                             pose_path)
         if not os.path.isfile(pose_path):
             frame.problem = ("no pose", f"{pose_path}: missing")
         frames.append(frame)
-    return Sequence("scannet", name, K_depth, size, frames, load=_Loader(size, K_color, K_depth))
+    times = [frame_rate(options.frame_rate, "ScanNet's 30 Hz streams")] if options.frame_rate == FRAME_RATE else []
+    return Sequence("scannet", name, K_depth, size, frames, load=_Loader(size, K_color, K_depth),
+                    assumptions=LAYOUT_ASSUMPTIONS + tuple(times))
 
 
 class _Loader:

@@ -11,6 +11,12 @@ Intrinsics: the file when present (OpenCV's integer pixel centres: +0.5 px to ou
 7-Scenes' published depth-camera values, focal 585 px and principal point (320, 240), the
 centre of a 640 x 480 image (taken as the image centre in our convention).
 
+Frame times: the layout has none. 7-Scenes was recorded at 30 Hz, but 3DMatch and other
+recordings in this layout (headsets, subsampled scans) were not, so no rate is taken for
+granted: without ``frame_rate`` the frames have no times and the pose check's angular-speed
+and shutter-skew rules are not applied; with it, frame ``frame-NNNNNN`` is at N / rate s.
+What the reader assumed (depth unit, pose direction, K, times) is listed with the sequence.
+
 Registration: 7-Scenes' colour and depth cameras are **not registered** (its authors publish
 no calibration between them). The poses are the depth camera's (KinectFusion tracked the
 depth maps), and the reader uses the depth camera for both images: K above, depth as
@@ -33,11 +39,19 @@ import cv2
 import numpy as np
 
 from demon_data.errors import InputError
+from demon_data.sources.assumptions import (
+    NO_FRAME_TIMES,
+    assumed,
+    depth_unit,
+    pixel_centres,
+    pose_direction,
+)
 from demon_data.sources.frames import (
     Frame,
     Sequence,
     SequenceError,
     check_depth,
+    check_frame_rate,
     check_image,
     folders_two_levels_down,
     posed_frame,
@@ -51,9 +65,14 @@ from demon_data.sources.options import reader_option
 DEFAULT_FOCAL = 585.0
 DEFAULT_CENTRE = (320.0, 240.0)
 INVALID_DEPTH = 65535
-FRAME_RATE = 30.0  # frames per second of the Kinect recordings: frame k is stamped k / FRAME_RATE seconds
+DEPTH_UNIT = 1000.0  # depth PNG values per metre: millimetres
 INTRINSICS_FILE = "camera-intrinsics.txt"
 FRAME = re.compile(r"^frame-(\d+)\.color\.(png|jpg)$")
+
+
+def frame_number(stem: str) -> int:
+    """``frame-000042`` -> 42."""
+    return int(stem[len("frame-"):])
 
 
 def frame_ids(seq_dir: str) -> list[tuple[str, str]]:
@@ -66,19 +85,40 @@ def frame_ids(seq_dir: str) -> list[tuple[str, str]]:
     return [(stem, name) for _, stem, name in sorted(found)]
 
 
-def read_intrinsics(seq_dir: str) -> np.ndarray:
-    """K in this project's pixel-centre convention (see the module docstring)."""
+def intrinsics_file(seq_dir: str) -> str | None:
+    """The ``camera-intrinsics.txt`` of a sequence, in its folder or its scene's; None where neither has one."""
     for folder in (seq_dir, os.path.dirname(seq_dir.rstrip("/"))):
         path = os.path.join(folder, INTRINSICS_FILE)
         if os.path.isfile(path):
-            try:
-                K = np.loadtxt(path, dtype=np.float64).reshape(3, 3).copy()
-            except (OSError, ValueError) as error:
-                raise SequenceError("intrinsics unreadable", f"{path}: not a 3x3 matrix ({error})")
-            K[0, 2] += 0.5
-            K[1, 2] += 0.5
-            return K
-    return default_intrinsics()
+            return path
+    return None
+
+
+def read_intrinsics(seq_dir: str) -> np.ndarray:
+    """K in this project's pixel-centre convention (see the module docstring)."""
+    path = intrinsics_file(seq_dir)
+    if path is None:
+        return default_intrinsics()
+    try:
+        K = np.loadtxt(path, dtype=np.float64).reshape(3, 3).copy()
+    except (OSError, ValueError) as error:
+        raise SequenceError("intrinsics unreadable", f"{path}: not a 3x3 matrix ({error})")
+    K[0, 2] += 0.5
+    K[1, 2] += 0.5
+    return K
+
+
+def layout_assumptions(seq_dir: str, options: "SevenScenesOptions") -> tuple[str, ...]:
+    """What the reader takes about a sequence that its files do not say."""
+    if intrinsics_file(seq_dir) is None:
+        camera = assumed("K", f"7-Scenes' depth camera, focal {DEFAULT_FOCAL:g} px, centre {DEFAULT_CENTRE}",
+                         f"no {INTRINSICS_FILE}; one in the sequence or scene folder says otherwise")
+    else:
+        camera = pixel_centres("integer (OpenCV)", f"{INTRINSICS_FILE}, as 3DMatch writes it")
+    lines = [camera, pose_direction("camera-to-world", "7-Scenes layout; filter-frames reads other directions")]
+    if options.depth_scale == DEPTH_UNIT:
+        lines.append(depth_unit(DEPTH_UNIT, "7-Scenes' millimetres"))
+    return tuple(lines + ([NO_FRAME_TIMES] if options.frame_rate is None else []))
 
 
 def default_intrinsics() -> np.ndarray:
@@ -142,6 +182,11 @@ class SevenScenesOptions:
     color_offset: str | None = reader_option(None, "with --color-intrinsics: the colour camera's centre in the depth "
                                              "camera's frame, metres (cameras taken as parallel; default 0,0,0)",
                                              "X,Y,Z")
+    depth_scale: float = reader_option(DEPTH_UNIT, "depth PNG units per metre", above=0)
+    frame_rate: float | None = reader_option(None, "frames per second at which the sequence was recorded: frame "
+                                             "frame-NNNNNN is at N / RATE s (default unknown: the layout has no "
+                                             "times, so the angular-speed and shutter-skew rules are not applied)",
+                                             "RATE")
 
 
 def read_sequence(root: str, name: str, **options) -> Sequence:
@@ -154,6 +199,7 @@ def read_sequence(root: str, name: str, **options) -> Sequence:
     frames carry the colour camera's K and poses.
     """
     options = SevenScenesOptions(**options)
+    check_frame_rate(options.frame_rate)
     registration = colour_camera(options.color_intrinsics, options.color_offset)
     seq_dir = os.path.join(root, name)
     if not os.path.isdir(seq_dir):
@@ -170,30 +216,34 @@ def read_sequence(root: str, name: str, **options) -> Sequence:
     for index, (stem, colour) in enumerate(ids):
         pose_path = os.path.join(seq_dir, f"{stem}.pose.txt")
         R, t = world_to_camera(read_pose_file(pose_path)[None])
+        time = np.nan if options.frame_rate is None else frame_number(stem) / options.frame_rate
         frame = posed_frame(Frame(stem, os.path.join(seq_dir, colour),
-                                  os.path.join(seq_dir, f"{stem}.{options.depth_suffix}.png"), index / FRAME_RATE),
+                                  os.path.join(seq_dir, f"{stem}.{options.depth_suffix}.png"), time),
                             R[0], t[0], pose_path)
         if not os.path.isfile(pose_path):
             frame.problem = ("no pose", f"{pose_path}: missing")
         elif registration is not None and frame.usable:
             frame.t = frame.t - registration[1]  # X_colour = X_depth - centre
         frames.append(frame)
+    stated = layout_assumptions(seq_dir, options)
     if registration is None:
-        return Sequence("7scenes", name, K, size, frames, load=_Loader(size))
-    return Sequence("7scenes", name, registration[0], size, frames, load=_Loader(size, (K, *registration)))
+        return Sequence("7scenes", name, K, size, frames, load=_Loader(size, options.depth_scale), assumptions=stated)
+    return Sequence("7scenes", name, registration[0], size, frames,
+                    load=_Loader(size, options.depth_scale, (K, *registration)), assumptions=stated)
 
 
 class _Loader:
-    """Picklable frame decoder: colour to RGB, millimetre depth PNG to metres (registered to the
-    colour camera when ``registration = (K_depth, K_colour, colour centre)`` is given)."""
+    """Picklable frame decoder: colour to RGB, depth PNG (``depth_scale`` per metre) to metres
+    (registered to the colour camera when ``registration = (K_depth, K_colour, colour centre)``
+    is given)."""
 
-    def __init__(self, size, registration=None):
-        self.size, self.registration = size, registration
+    def __init__(self, size, depth_scale=DEPTH_UNIT, registration=None):
+        self.size, self.depth_scale, self.registration = size, depth_scale, registration
 
     def __call__(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         bgr = check_image(cv2.imread(frame.image_path, cv2.IMREAD_COLOR), self.size, frame.image_path)
         raw = check_depth(read_depth_png(frame.depth_path), self.size, frame.depth_path)
-        depth = np.where(raw == INVALID_DEPTH, 0, raw).astype(np.float32) / np.float32(1000.0)
+        depth = np.where(raw == INVALID_DEPTH, 0, raw).astype(np.float32) / np.float32(self.depth_scale)
         if self.registration is not None:
             depth = register_depth(depth, *self.registration, self.size)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth
@@ -225,7 +275,7 @@ def write_sequence(root: str, name: str, images: list[np.ndarray], depths: list[
     for i, (image, depth) in enumerate(zip(images, depths)):
         stem = os.path.join(seq_dir, f"frame-{i:06d}")
         cv2.imwrite(f"{stem}.color.{colour_ext}", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-        mm = np.round(np.nan_to_num(depth, nan=0.0, posinf=0.0) * 1000.0)
+        mm = np.round(np.nan_to_num(depth, nan=0.0, posinf=0.0) * DEPTH_UNIT)
         mm = np.where((mm > 0) & (mm < INVALID_DEPTH), mm, INVALID_DEPTH).astype(np.uint16)
         cv2.imwrite(f"{stem}.depth.png", mm)
         np.savetxt(f"{stem}.pose.txt", np.vstack([poses[i], [0, 0, 0, 1]]), fmt="%.8e")

@@ -35,9 +35,16 @@ from demon_data.sources.frames import (
     read_depth_png,
     world_to_camera,
 )
+from demon_data.sources.assumptions import depth_unit, pixel_centres, pose_direction
 from demon_data.sources.options import reader_option
 
 DEPTH_DIRS = ("depthTSDF", "depth")
+#: What the reader takes about every sequence (its layout's definitions; frame times are the file names').
+LAYOUT_ASSUMPTIONS = (
+    depth_unit(1000, "SUN3D's millimetres, rotated by 3 bits", None),
+    pose_direction("camera-to-world", "SUN3D's extrinsics"),
+    pixel_centres("one-based (MATLAB)", "SUN3D's intrinsics.txt"),
+)
 TIMESTAMP_UNIT = 1e-6  # seconds per timestamp tick in SUN3D file names
 #: Quality 100 without chroma subsampling, so that synthetic videos stay photo-consistent.
 JPEG_OPTIONS = [cv2.IMWRITE_JPEG_QUALITY, 100, cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
@@ -153,7 +160,7 @@ def read_sequence(root: str, name: str, **options) -> Sequence:
     return Sequence("sun3d", name, K, size,
                     _frames(image_dir, depth_folder, images, depths, image_times, depth_times,
                             nearest, cam_to_world, extrinsics_path, options.max_depth_dt),
-                    load=_Loader(size))
+                    load=_Loader(size), assumptions=LAYOUT_ASSUMPTIONS)
 
 
 def _frames(image_dir, depth_folder, images, depths, image_times, depth_times, nearest,

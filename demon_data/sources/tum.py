@@ -46,6 +46,7 @@ from demon_data.sources.frames import (
     read_depth_png,
     world_to_camera,
 )
+from demon_data.sources.assumptions import assumed, depth_unit, pixel_centres, pose_direction
 from demon_data.sources.options import reader_option
 from demon_data.sources.undistortion import undistort, undistortion_maps
 
@@ -229,7 +230,15 @@ def read_sequence(root: str, name: str, camera: str | None = None, **options) ->
                             f"depth map within {max_depth_dt} s and a pose (ground truth within "
                             f"{max_pose_dt} s, or around it less than {max_pose_gap} s apart)")
     return Sequence("tum", short_name(name), to_pixel_centres(K_cv), size, frames,
-                    load=_Loader(size, maps, options.depth_scale))
+                    load=_Loader(size, maps, options.depth_scale), assumptions=assumptions(camera, options))
+
+
+def assumptions(camera: str, options: TUMOptions) -> tuple[str, ...]:
+    """What the reader takes about a sequence that its files do not say."""
+    lines = [assumed("K", f"the {camera} calibration", "the folder's name"),
+             pixel_centres("integer (OpenCV)", "the calibrations ORB-SLAM2 lists"),
+             pose_direction("camera-to-world", "TUM's groundtruth.txt")]
+    return tuple(lines + ([depth_unit(DEPTH_SCALE, "TUM's depth PNGs")] if options.depth_scale == DEPTH_SCALE else []))
 
 
 class _Loader:

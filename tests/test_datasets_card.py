@@ -9,15 +9,15 @@ import pytest
 from conftest import run_cli
 from demon_data.shards.reader import iter_pair_samples
 from demon_data.shards.writer import sha256_of
-from demon_data.sources.licences import WRITER_MODULES, writer_licence
 from demon_data.sources.registry import video_sources
+from demon_data.writers import VIDEO_FILTER, all_writers, writer_licence
 from faults import SMALL
 from test_faults_determinism import WRITERS, inputs  # noqa: F401  (fixture)
 from test_nyu_select import nyu_files  # noqa: F401  (fixture)
 
 
 def test_every_writer_and_video_source_names_its_licence_and_citation():
-    jobs = [{"unit": unit} for unit in WRITER_MODULES]
+    jobs = [{"unit": writer.id} for writer in all_writers() if writer.id != VIDEO_FILTER]
     jobs += [{"unit": "video-filter", "params": {"source": source.name}} for source in video_sources()]
     for job in jobs:
         licence = writer_licence(job)

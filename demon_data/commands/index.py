@@ -29,10 +29,11 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..errors import InputError
-    from ..pairindex.lines import GENERATED, index_line
+    from ..pairindex.lines import index_line
     from ..shards.atomic import atomic_file
     from ..inspection.card import read_set
     from ..shards.reader import raw_dataset, set_folder
+    from ..writers import RERUN, rebuilt
     from .common import plural
 
     manifest = read_set(args.shards)
@@ -53,7 +54,7 @@ def run(args) -> int:
                 bar.update(1)
     print(f"wrote {args.out}: {plural(sum(writers.values()), 'sample')} of {args.shards}")
     for writer, count in writers.items():
-        if writer != "video-filter" and writer not in GENERATED:
+        if rebuilt(writer) == RERUN:
             print(f"  {plural(count, 'sample')} by {writer}: 'rebuild' names them; rerun {writer} on your copy of "
                   "its input files")
     return 0

@@ -5,27 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-#: Table 1 of the paper's supplementary: rotation and triangulation angle (mean, sd), degrees.
-PAPER_TABLE1 = {
-    "sun3d": ((10.6, 7.5), (5.2, 4.6)),
-    "rgbd": ((10.4, 8.3), (6.8, 4.5)),
-    "scenes11": ((3.3, 2.1), (5.3, 4.4)),
-    "mvs": ((34.3, 24.7), (28.9, 17.5)),
-    "blendswap": ((23.1, 17.1), (20.1, 13.6)),
-}
-#: Our source names where the paper (and DeMoN's h5 files) name the dataset otherwise.
-PAPER_NAMES = {"tum": "rgbd", "colmap": "mvs"}
+from ..paper import table1_row
+
 #: The statistics printed per source view of N-view samples.
 PER_VIEW_COLUMNS = ("rotation_deg", "triangulation_deg", "baseline", "visible_fraction")
-
-
-def paper_row(source: str) -> str | None:
-    """The paper's Table 1 line for the samples of ``source``, or None where it has none."""
-    name = PAPER_NAMES.get(source, source)
-    if name not in PAPER_TABLE1:
-        return None
-    (rotation, rotation_sd), (angle, angle_sd) = PAPER_TABLE1[name]
-    return f"paper, {name}: rotation {rotation} (sd {rotation_sd}) deg, triangulation angle {angle} (sd {angle_sd}) deg"
 
 
 def register(subparsers):
@@ -80,5 +63,5 @@ def _print(result, sources):
             count = max((values["count"] for values in summary.values()), default=0)
             print(f"{number:<6}{count:>7}" + "".join(
                 f"{summary[name]['mean']:>19.3f}" if name in summary else f"{'-':>19}" for name in PER_VIEW_COLUMNS))
-    for row in filter(None, map(paper_row, sources)):
+    for row in filter(None, map(table1_row, sources)):
         print(row)

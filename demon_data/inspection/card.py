@@ -14,7 +14,9 @@ from pathlib import Path
 
 from ..shards.contents import manifest_scene_counts
 from ..shards.manifest import MANIFEST, read_manifest
-from ..sources.licences import DERIVED, source_licence, writer_licence
+from ..paper import table1_row
+from ..sources.licences import DERIVED
+from ..writers import source_licence, writer_licence
 from .stats import dataset_statistics
 
 #: The statistics the card shows, with their names there (``stats.json`` names them the same).
@@ -124,8 +126,6 @@ def _scenes(entries: list[dict]) -> list[str]:
 
 
 def _statistics(entries: list[dict]) -> list[str]:
-    from ..commands.stats import paper_row
-
     lines = ["## Statistics (as the paper's Table 1; `demon-data stats`)", "",
              "| set | statistic | mean | sd | min | median | max |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for entry in entries:
@@ -135,7 +135,7 @@ def _statistics(entries: list[dict]) -> list[str]:
                 lines.append(f"| {entry['set']} | {name} | " + " | ".join(
                     f"{values[key]:.3f}" for key in ("mean", "sd", "min", "median", "max")) + " |")
     rows = sorted({row for entry in entries for source in (entry["scenes"] or {})
-                   for row in [paper_row(source)] if row})
+                   for row in [table1_row(source)] if row})
     return lines + ([""] + [f"- {row}" for row in rows] if rows else [])
 
 

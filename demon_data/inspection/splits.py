@@ -25,7 +25,7 @@ from ..sample import IMAGE_EXTENSIONS
 from ..shards.contents import manifest_scene_counts
 from ..shards.reader import manifest_of
 from ..sources.files import SOURCE_FILES
-from ..sources.licences import source_licence
+from ..writers import source_licence
 from ..sources.registry import video_sources
 
 

@@ -28,12 +28,7 @@ import numpy as np
 
 from ..shards.reader import decode_record
 from ..sources.files import SOURCE_FILES
-
-#: Writers whose samples a unit re-made from the stored options reproduces (``rebuild``).
-GENERATED = ("synth", "scenes11", "blendswap")
-#: The key of ``generator`` that names a generated sample's unit, by writer.
-UNIT_FIELD = {"synth": "unit", "scenes11": "scene_unit", "blendswap": "unit"}
-
+from ..writers import FROM_OPTIONS, FROM_SOURCES, find_writer, rebuilt
 
 def content_sha256(decoded: dict) -> str:
     """The sha256 of a decoded record's content: every array member (images, depth, normals)
@@ -98,7 +93,8 @@ def rooted_params(params: dict, root: str | None, where: str) -> dict:
 
 def _unit_of(writer: str, meta: dict, shard: dict, job: dict) -> int:
     """The work unit a sample came from: its generator's record, else the shard's only unit."""
-    field = UNIT_FIELD.get(writer)
+    registered = find_writer(writer)
+    field = registered.unit_field if registered else None
     if field and field in meta.get("generator", {}):
         return int(meta["generator"][field])
     start, stop = shard["units"]
@@ -119,7 +115,8 @@ def index_line(record: dict, shard: dict, manifest: dict) -> dict:
             "name": job["name"], "split": job["split"], "writer": writer, "codec": manifest.get("codec"),
             "content_sha256": content_sha256(decoded)}
     params = job["params"]
-    if writer == "video-filter":
+    how = rebuilt(writer)
+    if how == FROM_SOURCES:
         unit = _unit_of(writer, meta, shard, job)
         line.update(sequence=params["sequences"][unit], reader=params["reader"], settings=params["settings"],
                     size=params["size"], seed=params["seed"], scores=meta.get("scores", {}),
@@ -128,7 +125,7 @@ def index_line(record: dict, shard: dict, manifest: dict) -> dict:
             line["view_scores"] = [view.get("scores", {}) for view in meta["views"][1:]]
         if params.get("depth_all"):
             line["depth_all"] = True
-    elif writer in GENERATED:
+    elif how == FROM_OPTIONS:
         line.update(command=portable(manifest.get("command", [])), params=portable_params(params),
                     unit=_unit_of(writer, meta, shard, job))
     return line

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import collections
 import functools
-import importlib
 import json
 import os
 
@@ -22,11 +21,9 @@ from ..errors import InputError, Skip, count_skip
 from ..executors import Job, UnitResult
 from ..shards.reader import decode_member
 from ..sources.files import file_sha256
-from .lines import GENERATED, content_sha256, rooted_params
+from ..writers import FROM_OPTIONS, FROM_SOURCES, find_writer, rebuilt
+from .lines import content_sha256, rooted_params
 
-#: The unit function of each generated writer, ``module:function``.
-GENERATED_UNITS = {"synth": "demon_data.jobs.synth:synth_unit", "scenes11": "demon_data.jobs.scenes11:scenes11_unit",
-                   "blendswap": "demon_data.jobs.blendswap:blendswap_unit"}
 #: What a rebuild skips and counts (``samples skipped: <reason>``; a re-rendered Blendswap
 #: block whose scene changed: ``blocks skipped: <reason>``).
 SKIPPED_UNITS = ("samples", "blocks")
@@ -58,9 +55,10 @@ def read_index(path: str) -> list[dict]:
 
 def group_of(line: dict) -> str:
     """The work unit a line belongs to, as canonical JSON (equal for lines of one unit)."""
-    if line["writer"] == "video-filter":
+    how = rebuilt(line["writer"])
+    if how == FROM_SOURCES:
         fields = ("source", "sequence", "reader", "settings", "size", "split", "seed", "codec")
-    elif line["writer"] in GENERATED:
+    elif how == FROM_OPTIONS:
         fields = ("writer", "params", "unit")
     else:
         fields = ("writer",)
@@ -100,9 +98,10 @@ def rebuild_unit(params: dict, unit: int) -> UnitResult:
     lines = by_group[name]
     result = UnitResult(counters=collections.Counter({"index lines": len(lines)}))
     writer = lines[0]["writer"]
-    if writer == "video-filter":
+    how = rebuilt(writer)
+    if how == FROM_SOURCES:
         made = _video_samples(params, lines, result)
-    elif writer in GENERATED:
+    elif how == FROM_OPTIONS:
         made = _generated_samples(params, lines, result)
     else:
         for line in lines:
@@ -197,8 +196,7 @@ def _video_sample(sequence, indices: list[int], line: dict, decoded, params: dic
 
 
 def _generated_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[str, dict]:
-    module, function = GENERATED_UNITS[lines[0]["writer"]].split(":")
-    unit_fn = getattr(importlib.import_module(module), function)
+    unit_fn = find_writer(lines[0]["writer"]).unit_fn()
     try:
         options = rooted_params(lines[0]["params"], params["root"], params["index"])
     except ValueError as error:

@@ -13,6 +13,7 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import EXAMPLES_KEPT, InputError
+from ..writers import unit_id_of_legacy
 from .atomic import atomic_file, remove_temporaries
 
 MANIFEST = "manifest.json"
@@ -63,30 +64,19 @@ def read_manifest(path: Path) -> dict:
     return manifest
 
 
-#: The unit functions' import paths in manifests written before stable unit ids, and their ids.
-LEGACY_UNIT_IDS = {
-    "render.worker.scenes11_unit": "scenes11",
-    "render.blendswap.blendswap_unit": "blendswap",
-    "demon_data.pairs.video_job.filter_unit": "video-filter",
-    "demon_data.commands.filter_colmap.colmap_unit": "colmap",
-    "demon_data.commands.select_nyu.select_unit": "nyu",
-    "demon_data.commands.import_h5.import_unit": "h5-import",
-    "demon_data.synth.pairs.synth_unit": "synth",
-}
-
-
 def job_signature(manifest: dict) -> dict:
     """The part of a manifest that must agree for two runs to share an output directory.
 
     Manifests written before work units had stable ids name the unit by its function's
-    import path (``unit_fn``); that becomes the id it stood for, so they still resume.
+    import path (``unit_fn``); that becomes the id it stood for (the writer registry keeps
+    each writer's old paths), so they still resume.
     """
     job = manifest["job"]
     if "unit_fn" not in job:
         return job
     job = dict(job)
     path = job.pop("unit_fn")
-    job["unit"] = LEGACY_UNIT_IDS.get(path, path)
+    job["unit"] = unit_id_of_legacy(path)
     return job
 
 

@@ -1,6 +1,6 @@
 """Under which terms each source's data may be used, and how to cite it: one :class:`Licence`
 per dataset, a field of each video source's registration (:mod:`.registry`) and of each
-writer's job module (``LICENCE`` in :mod:`demon_data.jobs`), read by ``demon-data card``.
+writer's (:mod:`demon_data.writers`), read by ``demon-data card``.
 
 A sample made from a dataset (filtered, resampled, re-rendered) is a derivative of it: it
 takes the licence of its inputs, and a shared set must keep their terms and citations. Where
@@ -75,34 +75,3 @@ BLENDSWAP = Licence(
     "renders of your .blend scenes (demon-data render-blendswap)", "the licence of each .blend scene rendered "
     "(Blendswap scenes carry their own Creative Commons licence each: keep it and credit its author)",
     "https://www.blendswap.com/", "the authors of the .blend scenes")
-
-
-#: The job module of each writer, by its unit's stable id (``manifest['job']['unit']``).
-WRITER_MODULES = {
-    "synth": "demon_data.jobs.synth", "scenes11": "demon_data.jobs.scenes11", "blendswap": "demon_data.jobs.blendswap",
-    "nyu": "demon_data.jobs.nyu", "h5-import": "demon_data.jobs.h5_import", "colmap": "demon_data.jobs.colmap",
-}
-
-
-def writer_licence(job: dict) -> Licence | None:
-    """The licence of what a job (a manifest's ``job``) made its samples from: the video
-    source's registration for the filters, else the ``LICENCE`` of the writer's job module."""
-    import importlib
-
-    from .registry import get_source
-
-    if job.get("unit") == "video-filter":
-        return get_source(job["params"]["source"]).licence
-    module = WRITER_MODULES.get(job.get("unit"))
-    return None if module is None else importlib.import_module(module).LICENCE
-
-
-def source_licence(source: str) -> Licence | None:
-    """The licence of a sample's ``source``: a registered video source's, or that of the
-    writer of the same name (synth, scenes11, blendswap, nyu); None where unknown."""
-    from .registry import video_sources
-
-    for registered in video_sources():
-        if registered.name == source:
-            return registered.licence
-    return writer_licence({"unit": source}) if source in WRITER_MODULES else None

@@ -93,6 +93,18 @@ class Overrides:
 
 
 @dataclass(frozen=True)
+class Framing:
+    """Views must share ``min_shared`` of their pixels with what one of the scene's ``cameras``
+    (names in the .blend, the active one first) sees (:mod:`demon_data.blendswap.framing`)."""
+
+    cameras: tuple[str, ...]
+    min_shared: float
+
+    def to_json(self) -> dict:
+        return {"cameras": list(self.cameras), "min_shared": round(self.min_shared, 4)}
+
+
+@dataclass(frozen=True)
 class Annotation:
     """Everything ``render-blendswap`` needs to know about one scene besides the scene itself."""
 
@@ -105,6 +117,7 @@ class Annotation:
     overrides: Overrides = field(default_factory=Overrides)
     name: str = ""  # the scene's name in sample keys; defaults to the file's stem
     notes: str = ""
+    framing: Framing | None = None  # None: no criterion from the scene's cameras
 
     @property
     def scene_name(self) -> str:
@@ -121,6 +134,8 @@ class Annotation:
             "exclusion_volumes": [box.to_json() for box in self.exclusion_volumes],
             "overrides": self.overrides.to_json(),
         }
+        if self.framing is not None:
+            result["framing"] = self.framing.to_json()
         if self.notes:
             result["notes"] = self.notes
         return result
@@ -235,9 +250,22 @@ class _Parser:
                     self.fail(where, f"must be >= 0, not {item!r}")
         return Overrides(**result)
 
+    def framing(self, value) -> Framing | None:
+        if value is None:
+            return None
+        self.mapping(value, "framing", ("cameras", "min_shared"))
+        cameras = value["cameras"]
+        if not isinstance(cameras, list) or not cameras:
+            self.fail("framing.cameras", f"must be a list of one or more camera names, not {cameras!r}")
+        names = tuple(self.string(name, f"framing.cameras[{i}]") for i, name in enumerate(cameras))
+        shared = self.number(value["min_shared"], "framing.min_shared")
+        if not 0 <= shared <= 1:
+            self.fail("framing.min_shared", f"must be between 0 and 1, not {shared!r}")
+        return Framing(names, shared)
+
     def annotation(self, data) -> Annotation:
         self.mapping(data, "(top level)", ("format", "version", "scene", "camera_volumes", "look_at_volumes"),
-                     ("name", "exclusion_volumes", "overrides", "notes"))
+                     ("name", "exclusion_volumes", "overrides", "notes", "framing"))
         if data["format"] != FORMAT:
             self.fail("format", f"must be {FORMAT!r}, not {data['format']!r}")
         if data["version"] != VERSION:
@@ -253,6 +281,7 @@ class _Parser:
             overrides=self.overrides(data.get("overrides", {})),
             name=self.string(data.get("name", ""), "name"),
             notes=self.string(data.get("notes", ""), "notes"),
+            framing=self.framing(data.get("framing")),
         )
 
 

@@ -12,15 +12,16 @@ import pkgutil
 import sys
 
 from . import __version__, commands
-from .errors import InputError
+from .errors import InputError, one_line
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
-    """Reports a bad option as one line (``demon-data: error: ...``), like every other error,
-    instead of argparse's usage block; ``--help`` still shows the usage."""
+    """Reports a bad option as one line (``demon-data: error: ...``, a script's own name in
+    place of ``demon-data`` for the bench scripts), like every other error, instead of
+    argparse's usage block; ``--help`` still shows the usage."""
 
     def error(self, message: str):
-        self.exit(2, f"demon-data: error: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"{self.prog.split()[0]}: error: {message} (see '{self.prog} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,14 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     _one_thread_per_process()
     try:
         status = args.func(args)
-    except InputError as error:
-        print(f"demon-data: error: {error}", file=sys.stderr)
-        return 2
-    except OSError as error:
-        # A read or write no command expected to fail (a full disk, a folder it cannot
-        # create): the same one line, naming the file where the error does.
-        where = f"{error.filename}: " if error.filename else ""
-        print(f"demon-data: error: {where}{error.strerror or error}", file=sys.stderr)
+    except (InputError, OSError) as error:
+        print(f"demon-data: error: {one_line(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("demon-data: interrupted; rerun the same command to resume", file=sys.stderr)

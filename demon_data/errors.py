@@ -1,6 +1,9 @@
 """Errors that the command line reports as one line instead of a traceback, and the record of
 the bad input a writer skipped."""
 
+import contextlib
+import sys
+
 
 class InputError(Exception):
     """Bad user input: a missing, unreadable or malformed file, or an invalid option.
@@ -8,6 +11,28 @@ class InputError(Exception):
     The message must name the offending file (and key or field where there is one);
     the CLI prints it on one line and exits with status 2.
     """
+
+
+def one_line(error: "InputError | OSError") -> str:
+    """The line that reports ``error``: an :class:`InputError`'s message, which names the file;
+    for an ``OSError`` no program expected (a full disk, a folder it cannot create), the file
+    it names and why."""
+    if isinstance(error, InputError):
+        return str(error)
+    where = f"{error.filename}: " if error.filename else ""
+    return f"{where}{error.strerror or error}"
+
+
+@contextlib.contextmanager
+def exit_on_bad_input(prog: str):
+    """Bad input in the block (an :class:`InputError` or ``OSError``) ends the program with
+    ``prog: error: <one line>`` and exit status 2, as the commands do, instead of a traceback.
+    For scripts beside the commands (``bench/``)."""
+    try:
+        yield
+    except (InputError, OSError) as error:
+        print(f"{prog}: error: {one_line(error)}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 class Skip(InputError):

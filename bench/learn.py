@@ -33,12 +33,23 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from demon_model import checkpoint, data, evaluate, metrics, train
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import bounded, count
+from demon_data.errors import InputError, exit_on_bad_input
+from demon_model import checkpoint, data, evaluate, metrics, scoring, train
 from demon_model.networks import count_parameters
 from demon_model.stages import inference, set_trainable
 
 SYNTH = {"train": (3200, 1000), "val": (64, 1001), "test": (200, 1002)}
 REAL_ROOTS = [Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / name for name in ("tum", "tum-fast")]
+
+
+def demon_data(*arguments: str) -> None:
+    """Run a ``demon-data`` command; its one-line error, if it fails, becomes this script's."""
+    result = subprocess.run([sys.executable, "-m", "demon_data.cli", *arguments], stderr=subprocess.PIPE, text=True)
+    if result.returncode:
+        last = (result.stderr.strip().splitlines() or [f"exit status {result.returncode}"])[-1]
+        raise InputError(f"demon-data {arguments[0]}: {last.removeprefix('demon-data: error: ')}")
 
 
 def make_synth(out: Path, size: str) -> dict[str, str]:
@@ -47,8 +58,8 @@ def make_synth(out: Path, size: str) -> dict[str, str]:
     for split, (n, seed) in SYNTH.items():
         path = out / split
         if not (path / "manifest.json").exists():
-            subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", str(n), "--seed", str(seed),
-                            "--size", size, "--normals", "--out", str(path), "--quiet"], check=True)
+            demon_data("synth", "--n", str(n), "--seed", str(seed), "--size", size, "--normals", "--out", str(path),
+                       "--quiet")
         paths[split] = str(path)
     return paths
 
@@ -63,10 +74,11 @@ def make_real(out: Path, size: str) -> list[str]:
             continue
         path = out / f"real-{root.name}"
         if not (path / "manifest.json").exists():
+            out.mkdir(parents=True, exist_ok=True)
             split = out / f"real-{root.name}-sequences.txt"
             split.write_text("".join(f"{d.name}\n" for d in sorted(root.iterdir()) if d.is_dir()))
-            subprocess.run([sys.executable, "-m", "demon_data.cli", "filter-rgbd", "--root", str(root), "--split", "test",
-                            "--split-file", str(split), "--size", size, "--out", str(path), "--quiet"], check=True)
+            demon_data("filter-rgbd", "--root", str(root), "--split", "test", "--split-file", str(split), "--size", size,
+                       "--out", str(path), "--quiet")
         manifest = json.loads((path / "manifest.json").read_text())
         if not sum(shard["samples"] for shard in manifest["shards"]):
             print(f"note: the filter keeps no test pairs in {root}: no real test pairs from it", file=sys.stderr)
@@ -179,8 +191,8 @@ def trivial_rows(spec: str, size, limit: int) -> list[dict]:
     """Identity rotation with the test set's mean translation direction, and a constant
     depth at each ground truth's median (an oracle scale), scored like the network."""
     items = []
-    for sample in evaluate.iter_samples(spec, limit):
-        gt = evaluate.ground_truth(data.to_size(sample, size))
+    for sample in scoring.iter_samples(spec, limit):
+        gt = scoring.ground_truth(data.to_size(sample, size))
         if gt["motion_known"]:
             items.append((sample, gt))
     mean_t = np.mean([gt["t"] for _, gt in items], axis=0)
@@ -258,8 +270,8 @@ def table(summaries: dict[str, dict]) -> str:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--minutes", type=float, default=20.0, help="training budget in CPU minutes (default 20)")
+    p = OneLineErrorParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--minutes", type=bounded(float, above=0), default=20.0, help="training budget in CPU minutes (default 20)")
     p.add_argument("--out", default="bench/results/learn", help="output directory")
     p.add_argument("--work", default="out/learn", help="synth shards and the run's checkpoint (default out/learn)")
     p.add_argument("--train", help="training shards (default: synth pairs written to WORK/data)")
@@ -269,19 +281,20 @@ def main() -> None:
                    help="real test shards, repeatable (default: filter-rgbd --split test on each of "
                    f"{', '.join(str(r) for r in REAL_ROOTS)} that exists)")
     p.add_argument("--size", default="128x96")
-    p.add_argument("--width", type=float, default=0.25)
-    p.add_argument("--batch-size", type=int, help="default: the recipe's")
+    p.add_argument("--width", type=bounded(float, above=0), default=0.25)
+    p.add_argument("--batch-size", type=count, help="default: the recipe's")
     p.add_argument("--stage", default="all", help="trainer stage (default all: the recipe's stages in order)")
     p.add_argument("--recipe", default="auto", help="trainer recipe (default auto: chosen from the budget)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (CPU time adds up over threads)")
-    p.add_argument("--evals", type=int, default=10, help="validation points on the curve")
-    p.add_argument("--val-pairs", type=int, default=64)
-    p.add_argument("--test-pairs", type=int, default=200)
+    p.add_argument("--threads", type=count, default=1, help="torch threads (CPU time adds up over threads)")
+    p.add_argument("--evals", type=count, default=10, help="validation points on the curve")
+    p.add_argument("--val-pairs", type=count, default=64)
+    p.add_argument("--test-pairs", type=count, default=200)
     p.add_argument("--evaluate-only", action="store_true",
                    help="skip training: evaluate WORK/run/last.pt and plot OUT/curve.csv of an earlier run")
     p.add_argument("--train-option", action="append", default=[], metavar="ARG",
                    help="extra argument for the trainer, e.g. --train-option=--lr=1e-4; repeatable")
     args = p.parse_args()
+    data.network_size(args.size)
     torch.set_num_threads(args.threads)
     out, work = Path(args.out), Path(args.work)
     out.mkdir(parents=True, exist_ok=True)
@@ -332,4 +345,5 @@ def report(args, out: Path, curve: list[dict], model, config: dict) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

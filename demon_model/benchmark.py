@@ -6,7 +6,7 @@ mean translation direction, a constant depth at each ground truth's median: what
 knowing only the depth scale scores) and ``Base-Oracle`` (``oracle.py``: plane sweep with the
 true motion). Image-based methods run at the network's input size; their maps are scored
 there or, with ``at_gt_resolution``, mapped to the ground truth's stored size and intrinsics
-(``evaluate.to_gt_frame``), where predictions folders are scored too.
+(``scoring.to_gt_frame``), where predictions folders are scored too.
 
 Every row is one (method, sample) with ``{protocol}.{metric}`` columns; summaries average each
 metric over the samples where it is defined (per image, then over images).
@@ -23,9 +23,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from demon_data import geometry
+from demon_data import geometry, paper
 from demon_data.errors import InputError
-from demon_model import baseline, evaluate, oracle, predictions, protocols, published
+from demon_model import baseline, oracle, predictions, protocols, scoring
 
 REFERENCES = ("sift", "constant", "oracle")
 REFERENCE_NAMES = {"sift": "SIFT+5pt", "constant": "constant", "oracle": "Base-Oracle"}
@@ -37,7 +37,7 @@ TABLE_METRICS = {**protocols.METRICS, "robustmvd": ("absrel", "inliers103", "abs
 
 @dataclass
 class Network:
-    """Our checkpoint as a method (``evaluate.predict_arrays``)."""
+    """Our checkpoint as a method (``scoring.predict_arrays``)."""
 
     model: object
     device: torch.device
@@ -64,7 +64,7 @@ def truth(arrays: dict) -> dict:
     """The ground truth the protocols take: depth in the source's unit, true motion, flow."""
     out = {"depth": np.asarray(arrays["depth1"], np.float64), "K": np.asarray(arrays["K"], np.float64),
            "R": arrays["R"], "t": arrays["t"], "flow": None}
-    unit = evaluate.ground_truth(arrays)
+    unit = scoring.ground_truth(arrays)
     if not unit["motion_known"]:
         out["R"] = out["t"] = None
     else:
@@ -74,7 +74,7 @@ def truth(arrays: dict) -> dict:
 
 def mean_translation(spec: str, limit) -> np.ndarray:
     """The mean unit translation direction of a set (the ``constant`` reference's motion)."""
-    directions = [np.asarray(s.t, np.float64) / np.linalg.norm(s.t) for s in evaluate.iter_samples(spec, limit)
+    directions = [np.asarray(s.t, np.float64) / np.linalg.norm(s.t) for s in scoring.iter_samples(spec, limit)
                   if s.t is not None and np.linalg.norm(s.t) > 1e-6]
     if not directions:
         return np.array([0.0, 0.0, 1.0])
@@ -113,7 +113,7 @@ def as_prediction(maps: dict, unit: str, arrays: dict, frame: dict, at_gt: bool)
     """Maps made at the arrays' size, on the scoring frame's pixels, as a Prediction (float32
     depth, 0 where none: exactly what ``--save-predictions`` writes)."""
     if at_gt:
-        maps = evaluate.to_gt_frame(maps, arrays["K"], frame["K"], frame["depth1"].shape[::-1])
+        maps = scoring.to_gt_frame(maps, arrays["K"], frame["K"], frame["depth1"].shape[::-1])
     values = np.nan_to_num(np.asarray(maps["depth"], np.float64), nan=0.0, posinf=0.0).astype(np.float32)
     return predictions.Prediction(values, "depth", unit, maps.get("R"), maps.get("t"), maps.get("flow"))
 
@@ -169,12 +169,12 @@ def score_set(spec: str, settings: Settings, missing: Missing, progress: bool = 
         predictions.write_layout(settings.save_predictions, net.name, "depth", "translation")
     rows = []
     with tqdm(desc=f"evaluate {spec}", unit="pair", disable=not progress) as bar:
-        for batch in evaluate.batches(spec, settings.size, settings.batch_size, settings.limit):
+        for batch in scoring.batches(spec, settings.size, settings.batch_size, settings.limit):
             images = [a for _, a in batch]
-            outputs = (evaluate.predict_arrays(net.model, images, net.device, net.iterations, net.refine)
+            outputs = (scoring.predict_arrays(net.model, images, net.device, net.iterations, net.refine)
                        if net else [None] * len(batch))
             for (sample, arrays), output in zip(batch, outputs):
-                frame = evaluate.native_arrays(sample) if settings.at_gt_resolution else arrays
+                frame = scoring.native_arrays(sample) if settings.at_gt_resolution else arrays
                 gt = truth(frame)
                 base = {"dataset": spec, "key": sample.key, "source": sample.source,
                         "motion_known": gt["t"] is not None}
@@ -248,15 +248,16 @@ def table(rows: list[dict], protocol: str) -> str:
             cells += [_cell(s[m]) if s["pairs"] else "" for m in shown]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     if protocol in ("demon", "demon-visible"):
-        paper = {name: published.rows(group[0]["source"]) for name, group in blocks.items()}
-        for method in dict.fromkeys(m for rows_ in paper.values() for m in rows_):
-            cells = [_cell(paper[name].get(method, {}).get(m)) if paper[name] else "" for name in blocks for m in shown]
+        published = {name: paper.table2_rows(group[0]["source"]) for name, group in blocks.items()}
+        for method in dict.fromkeys(m for rows_ in published.values() for m in rows_):
+            cells = [_cell(published[name].get(method, {}).get(m)) if published[name] else ""
+                     for name in blocks for m in shown]
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
     pairs = ", ".join(f"{name}: {len({r['key'] for r in g})} pairs" for name, g in blocks.items())
     note = (f"{protocol}: pixels: {protocols.PIXELS[protocol]}; alignment: {protocols.ALIGNMENT[protocol]}; "
             f"means {MEAN}; {pairs}.")
-    if protocol in ("demon", "demon-visible") and any(published.rows(g[0]["source"]) for g in blocks.values()):
-        note += f" '(paper)': {published.CITATION}, depth at pixels visible in both views."
+    if protocol in ("demon", "demon-visible") and any(paper.table2_rows(g[0]["source"]) for g in blocks.values()):
+        note += f" '(paper)': {paper.TABLE2_CITATION}, depth at pixels visible in both views."
     return "\n".join([f"### {protocol}", "", *lines, "", note])
 
 

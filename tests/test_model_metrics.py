@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from demon_model import evaluate, protocols
+from demon_model import evaluate, protocols, scoring
 from demon_model import metrics as M
 
 
@@ -119,8 +119,8 @@ def test_without_refinement_the_last_depth_upsampled_is_scored():
     K = np.array([[0.89115971 * w, 0, w / 2], [0, 1.18821287 * h, h / 2], [0, 0, 1]])
     items = [{"image1": rng.integers(0, 256, (h, w, 3), dtype=np.uint8),
               "image2": rng.integers(0, 256, (h, w, 3), dtype=np.uint8), "depth1": np.ones((h, w)), "K": K}]
-    refined = evaluate.predict_arrays(model, items, torch.device("cpu"), iterations=0)
-    plain = evaluate.predict_arrays(model, items, torch.device("cpu"), iterations=0, refine=False)
+    refined = scoring.predict_arrays(model, items, torch.device("cpu"), iterations=0)
+    plain = scoring.predict_arrays(model, items, torch.device("cpu"), iterations=0, refine=False)
 
     image = lambda n: torch.from_numpy(items[0][n][None]).permute(0, 3, 1, 2).float() / 255  # noqa: E731
     x = Inputs(image("image1"), image("image2"), geometry.normalize_intrinsics(torch.tensor(K[None]).float(), w, h))

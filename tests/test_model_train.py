@@ -16,7 +16,7 @@ import torch
 from demon_data.geometry import np as gnp
 from demon_data.shards import reader
 from demon_data import geometry
-from demon_model import baseline, data, evaluate, metrics, runlog
+from demon_model import baseline, data, evaluate, metrics, runlog, scoring
 from demon_model import losses as L
 
 PY = sys.executable
@@ -40,7 +40,7 @@ def _train(shards, out, *extra):
 def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
     sample = next(reader.iter_pair_samples(shards))
     arrays = data.to_size(sample, (128, 96))
-    gt = evaluate.ground_truth(arrays)
+    gt = scoring.ground_truth(arrays)
     perfect = evaluate.score(gt["depth"], gt["R"], gt["t"], gt["flow"], gt)
     assert perfect["l1_inv"] == pytest.approx(0, abs=1e-9) and perfect["sc_inv"] == pytest.approx(0, abs=1e-6)
     assert perfect["a1"] == 1.0 and perfect["epe"] == pytest.approx(0, abs=1e-9)
@@ -53,7 +53,7 @@ def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
 def test_pairs_without_motion_get_sc_inv_only(shards):
     sample = next(reader.iter_pair_samples(shards))
     sample.R, sample.t, sample.motion_known = None, None, False
-    gt = evaluate.ground_truth(data.to_size(sample, (128, 96)))
+    gt = scoring.ground_truth(data.to_size(sample, (128, 96)))
     row = evaluate.score(gt["depth"] * 3.0, None, None, None, gt)
     assert list(row) == ["sc_inv"] and row["sc_inv"] == pytest.approx(0, abs=1e-6)
     assert not data.usable(sample)
@@ -123,9 +123,9 @@ def test_confidence_target_varies_on_real_flow_predictions(shards):
     exp(-10 |w - w_gt|) spreads over most of [0, 1]; the paper's exp(-|w - w_gt|) stays
     near 1, leaving the confidence head little to learn."""
     targets = {1.0: [], 10.0: []}
-    for sample in evaluate.iter_samples(shards, 4):
+    for sample in scoring.iter_samples(shards, 4):
         arrays = data.to_size(sample, (128, 96))
-        gt = evaluate.ground_truth(arrays)
+        gt = scoring.ground_truth(arrays)
         flow = geometry.normalize_flow(torch.from_numpy(baseline.dense_flow(arrays["image1"], arrays["image2"]))[None])
         for scale in targets:
             c = L.confidence_target(flow.float(), torch.from_numpy(gt["flow"])[None].float(), scale)
@@ -145,12 +145,12 @@ def test_evaluation_at_the_ground_truth_resolution_maps_the_prediction(tmp_path)
                     "--workers", "0", "--quiet"], check=True)
     sample = next(reader.iter_pair_samples(str(big)))
     arrays = data.to_size(sample, (128, 96))
-    low = evaluate.ground_truth(arrays)
-    gt = evaluate.ground_truth(evaluate.native_arrays(sample))
+    low = scoring.ground_truth(arrays)
+    gt = scoring.ground_truth(scoring.native_arrays(sample))
     assert gt["depth"].shape == (192, 256)
     for factor, offset, l1_rel, epe in ((1.0, 0.0, 0.0, 0.0), (1.2, 0.01, 0.2, 0.01 * math.sqrt(2))):
         pred = {"depth": low["depth"] * factor, "R": low["R"], "t": low["t"], "flow": low["flow"] + offset}
-        p = evaluate.to_gt_frame(pred, arrays["K"], gt["K"], (256, 192))
+        p = scoring.to_gt_frame(pred, arrays["K"], gt["K"], (256, 192))
         row = evaluate.score(p["depth"], p["R"], p["t"], p["flow"], gt)
         assert row["l1_rel"] == pytest.approx(l1_rel, abs=0.01) and row["epe"] == pytest.approx(epe, abs=1e-3)
         assert row["rot_deg"] == pytest.approx(0, abs=1e-6) and row["tran_deg"] == pytest.approx(0, abs=1e-4)

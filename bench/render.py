@@ -127,7 +127,7 @@ def baseline(scene, pairs, width, height, threads):
     with tempfile.TemporaryDirectory() as directory:
         for pair in pairs:
             state = blender_state.build_scene(scene)
-            blender_render.configure_output(state, width, height)
+            blender_render.assign(state, blender_render.output_fields(width, height))
             state.render.threads_mode = "FIXED"  # same cores as our run, all else default
             state.render.threads = threads
             cameras = [pair.camera1, pair.camera2]

@@ -77,23 +77,27 @@ class BlenderRenderer:
                   persistent: bool = True) -> None:
         """Output, engine and sampling of an opened .blend, then the annotation's light and exposure tweaks.
 
-        With ``keep_scene_settings`` only what reading the views back needs is set; the scene's own
-        sampling, bounces, denoising and colour management stay as its author left them. With
-        ``persistent`` Cycles keeps the synchronised scene (meshes, textures, BVH) between the views:
-        only the camera moves, and a real interior takes longer to synchronise than to render.
+        Every property this sets comes from these settings or from the file as it was opened
+        (:class:`render.blendswap.AsLoaded`), never from what configured ``state`` before (the
+        exposure probes do, at their own settings). With ``keep_scene_settings`` only what reading
+        the views back needs comes from these settings; the scene's own sampling, bounces,
+        denoising and colour management stay as its author left them. With ``persistent`` Cycles
+        keeps the synchronised scene (meshes, textures, BVH) between the views: only the camera
+        moves, and a real interior takes longer to synchronise than to render.
         """
         from . import blender_render
-        from .blendswap import apply_overrides
+        from .blendswap import AsLoaded, apply_overrides
 
-        if keep_scene_settings:
-            blender_render.configure_output(state, width, height, "CYCLES", self.settings.normals)
-        else:
-            blender_render.configure(state, self.settings, width, height)
+        loaded = AsLoaded.of(state)
+        asked = (blender_render.output_fields(width, height, "CYCLES", self.settings.normals) if keep_scene_settings
+                 else blender_render.render_fields(self.settings, width, height))
+        fields = {**loaded.fields, **asked}
         # Camera rays pass glass made invisible (render.glass: both faces of every pane) and the
         # culled back faces of real scenes; a path that runs out of transparent bounces is black.
-        state.cycles.transparent_max_bounces = max(state.cycles.transparent_max_bounces, TRANSPARENT_BOUNCES)
-        state.render.use_persistent_data = persistent
-        apply_overrides(state, overrides)
+        fields["cycles.transparent_max_bounces"] = max(fields["cycles.transparent_max_bounces"], TRANSPARENT_BOUNCES)
+        fields["render.use_persistent_data"] = persistent
+        blender_render.assign(state, fields)
+        apply_overrides(state, overrides, loaded)
 
     def probe_exposure(self, state, cameras, overrides) -> tuple[float, float]:
         """``(stops, median)``: the exposure of the opened ``state`` from probe renders of ``cameras``

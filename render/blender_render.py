@@ -28,63 +28,103 @@ _SENSOR_WIDTH = 36.0
 
 def configure(scene, settings: RenderSettings, width: int, height: int) -> None:
     """Engine, sampling, passes, colour management and EXR output for ``scene``."""
+    assign(scene, render_fields(settings, width, height))
+
+
+def render_fields(settings: RenderSettings, width: int, height: int) -> dict:
+    """Every scene property :func:`configure` sets, ``"owner.name"`` -> value (owners: :func:`assign`)."""
     engine = "CYCLES" if settings.engine == "cycles" else "BLENDER_WORKBENCH"
-    configure_output(scene, width, height, engine, settings.normals)
-    render = scene.render
-    render.threads_mode = "FIXED"
-    render.threads = settings.threads
-    render.use_persistent_data = settings.persistent_data
-    render.film_transparent = False
-    render.filter_size = settings.pixel_filter_width
+    fields = {
+        **output_fields(width, height, engine, settings.normals),
+        "render.threads_mode": "FIXED",
+        "render.threads": settings.threads,
+        "render.use_persistent_data": settings.persistent_data,
+        "render.film_transparent": False,
+        "render.filter_size": settings.pixel_filter_width,
+    }
     if settings.engine == "cycles":
-        cycles = scene.cycles
-        cycles.device = "CPU"
-        cycles.samples = settings.samples
-        cycles.use_adaptive_sampling = settings.adaptive_threshold > 0
-        cycles.adaptive_threshold = settings.adaptive_threshold
-        cycles.adaptive_min_samples = settings.adaptive_min_samples
-        cycles.use_light_tree = settings.light_tree
-        cycles.seed = settings.seed
-        cycles.use_animated_seed = False
-        cycles.use_denoising = settings.denoise
-        cycles.max_bounces = settings.max_bounces
-        cycles.diffuse_bounces = settings.diffuse_bounces
-        cycles.glossy_bounces = settings.glossy_bounces
-        cycles.transmission_bounces = 0
-        cycles.volume_bounces = 0
-        cycles.transparent_max_bounces = 2
-        cycles.caustics_reflective = cycles.caustics_refractive = False
-        cycles.sample_clamp_indirect = settings.clamp_indirect
-    else:
-        shading = scene.display.shading
-        shading.light = "STUDIO"
-        shading.background_type = "WORLD"
-        shading.color_type = "TEXTURE" if settings.workbench_texture_size else "MATERIAL"  # baked: render/bake.py
-        shading.use_world_space_lighting = True  # lighting fixed in the world, not to the view
-        shading.show_shadows = True
-        shading.show_cavity = False
-        shading.show_specular_highlight = False
-        scene.display.render_aa = settings.workbench_aa
+        return {**fields, **{f"cycles.{name}": value for name, value in _cycles_values(settings).items()}}
+    return {
+        **fields,
+        "shading.light": "STUDIO",
+        "shading.background_type": "WORLD",
+        "shading.color_type": "TEXTURE" if settings.workbench_texture_size else "MATERIAL",  # baked: render/bake.py
+        "shading.use_world_space_lighting": True,  # lighting fixed in the world, not to the view
+        "shading.show_shadows": True,
+        "shading.show_cavity": False,
+        "shading.show_specular_highlight": False,
+        "display.render_aa": settings.workbench_aa,
+    }
 
 
-def configure_output(scene, width: int, height: int, engine: str = "CYCLES", normals: bool = False) -> None:
+def _cycles_values(settings: RenderSettings) -> dict:
+    return {
+        "device": "CPU",
+        "samples": settings.samples,
+        "use_adaptive_sampling": settings.adaptive_threshold > 0,
+        "adaptive_threshold": settings.adaptive_threshold,
+        "adaptive_min_samples": settings.adaptive_min_samples,
+        "use_light_tree": settings.light_tree,
+        "seed": settings.seed,
+        "use_animated_seed": False,
+        "use_denoising": settings.denoise,
+        "max_bounces": settings.max_bounces,
+        "diffuse_bounces": settings.diffuse_bounces,
+        "glossy_bounces": settings.glossy_bounces,
+        "transmission_bounces": 0,
+        "volume_bounces": 0,
+        "transparent_max_bounces": 2,
+        "caustics_reflective": False,
+        "caustics_refractive": False,
+        "sample_clamp_indirect": settings.clamp_indirect,
+    }
+
+
+def output_fields(width: int, height: int, engine: str = "CYCLES", normals: bool = False) -> dict:
     """Only what reading the views back needs: engine, size, passes, 32-bit multilayer EXR.
 
-    Everything else keeps Blender's defaults (the benchmark's baseline renders this way).
+    Everything else keeps the scene's own values (``--scene-settings`` renders this way).
     """
-    render = scene.render
-    render.engine = engine
-    render.resolution_x, render.resolution_y, render.resolution_percentage = width, height, 100
-    render.pixel_aspect_x = render.pixel_aspect_y = 1.0
-    layer = scene.view_layers[0]
-    layer.use_pass_combined = True
-    layer.use_pass_z = True
-    layer.use_pass_normal = normals
-    image = render.image_settings
-    image.media_type = "MULTI_LAYER_IMAGE"
-    image.file_format = "OPEN_EXR_MULTILAYER"
-    image.color_depth = "32"
-    image.exr_codec = "NONE"
+    return {
+        "render.engine": engine,
+        "render.resolution_x": width,
+        "render.resolution_y": height,
+        "render.resolution_percentage": 100,
+        "render.pixel_aspect_x": 1.0,
+        "render.pixel_aspect_y": 1.0,
+        "layer.use_pass_combined": True,
+        "layer.use_pass_z": True,
+        "layer.use_pass_normal": normals,
+        "image.media_type": "MULTI_LAYER_IMAGE",  # before the format, which it limits
+        "image.file_format": "OPEN_EXR_MULTILAYER",
+        "image.color_depth": "32",
+        "image.exr_codec": "NONE",
+    }
+
+
+def configured_paths() -> list[str]:
+    """Every property a Cycles :func:`configure` sets, and the film exposure (an annotation's override)."""
+    return [*render_fields(RenderSettings(), 1, 1), "cycles.film_exposure"]
+
+
+def _owners(scene) -> dict:
+    return {"render": scene.render, "image": scene.render.image_settings, "layer": scene.view_layers[0],
+            "cycles": scene.cycles, "display": scene.display, "shading": scene.display.shading}
+
+
+def assign(scene, fields: dict) -> None:
+    """Set ``fields`` (``"owner.name"`` -> value, in order) on ``scene``; the owners are the scene's
+    render and image settings, its first view layer, its Cycles, display and Workbench shading settings."""
+    owners = _owners(scene)
+    for path, value in fields.items():
+        owner, name = path.split(".")
+        setattr(owners[owner], name, value)
+
+
+def read(scene, paths) -> dict:
+    """The values of ``paths`` (as in :func:`assign`) on ``scene``."""
+    owners = _owners(scene)
+    return {path: getattr(owners[path.split(".")[0]], path.split(".")[1]) for path in paths}
 
 
 def set_camera(scene, camera: Camera, settings: RenderSettings) -> bpy.types.Object:

@@ -1,4 +1,4 @@
-"""Blender behind the renderer interface (:mod:`render.renderer`): the entry point of rendering.
+"""Blender behind the renderer interface (:mod:`demon_data.scenes.renderer`): the entry point of rendering.
 
 ``render-scenes11`` builds Blender state from a scene description
 (:meth:`BlenderRenderer.build`); ``render-blendswap`` opens a .blend prepared for Cycles
@@ -20,7 +20,7 @@ from pathlib import Path
 from demon_data.timing import timed
 
 from . import exposure
-from .renderer import RenderedView
+from demon_data.scenes.renderer import RenderedView
 from .settings import RenderSettings
 
 #: Transparent surfaces a camera ray may pass in a .blend scene (panes have two faces each).

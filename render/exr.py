@@ -14,7 +14,7 @@ import numpy as np
 from demon_data.codecs import open_exr
 from demon_data.scenes.description import Camera
 
-from .renderer import RenderedView
+from demon_data.scenes.renderer import RenderedView
 
 #: Z values at or beyond this are the background (Blender writes about 1e10 there).
 SKY_DEPTH = 1e9

@@ -11,11 +11,15 @@ import trimesh
 from demon_data.cli import build_parser
 from demon_data.geometry import np as geometry
 from demon_data.jobs.raycasters import SynthRayCaster, TriangleRayCaster
+from demon_data.jobs.renderers import BACKENDS, renderer_for
 from demon_data.scenes import Camera, Material, MeshObject, SceneDescription
 from demon_data.synth.scene import SynthSceneOptions, sample_scene
-from render.settings import PRESETS
+from render.settings import ENGINES, PRESETS, RenderSettings
 
-RENDER = Path(__file__).resolve().parents[1] / "render"
+ROOT = Path(__file__).resolve().parents[1]
+RENDER = ROOT / "render"
+#: The renderer interface, beside the scene descriptions.
+INTERFACE = ROOT / "demon_data" / "scenes" / "renderer.py"
 #: What render/ may import from demon_data: scene descriptions, the geometry, the codecs (and
 #: the one-line input error and the stage timer, which sit below everything).
 ALLOWED = ("demon_data.scenes", "demon_data.geometry", "demon_data.codecs",
@@ -40,8 +44,23 @@ def test_render_imports_only_descriptions_geometry_and_codecs():
 
 
 def test_the_settings_and_the_interface_import_no_blender():
-    for name in ("settings", "renderer"):
-        assert not {n for n in _imports(RENDER / f"{name}.py") if n.split(".")[0] in ("bpy", "render")}
+    for path in (RENDER / "settings.py", INTERFACE):
+        assert not {n for n in _imports(path) if n.split(".")[0] in ("bpy", "render")}
+
+
+def test_the_interface_is_outside_the_blender_package_and_jobs_ask_for_a_renderer_by_its_settings():
+    assert not (RENDER / "renderer.py").exists()
+    for path in (ROOT / "demon_data" / "jobs").glob("*.py"):
+        if path.name != "renderers.py":
+            assert "BlenderRenderer" not in path.read_text(), f"{path.name} names a backend"
+
+
+def test_every_engine_has_a_backend_that_renders_with_the_settings():
+    assert set(BACKENDS) == set(ENGINES)
+    for engine in ENGINES:
+        settings = RenderSettings(engine=engine, samples=3)
+        renderer = renderer_for(settings)
+        assert renderer.settings is settings and callable(renderer.build) and callable(renderer.render)
 
 
 def _render_options(*argv):
@@ -101,11 +120,9 @@ def test_the_synth_ray_caster_renders_the_ground_plane_in_closed_form():
 @pytest.mark.blender
 @pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")
 def test_blender_and_the_triangle_ray_caster_stand_in_for_each_other():
-    from render.blender import BlenderRenderer
-
     description, cameras = _box_scene(), [_camera()]
     depths = {}
-    for name, renderer in (("blender", BlenderRenderer(PRESETS["scenes11"].settings(samples=1))),
+    for name, renderer in (("blender", renderer_for(PRESETS["scenes11"].settings(samples=1))),
                            ("raycast", TriangleRayCaster())):
         state = renderer.build(description, 32, 24)
         depths[name] = renderer.render(state, cameras)[0].depth

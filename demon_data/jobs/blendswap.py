@@ -1,8 +1,8 @@
 """The ``render-blendswap`` job: a unit is one annotated .blend scene and a block of its pairs.
 
 The unit checks the scene file against its annotation (sha256), opens it in Blender with its
-own materials and lights, prepared for Cycles (:class:`render.blender.BlenderRenderer`, the
-renderer interface), exports the triangles camera rays meet for the camera checks, sets the
+own materials and lights, prepared for Cycles (the renderer its render settings name,
+:mod:`.renderers`), exports the triangles camera rays meet for the camera checks, sets the
 scene's exposure (:mod:`demon_data.blendswap.exposure`) and renders pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views carry
 enough information (:func:`render_informative`), and encodes them; with ``params["views"]``
 samples of a key view and N - 1 source views (:meth:`PairSampler.sample_views`). A scene that
@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from render.blender import BlenderRenderer, worker_threads
+from render.blender import worker_threads
 from render.blendswap import SceneLoadError, scene_triangles
 from render.settings import RenderSettings
 
@@ -32,6 +32,7 @@ from ..geometry import np as geometry
 from ..sample import MultiViewSample, PairSample, View, pair_scores, pose_matrix
 from ..shards.writer import sha256_of
 from ..sources.licences import BLENDSWAP
+from .renderers import renderer_for
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
 LICENCE = BLENDSWAP
@@ -66,7 +67,7 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
     annotation = parse_annotation(entry["annotation"], entry["annotation_file"])
     timings: dict[str, float] = {}
     settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
-    renderer = BlenderRenderer(settings)
+    renderer = renderer_for(settings)
     with timed(timings, "load"):
         if sha256_of(entry["file"]) != annotation.sha256:
             return _skipped("scene_changed", f"{entry['file']}: changed since it was annotated (sha256 differs "

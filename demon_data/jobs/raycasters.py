@@ -1,4 +1,5 @@
-"""The two ray casters behind the renderer interface (:mod:`render.renderer`), where they stand in for Blender.
+"""The two ray casters behind the renderer interface (:mod:`demon_data.scenes.renderer`), where they stand in
+for Blender.
 
 - :class:`SynthRayCaster` renders synth scenes whole (``demon_data/synth/raycast.py``):
   exact depth and normals, supersampled images; the ``synth`` writer renders with it.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from render.renderer import RenderedView
+from ..scenes.renderer import RenderedView
 
 from ..scenes import raycast
 from ..synth.raycast import render_depth, render_image

@@ -3,8 +3,8 @@
 The unit samples the scene and its checked camera pairs (no Blender), builds the scene in
 Blender once, renders both views of every pair, reads them back and encodes PairSample
 records. Everything random comes from ``unit_rng(seed, unit)``, so a unit's output depends
-only on ``(params, unit)``. Blender (:class:`render.blender.BlenderRenderer`, the renderer
-interface) imports bpy when :func:`render_scene` first builds a scene.
+only on ``(params, unit)``. The renderer is the one its render settings name (:mod:`.renderers`);
+Blender imports bpy when :func:`render_scene` first builds a scene.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from collections import Counter
 
 import numpy as np
 
-from render.blender import BlenderRenderer, worker_threads
+from render.blender import worker_threads
 from render.settings import RenderSettings
 
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
@@ -24,6 +24,7 @@ from ..scenes.assets import find_assets
 from ..scenes.cameras import Scenes11CameraOptions, CameraSampler
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from ..sources.licences import SCENES11
+from .renderers import renderer_for
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
 LICENCE = SCENES11
@@ -95,7 +96,7 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
 
 def render_scene(scene, cameras, settings, timings: dict) -> list:
     """Build the scene description ``scene`` in Blender, render ``cameras`` and read the views back."""
-    renderer = BlenderRenderer(settings)
+    renderer = renderer_for(settings)
     state = renderer.build(scene, cameras[0].width, cameras[0].height, timings)
     return renderer.render(state, cameras, timings)
 

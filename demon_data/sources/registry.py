@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..errors import InputError
-from . import licences, scannet, sevenscenes, sun3d, tum
+from . import licences, posed_frames, scannet, sevenscenes, sun3d, tum
 from .frames import Sequence
 
 
@@ -149,4 +149,30 @@ share its K. Frames whose pose is -inf (tracking lost) are skipped and counted."
     options=scannet.ScanNetOptions,
     layout="{scene}/color/N.jpg",
     licence=licences.SCANNET,
+))
+
+register_source(VideoSource(
+    name="frames",
+    title="posed RGB-D frames",
+    shard_name="frames",
+    command="filter-frames",
+    help="any posed RGB-D recording (a file per frame, or nerfstudio's transforms.json) -> filtered pair shards",
+    description="""\
+Sample image pairs from any posed RGB-D recording and keep those that pass the filter (see
+filter-sun3d). The layout is told by options, paths inside the recording folder (--root, or
+each --sequences folder under it): --color and --depth (folders or glob patterns; depth as
+16-bit PNG with --depth-scale units per metre, default 1000, or EXR / NPY in metres),
+--poses (one file with a row per frame, a 4x4 row-major or TUM's 'timestamp tx ty tz qx qy
+qz qw', or a file per frame holding a 4x4) with --pose-direction (required for 4x4 poses),
+--intrinsics (a 3x3 file or fx,fy,cx,cy; --pixel-centre integer, OpenCV's, by default) and
+--match name or order; or --transforms, nerfstudio's transforms.json with depth_file_path
+(OpenGL camera axes converted). Frame times come from TUM pose lines or --frame-rate, else
+the pose check's angular-speed and shutter-skew rules are not applied. The summary lists
+every default taken about the input under 'assumed'; a layout that cannot be read is one
+line naming the file and what was expected. docs/filter-frames.md shows each layout.""",
+    list_sequences=posed_frames.list_sequences,
+    read_sequence=posed_frames.read_sequence,
+    options=posed_frames.FramesOptions,
+    layout="the recording folder itself",
+    licence=posed_frames.LICENCE,
 ))

@@ -6,7 +6,9 @@ with ``+inf`` sky, camera-frame normals). Blender is one (:class:`render.blender
 which also opens .blend files); the two ray casters stand in for it where no Blender is
 needed (``demon_data/jobs/raycasters.py``): the synth ray caster renders synth scenes whole,
 the triangle ray caster gives a scene description's exact depth, the reference for
-Blender's Z pass. This module imports neither bpy nor any renderer.
+Blender's Z pass. A job gets its renderer from its render settings
+(:func:`demon_data.jobs.renderers.renderer_for`); docs/adding-a-renderer.md says how to add
+one. This module imports neither bpy nor any renderer.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from demon_data.scenes.description import Camera
+from .description import Camera
 
 
 @dataclass

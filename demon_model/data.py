@@ -5,7 +5,8 @@ set (resampling, so every rank sees an endless, even supply), mixes the sets by 
 shuffles undecoded records in a buffer, and only then decodes. Every stream is seeded by
 (seed, rank, worker), so its sequence is reproducible; a batch carries how many records
 its stream had consumed, and a resumed run fast-forwards each stream past that many
-records without decoding them.
+records without decoding them. :meth:`TrainStream.__iter__` chains the stages of
+:mod:`.stream` (which says which are webdataset's) with this module's per-record steps.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from webdataset import tariterators
+from webdataset import filters, tariterators
 
 from demon_data import geometry
 from demon_data.crops import to_intrinsics
@@ -23,6 +24,8 @@ from demon_data.errors import InputError
 from demon_data.sample import PairSample
 from demon_data.settings import parse_size
 from demon_data.shards import reader
+
+from .stream import batched, each, mixed, positioned, resampled_shards, shuffled
 
 _MIRROR = np.diag([-1.0, 1.0, 1.0])
 _ROTATE = np.diag([-1.0, -1.0, 1.0])
@@ -134,30 +137,10 @@ def collate(items: list[dict]) -> dict:
     return batch
 
 
-def _records(urls: list[str], rng: np.random.Generator):
-    """Endless undecoded records from shards drawn with replacement."""
-    while True:
-        url = urls[int(rng.integers(len(urls)))]
-        yield from tariterators.tarfile_samples(iter([{"url": url}]))
-
-
-def _mixed(sets: list[ShardSet], rng: np.random.Generator):
-    streams = [_records(s.urls, rng) for s in sets]
-    p = np.array([s.weight for s in sets], np.float64)
-    p /= p.sum()
-    while True:
-        yield next(streams[int(rng.choice(len(streams), p=p))])
-
-
-def _shuffled(records, buffer: int, rng: np.random.Generator):
-    pool = []
-    for record in records:
-        if len(pool) < buffer:
-            pool.append(record)
-            continue
-        i = int(rng.integers(buffer))
-        yield pool[i]
-        pool[i] = record
+def stream_batch(items: list, stream: int) -> dict:
+    """A batch of positioned arrays (:func:`collate`); ``"stream"`` is its stream and how many
+    records the stream had consumed with its last one, which a checkpoint stores."""
+    return {**collate([item.value for item in items]), "stream": (stream, items[-1].position)}
 
 
 class TrainStream(torch.utils.data.IterableDataset):
@@ -181,28 +164,20 @@ class TrainStream(torch.utils.data.IterableDataset):
 
     def __iter__(self):
         sid = self.stream_id()
-        rng = np.random.default_rng([self.seed, sid])
-        records = _shuffled(_mixed(self.sets, rng), self.shuffle_buffer, rng)
-        consumed = 0
-        for _ in range(self.positions.get(sid, 0)):
-            next(records)
-            consumed += 1
-        items = []
-        for raw in records:
-            consumed += 1
-            rng = np.random.default_rng([self.seed, sid, consumed])  # draws a source view, then augments
-            sample = training_pair(reader.decode_record(raw), self.size, rng)
-            if not usable(sample):
-                continue
-            arrays = to_size(sample, self.size)
-            if self.augmentation:
-                arrays = augment(arrays, rng)
-            items.append(arrays)
-            if len(items) == self.batch_size:
-                batch = collate(items)
-                batch["stream"] = (sid, consumed)
-                yield batch
-                items = []
+        rng = np.random.default_rng([self.seed, sid])  # resampling, mixing and shuffling draw from it in turn
+        sources = [tariterators.tarfile_samples(resampled_shards(s.urls, rng)) for s in self.sets]
+        records = shuffled(mixed(sources, [s.weight for s in self.sets], rng), self.shuffle_buffer, rng)
+        augmentation = [each(augment)] if self.augmentation else []
+        return filters.pipeline(
+            positioned(records, self.positions.get(sid, 0), seed=(self.seed, sid)),
+            each(lambda record, _: reader.decode_record(record)),
+            each(lambda record, rng: training_pair(record, self.size, rng)),  # the record's generator draws
+            filters.select(lambda item: usable(item.value)),                  # a source view, then augments
+            each(lambda sample, _: to_size(sample, self.size)),
+            *augmentation,
+            lambda items: batched(items, self.batch_size),
+            filters.map(lambda items: stream_batch(items, sid)),
+        )
 
 
 def train_loader(stream: TrainStream, workers: int) -> torch.utils.data.DataLoader:

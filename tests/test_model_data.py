@@ -1,3 +1,5 @@
+from collections import Counter
+
 import numpy as np
 import pytest
 import torch
@@ -52,16 +54,25 @@ def test_flipped_normals_match_normals_of_flipped_depth(flip):
     assert np.allclose(recomputed[inner], b["normals1"][inner], atol=1e-5)
 
 
-def _write_shards(tmp_path, shards=2, per_shard=5, w=64, h=48):
+def _write_shards(tmp_path, shards=2, per_shard=5, w=64, h=48, source="test"):
     for s in range(shards):
         records = []
         for i in range(per_shard):
             a = _arrays(w, h, seed=s * 100 + i)
             sample = PairSample(image1=a["image1"], image2=a["image2"], depth1=a["depth1"], K=a["K"], R=a["R"],
-                                t=a["t"], source="test", scene=f"s{s}", frames=(str(i), str(i + 1)))
+                                t=a["t"], source=source, scene=f"s{s}", frames=(str(i), str(i + 1)))
             records.append(sample.encode())
         write_shard(tmp_path / f"test-train-{s:06d}.tar", records)
     return str(tmp_path / "test-train-*.tar")
+
+
+def _mixture(tmp_path, weights):
+    """Shard sets "a" (64 x 48) and "b" (128 x 96, resampled in training) of 3 shards of 2 pairs."""
+    specs = []
+    for (name, weight), w in zip(weights.items(), (64, 128)):
+        (tmp_path / name).mkdir()
+        specs.append([_write_shards(tmp_path / name, 3, 2, w=w, h=w * 3 // 4, source=name), weight])
+    return data.shard_sets(specs)
 
 
 def _keys(stream, n):
@@ -81,6 +92,25 @@ def test_stream_resumes_exactly_from_a_recorded_position(tmp_path):
     assert resumed == full[2:]
     other_seed = _keys(data.TrainStream(sets, 2, (64, 48), seed=4, shuffle_buffer=4), 5)
     assert [k for k, _, _ in other_seed] != [k for k, _, _ in full]
+
+
+def test_a_mixed_stream_has_one_order_per_seed_and_follows_the_weights(tmp_path):
+    sets = _mixture(tmp_path, {"a": "3", "b": "1"})
+    first = _keys(data.TrainStream(sets, 8, (64, 48), seed=5, shuffle_buffer=4), 20)
+    assert first == _keys(data.TrainStream(sets, 8, (64, 48), seed=5, shuffle_buffer=4), 20)
+    other_seed = _keys(data.TrainStream(sets, 8, (64, 48), seed=6, shuffle_buffer=4), 20)
+    assert [k for k, _, _ in other_seed] != [k for k, _, _ in first]
+    sources = Counter(key.split("-")[0] for keys, _, _ in first for key in keys)
+    assert sources["a"] / 160 == pytest.approx(0.75, abs=0.07)
+
+
+def test_a_mixed_stream_resumes_exactly_after_any_batch(tmp_path):
+    sets = _mixture(tmp_path, {"a": "1", "b": "1"})
+    full = _keys(data.TrainStream(sets, 3, (64, 48), seed=2, shuffle_buffer=5), 12)
+    for cut in (0, 4, 9):
+        sid, consumed = full[cut][1]
+        resumed = data.TrainStream(sets, 3, (64, 48), seed=2, shuffle_buffer=5, positions={sid: consumed})
+        assert _keys(resumed, 2) == full[cut + 1:cut + 3]
 
 
 def test_batches_have_training_layout_and_mixture_weights_apply(tmp_path):

@@ -79,7 +79,6 @@ Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
 
 from __future__ import annotations
 
-import argparse
 import collections
 import json
 import os
@@ -94,6 +93,9 @@ import numpy as np
 import torch
 
 from demon_data import geometry
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import count
+from demon_data.errors import InputError, exit_on_bad_input
 from demon_data.pairs import alignment, criteria, judging
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import OFF, settings_for
@@ -617,7 +619,7 @@ def judge_study(args):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--photo-study", action="store_true", help="measure the photo-consistency distributions")
     parser.add_argument("--pose-study", action="store_true", help="measure the pose-check criteria on real and "
                                                                    "synthetic frames with injected pose errors")
@@ -629,12 +631,16 @@ def main():
     parser.add_argument("--real-report", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "realdata",
                                                               "tum-fast"),
                         help="real frames the judge study reports on (default ../shared/realdata/tum-fast)")
-    parser.add_argument("--frames", type=int, default=60, help="frames per synthetic video (default 60)")
-    parser.add_argument("--videos", type=int, default=3, help="videos in the photo study (default 3)")
-    parser.add_argument("--baseline-candidates", type=int, default=40,
+    parser.add_argument("--frames", type=count, default=60, help="frames per synthetic video (default 60)")
+    parser.add_argument("--videos", type=count, default=3, help="videos in the photo study (default 3)")
+    parser.add_argument("--baseline-candidates", type=count, default=40,
                         help="candidates the straightforward filter is timed on (default 40)")
     parser.add_argument("--data", default=None, help="reuse (or create) the benchmark videos here")
     args = parser.parse_args()
+    for option in ("real", "real_report"):  # the default folders may be absent (their studies skip); named ones not
+        folder = getattr(args, option)
+        if folder != parser.get_default(option) and not os.path.isdir(folder):
+            raise InputError(f"{folder}: no such folder (--{option.replace('_', '-')})")
     if args.judge_study:
         judge_study(args)
     elif args.pose_study:
@@ -646,4 +652,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(os.path.basename(__file__)):
+        main()

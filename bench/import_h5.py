@@ -12,15 +12,18 @@ resampling or encoding). Run: ``.venv/bin/python bench/import_h5.py [--groups 20
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import count
+from demon_data.errors import exit_on_bad_input
 from demon_data.sources import demon_h5
 
 W, H, VIEWS = 640, 480, 3
@@ -113,8 +116,8 @@ def measure(quick: bool = True) -> list[dict]:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--groups", type=int, default=20,
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--groups", type=count, default=20,
                         help="groups in the smaller synthetic file (the larger holds six times as many; default 20)")
     args = parser.parse_args()
     pairs_per_group = VIEWS * (VIEWS - 1)
@@ -133,4 +136,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

@@ -44,7 +44,7 @@ SYNTH = {"train": (3200, 1000), "val": (64, 1001), "test": (200, 1002)}
 REAL_ROOTS = [Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / name for name in ("tum", "tum-fast")]
 
 
-def demon_data(*arguments: str) -> None:
+def run_command(*arguments: str) -> None:
     """Run a ``demon-data`` command; its one-line error, if it fails, becomes this script's."""
     result = subprocess.run([sys.executable, "-m", "demon_data.cli", *arguments], stderr=subprocess.PIPE, text=True)
     if result.returncode:
@@ -58,8 +58,8 @@ def make_synth(out: Path, size: str) -> dict[str, str]:
     for split, (n, seed) in SYNTH.items():
         path = out / split
         if not (path / "manifest.json").exists():
-            demon_data("synth", "--n", str(n), "--seed", str(seed), "--size", size, "--normals", "--out", str(path),
-                       "--quiet")
+            run_command("synth", "--n", str(n), "--seed", str(seed), "--size", size, "--normals", "--out", str(path),
+                        "--quiet")
         paths[split] = str(path)
     return paths
 
@@ -77,8 +77,8 @@ def make_real(out: Path, size: str) -> list[str]:
             out.mkdir(parents=True, exist_ok=True)
             split = out / f"real-{root.name}-sequences.txt"
             split.write_text("".join(f"{d.name}\n" for d in sorted(root.iterdir()) if d.is_dir()))
-            demon_data("filter-rgbd", "--root", str(root), "--split", "test", "--split-file", str(split), "--size", size,
-                       "--out", str(path), "--quiet")
+            run_command("filter-rgbd", "--root", str(root), "--split", "test", "--split-file", str(split), "--size", size,
+                        "--out", str(path), "--quiet")
         manifest = json.loads((path / "manifest.json").read_text())
         if not sum(shard["samples"] for shard in manifest["shards"]):
             print(f"note: the filter keeps no test pairs in {root}: no real test pairs from it", file=sys.stderr)

@@ -20,12 +20,16 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch.nn import functional as F
 
 from demon_data import geometry
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import bounded, count
+from demon_data.errors import exit_on_bad_input
 from demon_model import data, losses as L, train
 from demon_model.networks import MOTION_GRID, DeMoN
 
@@ -123,17 +127,17 @@ def losses(model, x, gt, args, weights) -> dict[str, torch.Tensor]:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineErrorParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("part", choices=("flow1", "dm1", "linear"))
     p.add_argument("--train", required=True)
     p.add_argument("--val", required=True)
-    p.add_argument("--val-pairs", type=int, default=64)
-    p.add_argument("--train-pairs", type=int, default=3200, help="linear: training pairs to fit on")
-    p.add_argument("--ridge", type=float, default=0.1, help="linear: ridge penalty")
-    p.add_argument("--minutes", type=float, default=2.5, help="CPU minutes of training")
-    p.add_argument("--evals", type=int, default=4)
-    p.add_argument("--lr", type=float, default=2e-4)
-    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--val-pairs", type=count, default=64)
+    p.add_argument("--train-pairs", type=count, default=3200, help="linear: training pairs to fit on")
+    p.add_argument("--ridge", type=bounded(float, 0), default=0.1, help="linear: ridge penalty")
+    p.add_argument("--minutes", type=bounded(float, above=0), default=2.5, help="CPU minutes of training")
+    p.add_argument("--evals", type=count, default=4)
+    p.add_argument("--lr", type=bounded(float, above=0), default=2e-4)
+    p.add_argument("--batch-size", type=count, default=8)
     p.add_argument("--weight", action="append", default=[], metavar="NAME=VALUE", help="released-v2 weight override")
     p.add_argument("--motion-only", action="store_true", help="dm1: depth and normal losses off")
     p.add_argument("--flow", choices=("gt", "zero", "pred"), default="gt", help="dm1's flow input")
@@ -180,4 +184,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

@@ -9,10 +9,14 @@ threshold to the noise floor. Run: ``.venv/bin/python bench/nyu_threshold.py``.
 """
 
 import argparse
+from pathlib import Path
 
 import cv2
 import numpy as np
 
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import count
+from demon_data.errors import exit_on_bad_input
 from demon_data.sources.nyu import DEFAULT_THRESHOLD, frame_difference
 
 HEIGHT, WIDTH = 480, 640
@@ -56,7 +60,8 @@ def main(images: int = 3):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--images", type=int, default=3, metavar="N",
+    parser = OneLineErrorParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--images", type=count, default=3, metavar="N",
                         help="synthetic images per contrast, averaged (default 3)")
-    main(parser.parse_args().images)
+    with exit_on_bad_input(Path(__file__).name):
+        main(parser.parse_args().images)

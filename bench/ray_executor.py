@@ -7,7 +7,6 @@ Run: ``.venv/bin/python bench/ray_executor.py [--n 128]`` (needs ``pip install '
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 import time
@@ -48,6 +47,12 @@ if __name__ == "__main__":
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from run import print_table
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=128)
-    print_table(measure(quick=False, n=parser.parse_args().n))
+    from demon_data.cli import OneLineErrorParser
+    from demon_data.commands.common import count
+    from demon_data.errors import exit_on_bad_input
+
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=count, default=128)
+    arguments = parser.parse_args()
+    with exit_on_bad_input(Path(__file__).name):
+        print_table(measure(quick=False, n=arguments.n))

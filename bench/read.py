@@ -24,7 +24,6 @@ Run: ``.venv/bin/python bench/read.py [--n 64] [--shards DIR]``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
@@ -32,6 +31,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from demon_data.cli import OneLineErrorParser
+from demon_data.errors import InputError, exit_on_bad_input
 
 SIZE = "256x192"
 PAIRS_PER_SHARD = 16
@@ -145,7 +147,10 @@ def _source_samples(n: int, shards: str | None, base: Path) -> list:
                        "--out", shards, "--quiet"])
         assert status == 0
     samples = [sample for sample, _ in zip(iter_pair_samples(shards), range(n))]
-    return [sample for sample in samples if sample.R is not None]  # the h5 and folder layouts need a motion
+    samples = [sample for sample in samples if sample.R is not None]  # the h5 and folder layouts need a motion
+    if not samples:
+        raise InputError(f"{shards}: no pairs with a known motion to store")
+    return samples
 
 
 def compare(n: int, shards: str | None = None, passes: int = 5) -> dict:
@@ -206,9 +211,12 @@ def print_layouts(result: dict) -> None:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=64, help="pairs (default 64)")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # before torch is imported, with the option types
+    from demon_data.commands.common import count
+
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=count, default=64, help="pairs (default 64)")
     parser.add_argument("--shards", default=None, help="measure on these pairs (a shard directory) instead of synth pairs")
     arguments = parser.parse_args()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    print_layouts(compare(arguments.n, arguments.shards))
+    with exit_on_bad_input(Path(__file__).name):
+        print_layouts(compare(arguments.n, arguments.shards))

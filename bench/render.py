@@ -21,7 +21,6 @@ about 8 minutes on 2 cores. It prints
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
 import sys
@@ -35,7 +34,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from demon_data.cli import build_parser  # noqa: E402
+from demon_data.cli import OneLineErrorParser, build_parser  # noqa: E402
+from demon_data.errors import exit_on_bad_input  # noqa: E402
 from demon_data.commands import common  # noqa: E402
 from demon_data.commands.render_scenes11 import job_params  # noqa: E402
 from demon_data.jobs.scenes11 import job  # noqa: E402
@@ -240,15 +240,16 @@ def measure(quick: bool = True) -> list[dict]:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--pairs", type=int, default=24)
-    parser.add_argument("--pairs-per-scene", type=int, default=12)
-    parser.add_argument("--workbench-pairs", type=int, default=96, help="more pairs: worker start-up is a smaller share")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--reference-samples", type=int, default=256)
-    parser.add_argument("--baseline-pairs", type=int, default=2)
-    parser.add_argument("--memory-scenes", type=int, default=0)
-    parser.add_argument("--seed", type=int, default=0)
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--pairs", type=common.count, default=24)
+    parser.add_argument("--pairs-per-scene", type=common.count, default=12)
+    parser.add_argument("--workbench-pairs", type=common.count, default=96,
+                        help="more pairs: worker start-up is a smaller share")
+    parser.add_argument("--workers", type=common.count, default=2)
+    parser.add_argument("--reference-samples", type=common.count, default=256)
+    parser.add_argument("--baseline-pairs", type=common.count, default=2)
+    parser.add_argument("--memory-scenes", type=common.non_negative, default=0)
+    parser.add_argument("--seed", type=common.non_negative, default=0)
     args = parser.parse_args()
     run_all(args.pairs, args.pairs_per_scene, args.workbench_pairs, args.workers, args.reference_samples,
             args.baseline_pairs, args.seed)
@@ -258,4 +259,5 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

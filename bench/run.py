@@ -24,6 +24,9 @@ import sys
 import time
 from pathlib import Path
 
+from demon_data.cli import OneLineErrorParser
+from demon_data.errors import InputError, exit_on_bad_input
+
 HERE = Path(__file__).resolve().parent
 #: In table order: data generation, filtering, importing, reading, training.
 MODULES = ("render", "cycles_levers", "blendswap", "synth", "ray_executor", "filter", "import_h5", "read", "train")
@@ -126,7 +129,7 @@ def update_page(text: str, rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", default=",".join(MODULES), help=f"comma-separated subset of {', '.join(MODULES)}")
     parser.add_argument("--full", action="store_true", help="each benchmark's full size (much longer)")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -144,6 +147,8 @@ def main() -> None:
     unknown = sorted(set(names) - set(MODULES))
     if unknown:
         parser.error(f"unknown benchmark(s): {', '.join(unknown)}")
+    if args.page and not all(marker in args.page.read_text() for marker in (TABLE_BEGIN, TABLE_END)):
+        raise InputError(f"{args.page}: no benchmark table between {TABLE_BEGIN} and {TABLE_END}")
     start = time.monotonic()
     rows = [row for name in names for row in measure(name, quick=not args.full)]
     print(f"machine: {machine()}; total {time.monotonic() - start:.0f} s")
@@ -154,4 +159,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

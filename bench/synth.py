@@ -13,7 +13,6 @@ that only decodes (the baseline for verification's own cost).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import sys
@@ -26,7 +25,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from demon_data.cli import OneLineErrorParser  # noqa: E402
+from demon_data.commands.common import count  # noqa: E402
+from demon_data.errors import exit_on_bad_input  # noqa: E402
 from demon_data.geometry import camera_center, pixel_rays  # noqa: E402
+from demon_data.settings import parse_size  # noqa: E402
 
 # The previous ray caster: every ray against every object, float64 [rays, objects, 3] tensors.
 _CHUNK = 1 << 16
@@ -285,11 +288,11 @@ def print_table(rows: list[dict]) -> None:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=16, help="pairs per turn of each caster (default 16)")
-    parser.add_argument("--size", default="256x192")
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=count, default=16, help="pairs per turn of each caster (default 16)")
+    parser.add_argument("--size", type=parse_size, default=(256, 192), help="WxH (4:3; default 256x192)")
     arguments = parser.parse_args()
-    print_table(measure(quick=False, n=arguments.n, size=arguments.size))
-    size = tuple(int(v) for v in arguments.size.split("x"))
-    print("largest differences, current vs previous caster, both views of 8 pairs:",
-          differences(sample_pairs(8), size))
+    with exit_on_bad_input(Path(__file__).name):
+        print_table(measure(quick=False, n=arguments.n, size="x".join(map(str, arguments.size))))
+        print("largest differences, current vs previous caster, both views of 8 pairs:",
+              differences(sample_pairs(8), arguments.size))

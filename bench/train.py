@@ -19,6 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from demon_data.cli import OneLineErrorParser
+from demon_data.commands.common import bounded, count
+from demon_data.errors import InputError, exit_on_bad_input
+
 
 def loader_rate(shards: str, size, batch: int, batches: int) -> float:
     from demon_model import data
@@ -85,8 +89,11 @@ def run(shards, size_text: str, batch: int, steps: int, width: float, baseline_w
     with tempfile.TemporaryDirectory() as tmp:
         if shards is None:
             shards = str(Path(tmp) / "synth")
-            subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", str(n_synth), "--size", size_text,
-                            "--out", shards, "--quiet"], check=True, capture_output=True)
+            result = subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", str(n_synth), "--size",
+                                     size_text, "--out", shards, "--quiet"], capture_output=True, text=True)
+            if result.returncode:  # the synth command's own one line, e.g. a size that is not 4:3
+                last = (result.stderr.strip().splitlines() or ["failed"])[-1]
+                raise InputError(f"demon-data synth: {last.removeprefix('demon-data: error: ')}")
         loader = loader_rate(shards, size, batch, 4)
         compact = train_rate(shards, size, batch, steps, width)
         full = train_rate(shards, size, batch, steps, baseline_width)
@@ -109,13 +116,13 @@ def measure(quick: bool = True) -> list[dict]:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineErrorParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--shards")
     p.add_argument("--size", default="256x192")
-    p.add_argument("--batch", type=int, default=8)
-    p.add_argument("--steps", type=int, default=3)
-    p.add_argument("--width", type=float, default=0.25)
-    p.add_argument("--baseline-width", type=float, default=1.0)
+    p.add_argument("--batch", type=count, default=8)
+    p.add_argument("--steps", type=count, default=3)
+    p.add_argument("--width", type=bounded(float, above=0), default=0.25)
+    p.add_argument("--baseline-width", type=bounded(float, above=0), default=1.0)
     p.add_argument("--child", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.child:
@@ -135,4 +142,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
 from pathlib import Path
+
+from demon_data.cli import OneLineErrorParser
+from demon_data.errors import InputError, exit_on_bad_input
 
 NOT_LOSSES = ("step", "stage", "minutes", "lr", "samples_per_s")
 
@@ -28,17 +30,14 @@ def stages(rows: list[dict]) -> list[tuple[str, list[dict]]]:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineErrorParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", type=Path, help="a run's train.csv")
     p.add_argument("--out", type=Path, help="image to write (default: train.png beside the log)")
     args = p.parse_args()
-    try:
-        with open(args.log, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as error:
-        sys.exit(f"error: {args.log}: {error.strerror}")
+    with open(args.log, newline="") as f:
+        rows = list(csv.DictReader(f))
     if not rows or "stage" not in rows[0]:
-        sys.exit(f"error: {args.log}: not a training log with a stage column")
+        raise InputError(f"{args.log}: not a training log with a stage column")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -68,4 +67,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_bad_input(Path(__file__).name):
+        main()

@@ -14,13 +14,17 @@ process. The target: at most 1.2x per view.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from demon_data.cli import OneLineErrorParser  # noqa: E402
+from demon_data.commands.common import bounded, count  # noqa: E402
+from demon_data.errors import exit_on_bad_input  # noqa: E402
+from demon_data.settings import parse_size  # noqa: E402
 
 
 def _cpu_seconds(function) -> float:
@@ -64,13 +68,14 @@ def measure(writer: str = "synth", n: int = 8, views: int = 4, size: str = "256x
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--writer", choices=("synth", "scenes11", "scenes11-cycles"), default="synth")
-    parser.add_argument("--n", type=int, default=8, help="samples per mode and round (default 8)")
-    parser.add_argument("--views", type=int, default=4, help="views per sample of the N-view mode (default 4)")
-    parser.add_argument("--size", default="256x192")
+    parser.add_argument("--n", type=count, default=8, help="samples per mode and round (default 8)")
+    parser.add_argument("--views", type=bounded(int, 2), default=4, help="views per sample of the N-view mode (default 4)")
+    parser.add_argument("--size", type=parse_size, default=(256, 192), help="WxH (4:3; default 256x192)")
     arguments = parser.parse_args()
-    result = measure(arguments.writer, arguments.n, arguments.views, arguments.size)
+    with exit_on_bad_input(Path(__file__).name):
+        result = measure(arguments.writer, arguments.n, arguments.views, "x".join(map(str, arguments.size)))
     print(f"{arguments.writer + ' mode':<28}{'CPU s / view':>14}{'ratio':>8}")
     print(f"{'pairs (--views 2)':<28}{result['pair']:>14.3f}{1.0:>8.2f}")
     print(f"{f'--views {arguments.views}':<28}{result['views']:>14.3f}{result['views'] / result['pair']:>8.2f}")

@@ -35,7 +35,7 @@ def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
         np.testing.assert_array_equal(depth, sample.depth1)
         np.testing.assert_array_equal(camera["K"], sample.K)
     with demon_h5.open_file(str(tmp_path / "scenes11_x.h5")) as h5:
-        from_h5 = [s for g in demon_h5.list_groups(h5) for s in demon_h5.group_samples(h5, "scenes11_x.h5", g)]
+        from_h5 = [s for g in demon_h5.list_groups(h5) for s in demon_h5.group_pairs(h5, "scenes11_x.h5", g)]
     for ours, theirs, folder in zip(samples, from_h5, sorted((tmp_path / "folder").iterdir())):
         np.testing.assert_array_equal(ours.image1, theirs.image1)  # lossless WebP
         np.testing.assert_allclose(ours.depth1, theirs.depth1, rtol=1e-3)  # float16
@@ -86,3 +86,42 @@ def test_the_performance_page_holds_the_table_that_run_regenerates():
     text = run.PAGE.read_text()
     assert run.PAGE.name == "performance.md" and run.TABLE_BEGIN in text and run.TABLE_END in text
     assert run.update_page(text, []) == text  # nothing measured: every row stays as it is
+
+
+def _run_bench(name, *arguments):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, str(BENCH / f"{name}.py"), *map(str, arguments)], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_bench_scripts_report_a_missing_input_in_one_line(tmp_path):
+    missing = tmp_path / "no-such-shards"
+    for name, arguments in (("learn", ["--train", missing, "--val", missing, "--test", missing, "--real", missing,
+                                       "--work", tmp_path / "new" / "work", "--out", tmp_path / "new" / "out"]),
+                            ("read", ["--shards", missing])):
+        result = _run_bench(name, *arguments)
+        assert result.returncode == 2, result.stderr[-500:]
+        assert result.stderr.splitlines() == [f"{name}.py: error: {missing}: no such file or directory"]
+
+
+def test_bench_scripts_report_a_bad_option_value_in_one_line():
+    result = _run_bench("learn", "--minutes", "0")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.splitlines() == ["learn.py: error: argument --minutes: expected a number > 0, not '0' "
+                                          "(see 'learn.py --help')"]
+
+
+def test_learn_writes_the_real_test_split_into_a_work_folder_it_creates(tmp_path, monkeypatch):
+    from demon_data.errors import InputError
+
+    learn = _load("learn")
+    (tmp_path / "tum" / "empty-sequence").mkdir(parents=True)
+    monkeypatch.setattr(learn, "REAL_ROOTS", [tmp_path / "tum"])
+    data = tmp_path / "new" / "work" / "data"
+    try:
+        learn.make_real(data, "128x96")
+    except InputError as error:  # a sequence without frames: filter-rgbd's own one line, not a traceback
+        assert str(error).startswith("demon-data filter-rgbd: ")
+    assert (data / "real-tum-sequences.txt").read_text() == "empty-sequence\n"

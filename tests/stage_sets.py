@@ -49,3 +49,52 @@ def look_from(name, position, target, fov_deg=60.0, aspect=4 / 3):
     return SceneCamera(name, tuple(position), np.stack([right, up, backward], 1), (tan_x, tan_x / aspect))
 
 
+
+
+def closed_room():
+    """The three-walled set with a ceiling and its fourth wall: a room closed on every side."""
+    front = box((LENGTH + 0.2, 0.1, HEIGHT), (0, -WIDTH / 2 - 0.05, HEIGHT / 2))
+    return trimesh.util.concatenate([stage_set(("x-", "x+", "y+"), True, landscape=False), front])
+
+
+HALL_LENGTH, HALL_WIDTH, HALL_HEIGHT = 6.0, 1.6, 2.5  # x in [0, 6], y in [-0.8, 0.8]
+
+
+def hallway():
+    """A closed hallway with a wardrobe against one wall and open shelves against the other."""
+    parts = [box((HALL_LENGTH, HALL_WIDTH, 0.1), (HALL_LENGTH / 2, 0, -0.05)),
+             box((HALL_LENGTH, HALL_WIDTH, 0.1), (HALL_LENGTH / 2, 0, HALL_HEIGHT + 0.05)),
+             box((HALL_LENGTH, 0.1, HALL_HEIGHT), (HALL_LENGTH / 2, HALL_WIDTH / 2 + 0.05, HALL_HEIGHT / 2)),
+             box((HALL_LENGTH, 0.1, HALL_HEIGHT), (HALL_LENGTH / 2, -HALL_WIDTH / 2 - 0.05, HALL_HEIGHT / 2)),
+             box((0.1, HALL_WIDTH, HALL_HEIGHT), (-0.05, 0, HALL_HEIGHT / 2)),
+             box((0.1, HALL_WIDTH, HALL_HEIGHT), (HALL_LENGTH + 0.05, 0, HALL_HEIGHT / 2)),
+             box((1.2, 0.55, 2.0), (2.6, HALL_WIDTH / 2 - 0.275, 1.0))]  # the wardrobe
+    for height in (0.4, 0.8, 1.2, 1.6):  # the shelves: planks on two sides
+        parts.append(box((1.0, 0.3, 0.03), (4.5, -HALL_WIDTH / 2 + 0.15, height)))
+    parts += [box((0.03, 0.3, 1.7), (x, -HALL_WIDTH / 2 + 0.15, 0.85)) for x in (4.0, 5.0)]
+    return trimesh.util.concatenate(parts)
+
+
+def open_scene():
+    """Outdoors: a 200 x 200 ground with a car, a shed, a bench and trees."""
+    parts = [box((200, 200, 0.1), (0, 0, -0.05)), box((4.2, 1.8, 1.4), (0, 0, 0.7)),
+             box((3.0, 2.5, 2.4), (-5, 4, 1.2)), box((1.6, 0.5, 0.5), (3.5, -1.5, 0.25)),
+             *[box((0.4, 0.4, 4.0), (x, y, 2.0)) for x, y in ((4, 5), (-8, -3), (7, 9), (-2, 12))]]
+    return trimesh.util.concatenate(parts)
+
+
+#: Scenes and their artist's camera: ``name: (builder, camera)``, the camera inside, at the open
+#: side and outside a set, in a closed room, down a hallway, and outdoors.
+CAMERA_CASES = {
+    "camera inside a stage set": (lambda: stage_set(("x-", "x+", "y+"), False, landscape=True),
+                                  look_from("Camera", (1.6, -1.3, 1.6), (-1.0, 1.0, 0.7))),
+    "camera at the open side": (lambda: stage_set(("x-", "x+", "y+"), True, landscape=True),
+                                look_from("Camera", (0.0, -2.0, 1.7), INSIDE)),
+    "camera outside a stage set": (lambda: stage_set(("x-", "x+", "y+"), False, landscape=True),
+                                   look_from("Camera", (0.0, -5.0, 1.7), INSIDE)),
+    "camera outside a two-walled set": (lambda: stage_set(("x-", "y+"), True, landscape=True),
+                                        look_from("Camera", (4.0, -4.5, 1.7), INSIDE)),
+    "camera in a closed room": (closed_room, look_from("Camera", (0.0, -1.5, 1.6), INSIDE)),
+    "camera down a hallway": (hallway, look_from("Camera", (0.4, 0.0, 1.6), (HALL_LENGTH, 0.0, 1.0))),
+    "camera outdoors": (open_scene, look_from("Camera", (1.0, -9.0, 1.7), (0.0, 0.0, 0.8))),
+}

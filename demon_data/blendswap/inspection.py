@@ -8,12 +8,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from render.blender import BlenderRenderer, render_view
-from render.blendswap import SceneLoadError, scene_cameras, scene_triangles
+from render.blendswap import SceneLoadError, other_cameras, scene_cameras, scene_triangles
 from render.settings import PRESETS
 
 from ..annotations.format import Annotation
 from ..errors import InputError
 from .exposure import scene_exposure
+from .framing import framing_of
 from .preview import write_preview
 from .sampling import PairOptions, PairSampler, SampledPair
 from .space import SceneSpace
@@ -28,7 +29,8 @@ class OpenedScene:
     space: SceneSpace | None  # what camera rays meet (the checks); None when the scene has no triangles
     fixes: object = None  # render.scene_fixes.SceneFixes: what was changed for Cycles
     structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too (finds rooms)
-    cameras: tuple = ()  # SceneCamera: the scene's own cameras, the active one first
+    cameras: tuple = ()  # SceneCamera: the scene's own perspective cameras, the active one first
+    other_cameras: tuple = ()  # "NAME (orthographic)": cameras not used
 
 
 def open_scene(path) -> OpenedScene:
@@ -42,12 +44,23 @@ def open_scene(path) -> OpenedScene:
     mesh, _, _ = scene_triangles(state, fixes.see_through)
     space = SceneSpace(mesh) if len(mesh.faces) else None
     structure = SceneSpace(scene_triangles(state)[0]) if fixes.see_through and space is not None else space
-    return OpenedScene(state, space, fixes, structure, tuple(SceneCamera(*camera) for camera in scene_cameras(state)))
+    cameras = tuple(SceneCamera(*camera) for camera in scene_cameras(state))
+    return OpenedScene(state, space, fixes, structure, cameras, tuple(other_cameras(state)))
+
+
+def preview_sampler(scene: OpenedScene, annotation: Annotation) -> PairSampler:
+    """The sampler ``render-blendswap`` would use, at the preview size (framed by the scene cameras
+    the annotation names; InputError where the scene lacks one)."""
+    try:
+        framing = framing_of(annotation, scene.space, scene.cameras)
+    except ValueError as error:
+        raise InputError(f"{annotation.scene_file}: {error}") from None
+    return PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions(), framing=framing)
 
 
 def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0):
     """Up to ``count`` checked pairs at the preview size, and the sampler (its rejection counts)."""
-    sampler = PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions())
+    sampler = preview_sampler(scene, annotation)
     return sampler.sample_pairs(np.random.default_rng(seed), count), sampler
 
 
@@ -73,6 +86,6 @@ def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[Sample
 
 def exposed(scene: OpenedScene, annotation: Annotation, settings):
     """The annotation's overrides with the exposure ``render-blendswap`` would use (probes unless set)."""
-    sampler = PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions())
+    sampler = preview_sampler(scene, annotation)
     exposure = scene_exposure(BlenderRenderer(settings), scene.state, sampler, annotation, 0, 0, True)
     return replace(annotation.overrides, exposure=exposure["stops"])

@@ -41,6 +41,7 @@ import trimesh
 from scipy import ndimage
 
 from ..annotations.format import Annotation, Box
+from .camera_volumes import shrink_to_free
 from .rooms import Grid, Room, RoomOptions, cover_with_rectangles, find_rooms
 from .space import SceneSpace
 from .stage import StageOptions, StageSet, find_stage_set, level
@@ -215,7 +216,7 @@ def _open_space(space, floor, ceiling, rotation, yaw, o: ProposalOptions, scene_
     start = (max(walls[0], near[0]), min(walls[1], near[1]), max(walls[2], near[2]), min(walls[3], near[3]))
     if start[1] <= start[0] or start[3] <= start[2]:
         raise ValueError("no free space for cameras within reach of the furnished region")
-    x0, x1, y0, y1 = _free_rectangle(free, o.min_free, start)
+    x0, x1, y0, y1 = shrink_to_free(free, o.min_free, start)
     share = float(free[x0:x1, y0:y1].mean())
     corner_low = np.array([xs[x0] - step / 2, ys[y0] - step / 2])
     corner_high = np.array([xs[x1 - 1] + step / 2, ys[y1 - 1] + step / 2])
@@ -339,24 +340,4 @@ def _strip_walls(free_any: np.ndarray, wall_free: float) -> tuple[int, int, int,
             y0, changed = y0 + 1, True
         if free_any[x0:x1, y1 - 1].mean() < wall_free:
             y1, changed = y1 - 1, True
-    return x0, x1, y0, y1
-
-
-def _free_rectangle(free: np.ndarray, min_free: float, start) -> tuple[int, int, int, int]:
-    """Cell range ``(x0, x1, y0, y1)`` shrunk edge by edge from ``start`` until ``min_free`` is reached."""
-    x0, x1, y0, y1 = start
-    while x1 - x0 > 1 and y1 - y0 > 1 and free[x0:x1, y0:y1].mean() < min_free:
-        edges = {
-            "x0": free[x0, y0:y1].mean(), "x1": free[x1 - 1, y0:y1].mean(),
-            "y0": free[x0:x1, y0].mean(), "y1": free[x0:x1, y1 - 1].mean(),
-        }
-        worst = min(edges, key=edges.get)
-        if worst == "x0":
-            x0 += 1
-        elif worst == "x1":
-            x1 -= 1
-        elif worst == "y0":
-            y0 += 1
-        else:
-            y1 -= 1
     return x0, x1, y0, y1

@@ -8,7 +8,9 @@ point." Here camera ``i`` at distance ``d_i`` from the shared target ``T`` looks
 
 Both camera positions are uniform in the camera volumes. A camera is rejected (and the reason
 counted) inside geometry, too close to a surface, too close to its target, looking almost
-straight up or down, or seeing mostly sky; a pair is rejected when less than ``min_visible``
+straight up or down, or seeing mostly sky, and, where the annotation names scene cameras
+(``framing``), sharing less than its ``min_shared`` of the view with what they see
+(:mod:`demon_data.blendswap.framing`); a pair is rejected when less than ``min_visible``
 of view 1 is visible in view 2. A rejected camera is drawn again with the same target; after
 ``retries_per_target`` rejections the target is drawn again too.
 
@@ -40,6 +42,7 @@ from ..scenes import raycast
 from ..scenes.cameras import CameraChecks, draw_pairs, relative_visibility
 from ..scenes.description import Camera
 from ..settings import FRACTION, NON_NEGATIVE, limited
+from .framing import SceneFraming
 from .space import SceneSpace
 from .volumes import Region
 
@@ -91,6 +94,7 @@ class PairSampler:
     height: int
     options: PairOptions = field(default_factory=PairOptions)
     rejections: Counter = field(default_factory=Counter)
+    framing: SceneFraming | None = None  # the scene's cameras whose view every sampled view must share
 
     def __post_init__(self):
         a = self.annotation
@@ -181,6 +185,9 @@ class PairSampler:
         reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
         if reason is not None:
             self.rejections[reason] += 1
+            return None
+        if self.framing is not None and self.framing.shared(camera, cast)[0] < self.framing.min_shared:
+            self.rejections["little_shared"] += 1
             return None
         return camera, cast, aim
 

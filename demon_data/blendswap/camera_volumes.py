@@ -1,0 +1,238 @@
+"""Camera and look-at volumes from the scene's own cameras: where its author framed it from.
+
+A real scene's walls are hard to guess from its triangles (windows, open fronts, one-sided or
+thin walls, furniture against them), but its cameras say where it is meant to be seen from
+and what it is meant to show. Each perspective camera, the active one first, gives:
+
+1. **What it shows**: rays through a 32 x 24 grid over its image meet the triangles camera rays
+   meet; hits farther than ``seen_near`` times their median distance ``m`` (a landscape behind
+   the window, a sky dome) are left out. A camera whose rays hit less than ``seen_min_hits`` of
+   the time shows nothing and gives no volumes.
+2. **A look-at volume** on those points: in the camera's horizontal frame (x ahead, y to its
+   left), the 10th to 90th percentiles of the points, weighted by a Gaussian of ``seen_framing``
+   image half-widths around the image centre (what the author framed counts most).
+3. **A camera volume** in the free space the camera stands in, in the same frame: it reaches
+   ``ahead`` of the way to what the camera shows (``ahead * m``, not into it); behind the camera
+   and to each side it reaches ``around * m``, but only where geometry bounds the space there
+   (most of seven horizontal rays fanned over 70 degrees hit within that distance: a wall behind,
+   a hallway's sides). Where nothing does, the camera stands in the open (outside a set): the
+   volume does not reach behind it, and to the sides no wider than the camera's own view at the
+   volume's front. Its height is the camera's, ``rise`` up and down, kept ``clearance`` off
+   what lies straight above and below. A grid over the box marks the points that are free
+   (:class:`~demon_data.blendswap.space.SceneSpace`, ``clearance`` from every surface) at
+   three heights and in the camera's sight (the ray from the camera meets nothing before them:
+   a window pane, a wall); the box loses its worst edge row or column until ``min_free`` of its
+   points are marked (window panes and culled boxes bound the volume: it is found on every
+   render-visible triangle).
+
+The volumes of all cameras that show something make the annotation; the sampler then rejects
+views that share less than ``min_shared`` of their pixels with what the cameras see
+(:mod:`demon_data.blendswap.framing`).
+
+``min_shared`` (0.2) was chosen on the scenes ``tests/stage_sets.py`` builds (stage sets with the
+camera inside, at the open side and outside, a closed room, a hallway and an open scene): the
+lowest threshold at which every one of them has a median shared fraction of at least 0.3 over
+the views sampled and cast at 128 x 96. It is reported on a Blender interior with windows and
+an open front (``tests/blender_scenes.py``) and on a real bedroom (docs/blendswap.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..annotations.format import Annotation, Box, Framing
+from ..settings import FRACTION, NON_NEGATIVE, limited
+from .stage import SceneCamera, image_grid
+
+#: Horizontal rays per direction that decide whether geometry bounds the space there, fanned over +-35 degrees.
+FAN = np.radians(np.linspace(-35.0, 35.0, 7))
+
+
+@dataclass(frozen=True)
+class CameraVolumeOptions:
+    """How the scene's cameras give volumes (lengths in scene units, ``m``: the median distance to what a camera shows)."""
+
+    seen_near: float = limited(2.0, {"above": 0})  # hits within this many m are what a camera shows
+    seen_min_hits: float = limited(0.25, FRACTION)  # share of a camera's rays that must hit something
+    seen_framing: float = limited(0.5, {"above": 0})  # what it shows counts by a Gaussian of this width (image half-widths)
+    ahead: float = limited(0.5, FRACTION)  # the camera volume reaches this share of m towards what it shows
+    around: float = limited(1.0, NON_NEGATIVE)  # and this many m behind and beside it, where geometry bounds it
+    rise: float = limited(0.3, NON_NEGATIVE)  # half height of the camera volume
+    min_shared: float = limited(0.2, FRACTION)  # sampled views share at least this much with the scene's cameras
+    cells: int = limited(12, {"minimum": 2})  # grid points along each horizontal side of a camera volume
+
+
+@dataclass
+class CameraVolumes:
+    """The volumes one scene camera gives."""
+
+    camera: SceneCamera
+    camera_volume: Box
+    look_at: Box
+    distance: float  # median distance to what the camera shows
+    free_share: float  # share of the camera volume's grid points that are free and in sight
+
+
+def camera_volumes(structure, space, cameras, clearance: float = 0.25, min_free: float = 0.9,
+                   options: CameraVolumeOptions | None = None) -> list[CameraVolumes]:
+    """The volumes of each of ``cameras`` (:class:`SceneCamera`, the active one first) that shows
+    something: seen on ``space`` (what camera rays meet), bounded on ``structure`` (every
+    render-visible triangle, panes too)."""
+    o = options or CameraVolumeOptions()
+    found = []
+    for camera in cameras:
+        volumes = _from_camera(structure, space, camera, clearance, min_free, o)
+        if volumes is not None:
+            found.append(volumes)
+    return found
+
+
+def _frame(camera: SceneCamera) -> tuple[float, np.ndarray]:
+    """The camera's horizontal frame: its yaw (degrees) and rotation (x ahead, y to its left, z up)."""
+    rotation = np.asarray(camera.rotation, float)
+    ahead = -rotation[:, 2] if np.linalg.norm(rotation[:2, 2]) > 0.2 else rotation[:, 1]  # looking down: image up
+    yaw = math.degrees(math.atan2(ahead[1], ahead[0]))
+    return yaw, Box((0, 0, 0), (1, 1, 1), yaw).rotation
+
+
+def _from_camera(structure, space, camera: SceneCamera, clearance, min_free, o: CameraVolumeOptions):
+    image = image_grid()
+    directions = camera.ray_directions(image)
+    position = np.asarray(camera.position, float)
+    locations, rays, _ = space.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
+                                                          multiple_hits=False)
+    if len(rays) < o.seen_min_hits * len(directions):
+        return None
+    distance = np.linalg.norm(locations - position, axis=1)
+    median = float(np.median(distance))
+    shown = distance <= o.seen_near * median
+    weights = np.exp(-np.sum(image[rays[shown]] ** 2, 1) / (2 * o.seen_framing ** 2))
+    yaw, rotation = _frame(camera)
+    look_at = _look_at(locations[shown] @ rotation, weights, rotation, yaw, camera.name)
+    volume = _camera_volume(structure, camera, position, median, rotation, yaw, clearance, min_free, o)
+    if volume is None:
+        return None
+    return CameraVolumes(camera, volume[0], look_at, median, volume[1])
+
+
+def _look_at(local, weights, rotation, yaw, name) -> Box:
+    """The box over the weighted 10th to 90th percentiles of the camera-frame points ``local``."""
+    low, high = np.empty(3), np.empty(3)
+    for axis in range(3):
+        order = np.argsort(local[:, axis])
+        cumulative = np.cumsum(weights[order]) / weights.sum()
+        values = local[order, axis]
+        low[axis] = values[min(np.searchsorted(cumulative, 0.1), len(values) - 1)]
+        high[axis] = values[min(np.searchsorted(cumulative, 0.9), len(values) - 1)]
+    high = np.maximum(high, low + 0.1)  # a wall seen square on is a thin slab: give it depth
+    return Box(tuple(float(v) for v in rotation @ ((low + high) / 2)), tuple(float(v) for v in high - low), yaw,
+               f"seen from camera {name} (proposed)")
+
+
+def _bounded(structure, position, rotation, heading: float, limit: float) -> bool:
+    """Whether geometry bounds the space along ``heading`` (radians in the camera's frame): most
+    of a fan of horizontal rays hit within ``limit`` (projected on the heading)."""
+    angles = heading + FAN
+    directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], 1) @ rotation.T
+    locations, rays, _ = structure.caster.intersects_location(np.broadcast_to(position, directions.shape),
+                                                              directions, multiple_hits=False)
+    reach = np.full(len(angles), np.inf)
+    reach[rays] = np.linalg.norm(locations - position, axis=1) * np.cos(FAN[rays])
+    return bool(np.mean(reach <= limit) > 0.5)
+
+
+def _vertical(structure, position, sign: float, rise: float, clearance: float) -> float:
+    """How far the camera volume reaches up (``sign`` 1) or down (-1): ``rise``, kept ``clearance`` off what is there."""
+    locations, rays, _ = structure.caster.intersects_location(position[None], np.array([[0.0, 0.0, sign]]),
+                                                              multiple_hits=False)
+    if not len(rays):
+        return rise
+    return float(np.clip(abs(locations[0, 2] - position[2]) - clearance, 0.0, rise))
+
+
+def _camera_volume(structure, camera, position, median, rotation, yaw, clearance, min_free, o: CameraVolumeOptions):
+    """``(box, free share)`` of the camera volume (None: no free point around the camera)."""
+    front = o.ahead * median
+    limit = o.around * median
+    behind = _bounded(structure, position, rotation, math.pi, limit)
+    left = _bounded(structure, position, rotation, math.pi / 2, limit)
+    right = _bounded(structure, position, rotation, -math.pi / 2, limit)
+    cone = camera.tan_half_fov[0] * front  # the camera's own view's half width at the volume's front
+    low = np.array([-limit if behind else 0.0, -limit if right else -cone])
+    high = np.array([front, limit if left else cone])
+    bottom = position[2] - _vertical(structure, position, -1.0, o.rise, clearance)
+    top = position[2] + _vertical(structure, position, 1.0, o.rise, clearance)
+    centre = position @ rotation  # camera frame coordinates of the camera itself
+    xs = centre[0] + low[0] + (np.arange(o.cells) + 0.5) / o.cells * (high[0] - low[0])
+    ys = centre[1] + low[1] + (np.arange(o.cells) + 0.5) / o.cells * (high[1] - low[1])
+    open_cells = _in_sight(structure, position, xs, ys, (bottom, position[2], top), rotation, clearance)
+    if not open_cells.any():
+        return None
+    x0, x1, y0, y1 = shrink_to_free(open_cells, min_free, (0, o.cells, 0, o.cells))
+    share = float(open_cells[x0:x1, y0:y1].mean())
+    if share < min_free:
+        return None
+    step = (high - low) / o.cells
+    corner_low = centre[:2] + low + np.array([x0, y0]) * step
+    corner_high = centre[:2] + low + np.array([x1, y1]) * step
+    middle = np.array([(corner_low[0] + corner_high[0]) / 2, (corner_low[1] + corner_high[1]) / 2, 0.0])
+    world = rotation @ middle
+    box = Box((float(world[0]), float(world[1]), float((bottom + top) / 2)),
+              (float(corner_high[0] - corner_low[0]), float(corner_high[1] - corner_low[1]), float(max(top - bottom, 0.05))),
+              yaw, f"around camera {camera.name} (proposed)")
+    return box, share
+
+
+def _in_sight(structure, position, xs, ys, heights, rotation, clearance) -> np.ndarray:
+    """``[len(xs), len(ys)]``: grid points (camera frame) free at every height and in the camera's sight."""
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    marked = np.ones(gx.shape, bool)
+    for z in heights:
+        local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
+        points = local @ rotation.T
+        points[:, 2] = z
+        marked &= structure.free(points, clearance).reshape(gx.shape)
+    points = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T
+    points[:, 2] = position[2]
+    offsets = points - position
+    reach = np.linalg.norm(offsets, axis=1)
+    ahead = reach > 1e-6
+    directions = offsets[ahead] / reach[ahead, None]
+    locations, rays, _ = structure.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
+                                                              multiple_hits=False)
+    blocked = np.zeros(gx.size, bool)
+    hit_distance = np.linalg.norm(locations - position, axis=1)
+    blocked[np.flatnonzero(ahead)[rays]] = hit_distance < reach[ahead][rays]
+    return marked & ~blocked.reshape(gx.shape)
+
+
+def shrink_to_free(free: np.ndarray, min_free: float, start) -> tuple[int, int, int, int]:
+    """Cell range ``(x0, x1, y0, y1)`` shrunk edge by edge from ``start`` until ``min_free`` is reached."""
+    x0, x1, y0, y1 = start
+    while x1 - x0 > 1 and y1 - y0 > 1 and free[x0:x1, y0:y1].mean() < min_free:
+        edges = {"x0": free[x0, y0:y1].mean(), "x1": free[x1 - 1, y0:y1].mean(),
+                 "y0": free[x0:x1, y0].mean(), "y1": free[x0:x1, y1 - 1].mean()}
+        worst = min(edges, key=edges.get)
+        if worst == "x0":
+            x0 += 1
+        elif worst == "x1":
+            x1 -= 1
+        elif worst == "y0":
+            y0 += 1
+        else:
+            y1 -= 1
+    return x0, x1, y0, y1
+
+
+def framed_annotation(found: list[CameraVolumes], scene_file: str, sha256: str | None, metres_per_unit: float | None,
+                      min_shared: float) -> Annotation:
+    """The annotation of the volumes ``found`` (one camera and one look-at box per scene camera),
+    framed by those cameras: sampled views must share ``min_shared`` with what they see."""
+    names = tuple(volumes.camera.name for volumes in found)
+    return Annotation(scene_file, sha256, metres_per_unit, tuple(v.camera_volume for v in found),
+                      tuple(v.look_at for v in found), framing=Framing(names, min_shared),
+                      notes=f"volumes proposed by demon-data annotate from the scene's cameras ({', '.join(names)}); "
+                            f"check the preview and adjust")

@@ -17,15 +17,17 @@ from dataclasses import replace
 import numpy as np
 
 from render.blender import worker_threads
-from render.blendswap import SceneLoadError, scene_triangles
+from render.blendswap import SceneLoadError, scene_cameras, scene_triangles
 from render.settings import RenderSettings
 
 from ..annotations.checks import scene_problems
 from ..annotations.format import Annotation, parse_annotation
 from ..blendswap.exposure import scene_exposure
+from ..blendswap.framing import framing_of
 from ..blendswap.information import information_rejection
 from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
 from ..blendswap.space import SceneSpace
+from ..blendswap.stage import SceneCamera
 from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
@@ -78,6 +80,8 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             return _skipped("unreadable_blend", str(error))
         state, fixes = opened.state, opened.fixes
         mesh, _, _ = scene_triangles(state, fixes.see_through)
+        # The scene's cameras where the annotation frames views by them, read before a render moves the active one.
+        cameras = [SceneCamera(*camera) for camera in scene_cameras(state)] if annotation.framing else []
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
         problems = scene_problems(annotation, space, mesh.bounds if space else None, entry["annotation_file"])
@@ -85,7 +89,11 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             return _skipped(problems[0].reason, problems[0].message)
         width, height = params["size"]
         options = PairOptions(**params["cameras"])
-        sampler = PairSampler(space, annotation, width, height, options)
+        try:
+            framing = framing_of(annotation, space, cameras)
+        except ValueError as error:
+            return _skipped("framing_camera_missing", f"{entry['annotation_file']}: {error}")
+        sampler = PairSampler(space, annotation, width, height, options, framing=framing)
     with timed(timings, "exposure"):
         exposure = scene_exposure(renderer, state, sampler, annotation, params["seed"], block["scene"],
                                   params.get("auto_exposure", True))

@@ -143,6 +143,20 @@ def job_params(args, plan: Plan) -> dict:
     }
 
 
+def _evidence(scenes: list[dict]) -> str:
+    """What places the cameras: the annotations' volumes, and for scenes whose annotation names
+    scene cameras (``framing``) the share of each view those cameras see."""
+    framed = [s["annotation"] for s in scenes if s["annotation"].get("framing")]
+    alone = len(scenes) - len(framed)
+    parts = [f"{len(framed)} scenes framed by their own cameras (views share at least "
+             + ", ".join(sorted({f"{100 * a['framing']['min_shared']:.0f}%" for a in framed}))
+             + f" of their pixels with what one of them sees; {', '.join(a['name'] for a in framed[:3])}"
+             + (" ..." if len(framed) > 3 else "") + ")"] if framed else []
+    if alone:
+        parts.append(f"{alone} scenes by the annotation's volumes alone (no scene camera named)")
+    return "; ".join(parts)
+
+
 def run(args) -> int:
     from ..jobs import blendswap
 
@@ -151,6 +165,7 @@ def run(args) -> int:
     params = job_params(args, plan)
     print(f"{len(plan.scenes)} scenes, {sum(b['pairs'] for b in params['blocks'])} pairs in {len(params['blocks'])} units"
           + (f"; {len(plan.skipped)} annotations skipped" if plan.skipped else ""))
+    print(f"  evidence: {_evidence(plan.scenes)}")
     job = blendswap.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_unit))
     report = common.run_with_executor(job, args, units_per_worker=UNITS_PER_WORKER)
     for line in plan.skipped:

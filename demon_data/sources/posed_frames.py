@@ -112,7 +112,7 @@ def read_sequence(root: str, name: str, **options) -> Sequence:
     if options.depth_scale is not None and not (np.isfinite(options.depth_scale) and options.depth_scale > 0):
         raise SequenceError("bad depth scale", f"--depth-scale {options.depth_scale}: units per metre must be "
                                                "a number above 0")
-    folder = os.path.join(root, name)
+    folder = os.path.normpath(os.path.join(root, name))
     if not os.path.isdir(folder):
         raise SequenceError("no sequence folder", f"{folder}: missing")
     if options.transforms is not None:
@@ -304,7 +304,7 @@ def write_sequence(root: str, name: str, images, depths, R, t, K, *, names: str 
         if poses == "tum":
             stamps = np.arange(count) / 30.0 if times is None else np.asarray(times, np.float64)
             quaternions = Rotation.from_matrix(matrices[:, :3, :3]).as_quat()
-            lines = [" ".join(f"{v:.10g}" for v in (stamps[k], *matrices[k, :3, 3], *quaternions[k]))
+            lines = [" ".join([f"{stamps[k]:.6f}", *(f"{v:.10g}" for v in (*matrices[k, :3, 3], *quaternions[k]))])
                      for k in range(count)]
         else:
             lines = [" ".join(f"{v:.10g}" for v in matrices[k].ravel()) for k in range(count)]

@@ -1,7 +1,10 @@
 """render-blendswap throughput: pairs per minute with the command's defaults against Blender's own
-defaults (--scene-settings: the demo .blend keeps Cycles' factory sampling, 4096 adaptive samples
-with denoising, 12 bounces), same pairs, same machine, one demo room, 128 x 96 by default (the
-baseline takes minutes per view at 256 x 192 on 2 cores), in this process.
+defaults (--scene-settings on the demo kitchen, a .blend saved with Blender's factory Cycles
+settings: 4096 adaptive samples, denoised, 12 bounces), same pairs, same exposure probes, same
+machine, in this process; 1 pair at 128 x 96 by default (the baseline takes minutes per pair at
+256 x 192 on 2 cores). The settings each run rendered its views at are read from Blender as it
+renders, and the run stops where the baseline's are not the factory ones. It prints pairs per
+minute and pairs per CPU-minute.
 
 With ``--real DIR`` (a folder holding bedroom.blend, e.g. ../shared/realscenes/engineer_sleep)
 it measures a real interior at 256 x 192 instead: the command's defaults against a reference
@@ -9,7 +12,7 @@ setting (16 samples with OpenImageDenoise, 3 bounces, the scene synchronised ane
 same pairs (same seed), annotated automatically. It prints pairs per minute and pairs per
 CPU-minute (process time, which a shared machine disturbs less than the wall clock).
 
-    .venv/bin/python bench/blendswap.py [--pairs 1] [--size 128x96]
+    .venv/bin/python bench/blendswap.py [--pairs 1] [--size 128x96]      # bench/results/blendswap.md
     .venv/bin/python bench/blendswap.py --real ../shared/realscenes/engineer_sleep [--pairs 4]
 """
 
@@ -19,6 +22,7 @@ import argparse
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 # bench/ holds a render.py of its own: keep this folder off the path so "render" is the package.
@@ -71,20 +75,72 @@ def measure_real(scene: Path, pairs: int = 4, size: str = "256x192") -> list[dic
              "baseline": 60 * pairs / baseline[1]}]
 
 
+#: The Cycles settings a view renders at, as read from Blender (render_views' scene).
+CYCLES_FIELDS = ("samples", "use_adaptive_sampling", "adaptive_threshold", "use_denoising", "max_bounces",
+                 "diffuse_bounces", "glossy_bounces")
+
+
+@contextmanager
+def rendered_settings(width: int, height: int):
+    """The set of Cycles settings (``CYCLES_FIELDS`` values) every view of ``width`` x ``height``
+    rendered in the block was rendered at (the exposure probes, smaller, are left out)."""
+    from render import blender_render
+
+    seen, render_views = set(), blender_render.render_views
+
+    def recording(scene, *args, **kwargs):
+        if (scene.render.resolution_x, scene.render.resolution_y) == (width, height):
+            seen.add(tuple(getattr(scene.cycles, name) for name in CYCLES_FIELDS))
+        return render_views(scene, *args, **kwargs)
+
+    blender_render.render_views = recording
+    try:
+        yield seen
+    finally:
+        blender_render.render_views = render_views
+
+
+def factory_settings() -> tuple:
+    """Blender's factory Cycles settings (``CYCLES_FIELDS``): what a new file renders with."""
+    import bpy
+
+    from render import blender_state
+
+    blender_state.reset()
+    return tuple(getattr(bpy.context.scene.cycles, name) for name in CYCLES_FIELDS)
+
+
+def described(settings: tuple) -> str:
+    values = dict(zip(CYCLES_FIELDS, settings))
+    adaptive = f" adaptive ({values['adaptive_threshold']:g})" if values["use_adaptive_sampling"] else ""
+    return (f"{values['samples']} samples{adaptive}{', denoised' if values['use_denoising'] else ''}, "
+            f"{values['max_bounces']} bounces ({values['diffuse_bounces']} diffuse, {values['glossy_bounces']} glossy)")
+
+
 def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list[dict]:
-    """Pairs per minute, ours and the baseline, in one call (quick: 64 x 48; else 128 x 96)."""
+    """Pairs per minute and per CPU-minute, ours and Blender's defaults, in one call (quick: 64 x 48; else 128 x 96)."""
     import importlib.util
 
     if importlib.util.find_spec("bpy") is None:
         raise ImportError("bpy is not installed")
     size = size or ("64x48" if quick else "128x96")
+    width, height = (int(n) for n in size.split("x"))
+    factory = factory_settings()
     with tempfile.TemporaryDirectory() as directory:
         scenes = Path(directory) / "scenes"
         assert main(["make-demo-scenes", "--out", str(scenes), "--rooms", "kitchen", "--quiet"]) == 0
-        ours = timed_run(scenes, Path(directory) / "ours", pairs, size)
-        baseline = timed_run(scenes, Path(directory) / "baseline", pairs, size, "--scene-settings")
-    return [{"stage": f"render-blendswap pairs/min at {size} (vs Blender's default Cycles settings)",
-             "ours": 60 * pairs / ours, "baseline": 60 * pairs / baseline}]
+        with rendered_settings(width, height) as ours_settings:
+            ours = timed_run(scenes, Path(directory) / "ours", pairs, size, cpu=True)
+        with rendered_settings(width, height) as baseline_settings:
+            baseline = timed_run(scenes, Path(directory) / "baseline", pairs, size, "--scene-settings", cpu=True)
+    if baseline_settings != {factory}:
+        raise SystemExit(f"bench/blendswap.py: the baseline rendered at {sorted(baseline_settings)}, not Blender's "
+                         f"factory settings {factory}")
+    name = f"render-blendswap {size}, {pairs} pair{'s' * (pairs > 1)}"
+    versus = f"vs Blender's default Cycles settings: {described(factory)}; ours {described(*ours_settings)}"
+    return [{"stage": f"{name}, pairs/min ({versus})", "ours": 60 * pairs / ours[0], "baseline": 60 * pairs / baseline[0]},
+            {"stage": f"{name}, pairs per CPU-minute ({versus})", "ours": 60 * pairs / ours[1],
+             "baseline": 60 * pairs / baseline[1]}]
 
 
 def run() -> None:
@@ -98,8 +154,8 @@ def run() -> None:
     else:
         rows = measure(quick=False, pairs=args.pairs or 1, size=args.size or "128x96")
     for row in rows:
-        print(f"{row['stage']}: ours {row['ours']:.2f}, baseline {row['baseline']:.2f}, "
-              f"ratio {row['ours'] / row['baseline']:.2f}x")
+        print(f"{row['stage']}: ours {row['ours']:.2f}, baseline {row['baseline']:.3g}, "
+              f"ratio {row['ours'] / row['baseline']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ def shared_of_views(space, structure, cameras, annotation, framing, pairs: int, 
     return np.array(shared), 2 * len(sampled) / max(proposals, 1)
 
 
-def compare(name, space, structure, cameras, thresholds, pairs):
+def compare(name, space, structure, bounds, cameras, thresholds, pairs):
     """One line per placement: today's (``propose`` as annotate called it) and the cameras' at each threshold."""
     rows = []
     try:
@@ -48,8 +48,11 @@ def compare(name, space, structure, cameras, thresholds, pairs):
         rows.append(("today", *shared_of_views(space, structure, cameras, today, None, pairs)))
     except ValueError as error:
         print(f"{name}: today's placement fails: {error}")
-    found = camera_volumes(structure, space, cameras)
+    found = camera_volumes(bounds, space, cameras)
     for threshold in thresholds:
+        if not found:
+            print(f"{name}: no camera of the scene gives volumes")
+            break
         annotation = framed_annotation(found, "scene.blend", None, 1.0, threshold)
         framing = SceneFraming(space, tuple(v.camera for v in found), threshold)
         rows.append((f"cameras, min_shared {threshold:g}", *shared_of_views(space, structure, cameras, annotation,
@@ -73,12 +76,12 @@ def main() -> int:
 
         for name, (build, camera) in CAMERA_CASES.items():
             space = SceneSpace(build())
-            compare(name, space, space, [camera], args.thresholds, args.pairs)
+            compare(name, space, space, space, [camera], args.thresholds, args.pairs)
     for path in args.blend:
         from demon_data.blendswap.inspection import open_scene
 
         scene = open_scene(path)
-        compare(path.stem, scene.space, scene.structure, list(scene.cameras), args.thresholds, args.pairs)
+        compare(path.stem, scene.space, scene.structure, scene.bounds, list(scene.cameras), args.thresholds, args.pairs)
     return 0
 
 

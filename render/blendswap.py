@@ -120,6 +120,16 @@ def scene_triangles(scene, skip_materials=frozenset()):
     return mesh, np.concatenate(face_objects), names
 
 
+def glass_materials(names) -> set[str]:
+    """Those of the materials ``names`` (full names, e.g. ``SceneFixes.see_through``) that are glass
+    (:func:`render.glass.is_see_through`), not materials whose culled back faces camera rays pass."""
+    import bpy
+
+    from .glass import is_see_through
+
+    return {m.name_full for m in bpy.data.materials if m.name_full in names and is_see_through(m)}
+
+
 def scene_cameras(scene) -> list[tuple]:
     """The perspective cameras of ``scene``, the active one first, then by name: where the author
     meant the scene to be seen from. Each is ``(name, position, rotation, tan_half_fov)``, the

@@ -13,17 +13,17 @@ and what it is meant to show. Each perspective camera, the active one first, giv
    image half-widths around the image centre (what the author framed counts most).
 3. **A camera volume** in the free space the camera stands in, in the same frame: it reaches
    ``ahead`` of the way to what the camera shows (``ahead * m``, not into it); behind the camera
-   and to each side it reaches ``around * m``, but only where geometry bounds the space there
-   (most of seven horizontal rays fanned over 70 degrees hit within that distance: a wall behind,
-   a hallway's sides). Where nothing does, the camera stands in the open (outside a set): the
+   and to each side it reaches as far as geometry bounds the space there, less ``clearance``
+   (the median hit of seven horizontal rays fanned over 70 degrees, where most of them hit within
+   ``around * m``: a wall behind, a hallway's sides). Where nothing does, the camera stands in the open (outside a set): the
    volume does not reach behind it, and to the sides no wider than the camera's own view at the
    volume's front. Its height is the camera's, ``rise`` up and down, kept ``clearance`` off
    what lies straight above and below. A grid over the box marks the points that are free
    (:class:`~demon_data.blendswap.space.SceneSpace`, ``clearance`` from every surface) at
    three heights and in the camera's sight (the ray from the camera meets nothing before them:
    a window pane, a wall); the box loses its worst edge row or column until ``min_free`` of its
-   points are marked (window panes and culled boxes bound the volume: it is found on every
-   render-visible triangle).
+   points and its four corners are marked. Window panes bound the volume (camera rays pass them, cameras do not);
+   the culled back faces of a box around a room (EEVEE's trick to keep the sky's light out) do not.
 
 The volumes of all cameras that show something make the annotation; the sampler then rejects
 views that share less than ``min_shared`` of their pixels with what the cameras see
@@ -61,7 +61,7 @@ class CameraVolumeOptions:
     ahead: float = limited(0.5, FRACTION)  # the camera volume reaches this share of m towards what it shows
     around: float = limited(1.0, NON_NEGATIVE)  # and this many m behind and beside it, where geometry bounds it
     rise: float = limited(0.3, NON_NEGATIVE)  # half height of the camera volume
-    min_shared: float = limited(0.2, FRACTION)  # sampled views share at least this much with the scene's cameras
+    min_shared: float = limited(0.3, FRACTION)  # sampled views share at least this much with the scene's cameras
     cells: int = limited(12, {"minimum": 2})  # grid points along each horizontal side of a camera volume
 
 
@@ -76,15 +76,15 @@ class CameraVolumes:
     free_share: float  # share of the camera volume's grid points that are free and in sight
 
 
-def camera_volumes(structure, space, cameras, clearance: float = 0.25, min_free: float = 0.9,
+def camera_volumes(bounds, space, cameras, clearance: float = 0.25, min_free: float = 0.9,
                    options: CameraVolumeOptions | None = None) -> list[CameraVolumes]:
     """The volumes of each of ``cameras`` (:class:`SceneCamera`, the active one first) that shows
-    something: seen on ``space`` (what camera rays meet), bounded on ``structure`` (every
-    render-visible triangle, panes too)."""
+    something: seen on ``space`` (what camera rays meet), bounded on ``bounds`` (that and the
+    window panes; not the culled back faces camera rays pass)."""
     o = options or CameraVolumeOptions()
     found = []
     for camera in cameras:
-        volumes = _from_camera(structure, space, camera, clearance, min_free, o)
+        volumes = _from_camera(bounds, space, camera, clearance, min_free, o)
         if volumes is not None:
             found.append(volumes)
     return found
@@ -98,7 +98,7 @@ def _frame(camera: SceneCamera) -> tuple[float, np.ndarray]:
     return yaw, Box((0, 0, 0), (1, 1, 1), yaw).rotation
 
 
-def _from_camera(structure, space, camera: SceneCamera, clearance, min_free, o: CameraVolumeOptions):
+def _from_camera(bounds, space, camera: SceneCamera, clearance, min_free, o: CameraVolumeOptions):
     image = image_grid()
     directions = camera.ray_directions(image)
     position = np.asarray(camera.position, float)
@@ -112,7 +112,7 @@ def _from_camera(structure, space, camera: SceneCamera, clearance, min_free, o: 
     weights = np.exp(-np.sum(image[rays[shown]] ** 2, 1) / (2 * o.seen_framing ** 2))
     yaw, rotation = _frame(camera)
     look_at = _look_at(locations[shown] @ rotation, weights, rotation, yaw, camera.name)
-    volume = _camera_volume(structure, camera, position, median, rotation, yaw, clearance, min_free, o)
+    volume = _camera_volume(bounds, camera, position, median, rotation, yaw, clearance, min_free, o)
     if volume is None:
         return None
     return CameraVolumes(camera, volume[0], look_at, median, volume[1])
@@ -132,61 +132,83 @@ def _look_at(local, weights, rotation, yaw, name) -> Box:
                f"seen from camera {name} (proposed)")
 
 
-def _bounded(structure, position, rotation, heading: float, limit: float) -> bool:
-    """Whether geometry bounds the space along ``heading`` (radians in the camera's frame): most
-    of a fan of horizontal rays hit within ``limit`` (projected on the heading)."""
+def _bounded(bounds, position, rotation, heading: float, limit: float) -> float | None:
+    """How far the free space reaches along ``heading`` (radians in the camera's frame): the median
+    distance, projected on the heading, of a fan of horizontal rays' hits when most hit within
+    ``limit``; None when most do not (nothing bounds the space that way)."""
     angles = heading + FAN
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], 1) @ rotation.T
-    locations, rays, _ = structure.caster.intersects_location(np.broadcast_to(position, directions.shape),
+    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape),
                                                               directions, multiple_hits=False)
     reach = np.full(len(angles), np.inf)
     reach[rays] = np.linalg.norm(locations - position, axis=1) * np.cos(FAN[rays])
-    return bool(np.mean(reach <= limit) > 0.5)
+    near = reach <= limit
+    return float(np.median(reach[near])) if near.mean() > 0.5 else None
 
 
-def _vertical(structure, position, sign: float, rise: float, clearance: float) -> float:
+def _vertical(bounds, position, sign: float, rise: float, clearance: float) -> float:
     """How far the camera volume reaches up (``sign`` 1) or down (-1): ``rise``, kept ``clearance`` off what is there."""
-    locations, rays, _ = structure.caster.intersects_location(position[None], np.array([[0.0, 0.0, sign]]),
+    locations, rays, _ = bounds.caster.intersects_location(position[None], np.array([[0.0, 0.0, sign]]),
                                                               multiple_hits=False)
     if not len(rays):
         return rise
     return float(np.clip(abs(locations[0, 2] - position[2]) - clearance, 0.0, rise))
 
 
-def _camera_volume(structure, camera, position, median, rotation, yaw, clearance, min_free, o: CameraVolumeOptions):
+def _camera_volume(bounds, camera, position, median, rotation, yaw, clearance, min_free, o: CameraVolumeOptions):
     """``(box, free share)`` of the camera volume (None: no free point around the camera)."""
     front = o.ahead * median
     limit = o.around * median
-    behind = _bounded(structure, position, rotation, math.pi, limit)
-    left = _bounded(structure, position, rotation, math.pi / 2, limit)
-    right = _bounded(structure, position, rotation, -math.pi / 2, limit)
+    behind = _bounded(bounds, position, rotation, math.pi, limit)
+    left = _bounded(bounds, position, rotation, math.pi / 2, limit)
+    right = _bounded(bounds, position, rotation, -math.pi / 2, limit)
     cone = camera.tan_half_fov[0] * front  # the camera's own view's half width at the volume's front
-    low = np.array([-limit if behind else 0.0, -limit if right else -cone])
-    high = np.array([front, limit if left else cone])
-    bottom = position[2] - _vertical(structure, position, -1.0, o.rise, clearance)
-    top = position[2] + _vertical(structure, position, 1.0, o.rise, clearance)
-    centre = position @ rotation  # camera frame coordinates of the camera itself
-    xs = centre[0] + low[0] + (np.arange(o.cells) + 0.5) / o.cells * (high[0] - low[0])
-    ys = centre[1] + low[1] + (np.arange(o.cells) + 0.5) / o.cells * (high[1] - low[1])
-    open_cells = _in_sight(structure, position, xs, ys, (bottom, position[2], top), rotation, clearance)
-    if not open_cells.any():
+    low = np.array([-_extent(behind, 0.0, clearance), -_extent(right, cone, clearance)])
+    high = np.array([front, _extent(left, cone, clearance)])
+    if np.any(high - low < 2 * clearance):
         return None
-    x0, x1, y0, y1 = shrink_to_free(open_cells, min_free, (0, o.cells, 0, o.cells))
-    share = float(open_cells[x0:x1, y0:y1].mean())
+    bottom = position[2] - _vertical(bounds, position, -1.0, o.rise, clearance)
+    top = position[2] + _vertical(bounds, position, 1.0, o.rise, clearance)
+    centre = position @ rotation  # camera frame coordinates of the camera itself
+    # Grid points from edge to edge: the box spans marked points, its corners are points that were tested.
+    xs = centre[0] + np.linspace(low[0], high[0], o.cells)
+    ys = centre[1] + np.linspace(low[1], high[1], o.cells)
+    marked = _in_sight(bounds, position, xs, ys, (bottom, position[2], top), rotation, clearance)
+    x0, x1, y0, y1 = _shrink_to_marked_corners(marked, min_free)
+    share = float(marked[x0:x1, y0:y1].mean())
     if share < min_free:
         return None
-    step = (high - low) / o.cells
-    corner_low = centre[:2] + low + np.array([x0, y0]) * step
-    corner_high = centre[:2] + low + np.array([x1, y1]) * step
-    middle = np.array([(corner_low[0] + corner_high[0]) / 2, (corner_low[1] + corner_high[1]) / 2, 0.0])
-    world = rotation @ middle
-    box = Box((float(world[0]), float(world[1]), float((bottom + top) / 2)),
-              (float(corner_high[0] - corner_low[0]), float(corner_high[1] - corner_low[1]), float(max(top - bottom, 0.05))),
+    middle = rotation @ np.array([(xs[x0] + xs[x1 - 1]) / 2, (ys[y0] + ys[y1 - 1]) / 2, 0.0])
+    box = Box((float(middle[0]), float(middle[1]), float((bottom + top) / 2)),
+              (float(xs[x1 - 1] - xs[x0]), float(ys[y1 - 1] - ys[y0]), float(max(top - bottom, 0.05))),
               yaw, f"around camera {camera.name} (proposed)")
     return box, share
 
 
-def _in_sight(structure, position, xs, ys, heights, rotation, clearance) -> np.ndarray:
+def _shrink_to_marked_corners(marked: np.ndarray, min_free: float) -> tuple[int, int, int, int]:
+    """The point range shrunk (:func:`shrink_to_free`) until ``min_free`` of its points and all four
+    of its corners are marked: a wall met at a slant cuts a corner off the box, furniture need not."""
+    rectangle = (0, marked.shape[0], 0, marked.shape[1])
+    while True:
+        x0, x1, y0, y1 = rectangle = shrink_to_free(marked, min_free, rectangle)
+        unmarked = [(x, y) for x in (x0, x1 - 1) for y in (y0, y1 - 1) if not marked[x, y]]
+        if not unmarked or x1 - x0 <= 2 or y1 - y0 <= 2:
+            return rectangle
+        x, y = unmarked[0]
+        across_x = marked[x, y0:y1].mean()  # the edge row at the corner's x, and the column at its y
+        across_y = marked[x0:x1, y].mean()
+        if across_x <= across_y:
+            rectangle = (x0 + 1, x1, y0, y1) if x == x0 else (x0, x1 - 1, y0, y1)
+        else:
+            rectangle = (x0, x1, y0 + 1, y1) if y == y0 else (x0, x1, y0, y1 - 1)
+
+
+def _extent(bound: float | None, open_extent: float, clearance: float) -> float:
+    """How far the camera volume reaches one way: to ``clearance`` short of what bounds it, else ``open_extent``."""
+    return open_extent if bound is None else max(bound - clearance, 0.0)
+
+
+def _in_sight(bounds, position, xs, ys, heights, rotation, clearance) -> np.ndarray:
     """``[len(xs), len(ys)]``: grid points (camera frame) free at every height and in the camera's sight."""
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     marked = np.ones(gx.shape, bool)
@@ -194,14 +216,14 @@ def _in_sight(structure, position, xs, ys, heights, rotation, clearance) -> np.n
         local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
         points = local @ rotation.T
         points[:, 2] = z
-        marked &= structure.free(points, clearance).reshape(gx.shape)
+        marked &= bounds.free(points, clearance).reshape(gx.shape)
     points = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T
     points[:, 2] = position[2]
     offsets = points - position
     reach = np.linalg.norm(offsets, axis=1)
     ahead = reach > 1e-6
     directions = offsets[ahead] / reach[ahead, None]
-    locations, rays, _ = structure.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
+    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
                                                               multiple_hits=False)
     blocked = np.zeros(gx.size, bool)
     hit_distance = np.linalg.norm(locations - position, axis=1)

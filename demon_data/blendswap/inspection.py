@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from render.blender import BlenderRenderer, render_view
-from render.blendswap import SceneLoadError, other_cameras, scene_cameras, scene_triangles
+from render.blendswap import SceneLoadError, glass_materials, other_cameras, scene_cameras, scene_triangles
 from render.settings import PRESETS
 
 from ..annotations.format import Annotation
@@ -31,6 +31,7 @@ class OpenedScene:
     structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too (finds rooms)
     cameras: tuple = ()  # SceneCamera: the scene's own perspective cameras, the active one first
     other_cameras: tuple = ()  # "NAME (orthographic)": cameras not used
+    bounds: SceneSpace | None = None  # what camera rays meet, and window panes (bounds the cameras' volumes)
 
 
 def open_scene(path) -> OpenedScene:
@@ -44,8 +45,11 @@ def open_scene(path) -> OpenedScene:
     mesh, _, _ = scene_triangles(state, fixes.see_through)
     space = SceneSpace(mesh) if len(mesh.faces) else None
     structure = SceneSpace(scene_triangles(state)[0]) if fixes.see_through and space is not None else space
+    panes = glass_materials(fixes.see_through)
+    culled = fixes.see_through - panes
+    bounds = space if not panes or space is None else structure if not culled else SceneSpace(scene_triangles(state, culled)[0])
     cameras = tuple(SceneCamera(*camera) for camera in scene_cameras(state))
-    return OpenedScene(state, space, fixes, structure, cameras, tuple(other_cameras(state)))
+    return OpenedScene(state, space, fixes, structure, cameras, tuple(other_cameras(state)), bounds)
 
 
 def preview_sampler(scene: OpenedScene, annotation: Annotation) -> PairSampler:

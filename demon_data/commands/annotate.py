@@ -95,7 +95,7 @@ def run(args) -> int:
         raise InputError(f"{args.scene}: the scene has no render-visible geometry")
     scene_file, sha256 = args.scene_file or args.scene.name, sha256_of(args.scene)
     found = [] if args.evidence == "geometry" else camera_volumes(
-        scene.structure, scene.space, scene.cameras, options.clearance, options.min_free, camera_options)
+        scene.bounds, scene.space, scene.cameras, options.clearance, options.min_free, camera_options)
     if args.evidence == "cameras" and not found:
         raise InputError(f"{args.scene}: no volumes proposed: none of the scene's {len(scene.cameras)} perspective "
                          f"cameras sees anything with free space around it")

@@ -65,11 +65,12 @@ def study(pairs: int = 4, reference_samples: int = 64, seed: int = 0, rounds: in
 
     params = job_params(build_parser().parse_args(["render-scenes11", "--n", "12", "--out", "unused",
                                                    "--seed", str(seed)]))
-    scene, _, scene_pairs = sample_unit(params, 0)
+    scene, _, groups = sample_unit(params, 0)
+    scene_pairs = [group[0] for group in groups]
     cameras = [c for p in scene_pairs[:pairs] for c in (p.camera1, p.camera2)]
     reference, _ = render(scene, cameras, dataclasses.replace(
         REFERENCE, samples=reference_samples, max_bounces=4, diffuse_bounces=4, glossy_bounces=4))
-    current = RenderSettings(**params["render"], threads=1)
+    current = dataclasses.replace(params.render, threads=1)
     settings = {"reference": REFERENCE, **{name: dataclasses.replace(REFERENCE, **change) for name, change in LEVERS.items()},
                 "the command's defaults now": current}
     seconds = {name: [] for name in settings}

@@ -9,7 +9,7 @@ taking turns for five passes (the best pass of each counts):
   float16 EXR): ``demon_data.shards.reader.iter_pair_samples`` over the tar shards, yielding
   PairSample objects;
 - DeMoN h5: one group per pair as DeMoN's files store it (lossless WebP images, LZ4 blocks of
-  float16 depth, 17-number cameras), read with ``demon_data.sources.demon_h5.group_samples``;
+  float16 depth, 17-number cameras), read with ``demon_data.sources.demon_h5.group_pairs``;
 - folder: one directory per pair with image1.png and image2.png (PNG, level 6), depth1.npy
   (float32) and camera.json, read as a user would write it: ``Image.open(path).convert("RGB")``,
   ``numpy.load``, ``json.load``.
@@ -84,7 +84,7 @@ def read_h5(path: Path) -> list:
     samples = []
     with demon_h5.open_file(str(path)) as h5:
         for group in demon_h5.list_groups(h5):
-            samples.extend(demon_h5.group_samples(h5, str(path), group))
+            samples.extend(demon_h5.group_pairs(h5, str(path), group))
     return samples
 
 

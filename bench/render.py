@@ -21,6 +21,7 @@ about 8 minutes on 2 cores. It prints
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import resource
 import sys
@@ -180,12 +181,13 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
     report("texture content (mean grey gradient on 2 x 2 block means) of the first "
            f"{pairs} pairs: " + ", ".join(f"{k} {v:.4f}" for k, v in texture.items()))
     params = cycles["params"]
-    scene, _, scene_pairs = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
+    scene, _, groups = sample_unit(params, 0)  # unit 0 exactly as the worker drew it
+    scene_pairs = [group[0] for group in groups]
     cameras = [scene_pairs[0].camera1, scene_pairs[0].camera2]
-    width, height = params["size"]
-    settings = RenderSettings(**params["render"], seed=seed, threads=threads)
+    width, height = params.size
+    settings = dataclasses.replace(params.render, seed=seed, threads=threads)
     _, default_seconds = render_in_process(scene, cameras, settings)
-    one = RenderSettings(**{**params["render"], "samples": 1}, seed=seed, threads=threads)
+    one = dataclasses.replace(params.render, samples=1, seed=seed, threads=threads)
     _, fixed_seconds = render_in_process(scene, cameras, one)
     report(f"per view ({threads} threads): render {default_seconds / 2:.2f} s, of which fixed "
            f"(sync, BVH, 1 sample, EXR write) {fixed_seconds / 2:.2f} s")

@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from .geometry.resample import nearest_to_intrinsics, resample_to_intrinsics
-from .sample import MultiViewSample, View
+from .sample import Sample, View
 
 
 def resample_view(view: View, size: tuple[int, int], target_k) -> View:
@@ -28,7 +28,7 @@ def resample_view(view: View, size: tuple[int, int], target_k) -> View:
     return dataclasses.replace(view, image=image, depth=depth, normals=normals, K=target_k)
 
 
-def to_intrinsics(sample: MultiViewSample, size: tuple[int, int], target_k=None) -> MultiViewSample:
+def to_intrinsics(sample: Sample, size: tuple[int, int], target_k=None) -> Sample:
     """Every view of ``sample`` at ``size`` with one K (``target_k``, default DeMoN's at ``size``)."""
     from .geometry.np import demon_intrinsics
 
@@ -59,8 +59,8 @@ def random_window(image_size, size, rng: np.random.Generator, scale=(1.0, 1.0), 
     return float(rng.uniform(0, width0 - width)), float(rng.uniform(0, height0 - height)), width, height
 
 
-def random_crop(sample: MultiViewSample, size: tuple[int, int], rng: np.random.Generator, scale=(1.0, 1.0),
-                aspect=(1.0, 1.0), per_view: bool = False) -> MultiViewSample:
+def random_crop(sample: Sample, size: tuple[int, int], rng: np.random.Generator, scale=(1.0, 1.0),
+                aspect=(1.0, 1.0), per_view: bool = False) -> Sample:
     """Every view cropped to a random window (:func:`random_window`) and resized to ``size``, its
     K following exactly. One window for all views of one size by default, so views that shared
     a size and K still do (and still form pairs); ``per_view``: a window drawn for each view."""

@@ -3,9 +3,10 @@
 The record layouts are fixed in docs/conventions.md ("A sample"). Format 1, a pair:
 ``image1.png``, ``image2.png``, ``depth1.exr`` (+ optional ``depth2.exr``, ``normals1.exr``) and
 ``meta.json`` with one ``K``, under a key ``{source}-{scene}-{frame1}-{frame2}`` sanitised to
-``[A-Za-z0-9_-]`` (:class:`PairSample`). Format 2, N views each at its own size:
-``image{i}``, ``depth{k}`` of the key view, optional ``depth{i}``, ``normals{i}`` and a
-``meta.json`` with ``views`` and ``keyview`` (:class:`MultiViewSample`). With ``--codec webp`` or
+``[A-Za-z0-9_-]``. Format 2, N views each at its own size: ``image{i}``, ``depth{k}`` of the
+key view, optional ``depth{i}``, ``normals{i}`` and a ``meta.json`` with ``views`` and
+``keyview``. One type holds a sample in memory, :class:`Sample`, and chooses the format when
+it is encoded; :class:`PairSample` is a sample read as a pair (format 1's fields). With ``--codec webp`` or
 ``demon-h5-like`` the images are ``.webp`` (:mod:`demon_data.codecs`).
 """
 
@@ -51,99 +52,10 @@ def _array(value, shape):
     return None if value is None else np.asarray(value, dtype=np.float64).reshape(shape)
 
 
-@dataclasses.dataclass
-class PairSample:
-    """A pair in memory. Depth is camera z, float32: 0 unknown, +inf sky (docs/conventions.md)."""
-
-    image1: np.ndarray
-    image2: np.ndarray
-    depth1: np.ndarray
-    K: np.ndarray
-    R: np.ndarray | None
-    t: np.ndarray | None
-    source: str
-    scene: str
-    frames: tuple[str, str]
-    pose1: np.ndarray | None = None
-    pose2: np.ndarray | None = None
-    metric_scale: bool = True
-    motion_known: bool = True
-    depth2: np.ndarray | None = None
-    normals1: np.ndarray | None = None
-    scores: dict[str, Any] = dataclasses.field(default_factory=dict)
-    generator: dict[str, Any] = dataclasses.field(default_factory=dict)
-    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    @property
-    def key(self) -> str:
-        return sample_key(self.source, self.scene, self.frames)
-
-    def meta(self) -> dict[str, Any]:
-        """The content of ``meta.json``."""
-        return {
-            "format": FORMAT_VERSION,
-            "K": _matrix(self.K),
-            "R": _matrix(self.R),
-            "t": _matrix(self.t),
-            "pose1": _matrix(self.pose1),
-            "pose2": _matrix(self.pose2),
-            "metric_scale": bool(self.metric_scale),
-            "motion_known": bool(self.motion_known),
-            "source": self.source,
-            "scene": self.scene,
-            "frames": [str(frame) for frame in self.frames],
-            "scores": self.scores,
-            "generator": self.generator,
-            **({"extra": self.extra} if self.extra else {}),
-        }
-
-    def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
-        """The WebDataset record: ``__key__`` plus one bytes value per member, images and depth
-        stored with ``codec`` (a name of :data:`demon_data.codecs.CODECS`; None: the default)."""
-        chosen = codecs.get_codec(codec)
-        image = chosen.image_format
-        record = {
-            "__key__": self.key,
-            f"image1.{image}": chosen.encode_image(self.image1),
-            f"image2.{image}": chosen.encode_image(self.image2),
-            "depth1.exr": codecs.encode_depth(self.depth1, chosen),
-            "meta.json": codecs.encode_json(self.meta()),
-        }
-        if self.depth2 is not None:
-            record["depth2.exr"] = codecs.encode_depth(self.depth2, chosen)
-        if self.normals1 is not None:
-            record["normals1.exr"] = codecs.encode_normals(self.normals1, chosen)
-        return record
-
-    @classmethod
-    def from_decoded(cls, record: dict[str, Any]) -> "PairSample":
-        """Build from a record whose members were decoded by :func:`demon_data.shards.reader.decode_member`:
-        a format-1 sample or a 2-view format-2 one (their format-1 fields); a sample of more
-        views is a ValueError (read it with :meth:`MultiViewSample.from_decoded`)."""
-        meta = record["meta.json"]
-        if len(meta.get("views", ())) > 2:
-            raise ValueError(f"a {len(meta['views'])}-view sample is not a pair; read it as views or as pairs")
-        return cls(
-            image1=image_member(record, "image1"),
-            image2=image_member(record, "image2"),
-            depth1=record["depth1.exr"],
-            K=_array(meta["K"], (3, 3)),
-            R=_array(meta["R"], (3, 3)),
-            t=_array(meta["t"], (3,)),
-            source=meta["source"],
-            scene=meta["scene"],
-            frames=tuple(meta["frames"]),
-            pose1=_array(meta.get("pose1"), (3, 4)),
-            pose2=_array(meta.get("pose2"), (3, 4)),
-            metric_scale=meta["metric_scale"],
-            motion_known=meta["motion_known"],
-            depth2=record.get("depth2.exr"),
-            normals1=record.get("normals1.exr"),
-            scores=meta.get("scores", {}),
-            generator=meta.get("generator", {}),
-            extra=meta.get("extra", {}),
-        )
-
+def is_pair_count(views: int) -> bool:
+    """Whether samples of ``views`` views are pairs: the one place that says a pair is N = 2
+    (a writer's counters and generator meta name pairs as they did before views existed)."""
+    return views == 2
 
 
 @dataclasses.dataclass
@@ -179,17 +91,25 @@ class View:
 
 
 def _relative(first: View, second: View):
-    """``(R12, t12)`` from view ``first`` to view ``second``, or ``(None, None)``."""
+    """``(R12, t12)`` from view ``first`` to view ``second`` (in float64, as the writers have
+    always computed a pair's motion), or ``(None, None)``."""
     if first.R is None or second.R is None:
         return None, None
-    r12 = np.asarray(second.R, np.float64) @ np.asarray(first.R, np.float64).T
-    return r12, np.asarray(second.t, np.float64) - r12 @ np.asarray(first.t, np.float64)
+    from .geometry import np as geometry
+
+    return geometry.relative_motion(first.R, first.t, second.R, second.t)
 
 
 @dataclasses.dataclass
-class MultiViewSample:
+class Sample:
     """N >= 2 views of one scene in view order; ``keyview`` (1-based) is the one whose depth is
-    always stored (docs/conventions.md, "A sample", format 2)."""
+    always stored (docs/conventions.md, "A sample"). Every writer builds this type and
+    :meth:`encode` chooses the layout: a pair (:attr:`is_pair`) is written as format 1, any
+    other sample as format 2.
+
+    ``world_poses`` is false where only the motion between two views is known (a format-1
+    pair stored without ``pose1``, ``pose2``): view 1 is then the world frame and the pair is
+    written without poses again."""
 
     views: list[View]
     source: str
@@ -200,6 +120,7 @@ class MultiViewSample:
     scores: dict[str, Any] = dataclasses.field(default_factory=dict)
     generator: dict[str, Any] = dataclasses.field(default_factory=dict)
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    world_poses: bool = True
 
     def __post_init__(self):
         if len(self.views) < 2:
@@ -228,8 +149,14 @@ class MultiViewSample:
         """The member numbers (1-based) of the source views, in view order."""
         return [number for number in range(1, len(self.views) + 1) if number != self.keyview]
 
+    @property
+    def is_pair(self) -> bool:
+        """Whether this sample is a pair, stored as format 1: two views of one size and one K."""
+        first, second = self.views[0], self.views[-1]
+        return is_pair_count(len(self.views)) and first.size == second.size and np.array_equal(first.K, second.K)
+
     def meta(self) -> dict[str, Any]:
-        """The content of ``meta.json`` (format 2; with the format-1 fields when N = 2)."""
+        """The content of ``meta.json`` in format 2 (with the format-1 fields when N = 2)."""
         meta = {
             "format": MULTIVIEW_FORMAT_VERSION,
             "keyview": self.keyview,
@@ -246,13 +173,17 @@ class MultiViewSample:
         if len(self.views) == 2:
             first, second = self.views
             r12, t12 = _relative(first, second)
-            meta.update(K=_matrix(first.K), R=_matrix(r12), t=_matrix(t12),
-                        pose1=_matrix(first.pose), pose2=_matrix(second.pose))
+            meta.update(K=_matrix(first.K), R=_matrix(r12), t=_matrix(t12), pose1=_matrix(self._pose(first)),
+                        pose2=_matrix(self._pose(second)))
         return meta
 
-    def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
-        """The WebDataset record (format 2): ``image{i}``, ``depth{i}`` and ``normals{i}`` where
-        stored, ``meta.json``; images and depth stored with ``codec`` (None: the default)."""
+    def encode(self, codec: str | None = None, *, format: int | None = None) -> dict[str, bytes | str]:
+        """The WebDataset record, images and depth stored with ``codec`` (a name of
+        :data:`demon_data.codecs.CODECS`; None: the default). ``format`` None: format 1 for a
+        pair (:attr:`is_pair`, through :meth:`as_pair`), else format 2: ``image{i}``,
+        ``depth{i}`` and ``normals{i}`` where stored, ``meta.json``."""
+        if (format or (FORMAT_VERSION if self.is_pair else MULTIVIEW_FORMAT_VERSION)) == FORMAT_VERSION:
+            return self.as_pair().encode(codec)
         chosen = codecs.get_codec(codec)
         record = {"__key__": self.key}
         for number, view in enumerate(self.views, 1):
@@ -265,7 +196,7 @@ class MultiViewSample:
         return record
 
     @classmethod
-    def from_decoded(cls, record: dict[str, Any]) -> "MultiViewSample":
+    def from_decoded(cls, record: dict[str, Any]) -> "Sample":
         """Build from a decoded record of either format (format 1 reads as 2 views)."""
         meta = record["meta.json"]
         if "views" not in meta:
@@ -281,11 +212,12 @@ class MultiViewSample:
                    scores=meta.get("scores", {}), generator=meta.get("generator", {}), extra=meta.get("extra", {}))
 
     @classmethod
-    def from_pair(cls, pair: PairSample) -> "MultiViewSample":
-        """A pair as two views; without stored poses view 1 is the world frame."""
-        poses = [None, None]
+    def from_pair(cls, pair: "PairSample") -> "Sample":
+        """A pair as two views, its scores those of view 2; without stored poses view 1 is the
+        world frame (``world_poses`` false)."""
+        poses, world_poses = [None, None], pair.pose1 is not None and pair.pose2 is not None
         if pair.motion_known:
-            if pair.pose1 is not None and pair.pose2 is not None:
+            if world_poses:
                 poses = [np.asarray(pair.pose1, np.float64), np.asarray(pair.pose2, np.float64)]
             else:
                 poses = [pose_matrix(np.eye(3), np.zeros(3)), pose_matrix(pair.R, pair.t)]
@@ -294,11 +226,16 @@ class MultiViewSample:
                  View(pair.image2, np.asarray(pair.K, np.float64), pair.frames[1], r2, t2, pair.depth2,
                       scores=dict(pair.scores))]
         return cls(views=views, source=pair.source, scene=pair.scene, metric_scale=pair.metric_scale,
-                   motion_known=pair.motion_known, generator=pair.generator, extra=pair.extra)
+                   motion_known=pair.motion_known, generator=pair.generator, extra=pair.extra,
+                   world_poses=world_poses)
 
-    def pair(self, number: int) -> PairSample:
+    def _pose(self, view: View) -> np.ndarray | None:
+        return view.pose if self.world_poses else None
+
+    def pair(self, number: int) -> "PairSample":
         """The key view (as view 1) with source view ``number`` (as view 2); a ValueError where
-        the two differ in size or K (resample them to one first)."""
+        the two differ in size or K (resample them to one first). Format 1 keeps the key
+        view's normals only."""
         key, source = self.key_view, self.views[number - 1]
         if number == self.keyview:
             raise ValueError(f"view {number} is the key view, not a source view")
@@ -307,15 +244,126 @@ class MultiViewSample:
         r12, t12 = _relative(key, source)
         return PairSample(
             image1=key.image, image2=source.image, depth1=key.depth, K=np.asarray(key.K, np.float64), R=r12, t=t12,
-            source=self.source, scene=self.scene, frames=(key.frame, source.frame), pose1=key.pose, pose2=source.pose,
-            metric_scale=self.metric_scale, motion_known=self.motion_known, depth2=source.depth,
-            normals1=key.normals, scores={**self.scores, **source.scores}, generator=self.generator,
-            extra=self.extra,
+            source=self.source, scene=self.scene, frames=(key.frame, source.frame), pose1=self._pose(key),
+            pose2=self._pose(source), metric_scale=self.metric_scale, motion_known=self.motion_known,
+            depth2=source.depth, normals1=key.normals, scores={**self.scores, **source.scores},
+            generator=self.generator, extra=self.extra,
         )
 
-    def pairs(self) -> list[PairSample]:
+    def pairs(self) -> list["PairSample"]:
         """The key view with each source view, in view order (docs/conventions.md, reading as pairs)."""
         return [self.pair(number) for number in self.source_numbers]
+
+    def as_pair(self) -> "PairSample":
+        """This sample as its one pair; a ValueError for more views."""
+        if not is_pair_count(len(self.views)):
+            raise ValueError(f"a {len(self.views)}-view sample is not a pair; read it as views or as pairs")
+        return self.pair(self.source_numbers[0])
+
+
+@dataclasses.dataclass
+class PairSample:
+    """A sample read as a pair under format 1's names: the key view (``image1``, ``depth1``,
+    ``normals1``) and one source view (``image2``, ``depth2``) sharing ``K``, the motion
+    ``R``, ``t`` from view 1 to view 2 and the poses. Depth is camera z, float32: 0 unknown,
+    +inf sky (docs/conventions.md).
+
+    Writers build :class:`Sample`; a pair is what :meth:`Sample.pair` and the pair readers
+    (:func:`demon_data.shards.reader.iter_pair_samples`) give, and what the trainer, the
+    statistics and the previews read. It is kept beside :class:`Sample` rather than as
+    properties on it because a pair's ``scores`` are the source view's merged with the
+    sample's, and because format 1 stores exactly these fields: :meth:`encode` is format 1's
+    one writer (a read pair written back stays byte-identical, its ``R`` and ``t`` as read)."""
+
+    image1: np.ndarray
+    image2: np.ndarray
+    depth1: np.ndarray
+    K: np.ndarray
+    R: np.ndarray | None
+    t: np.ndarray | None
+    source: str
+    scene: str
+    frames: tuple[str, str]
+    pose1: np.ndarray | None = None
+    pose2: np.ndarray | None = None
+    metric_scale: bool = True
+    motion_known: bool = True
+    depth2: np.ndarray | None = None
+    normals1: np.ndarray | None = None
+    scores: dict[str, Any] = dataclasses.field(default_factory=dict)
+    generator: dict[str, Any] = dataclasses.field(default_factory=dict)
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        return sample_key(self.source, self.scene, self.frames)
+
+    def meta(self) -> dict[str, Any]:
+        """The content of ``meta.json`` (format 1)."""
+        return {
+            "format": FORMAT_VERSION,
+            "K": _matrix(self.K),
+            "R": _matrix(self.R),
+            "t": _matrix(self.t),
+            "pose1": _matrix(self.pose1),
+            "pose2": _matrix(self.pose2),
+            "metric_scale": bool(self.metric_scale),
+            "motion_known": bool(self.motion_known),
+            "source": self.source,
+            "scene": self.scene,
+            "frames": [str(frame) for frame in self.frames],
+            "scores": self.scores,
+            "generator": self.generator,
+            **({"extra": self.extra} if self.extra else {}),
+        }
+
+    def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
+        """The format-1 WebDataset record: ``__key__`` plus one bytes value per member, images
+        and depth stored with ``codec`` (a name of :data:`demon_data.codecs.CODECS`; None: the default)."""
+        chosen = codecs.get_codec(codec)
+        image = chosen.image_format
+        record = {
+            "__key__": self.key,
+            f"image1.{image}": chosen.encode_image(self.image1),
+            f"image2.{image}": chosen.encode_image(self.image2),
+            "depth1.exr": codecs.encode_depth(self.depth1, chosen),
+            "meta.json": codecs.encode_json(self.meta()),
+        }
+        if self.depth2 is not None:
+            record["depth2.exr"] = codecs.encode_depth(self.depth2, chosen)
+        if self.normals1 is not None:
+            record["normals1.exr"] = codecs.encode_normals(self.normals1, chosen)
+        return record
+
+    @classmethod
+    def from_decoded(cls, record: dict[str, Any]) -> "PairSample":
+        """Build from a record whose members were decoded by :func:`demon_data.shards.reader.decode_member`:
+        a format-1 sample or a 2-view format-2 one (their format-1 fields); a sample of more
+        views is a ValueError (read it with :meth:`Sample.from_decoded`)."""
+        meta = record["meta.json"]
+        if len(meta.get("views", ())) > 2:
+            raise ValueError(f"a {len(meta['views'])}-view sample is not a pair; read it as views or as pairs")
+        return cls(
+            image1=image_member(record, "image1"),
+            image2=image_member(record, "image2"),
+            depth1=record["depth1.exr"],
+            K=_array(meta["K"], (3, 3)),
+            R=_array(meta["R"], (3, 3)),
+            t=_array(meta["t"], (3,)),
+            source=meta["source"],
+            scene=meta["scene"],
+            frames=tuple(meta["frames"]),
+            pose1=_array(meta.get("pose1"), (3, 4)),
+            pose2=_array(meta.get("pose2"), (3, 4)),
+            metric_scale=meta["metric_scale"],
+            motion_known=meta["motion_known"],
+            depth2=record.get("depth2.exr"),
+            normals1=record.get("normals1.exr"),
+            scores=meta.get("scores", {}),
+            generator=meta.get("generator", {}),
+            extra=meta.get("extra", {}),
+        )
+
 
 def pose_matrix(r, t) -> np.ndarray:
     """A world-to-camera ``[3, 4]`` matrix ``[R | t]``."""

@@ -133,14 +133,14 @@ def test_image2_warped_with_ground_truth_matches_image1(rendered):
 
 def test_every_source_view_of_three_warps_into_the_key_view(scenes):
     from demon_data.jobs.blendswap import blendswap_unit
-    from demon_data.sample import MultiViewSample
+    from demon_data.sample import Sample
 
     params = _params(scenes, "--n", "1", "--size", "64x48", "--samples", "32", "--views", "3", "--depth-all",
                      "--seed", "3")
     result = blendswap_unit(params, 0)
     assert result.counters["samples"] == 1
-    sample = MultiViewSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v))
-                                           for k, v in result.records[0].items()})
+    sample = Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v))
+                                 for k, v in result.records[0].items()})
     assert sample.key == "blendswap-kitchen-0000a-0000b-0000c" and len(sample.views) == 3
     for pair in sample.pairs():
         assert pair.scores["visible"] >= 0.45

@@ -5,7 +5,7 @@ import pytest
 
 from demon_data.crops import crop_intrinsics, random_crop, random_window, to_intrinsics
 from demon_data.geometry import np as gn
-from demon_data.sample import MultiViewSample, View
+from demon_data.sample import Sample, View
 from demon_data.synth.raycast import render_depth, render_image
 from demon_data.synth.scene import sample_scene
 
@@ -45,7 +45,7 @@ def _errors(view, scene, pose):
 def test_a_random_crop_equals_rendering_at_the_crop_intrinsics(scene, one_torch_thread):
     pose = _camera(scene, scene.object_centres[0] + [5.0, 2.0, 2.5])
     source = _view(scene, pose, _k((160, 120), 150.0), (160, 120), "0")
-    sample = MultiViewSample(views=[source, source], source="synth", scene="x")
+    sample = Sample(views=[source, source], source="synth", scene="x")
     rng = np.random.default_rng(0)
     for _ in range(3):
         cropped = random_crop(sample, (64, 48), rng, scale=(1.0, 2.0), aspect=(0.8, 1.25)).views[0]
@@ -58,9 +58,9 @@ def test_a_random_crop_equals_rendering_at_the_crop_intrinsics(scene, one_torch_
 def test_views_of_their_own_sizes_resampled_to_one_k_form_consistent_pairs(scene, one_torch_thread):
     key_pose = _camera(scene, scene.object_centres[0] + [5.0, 2.0, 2.5])
     source_pose = _camera(scene, scene.object_centres[0] + [5.0, 2.6, 2.6])
-    sample = MultiViewSample(views=[_view(scene, key_pose, _k((96, 72), 80.0), (96, 72), "0"),
-                                    _view(scene, source_pose, _k((160, 90), 120.0), (160, 90), "1")],
-                             source="synth", scene="x")
+    sample = Sample(views=[_view(scene, key_pose, _k((96, 72), 80.0), (96, 72), "0"),
+                           _view(scene, source_pose, _k((160, 90), 120.0), (160, 90), "1")],
+                    source="synth", scene="x")
     with pytest.raises(ValueError, match="differ in size or K"):
         sample.pairs()
     resampled = to_intrinsics(sample, (64, 48))

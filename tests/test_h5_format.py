@@ -115,8 +115,8 @@ def test_groups_pairs_and_views_decode_exactly(demon_file):
 def test_samples_carry_exact_depth_camera_and_motion(demon_file):
     path, views, ray_views = demon_file
     with demon_h5.open_file(path) as h5:
-        samples = demon_h5.group_samples(h5, path, "mit_32_d463.d463_1-0000123")
-        ray_samples = demon_h5.group_samples(h5, path, "scene.b-7", "first")
+        samples = demon_h5.group_pairs(h5, path, "mit_32_d463.d463_1-0000123")
+        ray_samples = demon_h5.group_pairs(h5, path, "scene.b-7", "first")
     assert [s.frames for s in samples] == [("v0", "v1"), ("v2", "v0"), ("v1", "v2")]
     s = samples[1]
     a, b = views[2], views[0]
@@ -140,7 +140,7 @@ def test_samples_carry_exact_depth_camera_and_motion(demon_file):
 def test_resampled_samples_keep_demon_intrinsics(demon_file):
     path, views, _ = demon_file
     with demon_h5.open_file(path) as h5:
-        (sample,) = demon_h5.group_samples(h5, path, "mit_32_d463.d463_1-0000123", "first", size=(32, 24))
+        (sample,) = demon_h5.group_pairs(h5, path, "mit_32_d463.d463_1-0000123", "first", size=(32, 24))
     from demon_data.geometry import np as gnp
 
     np.testing.assert_allclose(sample.K, gnp.demon_intrinsics(32, 24))
@@ -155,7 +155,7 @@ def test_nyu2_test_pairs_have_no_motion(tmp_path):
     path = tmp_path / "nyu2_test.h5"
     write_demon_file(str(path), {"0000": ([make_view(rng), make_view(rng)], [0, 1], "camera_z")})
     with demon_h5.open_file(str(path)) as h5:
-        (sample,) = demon_h5.group_samples(h5, str(path), "0000")
+        (sample,) = demon_h5.group_pairs(h5, str(path), "0000")
     assert sample.motion_known is False and sample.R is None and sample.t is None
     assert sample.pose1 is None and sample.metric_scale is True
     assert sample.meta()["R"] is None
@@ -186,7 +186,7 @@ def test_bad_groups_raise_errors_naming_file_and_group(tmp_path, mutate, reason,
     path = _broken(tmp_path, mutate)
     with demon_h5.open_file(path) as h5:
         with pytest.raises(demon_h5.GroupError, match=match) as error:
-            demon_h5.group_samples(h5, path, "g.1")
+            demon_h5.group_pairs(h5, path, "g.1")
     assert error.value.reason == reason
     assert "\n" not in str(error.value)
 
@@ -225,7 +225,7 @@ def test_second_view_may_lack_depth(tmp_path):
         t0 = h5["0002/frames/t0"]
         t0.attrs["viewpoint_pairs"] = np.array([0, 1, 1, 0], np.int32)
     with demon_h5.open_file(str(path)) as h5:
-        (sample,) = demon_h5.group_samples(h5, str(path), "0002", "first", size=(32, 24))
+        (sample,) = demon_h5.group_pairs(h5, str(path), "0002", "first", size=(32, 24))
         assert sample.depth2 is None and sample.depth1.shape == (24, 32)
         with pytest.raises(demon_h5.GroupError, match="0002/frames/t0/v1: no depth"):
-            demon_h5.group_samples(h5, str(path), "0002", "all")
+            demon_h5.group_pairs(h5, str(path), "0002", "all")

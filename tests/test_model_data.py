@@ -155,7 +155,7 @@ def test_a_member_that_cannot_be_decoded_names_its_shard_and_key(tmp_path):
 
 
 def test_n_view_shards_train_on_the_key_view_with_a_drawn_source(tmp_path):
-    from demon_data.sample import MultiViewSample, View
+    from demon_data.sample import Sample, View
 
     records, motions = [], {}
     for i in range(4):
@@ -163,7 +163,7 @@ def test_n_view_shards_train_on_the_key_view_with_a_drawn_source(tmp_path):
         wide = _arrays(96, 72, seed=10 * i + 3)  # a source view of another size and K
         views = [View(x["image1"], x["K"], f"{i}.{n}", x["R"], x["t"], depth=x["depth1"] if n == 0 else None)
                  for n, x in enumerate((a, b, c, wide))]
-        sample = MultiViewSample(views=views, source="test", scene="s")
+        sample = Sample(views=views, source="test", scene="s")
         records.append(sample.encode())
         for number in (2, 3, 4):
             key, source = views[0], views[number - 1]

@@ -75,14 +75,14 @@ def test_image2_warped_with_ground_truth_matches_image1():
 
 def test_every_source_view_of_four_warps_into_the_key_view():
     from demon_data.jobs.scenes11 import scenes11_unit
-    from demon_data.sample import MultiViewSample
+    from demon_data.sample import Sample
 
     result = scenes11_unit(_params(*CLEAN, "--pairs-per-scene", "2", "--views", "4"), 0)
     assert len(result.records) == 2 and result.counters["samples"] == 2
     errors = []
     for record in result.records:
-        sample = MultiViewSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v))
-                                               for k, v in record.items()})
+        sample = Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v))
+                                     for k, v in record.items()})
         assert len(sample.views) == 4 and sample.keyview == 1
         for pair in sample.pairs():
             error, share = _warp_error(pair)

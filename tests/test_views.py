@@ -7,7 +7,7 @@ from demon_data.codecs import decode_json
 from demon_data.errors import InputError
 from demon_data.geometry import np as gn
 from demon_data.inspection.validate import sample_problems
-from demon_data.sample import MultiViewSample, PairSample, View, pose_matrix
+from demon_data.sample import PairSample, Sample, View, pose_matrix
 from demon_data.shards.reader import decode_member, iter_pair_samples, iter_samples
 from demon_data.shards.writer import write_shard
 
@@ -30,8 +30,8 @@ def _three_views(rng, sizes=((16, 12), (20, 16), (16, 12)), keyview=2):
     views = [_view(rng, f"f.{i}", size, depth=i in (keyview, 3)) for i, size in enumerate(sizes, 1)]
     views[keyview - 1].normals = rng.normal(size=(*views[keyview - 1].image.shape[:2], 3)).astype(np.float32)
     views[keyview - 1].scores = {}
-    return MultiViewSample(views=views, source="synth", scene="s/1", keyview=keyview, scores={"sky": 0.1},
-                           generator={"seed": 3})
+    return Sample(views=views, source="synth", scene="s/1", keyview=keyview, scores={"sky": 0.1},
+                  generator={"seed": 3})
 
 
 def _decoded(record):
@@ -61,7 +61,7 @@ def test_three_views_at_their_own_sizes_round_trip_bit_exactly(codec):
     assert meta["format"] == 2 and meta["keyview"] == 2 and [v["size"] for v in meta["views"]] == [[16, 12], [20, 16], [16, 12]]
     assert "K" not in meta and "scores" not in meta["views"][1] and meta["views"][0]["scores"] == {"visible": 0.75}
     assert sample_problems(_decoded(record)) == []
-    back = MultiViewSample.from_decoded(_decoded(record))
+    back = Sample.from_decoded(_decoded(record))
     assert back.keyview == 2 and back.frames == ("f.1", "f.2", "f.3") and back.generator == {"seed": 3}
     for original, decoded in zip(sample.views, back.views, strict=True):
         for name in ("image", "K", "R", "t", "depth", "normals"):
@@ -99,7 +99,7 @@ def test_views_of_another_size_or_k_are_no_pair():
 def test_a_format_1_sample_reads_as_two_views_and_back_as_itself():
     pair = _pair(np.random.default_rng(3))
     record = _decoded(pair.encode())
-    views = MultiViewSample.from_decoded(record)
+    views = Sample.from_decoded(record)
     assert views.keyview == 1 and views.frames == ("1.5", "2.5") and views.key == pair.key
     assert np.array_equal(views.views[1].R, pair.pose2[:, :3]) and np.array_equal(views.views[0].t, pair.pose1[:, 3])
     assert views.views[1].depth is not None and views.views[1].scores == {"baseline": 0.2}
@@ -111,14 +111,14 @@ def test_a_format_1_sample_reads_as_two_views_and_back_as_itself():
 def test_a_format_1_pair_without_poses_puts_view_1_at_the_origin():
     pair = _pair(np.random.default_rng(4))
     pair.pose1 = pair.pose2 = None
-    views = MultiViewSample.from_decoded(_decoded(pair.encode()))
+    views = Sample.from_decoded(_decoded(pair.encode()))
     assert np.array_equal(views.views[0].R, np.eye(3)) and np.array_equal(views.views[0].t, np.zeros(3))
     assert np.array_equal(views.views[1].R, pair.R) and np.array_equal(views.views[1].t, pair.t)
 
 
 def test_two_views_in_format_2_keep_every_format_1_field():
     pair = _pair(np.random.default_rng(5))
-    record = _decoded(MultiViewSample.from_pair(pair).encode())
+    record = _decoded(Sample.from_pair(pair).encode(format=2))
     meta = record["meta.json"]
     assert meta["format"] == 2 and len(meta["views"]) == 2
     as_pair = PairSample.from_decoded(record)  # what a format-1 reader does
@@ -174,7 +174,7 @@ def test_an_unknown_motion_has_no_pose_in_any_view():
     rng = np.random.default_rng(9)
     sample = _three_views(rng)
     with pytest.raises(ValueError, match="pose exactly when motion_known"):
-        MultiViewSample(views=sample.views, source="x", scene="y", keyview=2, motion_known=False)
+        Sample(views=sample.views, source="x", scene="y", keyview=2, motion_known=False)
     record = _decoded(sample.encode())
     record["meta.json"]["motion_known"] = False
     assert "motion_known is false but view 1 R or view 1 t is not null" in sample_problems(record)

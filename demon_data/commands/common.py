@@ -47,11 +47,6 @@ def add_size_argument(parser, allow_native=False):
                         metavar="WxH", help=f"output size, {choices}; DeMoN's intrinsics at that size (default 256x192)")
 
 
-#: The renderers' source cameras stand at least this times the shorter of their two
-#: baselines to the key camera apart (``geometry.np.too_near_other_sources``).
-SOURCE_SEPARATION = 0.25
-
-
 def add_views_argument(parser, how: str):
     """``--views N`` (default 2, a pair); ``how`` says how the writer chooses the source views."""
     parser.add_argument("--views", type=bounded(int, 2), default=2, metavar="N",
@@ -59,13 +54,9 @@ def add_views_argument(parser, how: str):
                         f"format 1; N > 2: format 2); {how}")
 
 
-def views_params(views: int) -> dict:
-    """A renderer's ``params["views"]`` for ``--views N`` (N > 2): the count and the source separation."""
-    return {"count": views, "source_separation": SOURCE_SEPARATION}
-
-
 def add_depth_all_arguments(parser):
-    """``--depth-all`` (every view's depth) and ``--depth2``, its name for pairs; either sets ``depth_all``."""
+    """``--depth-all`` (every view's depth) and ``--depth2``, its name for pairs; either sets
+    ``depth_all``, the one name the writers' parameters know it by."""
     parser.add_argument("--depth-all", action="store_true", help="also store the depth of every source view")
     parser.add_argument("--depth2", dest="depth_all", action="store_true",
                         help="also store the depth of view 2 (the same as --depth-all for a pair)")
@@ -104,16 +95,9 @@ def add_executor_arguments(parser):
 
 
 def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True):
-    """Run ``job`` with the command's execution and ``--codec`` options and print the summary
-    (without the counters' line where ``counts`` is false: the command prints its own table).
-
-    A codec other than the default goes into the job's params (units encode with
-    ``params.get("codec")``); the default leaves them as they were, so directories written
-    before codecs were a choice still resume."""
-    from ..codecs import DEFAULT_CODEC
-
-    if args.codec != DEFAULT_CODEC:
-        job.params["codec"] = args.codec
+    """Run ``job`` with the command's execution options and print the summary (without the
+    counters' line where ``counts`` is false: the command prints its own table). The job's
+    params already hold the ``--codec`` (:class:`demon_data.jobs.params.WriterParams`)."""
     task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
     report = run_job(
         job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,

@@ -123,11 +123,11 @@ def run(args) -> int:
                              f"{args.views - 1} best-scoring partners")
         settings = settings.replace(max_partners=args.views - 1, partner_choice="first")
     scene = args.scene or scene_name(args.model)
-    params = {"model": os.path.abspath(args.model), "images": os.path.abspath(args.images),
-              "depth": os.path.abspath(args.depth), "depth_type": args.depth_type, "scene": scene,
-              "units": groups, "size": None if args.size is None else list(args.size), "split": args.split,
-              "settings": settings.as_dict(), "seed": args.seed, "strict": args.strict, "device": args.device,
-              **({"views": args.views} if args.views > 2 else {}), **({"depth_all": True} if args.depth_all else {})}
+    params = colmap_job.ColmapParams(
+        model=os.path.abspath(args.model), images=os.path.abspath(args.images), depth=os.path.abspath(args.depth),
+        depth_type=args.depth_type, scene=scene, units=tuple(tuple(group) for group in groups), size=args.size,
+        split=args.split, settings=settings, seed=args.seed, strict=args.strict, device=args.device,
+        views=args.views, depth_all=args.depth_all, codec=args.codec)
     job = colmap_job.job(params)
     report = run_with_executor(job, args, counts=False)
     print(rejection_table(report.counters, report.examples))

@@ -88,9 +88,10 @@ def run(args) -> int:
     reader = settings_from_args(args, source.options)
     if args.strict:
         video.check_metadata(source.name, str(args.root), reader, names)
-    params = video.job_params(source.name, str(args.root.resolve()), names, reader, filter_settings(args, args.preset),
-                              args.size, args.split, args.seed, args.strict, args.device, args.test_pairs,
-                              args.views, args.depth_all)
+    params = video.VideoParams.planned(
+        args.test_pairs, source=source.name, root=str(args.root.resolve()), sequences=tuple(names), reader=reader,
+        settings=filter_settings(args, args.preset), size=args.size, split=args.split, seed=args.seed,
+        strict=args.strict, device=args.device, views=args.views, depth_all=args.depth_all, codec=args.codec)
     report = common.run_with_executor(video.job(params), args, counts=False)
     print(rejection_table(report.counters, report.examples))
     if report.failed_units:

@@ -49,8 +49,9 @@ def run(args) -> int:
     units = h5_import.plan_units(files, args.pairs)
     if not units:
         raise InputError(f"{', '.join(args.files)}: no sample groups in these files")
-    params = {"files": files, "bytes": [os.path.getsize(f) for f in files], "units": units,
-              "pairs": args.pairs, "size": None if args.size is None else list(args.size), "strict": args.strict}
+    params = h5_import.H5ImportParams(files=tuple(files), bytes=tuple(os.path.getsize(f) for f in files),
+                                      units=tuple(map(tuple, units)), pairs=args.pairs, size=args.size,
+                                      strict=args.strict, codec=args.codec)
     job = h5_import.job(params, args.name, args.split or h5_import.default_split(files),
                         units_per_shard(args.samples_per_shard, h5_import.SAMPLES_PER_UNIT))
     report = run_with_executor(job, args)

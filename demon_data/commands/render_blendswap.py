@@ -24,6 +24,7 @@ from render import require_bpy
 from render.settings import PRESETS
 
 from ..errors import InputError
+from ..jobs.params import SOURCE_SEPARATION
 from . import common
 from .options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
@@ -56,7 +57,7 @@ def register(subparsers) -> None:
     common.add_views_argument(parser, "a pair as the key camera and its first source, each further source "
                               "camera drawn for the same target (uniform in the camera volumes, its own target "
                               "noise) with camera 2's checks against the key camera, and apart from the other "
-                              f"sources by at least {common.SOURCE_SEPARATION} x the shorter of their baselines to "
+                              f"sources by at least {SOURCE_SEPARATION} x the shorter of their baselines to "
                               "the key camera; one scene load renders every view")
     common.add_depth_all_arguments(parser)
     render = parser.add_argument_group("rendering")
@@ -115,32 +116,26 @@ def plan_scenes(args) -> Plan:
     return Plan(scenes, skipped)
 
 
-def job_params(args, plan: Plan) -> dict:
+def job_params(args, plan: Plan):
+    """The :class:`demon_data.jobs.blendswap.BlendswapParams` of the command line and the planned scenes."""
     from ..blendswap.sampling import PairOptions
+    from ..jobs.blendswap import BlendScene, BlendswapParams, Block
 
     if args.pairs_per_unit < 1 or args.pairs_per_scene < 1:
         raise InputError(f"--pairs-per-unit ({args.pairs_per_unit}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
     try:
         render = render_settings_from_args(args, PRESETS["blendswap"])
-        cameras = settings_from_args(args, PairOptions)
-        PairOptions(**cameras)
+        cameras = PairOptions(**settings_from_args(args, PairOptions))
     except (TypeError, ValueError) as error:
         raise InputError(f"bad option: {error}") from error
-    blocks = [{"scene": index, "first": first, "pairs": min(args.pairs_per_unit, scene["pairs"] - first)}
+    blocks = [Block(index, first, min(args.pairs_per_unit, scene["pairs"] - first))
               for index, scene in enumerate(plan.scenes) for first in range(0, scene["pairs"], args.pairs_per_unit)]
-    return {
-        "seed": args.seed,
-        "size": list(args.size),
-        "depth2": args.depth_all,
-        "keep_scene_settings": args.scene_settings,
-        "auto_exposure": args.auto_exposure,
-        "persistent_data": args.persistent_data,
-        "render": render.recorded(),
-        "cameras": cameras,
-        "scenes": [{key: s[key] for key in ("file", "annotation_file", "annotation")} for s in plan.scenes],
-        "blocks": blocks,
-        **({"views": common.views_params(args.views)} if args.views > 2 else {}),
-    }
+    return BlendswapParams(
+        seed=args.seed, size=args.size, depth_all=args.depth_all, views=args.views,
+        keep_scene_settings=args.scene_settings, auto_exposure=args.auto_exposure,
+        persistent_data=args.persistent_data, render=render, cameras=cameras, codec=args.codec,
+        scenes=tuple(BlendScene(s["file"], s["annotation_file"], s["annotation"]) for s in plan.scenes),
+        blocks=tuple(blocks))
 
 
 def _evidence(scenes: list[dict]) -> str:
@@ -163,7 +158,7 @@ def run(args) -> int:
     require_bpy()
     plan = plan_scenes(args)
     params = job_params(args, plan)
-    print(f"{len(plan.scenes)} scenes, {sum(b['pairs'] for b in params['blocks'])} pairs in {len(params['blocks'])} units"
+    print(f"{len(plan.scenes)} scenes, {sum(block.pairs for block in params.blocks)} pairs in {len(params.blocks)} units"
           + (f"; {len(plan.skipped)} annotations skipped" if plan.skipped else ""))
     print(f"  evidence: {_evidence(plan.scenes)}")
     job = blendswap.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_unit))

@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..scenes.assets import pybullet_folder
 from ..scenes.cameras import Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions
+from ..jobs.params import SOURCE_SEPARATION
 from . import common
 from .options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
@@ -56,7 +57,7 @@ def register(subparsers) -> None:
     parser.add_argument("--textures", default=None, metavar="DIR", help="image textures used instead of most procedural ones")
     common.add_views_argument(parser, "the key camera and first source camera as a pair's; each further source "
                               "camera drawn like camera 2 relative to the key camera, with the same checks against "
-                              f"the key view, and apart from the other sources by at least {common.SOURCE_SEPARATION} "
+                              f"the key view, and apart from the other sources by at least {SOURCE_SEPARATION} "
                               "x the shorter of their baselines to the key camera; one scene build renders every view")
     common.add_depth_all_arguments(parser)
     add_render_options(parser.add_argument_group("rendering"), PRESETS["scenes11"])
@@ -66,8 +67,11 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def job_params(args) -> dict:
-    """The options that decide every sample (recorded in the manifest and in each sample)."""
+def job_params(args):
+    """The :class:`demon_data.jobs.scenes11.Scenes11Params` of the command line (what decides
+    every sample: recorded in the manifest and in each sample)."""
+    from ..jobs.scenes11 import Scenes11Params
+
     pairs_per_scene = PAIRS_PER_SCENE[args.split] if args.pairs_per_scene is None else args.pairs_per_scene
     if args.n < 1 or pairs_per_scene < 1:
         raise InputError(f"--n ({args.n}) and --pairs-per-scene ({pairs_per_scene}) must be >= 1")
@@ -75,27 +79,18 @@ def job_params(args) -> dict:
         render = render_settings_from_args(args, PRESETS["scenes11"])
     except ValueError as error:
         raise InputError(str(error)) from error
-    params = {
-        "seed": args.seed,
-        "size": list(args.size),
-        "pairs": args.n,
-        "pairs_per_scene": pairs_per_scene,
-        "split": args.split,
-        "seed_stream": list(SPLIT_STREAMS[args.split]),
-        "assets": pybullet_folder() if args.assets == "pybullet" else _directory(args.assets),
-        "textures": _directory(args.textures),
-        "depth2": args.depth_all,
-        "render": render.recorded(),
-    }
-    if args.views > 2:  # pairs keep the parameters (and so the bytes and resumes) they always had
-        params["views"] = common.views_params(args.views)
-    for _, options, key in _OPTION_GROUPS:
-        params[key] = settings_from_args(args, options)
+    options = {}
+    for _, settings, key in _OPTION_GROUPS:
         try:
-            options(**params[key])
+            options[key] = settings(**settings_from_args(args, settings))
         except (TypeError, ValueError) as error:
             raise InputError(f"bad {key} option: {error}") from error
-    return params
+    return Scenes11Params(
+        seed=args.seed, size=args.size, pairs=args.n, pairs_per_scene=pairs_per_scene, split=args.split,
+        seed_stream=SPLIT_STREAMS[args.split],
+        assets=pybullet_folder() if args.assets == "pybullet" else _directory(args.assets),
+        textures=_directory(args.textures), depth_all=args.depth_all, views=args.views, render=render,
+        codec=args.codec, **options)
 
 
 def _directory(path):
@@ -107,18 +102,18 @@ def run(args) -> int:
 
     require_bpy()
     params = job_params(args)
-    if params["assets"]:
+    if params.assets:
         from ..scenes.assets import check_some_load, find_assets
 
-        assets = find_assets(params["assets"])
+        assets = find_assets(params.assets)
         check_some_load(assets)
-        print(f"assets: {len(assets)} meshes under {params['assets']} (unreadable ones are skipped and counted)")
-    if params["textures"]:
+        print(f"assets: {len(assets)} meshes under {params.assets} (unreadable ones are skipped and counted)")
+    if params.textures:
         from ..scenes.scenes11 import check_textures, find_textures
 
-        textures = find_textures(params["textures"])
+        textures = find_textures(params.textures)
         check_textures(textures)
-        print(f"textures: {len(textures)} images under {params['textures']}")
-    job = scenes11.job(params, common.units_per_shard(args.samples_per_shard, params["pairs_per_scene"]))
+        print(f"textures: {len(textures)} images under {params.textures}")
+    job = scenes11.job(params, common.units_per_shard(args.samples_per_shard, params.pairs_per_scene))
     report = common.run_with_executor(job, args, units_per_worker=SCENES_PER_WORKER)
     return 1 if report.failed_units else 0

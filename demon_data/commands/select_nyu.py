@@ -67,9 +67,9 @@ def run(args) -> int:
     bad = [i + 1 for i in indices if not 0 <= i < count]
     if bad:
         raise InputError(f"{args.split}: index {bad[0]} outside the labeled file's 1..{count}")
-    params = {"labeled": labeled_path, "raw": os.path.abspath(args.raw), "indices": indices,
-              "threshold": args.threshold, "max_offset": args.max_offset, "depth": args.depth,
-              "size": None if args.size is None else list(args.size)}
+    params = nyu_job.NyuParams(labeled=labeled_path, raw=os.path.abspath(args.raw), indices=tuple(indices),
+                               threshold=args.threshold, max_offset=args.max_offset, depth=args.depth, size=args.size,
+                               codec=args.codec)
     job = nyu_job.job(params, units_per_shard(args.samples_per_shard, 1))
     report = run_with_executor(job, args)
     print(nyu_job.offset_summary(report.counters))

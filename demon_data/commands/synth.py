@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import dataclasses
-
+from ..jobs.params import SOURCE_SEPARATION
 from . import common
 
 
@@ -22,7 +21,7 @@ def register(subparsers):
     common.add_views_argument(parser, "the key camera as for a pair; each source camera drawn like a pair's "
                               "camera 2 relative to it, with at least 50 %% of the key view visible in it "
                               "(occlusion-tested), and source cameras apart by at least "
-                              f"{common.SOURCE_SEPARATION} x the shorter of their baselines to the key camera")
+                              f"{SOURCE_SEPARATION} x the shorter of their baselines to the key camera")
     parser.add_argument("--supersample", type=common.count, default=2, metavar="S", help="S x S rays per image pixel (default 2)")
     common.add_depth_all_arguments(parser)
     parser.add_argument("--normals", action="store_true",
@@ -34,22 +33,10 @@ def register(subparsers):
 
 def run(args) -> int:
     from ..jobs import synth
-    from ..synth.cameras import SynthCameraOptions
-    from ..synth.scene import SynthSceneOptions
 
-    params = {
-        "seed": args.seed,
-        "n": args.n,
-        "pairs_per_scene": args.pairs_per_scene,
-        "size": list(args.size),
-        "supersample": args.supersample,
-        "depth2": args.depth_all,
-        "normals": args.normals,
-        "scene": dataclasses.asdict(SynthSceneOptions()),
-        "cameras": dataclasses.asdict(SynthCameraOptions()),
-    }
-    if args.views > 2:  # pairs keep the parameters (and so the bytes and resumes) they always had
-        params["views"] = common.views_params(args.views)
+    params = synth.SynthParams(seed=args.seed, n=args.n, pairs_per_scene=args.pairs_per_scene, size=args.size,
+                               supersample=args.supersample, depth_all=args.depth_all, normals=args.normals,
+                               views=args.views, codec=args.codec)
     job = synth.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_scene))
     report = common.run_with_executor(job, args)
     return 1 if report.failed_units else 0

@@ -34,11 +34,13 @@ def rejection_counters(rejections) -> dict[str, int]:
     return {f"rejected: {reason.replace('_', ' ')}": count for reason, count in sorted(rejections.items())}
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class Job:
     """``unit_fn(params, unit) -> UnitResult`` must be a picklable top-level function that is
     deterministic in ``(params, unit)``; ``params`` must be JSON-serialisable (it is recorded in
-    the manifest and decides, with the unit index, every sample).
+    the manifest and decides, with the unit index, every sample). A writer's job gives its
+    parameter class's ``to_dict()`` and the class as ``params_type`` (:mod:`demon_data.jobs.params`);
+    the unit reads the params back with it. Nothing changes a job once it is made.
 
     ``unit_id`` names what the unit function does (``"scenes11"``), independently of where
     the function lives, so that moving the code does not orphan existing output directories;
@@ -54,10 +56,11 @@ class Job:
     unit_names: list[str] | None = None
     progress_counters: tuple[str, ...] = ()  # counters whose running sums the progress bar shows
     unit_id: str | None = None
+    params_type: type | None = None
 
     def __post_init__(self):
         if self.unit_id is None:  # ad-hoc jobs: the import path, which moving the function changes
-            self.unit_id = f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}"
+            object.__setattr__(self, "unit_id", f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}")
 
     @property
     def num_shards(self) -> int:
@@ -79,6 +82,19 @@ class Job:
             "params": self.params,
             "unit_names": self.unit_names,
         }))
+
+    def same_output(self, signature: dict) -> bool:
+        """Whether a previous run's ``signature`` is this job's: equal as recorded, or once its
+        params are read back through ``params_type`` (which knows the names older releases gave)."""
+        if signature == self.signature():
+            return True
+        if self.params_type is None:
+            return False
+        try:
+            params = self.params_type.from_dict(signature.get("params", {})).to_dict()
+        except (KeyError, TypeError, ValueError):
+            return False
+        return json.loads(json.dumps(dict(signature, params=params))) == self.signature()
 
 
 def unit_rng(seed: int, unit: int, *stream: int) -> np.random.Generator:

@@ -252,7 +252,7 @@ def _finished_shards(manifest_path: Path, out: Path, job: Job) -> dict[int, dict
         if not path.exists():
             continue
         previous = manifests.read_manifest(path)
-        if manifests.job_signature(previous) != job.signature():
+        if not job.same_output(manifests.job_signature(previous)):
             raise InputError(
                 f"{path}: written by a different job (other options or inputs); use another --out or remove it"
             )

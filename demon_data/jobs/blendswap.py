@@ -4,15 +4,15 @@ The unit checks the scene file against its annotation (sha256), opens it in Blen
 own materials and lights, prepared for Cycles (the renderer its render settings name,
 :mod:`.renderers`), exports the triangles camera rays meet for the camera checks, sets the
 scene's exposure (:mod:`demon_data.blendswap.exposure`) and renders pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views carry
-enough information (:func:`render_informative`), and encodes them; with ``params["views"]``
-samples of a key view and N - 1 source views (:meth:`PairSampler.sample_views`). A scene that
+enough information (:func:`render_informative`), and encodes them: samples of a key view
+and N - 1 source views (:meth:`PairSampler.sample_views`; N = 2: pairs). A scene that
 changed, does not open or fails its annotation's checks is skipped with its reason.
 """
 
 from __future__ import annotations
 
 import collections
-from dataclasses import replace
+import dataclasses
 
 import numpy as np
 
@@ -31,9 +31,10 @@ from ..blendswap.stage import SceneCamera
 from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
-from ..sample import MultiViewSample, PairSample, View, pair_scores, pose_matrix
+from ..sample import Sample, View, pair_scores
 from ..shards.writer import sha256_of
 from ..sources.licences import BLENDSWAP
+from .params import RendererParams
 from .renderers import renderer_for
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
@@ -46,36 +47,71 @@ SOURCE = "blendswap"
 SKIPPED_UNITS = ("blocks",)
 
 
-def job(params: dict, units_per_shard: int) -> Job:
-    """``params``: from :func:`demon_data.commands.render_blendswap.job_params`."""
-    names = [params["scenes"][b["scene"]]["annotation"]["name"] for b in params["blocks"]]
+@dataclasses.dataclass(frozen=True)
+class BlendScene:
+    """An annotated scene: its .blend ``file``, the ``annotation_file`` and its content (JSON)."""
+
+    file: str
+    annotation_file: str
+    annotation: dict
+
+
+@dataclasses.dataclass(frozen=True)
+class Block:
+    """A work unit: ``pairs`` samples of scene number ``scene``, numbered from ``first``."""
+
+    scene: int
+    first: int
+    pairs: int
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BlendswapParams(RendererParams):
+    """The ``blocks`` of the annotated ``scenes``, drawn with ``cameras`` at ``size`` and
+    rendered with ``render``; ``keep_scene_settings`` keeps each scene's own Cycles settings,
+    ``auto_exposure`` exposes a scene from probe renders (unless its annotation sets it),
+    ``persistent_data`` keeps the synchronised scene in Cycles between a unit's views."""
+
+    scenes: tuple[BlendScene, ...]
+    blocks: tuple[Block, ...]
+    size: tuple[int, int] = (256, 192)
+    keep_scene_settings: bool = False
+    auto_exposure: bool = True
+    persistent_data: bool = True
+    render: RenderSettings = dataclasses.field(default_factory=RenderSettings)
+    cameras: PairOptions = dataclasses.field(default_factory=PairOptions)
+
+
+def job(params: BlendswapParams, units_per_shard: int) -> Job:
+    names = [params.scenes[block.scene].annotation["name"] for block in params.blocks]
     return Job(
         name="blendswap",
         split="train",
-        num_units=len(params["blocks"]),
+        num_units=len(params.blocks),
         units_per_shard=units_per_shard,
         unit_fn=blendswap_unit,
         unit_id="blendswap",
-        params=params,
-        unit_names=[f"{name}:{block['first']}" for name, block in zip(names, params["blocks"])],
+        params=params.to_dict(),
+        params_type=BlendswapParams,
+        unit_names=[f"{name}:{block.first}" for name, block in zip(names, params.blocks)],
         progress_counters=("pairs",),
     )
 
 
 def blendswap_unit(params: dict, unit: int) -> UnitResult:
-    """Render the pair block ``unit``."""
-    block = params["blocks"][unit]
-    entry = params["scenes"][block["scene"]]
-    annotation = parse_annotation(entry["annotation"], entry["annotation_file"])
+    """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`)."""
+    params = BlendswapParams.read(params)
+    block = params.blocks[unit]
+    entry = params.scenes[block.scene]
+    annotation = parse_annotation(entry.annotation, entry.annotation_file)
     timings: dict[str, float] = {}
-    settings = RenderSettings(**params["render"], seed=params["seed"], threads=worker_threads())
-    renderer = renderer_for(settings)
+    renderer = renderer_for(dataclasses.replace(params.render, seed=params.seed, threads=worker_threads()))
     with timed(timings, "load"):
-        if sha256_of(entry["file"]) != annotation.sha256:
-            return _skipped("scene_changed", f"{entry['file']}: changed since it was annotated (sha256 differs "
-                                             f"from {entry['annotation_file']})")
+        if sha256_of(entry.file) != annotation.sha256:
+            return _skipped("scene_changed", f"{entry.file}: changed since it was annotated (sha256 differs "
+                                             f"from {entry.annotation_file})")
         try:
-            opened = renderer.open(entry["file"])
+            opened = renderer.open(entry.file)
         except SceneLoadError as error:
             return _skipped("unreadable_blend", str(error))
         state, fixes = opened.state, opened.fixes
@@ -84,47 +120,41 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
         cameras = [SceneCamera(*camera) for camera in scene_cameras(state)] if annotation.framing else []
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
-        problems = scene_problems(annotation, space, mesh.bounds if space else None, entry["annotation_file"])
+        problems = scene_problems(annotation, space, mesh.bounds if space else None, entry.annotation_file)
         if problems:
             return _skipped(problems[0].reason, problems[0].message)
-        width, height = params["size"]
-        options = PairOptions(**params["cameras"])
+        width, height = params.size
         try:
             framing = framing_of(annotation, space, cameras)
         except ValueError as error:
-            return _skipped("framing_camera_missing", f"{entry['annotation_file']}: {error}")
-        sampler = PairSampler(space, annotation, width, height, options, framing=framing)
+            return _skipped("framing_camera_missing", f"{entry.annotation_file}: {error}")
+        sampler = PairSampler(space, annotation, width, height, params.cameras, framing=framing)
     with timed(timings, "exposure"):
-        exposure = scene_exposure(renderer, state, sampler, annotation, params["seed"], block["scene"],
-                                  params.get("auto_exposure", True))
-    renderer.configure(state, width, height, replace(annotation.overrides, exposure=exposure["stops"]),
-                       params["keep_scene_settings"], params.get("persistent_data", True))
-    rng, views = unit_rng(params["seed"], unit), params.get("views")
-    if views is None:
-        draw = lambda count: [[pair] for pair in sampler.sample_pairs(rng, count)]  # noqa: E731
-    else:
-        draw = lambda count: sampler.sample_views(rng, count, views["count"], views["source_separation"])  # noqa: E731
-    rendered = render_informative(renderer, state, draw, block["pairs"], timings, options, sampler.rejections)
+        exposure = scene_exposure(renderer, state, sampler, annotation, params.seed, block.scene,
+                                  params.auto_exposure)
+    renderer.configure(state, width, height, dataclasses.replace(annotation.overrides, exposure=exposure["stops"]),
+                       params.keep_scene_settings, params.persistent_data)
+    rng = unit_rng(params.seed, unit)
+    draw = lambda count: sampler.sample_views(rng, count, params.views, params.source_separation)  # noqa: E731
+    rendered = render_informative(renderer, state, draw, block.pairs, timings, params.cameras, sampler.rejections)
     records = []
+    recorded = params.to_dict()
+    options = {key: recorded[key] for key in ("cameras", "render", "keep_scene_settings", "auto_exposure",
+                                              "persistent_data")}
     rendering = {"exposure": exposure, "scene_fixes": fixes.summary}
     with timed(timings, "encode"):
-        for index, (group, group_views) in enumerate(rendered):
-            if views is None:
-                sample = pair_sample(params, unit, block["first"] + index, annotation, group[0], *group_views,
-                                     rendering)
-            else:
-                sample = views_sample(params, unit, block["first"] + index, annotation, group, group_views,
-                                      rendering)
-            records.append(sample.encode(params.get("codec")))
-    counters = {"blocks": 1, "pairs" if views is None else "samples": len(records),
-                **rejection_counters(sampler.rejections)}
+        for index, (group, group_views) in enumerate(rendered, block.first):
+            generator = {"seed": params.seed, "unit": unit, **params.numbered(index),
+                         **_aims(group), "options": options, "annotation": annotation.to_json(), **rendering}
+            records.append(scene_sample(params, index, annotation, group, group_views, generator).encode(params.codec))
+    counters = {"blocks": 1, f"{params.noun}s": len(records), **rejection_counters(sampler.rejections)}
     return UnitResult(records=records, counters=counters, timings=timings)
 
 
 def render_informative(renderer, state, draw, wanted: int, timings: dict, options, rejections, rounds: int = 3):
     """Up to ``wanted`` ``(group, views)``: ``draw(count)`` samples groups of pairs sharing camera
-    1 (a pair alone, or an N-view sample's key-source pairs), rendered as camera 1 then each
-    pair's camera 2; a group is kept when all its views pass the information check."""
+    1 (a sample's key-source pairs), rendered as camera 1 then each pair's camera 2; a group is
+    kept when all its views pass the information check."""
     kept = []
     for _ in range(rounds):
         with timed(timings, "sample"):
@@ -153,25 +183,19 @@ def _skipped(reason: str, message: str) -> UnitResult:
     return UnitResult(counters=dict(counters), examples=examples)
 
 
-def _generator(params: dict, unit: int, annotation: Annotation, rendering: dict | None, target, aims,
-               **where) -> dict:
-    return {
-        "seed": params["seed"],
-        "unit": unit,
-        **where,
-        "target": [round(float(v), 6) for v in target],
-        "aims": [[round(float(v), 6) for v in aim] for aim in aims],
-        "options": {key: params.get(key) for key in ("cameras", "render", "keep_scene_settings", "auto_exposure",
-                                                     "persistent_data")},
-        "annotation": annotation.to_json(),
-        **(rendering or {}),
-    }
+def _aims(group: list[SampledPair]) -> dict:
+    """The sampled look-at target and each view's noisy aim, rounded for the generator meta."""
+    aims = [group[0].aims[0], *(pair.aims[1] for pair in group)]
+    return {"target": [round(float(v), 6) for v in group[0].target],
+            "aims": [[round(float(v), 6) for v in aim] for aim in aims]}
 
 
-def views_sample(params: dict, unit: int, index: int, annotation: Annotation, group: list[SampledPair], views,
-                 rendering: dict | None = None) -> MultiViewSample:
-    """An N-view sample: the key view (camera 1 of ``group``'s pairs) and a source view per
-    pair, each with its scores against the key view, lengths as in :func:`pair_sample`."""
+def scene_sample(params: BlendswapParams, index: int, annotation: Annotation, group: list[SampledPair], views,
+                 generator: dict) -> Sample:
+    """Sample ``index`` of its scene (the frame names): the key view (camera 1 of ``group``'s
+    pairs, its normals with ``render.normals``) and a source view per pair (its depth with
+    ``depth_all``), each with its scores against the key view; lengths in metres when the
+    annotation gives the unit."""
     scale = annotation.metres_per_unit or 1.0
     cameras = [group[0].camera1, *(pair.camera2 for pair in group)]
     depths = [(view.depth * scale).astype(np.float32) for view in views]
@@ -183,46 +207,7 @@ def views_sample(params: dict, unit: int, index: int, annotation: Annotation, gr
             r12, t12 = geometry.relative_motion(cameras[0].R, np.asarray(cameras[0].t) * scale, camera.R, t)
             scores = pair_scores(depths[0], depth, cameras[0].K, r12, t12)
         samples.append(View(view.image, np.asarray(camera.K), f"{index:04d}{chr(ord('a') + number)}",
-                            np.asarray(camera.R), t, depth if number == 0 or params.get("depth2") else None,
-                            view.normals if number == 0 and params["render"].get("normals") else None, scores))
-    return MultiViewSample(
-        views=samples, source=SOURCE, scene=annotation.scene_name, metric_scale=annotation.metres_per_unit is not None,
-        motion_known=True, generator=_generator(params, unit, annotation, rendering, group[0].target,
-                                                [group[0].aims[0], *(pair.aims[1] for pair in group)], sample=index,
-                                                views=params["views"]))
-
-
-def pair_sample(params: dict, unit: int, index: int, annotation: Annotation, pair: SampledPair, view1, view2,
-                rendering: dict | None = None) -> PairSample:
-    """The pair with its motion and scores; lengths in metres when the annotation gives the unit.
-
-    ``index`` numbers the pair within its scene (the frame names), ``unit`` is the work unit;
-    ``rendering`` (the scene's exposure and what was changed for Cycles) joins the generator meta.
-    """
-    scale = annotation.metres_per_unit or 1.0
-    c1, c2 = pair.camera1, pair.camera2
-    t1, t2 = np.asarray(c1.t) * scale, np.asarray(c2.t) * scale
-    depth1 = (view1.depth * scale).astype(np.float32)
-    depth2 = (view2.depth * scale).astype(np.float32)
-    r12, t12 = geometry.relative_motion(c1.R, t1, c2.R, t2)
-    k = np.asarray(c1.K)
-    generator = _generator(params, unit, annotation, rendering, pair.target, pair.aims, pair=index)
-    return PairSample(
-        image1=view1.image,
-        image2=view2.image,
-        depth1=depth1,
-        K=k,
-        R=r12,
-        t=t12,
-        source=SOURCE,
-        scene=annotation.scene_name,
-        frames=(f"{index:04d}a", f"{index:04d}b"),
-        pose1=pose_matrix(c1.R, t1),
-        pose2=pose_matrix(c2.R, t2),
-        metric_scale=annotation.metres_per_unit is not None,
-        motion_known=True,
-        depth2=depth2 if params.get("depth2") else None,
-        normals1=view1.normals if params["render"].get("normals") else None,
-        scores=pair_scores(depth1, depth2, k, r12, t12),
-        generator=generator,
-    )
+                            np.asarray(camera.R), t, depth if number == 0 or params.depth_all else None,
+                            view.normals if number == 0 and params.render.normals else None, scores))
+    return Sample(views=samples, source=SOURCE, scene=annotation.scene_name,
+                  metric_scale=annotation.metres_per_unit is not None, motion_known=True, generator=generator)

@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import time
 
 import numpy as np
 
 from ..executors import Job, UnitResult
-from ..pairs.engine import SequenceFilter, filter_sequence
+from ..pairs.engine import SequenceFilter
 from ..pairs.presets import FilterSettings
-from ..pairs.samples import make_sample, make_views_sample
+from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.view_selection import ranked_sources, view_scores
-from ..pairs.views import SOURCE_VIEWS, preferred_groups
+from ..pairs.views import ViewGroup, count_source_views, preferred_groups
+from ..sample import is_pair_count
 from ..sources import colmap
 from ..sources.licences import COLMAP
+from .params import ViewsParams
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
 LICENCE = COLMAP
@@ -28,14 +29,32 @@ NO_SHARED_POINTS = "rejected: shared points"
 CACHE_BYTES = 2 << 30
 
 
-def job(params: dict) -> Job:
-    """``params``: model, images, depth, depth_type, scene, units (image ids per camera group),
-    size, split, settings (FilterSettings.as_dict()), seed, strict, device, and for N > 2
-    views ``views`` (N): a key image and its N - 1 best-scoring partners, and ``depth_all``
-    where every view's depth is stored."""
-    return Job(name="mvs", split=params["split"], num_units=len(params["units"]), units_per_shard=1,
-               unit_fn=colmap_unit, unit_id="colmap", params=params, progress_counters=("candidates", "pairs kept"),
-               unit_names=[f"{params['scene']} camera group {i}" for i in range(len(params["units"]))])
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ColmapParams(ViewsParams):
+    """The sparse ``model``, its ``images`` and ``depth`` maps (``depth_type``) of ``scene``;
+    ``units``: the image ids of each camera group; samples at ``size`` (None: each camera's
+    own) through the filter's ``settings``; for N > 2 views a key image and its N - 1
+    best-scoring partners."""
+
+    model: str
+    images: str
+    depth: str
+    depth_type: str = "geometric"
+    scene: str
+    units: tuple[tuple[int, ...], ...]
+    size: tuple[int, int] | None
+    split: str = "train"
+    settings: FilterSettings
+    seed: int = 0
+    strict: bool = False
+    device: str = "cpu"
+
+
+def job(params: ColmapParams) -> Job:
+    return Job(name="mvs", split=params.split, num_units=len(params.units), units_per_shard=1,
+               unit_fn=colmap_unit, unit_id="colmap", params=params.to_dict(), params_type=ColmapParams,
+               progress_counters=("candidates", "pairs kept"),
+               unit_names=[f"{params.scene} camera group {i}" for i in range(len(params.units))])
 
 
 def cache_frames(sequence) -> int:
@@ -45,44 +64,46 @@ def cache_frames(sequence) -> int:
 
 
 def colmap_unit(params: dict, unit: int):
-    """Work unit: filter one group of images of the model into encoded samples."""
+    """Work unit: filter one group of images of the model into encoded samples (``params``:
+    :meth:`ColmapParams.to_dict`)."""
+    params = ColmapParams.read(params)
     start = time.perf_counter()
-    model = colmap.read_model(params["model"])
-    size = None if params["size"] is None else tuple(params["size"])
-    sequence = colmap.colmap_sequence(model, params["units"][unit], params["images"], params["depth"],
-                                      params["scene"], size, params["depth_type"])
+    model = colmap.read_model(params.model)
+    sequence = colmap.colmap_sequence(model, list(params.units[unit]), params.images, params.depth, params.scene,
+                                      params.size, params.depth_type)
     read = time.perf_counter()
-    settings = FilterSettings.from_dict(params["settings"])
-    seed = np.random.SeedSequence([params["seed"], unit])
-    # Frames are resampled when decoded, so the samples keep them as they are.
-    as_decoded = dict(params, size=None)
-    if params.get("views", 2) == 2:
-        result = filter_sequence(sequence, settings, seed, strict=params["strict"], device=params["device"],
+    seed = np.random.SeedSequence([params.seed, unit])
+    pair_filter = SequenceFilter(sequence, params.settings, seed, strict=params.strict, device=params.device,
                                  cache_frames=cache_frames(sequence))
-        counters, frames, examples = collections.Counter(result.counters), result.frames, result.examples
-        samples = [make_sample(sequence, pair, frames, as_decoded) for pair in result.pairs]
-    else:
-        pair_filter = SequenceFilter(sequence, settings, seed, strict=params["strict"], device=params["device"],
-                                     cache_frames=cache_frames(sequence))
-        preferences, measures = source_preferences(model, sequence, pair_filter)
-        groups = preferred_groups(pair_filter, preferences, params["views"], pair_filter.counters)
-        for group in groups:
-            for pair in group.partners:
-                pair.scores.update(measures[group.i, pair.j])
-        counters, frames, examples = pair_filter.counters, pair_filter.frames, pair_filter.examples
-        samples = [make_views_sample(sequence, group, frames, as_decoded) for group in groups]
-        counters[SOURCE_VIEWS] += (params["views"] - 1) * len(samples)
+    groups = camera_group_samples(model, sequence, pair_filter, params.views)
+    counters, frames = pair_filter.counters, pair_filter.frames
     filtered = time.perf_counter()
     counters["sequences"] += 1
-    generator = {"filter": params["settings"], "size": params["size"], "split": params["split"],
-                 "seed": params["seed"], "depth_type": params["depth_type"],
-                 **({"views": params["views"]} if "views" in params else {})}
-    records = [dataclasses.replace(sample, metric_scale=False, generator=generator).encode(params.get("codec"))
-               for sample in samples]
+    generator = filter_generator(params.settings, params.size, params.split, params.seed, params.views,
+                                 depth_type=params.depth_type)
+    source_depth = stores_source_depth(params.settings, params.depth_all)
+    # Frames are resampled when decoded, so the samples keep them as they are.
+    records = [make_sample(sequence, group, frames, None, source_depth, generator, metric_scale=False)
+               .encode(params.codec) for group in groups]
+    count_source_views(counters, params.views, len(records))
     counters["samples"] += len(records)
     counters["frames decoded"] = frames.decodes
     return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
-                                                "encode": time.perf_counter() - filtered}, examples)
+                                                "encode": time.perf_counter() - filtered}, pair_filter.examples)
+
+
+def camera_group_samples(model: colmap.Model, sequence, pair_filter: SequenceFilter, views: int) -> list[ViewGroup]:
+    """The samples of one camera group: each pair the filter keeps, or for N > 2 views each
+    key image with the N - 1 best partners by the view-selection score that pass every
+    criterion, their partners' scores with that score and the points they share."""
+    if is_pair_count(views):
+        return [ViewGroup(pair.i, [pair]) for pair in pair_filter.run().pairs]
+    preferences, measures = source_preferences(model, sequence, pair_filter)
+    groups = preferred_groups(pair_filter, preferences, views, pair_filter.counters)
+    for group in groups:
+        for pair in group.partners:
+            pair.scores.update(measures[group.i, pair.j])
+    return groups
 
 
 def source_preferences(model: colmap.Model, sequence, pair_filter: SequenceFilter) -> tuple[dict, dict]:

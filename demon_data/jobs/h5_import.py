@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 import os
 import sys
 import time
@@ -11,6 +12,7 @@ from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
 from ..sources import demon_h5
 from ..sources.licences import DEMON_H5
+from .params import WriterParams
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
 LICENCE = DEMON_H5
@@ -22,12 +24,25 @@ SKIPPED_UNITS = ("groups",)
 SAMPLES_PER_UNIT = 32
 
 
-def job(params: dict, name: str, split: str, units_per_shard: int) -> Job:
-    """``params``: files, bytes (their sizes), units (from :func:`plan_units`), pairs, size, strict."""
-    files, units = params["files"], params["units"]
-    return Job(name=name, split=split, num_units=len(units), units_per_shard=units_per_shard,
-               unit_fn=import_unit, unit_id="h5-import", params=params, progress_counters=("groups", "samples"),
-               unit_names=[f"{os.path.basename(files[f])}:{s}-{e}" for f, s, e in units])
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class H5ImportParams(WriterParams):
+    """The h5 ``files`` (``bytes``: their sizes) in work ``units`` (:func:`plan_units`), each
+    group's viewpoint pairs (``pairs``: ``all`` or ``first``) at ``size`` (None: the file's);
+    ``strict`` stops at the first malformed group."""
+
+    files: tuple[str, ...]
+    bytes: tuple[int, ...]
+    units: tuple[tuple[int, int, int], ...]
+    pairs: str = "all"
+    size: tuple[int, int] | None = None
+    strict: bool = False
+
+
+def job(params: H5ImportParams, name: str, split: str, units_per_shard: int) -> Job:
+    return Job(name=name, split=split, num_units=len(params.units), units_per_shard=units_per_shard,
+               unit_fn=import_unit, unit_id="h5-import", params=params.to_dict(), params_type=H5ImportParams,
+               progress_counters=("groups", "samples"),
+               unit_names=[f"{os.path.basename(params.files[f])}:{s}-{e}" for f, s, e in params.units])
 
 
 def _group_pair_count(h5, group: str, mode: str) -> int:
@@ -74,28 +89,28 @@ def _open(path: str):
 
 
 def import_unit(params: dict, unit: int):
-    """Work unit: the groups ``[start, end)`` of one file as encoded samples."""
-    file_index, start, end = params["units"][unit]
-    path = params["files"][file_index]
+    """Work unit: the groups ``[start, end)`` of one file as encoded samples (``params``:
+    :meth:`H5ImportParams.to_dict`)."""
+    params = H5ImportParams.read(params)
+    file_index, start, end = params.units[unit]
+    path = params.files[file_index]
     h5, groups = _open(path)
-    size = None if params["size"] is None else tuple(params["size"])
+    generator = {key: value for key, value in params.to_dict().items() if key in ("pairs", "size")}
     counters, examples = collections.Counter(), {}
     records, decode, encode = [], 0.0, 0.0
     for group in groups[start:end]:
         counters["groups"] += 1
         began = time.perf_counter()
         try:
-            samples = demon_h5.group_samples(h5, path, group, params["pairs"], size)
+            samples = demon_h5.group_samples(h5, path, group, params.pairs, params.size, generator)
         except demon_h5.GroupError as error:
-            if params["strict"]:
+            if params.strict:
                 raise InputError(str(error)) from None
             count_skip(counters, examples, f"groups skipped: {error.reason}", error)
             print(f"demon-data: skipped {error}", file=sys.stderr)
             continue
         middle = time.perf_counter()
-        for sample in samples:
-            sample.generator = sample.generator or {"pairs": params["pairs"], "size": params["size"]}
-            records.append(sample.encode(params.get("codec")))
+        records.extend(sample.encode(params.codec) for sample in samples)
         counters["samples"] += len(samples)
         counters["samples without motion"] += sum(not s.motion_known for s in samples)
         decode += middle - began

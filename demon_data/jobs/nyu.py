@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 import sys
 import time
 
@@ -10,6 +11,7 @@ from ..errors import count_skip
 from ..executors import Job, UnitResult
 from ..sources import nyu
 from ..sources.licences import NYU_V2
+from .params import WriterParams
 
 #: The terms of what this writer's samples are made from (``demon-data card``).
 LICENCE = NYU_V2
@@ -21,11 +23,25 @@ LICENCE = NYU_V2
 SKIPPED_UNITS = ("labeled frames",)
 
 
-def job(params: dict, units_per_shard: int) -> Job:
-    """``params``: labeled, raw, indices (0-based labeled frames), threshold, max_offset, depth, size."""
-    return Job(name="nyu", split="test", num_units=len(params["indices"]), units_per_shard=units_per_shard,
-               unit_fn=select_unit, unit_id="nyu", params=params, progress_counters=("pairs",),
-               unit_names=[f"labeled {i + 1}" for i in params["indices"]])
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class NyuParams(WriterParams):
+    """The ``labeled`` file and the ``raw`` scene folders; ``indices``: the labeled frames
+    (0-based) to pair, each with the next raw frame over ``threshold`` within ``max_offset``;
+    ``depth``: ``raw`` or ``inpainted``; ``size`` None: NYU's own."""
+
+    labeled: str
+    raw: str
+    indices: tuple[int, ...]
+    threshold: float = nyu.DEFAULT_THRESHOLD
+    max_offset: int = 60
+    depth: str = "raw"
+    size: tuple[int, int] | None = None
+
+
+def job(params: NyuParams, units_per_shard: int) -> Job:
+    return Job(name="nyu", split="test", num_units=len(params.indices), units_per_shard=units_per_shard,
+               unit_fn=select_unit, unit_id="nyu", params=params.to_dict(), params_type=NyuParams,
+               progress_counters=("pairs",), unit_names=[f"labeled {i + 1}" for i in params.indices])
 
 
 _LABELED: dict = {}
@@ -40,14 +56,16 @@ def _labeled(path: str, depth: str):
 
 
 def select_unit(params: dict, unit: int):
-    """Work unit: the test pair of one labeled frame."""
+    """Work unit: the test pair of one labeled frame (``params``: :meth:`NyuParams.to_dict`)."""
+    params = NyuParams.read(params)
     start = time.perf_counter()
-    index = params["indices"][unit]
+    index = params.indices[unit]
     counters, examples = collections.Counter({"labeled frames": 1}), {}
-    size = None if params["size"] is None else tuple(params["size"])
+    recorded = params.to_dict()
+    generator = {key: recorded[key] for key in ("threshold", "max_offset", "depth", "size")}
     try:
-        sample, selection = nyu.select_pair(_labeled(params["labeled"], params["depth"]), index, params["raw"],
-                                            params["threshold"], params["max_offset"], size)
+        sample, selection = nyu.select_pair(_labeled(params.labeled, params.depth), index, params.raw,
+                                            params.threshold, params.max_offset, params.size, generator)
     except nyu.NoDifferentFrame as error:
         counters[f"rejected: {error.reason}"] += 1
         return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
@@ -55,12 +73,12 @@ def select_unit(params: dict, unit: int):
         count_skip(counters, examples, f"labeled frames skipped: {error.reason}", error)
         print(f"demon-data: skipped {error}", file=sys.stderr)
         return UnitResult([], dict(counters), {"select": time.perf_counter() - start}, examples)
-    sample.generator = {key: params[key] for key in ("threshold", "max_offset", "depth", "size")}
     counters.update({f"raw frames skipped: {k}": v for k, v in selection.skipped.items() if v})
     counters[f"offset {selection.offset:03d}"] += 1
     counters["pairs"] += 1
     chosen = time.perf_counter()
-    return UnitResult([sample.encode(params.get("codec"))], dict(counters), {"select": chosen - start, "encode": time.perf_counter() - chosen})
+    return UnitResult([sample.encode(params.codec)], dict(counters),
+                      {"select": chosen - start, "encode": time.perf_counter() - chosen})
 
 
 def offset_summary(counters: dict) -> str:

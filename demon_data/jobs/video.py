@@ -11,6 +11,7 @@ with ``strict`` the first one stops the run with a one-line error naming the fil
 from __future__ import annotations
 
 import collections
+import dataclasses
 import time
 
 import numpy as np
@@ -19,76 +20,86 @@ from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
 from ..pairs.engine import filter_sequence
 from ..pairs.presets import FilterSettings
-from ..pairs.samples import make_sample, make_views_sample
+from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.testset import diverse_pairs, quotas
-from ..pairs.views import SOURCE_VIEWS, view_groups
+from ..pairs.views import count_source_views, sample_groups
 from ..sources import assumptions
 from ..sources.frames import SequenceError
 from ..sources.registry import get_source
+from .params import ViewsParams
 
 
-def job(params: dict) -> Job:
-    """``params``: source, root, sequences, reader (the source's options), settings
-    (FilterSettings.as_dict()), size (None: native), split, seed, strict, device, test_quota,
-    for N > 2 views ``views`` (N): samples of a key frame and N - 1 partners, and
-    ``depth_all`` where every view's depth is stored."""
-    source = get_source(params["source"])
-    return Job(name=source.shard_name, split=params["split"], num_units=len(params["sequences"]), units_per_shard=1,
-               unit_fn=filter_unit, unit_id="video-filter", params=params, unit_names=params["sequences"],
-               progress_counters=("frames", "candidates", "pairs kept"))
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class VideoParams(ViewsParams):
+    """The ``sequences`` of video ``source`` under ``root`` (read with the source's ``reader``
+    options) through the filter's ``settings``, resampled to ``size`` (None: native); a test
+    split keeps ``test_quota[unit]`` diverse samples of sequence ``unit``; ``strict`` stops at
+    the first bad file; the criteria run on ``device``."""
+
+    source: str
+    root: str
+    sequences: tuple[str, ...]
+    reader: dict
+    settings: FilterSettings
+    size: tuple[int, int] | None
+    split: str = "train"
+    seed: int = 0
+    strict: bool = False
+    device: str = "cpu"
+    test_quota: tuple[int, ...] | None = None
+
+    @classmethod
+    def planned(cls, test_pairs: int, **fields) -> "VideoParams":
+        """The parameters with a test split's ``test_pairs`` samples spread over the sequences."""
+        split, count = fields.get("split", "train"), len(fields["sequences"])
+        return cls(**fields, test_quota=tuple(quotas(test_pairs, count)) if split == "test" else None)
 
 
-def job_params(source: str, root: str, sequences: list[str], reader: dict, settings: FilterSettings,
-               size, split: str, seed: int, strict: bool, device: str, test_pairs: int, views: int = 2,
-               depth_all: bool = False) -> dict:
-    """The parameters of a filter job; a test split spreads ``test_pairs`` samples over the
-    sequences. Pairs (``views`` 2) without ``depth_all`` (every view's depth) keep the
-    parameters, and so the bytes, they always had."""
-    params = {
-        "source": source, "root": root, "sequences": sequences, "reader": reader, "settings": settings.as_dict(),
-        "size": None if size is None else list(size), "split": split, "seed": seed, "strict": strict,
-        "device": device, "test_quota": quotas(test_pairs, len(sequences)) if split == "test" else None,
-    }
-    return {**params, **({"views": views} if views > 2 else {}), **({"depth_all": True} if depth_all else {})}
+def job(params: VideoParams) -> Job:
+    source = get_source(params.source)
+    return Job(name=source.shard_name, split=params.split, num_units=len(params.sequences), units_per_shard=1,
+               unit_fn=filter_unit, unit_id="video-filter", params=params.to_dict(), params_type=VideoParams,
+               unit_names=list(params.sequences), progress_counters=("frames", "candidates", "pairs kept"))
 
 
 def filter_unit(params: dict, unit: int):
-    """Work unit: filter sequence ``params['sequences'][unit]`` into encoded pair records."""
+    """Work unit: filter sequence ``sequences[unit]`` into encoded samples (``params``:
+    :meth:`VideoParams.to_dict`)."""
+    params = VideoParams.read(params)
     start = time.perf_counter()
-    name = params["sequences"][unit]
+    name = params.sequences[unit]
     counters, examples = collections.Counter(sequences=1), {}
     try:
-        sequence = get_source(params["source"]).read(params["root"], name, params["reader"])
+        sequence = get_source(params.source).read(params.root, name, params.reader)
     except SequenceError as error:
-        if params["strict"]:
+        if params.strict:
             raise InputError(str(error)) from None
         count_skip(counters, examples, f"sequences skipped: {error.reason}", error)
         return UnitResult([], dict(counters), {"read": time.perf_counter() - start}, examples)
     read_done = time.perf_counter()
     counters.update(assumptions.counted(sequence.assumptions))
-    settings = FilterSettings.from_dict(params["settings"])
-    result = filter_sequence(sequence, settings, np.random.SeedSequence([params["seed"], unit]),
-                             strict=params["strict"], device=params.get("device", "cpu"))
+    result = filter_sequence(sequence, params.settings, np.random.SeedSequence([params.seed, unit]),
+                             strict=params.strict, device=params.device)
     counters.update(result.counters)
-    views = params.get("views", 2)
-    pairs = result.pairs if views == 2 else view_groups(result.pairs, views, counters)
-    if params["split"] == "test":
-        quota = params["test_quota"][unit]
-        pairs = diverse_pairs(pairs, quota) if views == 2 else diverse_pairs(pairs, quota, lambda group: group.frames)
-        counters["test pairs" if views == 2 else "test samples"] += len(pairs)
-        counters["test quota unfilled"] += params["test_quota"][unit] - len(pairs)
+    groups = sample_groups(result.pairs, params.views, counters)
+    if params.split == "test":
+        quota = params.test_quota[unit]
+        groups = diverse_pairs(groups, quota, lambda group: group.frames)
+        counters[f"test {params.noun}s"] += len(groups)
+        counters["test quota unfilled"] += quota - len(groups)
     filtered = time.perf_counter()
+    source_depth = stores_source_depth(params.settings, params.depth_all)
+    generator = filter_generator(params.settings, params.size, params.split, params.seed, params.views)
     records, keys = [], set()
-    for pair in pairs:
-        sample = (make_sample if views == 2 else make_views_sample)(sequence, pair, result.frames, params)
+    for group in groups:
+        sample = make_sample(sequence, group, result.frames, params.size, source_depth, generator, params.root)
         if sample.key in keys:  # released-code groups of different bins can repeat a pair
             counters["duplicate pairs dropped"] += 1
             continue
         keys.add(sample.key)
-        records.append(sample.encode(params.get("codec")))
+        records.append(sample.encode(params.codec))
     counters["samples"] += len(records)
-    if views > 2:
-        counters[SOURCE_VIEWS] += (views - 1) * len(records)
+    count_source_views(counters, params.views, len(records))
     counters["frames decoded"] = result.frames.decodes
     return UnitResult(records, dict(counters), {
         "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered},

@@ -136,6 +136,8 @@ def _check_files(root: str, line: dict) -> None:
 
 def _video_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[str, dict]:
     from ..pairs.frames import Frames
+    from ..pairs.presets import FilterSettings
+    from ..pairs.samples import filter_generator, make_sample, stores_source_depth
     from ..sources.frames import SequenceError
     from ..sources.registry import get_source
 
@@ -163,8 +165,8 @@ def _video_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[
         return {}
     frames = {frame.name: index for index, frame in enumerate(sequence.frames)}
     decoded = Frames(sequence, 8, "cpu", result.counters, result.examples, params["strict"])
-    made_params = {key: first[key] for key in ("settings", "size", "split", "seed", "depth_all") if key in first}
-    made_params["root"] = params["root"]
+    settings = FilterSettings.from_dict(first["settings"])
+    source_depth = stores_source_depth(settings, bool(first.get("depth_all")))
     made = {}
     for line in usable:
         missing = [frame for frame in line["frames"] if frame not in frames]
@@ -177,22 +179,21 @@ def _video_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[
         indices = [frames[frame] for frame in line["frames"]]
         if any(decoded.get(index) is None for index in indices):
             continue  # counted as "frames skipped: <reason>", naming the file
-        made[line["key"]] = _video_sample(sequence, indices, line, decoded, made_params).encode(line.get("codec"))
+        generator = filter_generator(settings, first["size"], first["split"], first["seed"], len(indices))
+        made[line["key"]] = make_sample(sequence, _view_group(indices, line), decoded, first["size"], source_depth,
+                                        generator, params["root"]).encode(line.get("codec"))
     return made
 
 
-def _video_sample(sequence, indices: list[int], line: dict, decoded, params: dict):
-    """The sample of an index line of a video set: a pair, or a key frame and its partners
-    with the scores the line keeps for each (``view_scores``)."""
+def _view_group(indices: list[int], line: dict):
+    """The key frame and partners of an index line of a video set, with the scores the line
+    keeps for each partner (``view_scores``; a pair's ``scores``)."""
     from ..pairs.engine import Pair
-    from ..pairs.samples import make_sample, make_views_sample
     from ..pairs.views import ViewGroup
 
     key, *partners = indices
-    if len(partners) == 1:
-        return make_sample(sequence, Pair(key, partners[0], line.get("scores", {})), decoded, params)
-    group = ViewGroup(key, [Pair(key, j, scores) for j, scores in zip(partners, line["view_scores"])])
-    return make_views_sample(sequence, group, decoded, {**params, "views": len(indices)})
+    scores = line.get("view_scores") or [line.get("scores", {})]
+    return ViewGroup(key, [Pair(key, j, partner) for j, partner in zip(partners, scores)])
 
 
 def _generated_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[str, dict]:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from demon_data.pairs.engine import Pair, SequenceFilter
+from demon_data.sample import is_pair_count
 
 #: The counters of kept pairs that no sample uses, by reason.
 LEFT_OUT = "partners left out: "
@@ -51,6 +52,21 @@ class ViewGroup:
         """The worst photo-consistency error of the partners (the test-set choice starts from the lowest)."""
         errors = [pair.scores.get("photo_error", np.nan) for pair in self.partners]
         return {"photo_error": float(np.nanmax(errors)) if np.isfinite(errors).any() else np.nan}
+
+
+def sample_groups(pairs: list[Pair], views: int, counters: collections.Counter) -> list[ViewGroup]:
+    """The samples of ``views`` = N views a sequence's kept pairs give: each kept pair for a
+    pair, the groups of :func:`view_groups` for N > 2."""
+    if is_pair_count(views):
+        return [ViewGroup(pair.i, [pair]) for pair in pairs]
+    return view_groups(pairs, views, counters)
+
+
+def count_source_views(counters: collections.Counter, views: int, samples: int) -> None:
+    """Count the source views of ``samples`` written samples of N > 2 views under
+    :data:`SOURCE_VIEWS` (pairs keep the counters they always had)."""
+    if not is_pair_count(views):
+        counters[SOURCE_VIEWS] += (views - 1) * samples
 
 
 def spread_by_baseline(pairs: list[Pair], count: int) -> list[Pair]:

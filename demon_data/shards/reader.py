@@ -18,7 +18,7 @@ import webdataset as wds
 
 from .. import codecs
 from ..errors import InputError
-from ..sample import IMAGE_EXTENSIONS, MultiViewSample, PairSample
+from ..sample import IMAGE_EXTENSIONS, PairSample, Sample
 from . import remote
 from .manifest import MANIFEST, read_manifest
 
@@ -152,10 +152,10 @@ def _named(record: dict, error: Exception) -> InputError:
     return InputError(f"{record.get('__url__', '?')} [{record.get('__key__', '?')}]: {error}")
 
 
-def record_views(record: dict) -> MultiViewSample:
-    """A decoded record of either format as a :class:`MultiViewSample` (format 1: 2 views)."""
+def record_views(record: dict) -> Sample:
+    """A decoded record of either format as a :class:`Sample` (format 1: 2 views)."""
     try:
-        return MultiViewSample.from_decoded(record)
+        return Sample.from_decoded(record)
     except (KeyError, TypeError, ValueError) as error:
         raise _named(record, f"not a valid sample ({type(error).__name__}: {error})") from None
 
@@ -172,7 +172,7 @@ def record_pairs(record: dict) -> list[PairSample]:
 
 
 def iter_samples(spec):
-    """Every sample of the spec as a :class:`MultiViewSample` (N views), in shard order."""
+    """Every sample of the spec as a :class:`Sample` (N views), in shard order."""
     for record in pair_dataset(spec):
         yield record_views(record)
 

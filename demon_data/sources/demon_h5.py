@@ -283,20 +283,15 @@ def fit_view(view: View, size, where: str) -> View:
     return dataclasses.replace(view, image=image, depth=depth, K=K)
 
 
-def _motion(first: View, second: View):
-    from demon_data.geometry import np as gnp
-
-    return gnp.relative_motion(first.R, first.t, second.R, second.t)
-
-
-def pair_sample(path: str, group: str, first: View, second: View, meta: dict | None):
-    """The :class:`~demon_data.sample.PairSample` of views ``first -> second`` of a group
-    (both already at the output size, see :func:`fit_view`).
+def pair_sample(path: str, group: str, first: View, second: View, meta: dict | None, generator: dict):
+    """The :class:`~demon_data.sample.Sample` of views ``first -> second`` of a group (both
+    already at the output size, see :func:`fit_view`), with ``generator`` as the options that
+    made it unless the group's own meta names some.
 
     ``meta``: the group's own sample metadata (files written by :func:`write_group`), which
     restores names, flags and scores; else they follow from the file name.
     """
-    from demon_data.sample import PairSample, pose_matrix
+    from demon_data import sample as samples
 
     where = f"{path}:{group}"
     if not np.allclose(first.K, second.K, rtol=1e-9, atol=1e-9):
@@ -305,25 +300,21 @@ def pair_sample(path: str, group: str, first: View, second: View, meta: dict | N
     source, metric, motion_known = file_traits(path)
     cameras_finite = all(np.all(np.isfinite(a)) for a in (first.R, first.t, second.R, second.t))
     motion_known = motion_known and cameras_finite
-    fields = {"source": source, "scene": group, "frames": (first.name, second.name), "metric_scale": metric,
-              "motion_known": motion_known, "extra": {"h5_file": os.path.basename(path), "h5_group": group}}
-    with_poses = motion_known
+    fields = {"source": source, "scene": group, "metric_scale": metric, "motion_known": motion_known,
+              "extra": {"h5_file": os.path.basename(path), "h5_group": group}}
+    frames, scores, world_poses = (first.name, second.name), {}, motion_known
     if meta is not None:
-        fields = {k: meta[k] for k in ("source", "scene", "metric_scale", "motion_known", "scores", "generator",
-                                       "extra") if k in meta}
-        fields["frames"] = tuple(meta["frames"])
-        with_poses = meta.get("pose1") is not None
+        fields = {k: meta[k] for k in ("source", "scene", "metric_scale", "motion_known", "generator", "extra")
+                  if k in meta}
+        frames, scores, world_poses = meta["frames"], meta.get("scores", {}), meta.get("pose1") is not None
         if not meta.get("has_depth2", True):
             depth2 = None
-    R = t = None
-    if fields["motion_known"]:
-        R, t = _motion(first, second)
-    return PairSample(
-        image1=first.image, image2=second.image, depth1=first.depth, K=first.K, R=R, t=t, depth2=depth2,
-        pose1=pose_matrix(first.R, first.t) if with_poses else None,
-        pose2=pose_matrix(second.R, second.t) if with_poses else None,
-        **fields,
-    )
+    fields["generator"] = fields.get("generator") or generator
+    # One K for both views, view 1's, as format 1 stores a pair.
+    poses = [(view.R, view.t) if fields["motion_known"] else (None, None) for view in (first, second)]
+    views = [samples.View(first.image, first.K, frames[0], *poses[0], depth=first.depth),
+             samples.View(second.image, first.K, frames[1], *poses[1], depth=depth2, scores=scores)]
+    return samples.Sample(views=views, world_poses=world_poses, **fields)
 
 
 def read_meta(h5: h5py.File, group: str, where: str) -> dict | None:
@@ -336,15 +327,21 @@ def read_meta(h5: h5py.File, group: str, where: str) -> dict | None:
         raise GroupError("bad meta", f"{where}: attribute {META_ATTRIBUTE} is not JSON ({error})") from None
 
 
-def group_samples(h5: h5py.File, path: str, group: str, pairs: str = "all", size=None):
-    """Every sample of one group (each view decoded once), in viewpoint-pair order."""
+def group_samples(h5: h5py.File, path: str, group: str, pairs: str = "all", size=None, generator: dict | None = None):
+    """Every sample of one group (each view decoded once), in viewpoint-pair order, with
+    ``generator`` as its meta's options where the group's own meta names none."""
     where = f"{path}:{group}"
     meta = read_meta(h5, group, where)
     wanted = viewpoint_pairs(h5, group, where, pairs)
     firsts = {a for a, _ in wanted}
     views = {i: fit_view(read_view(h5, group, i, where, i in firsts), size, where)
              for i in sorted({i for p in wanted for i in p})}
-    return [pair_sample(path, group, views[a], views[b], meta) for a, b in wanted]
+    return [pair_sample(path, group, views[a], views[b], meta, generator or {}) for a, b in wanted]
+
+
+def group_pairs(h5: h5py.File, path: str, group: str, pairs: str = "all", size=None) -> list:
+    """The samples of one group read as pairs (:class:`~demon_data.sample.PairSample`)."""
+    return [sample.as_pair() for sample in group_samples(h5, path, group, pairs, size)]
 
 
 def sample_views(sample) -> tuple[list[View], str]:

@@ -297,16 +297,17 @@ def _raw_frames_for(labeled: LabeledFile, index: int, raw_root: str):
     return folder, scene, frames, names.index(os.path.basename(relative))
 
 
-def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: float, max_offset: int, size):
+def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: float, max_offset: int, size,
+                generator: dict | None = None):
     """The test pair of labeled frame ``index`` (0-based) and its :class:`Selection`.
 
     Image 1 and depth 1 come from the labeled file; image 2 is the selected raw frame,
     undistorted like the labeled images, so both share NYU's RGB K. Both are resampled to
     DeMoN's intrinsics at ``size`` (None keeps 640 x 480 and NYU's K). Raises
     :class:`PairSkipped` when there is no pair (:class:`NoDifferentFrame` when only the threshold
-    stands in the way).
+    stands in the way). ``generator``: the options that made it, for its meta.
     """
-    from demon_data.sample import PairSample
+    from demon_data.sample import Sample, View
 
     folder, scene, frames, start = _raw_frames_for(labeled, index, raw_root)
     selection = select_next_frame(frames, start, threshold, max_offset)
@@ -321,12 +322,12 @@ def select_pair(labeled: LabeledFile, index: int, raw_root: str, threshold: floa
         image1, depth1, _ = resample_to_intrinsics(image1, depth1, K, size)
         image2, _, K = resample_to_intrinsics(image2, None, K, size)
     folder = os.path.relpath(folder, raw_root).replace(os.sep, "/")
-    sample = PairSample(
-        image1=image1, image2=image2, depth1=depth1, K=K, R=None, t=None,
-        source="nyu", scene=scene, frames=(os.path.splitext(frames[start].name)[0],
-                                           os.path.splitext(selection.frame.name)[0]),
-        metric_scale=True, motion_known=False,
-        scores={"difference": round(selection.difference, 6), "offset": selection.offset},
+    names = [os.path.splitext(frame.name)[0] for frame in (frames[start], selection.frame)]
+    views = [View(image1, K, names[0], depth=depth1),
+             View(image2, K, names[1], scores={"difference": round(selection.difference, 6),
+                                               "offset": selection.offset})]
+    sample = Sample(
+        views=views, source="nyu", scene=scene, metric_scale=True, motion_known=False, generator=generator or {},
         extra={"labeled_index": index + 1, "depth": labeled.depth_key,
                "raw_files": [f"{folder}/{frames[start].name}", f"{folder}/{selection.frame.name}"]},
     )

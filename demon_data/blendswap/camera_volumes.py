@@ -14,26 +14,28 @@ and what it is meant to show. Each perspective camera, the active one first, giv
 3. **A camera volume** in the free space the camera stands in, in the same frame: it reaches
    ``ahead`` of the way to what the camera shows (``ahead * m``, not into it); behind the camera
    and to each side it reaches as far as geometry bounds the space there, less ``clearance``
-   (the median hit of seven horizontal rays fanned over 70 degrees, where most of them hit within
-   ``around * m``: a wall behind, a hallway's sides). Where nothing does, the camera stands in the open (outside a set): the
-   volume does not reach behind it, and to the sides no wider than the camera's own view at the
-   volume's front. Its height is the camera's, ``rise`` up and down, kept ``clearance`` off
+   (the median hit of seven horizontal rays fanned over 70 degrees, where most of them hit
+   within ``around * m``: a wall behind, a hallway's sides). Where nothing does, the camera
+   stands in the open (outside a set): the volume does not reach behind it, and to the sides
+   no wider than the camera's own view at the volume's front. Its height is the camera's, ``rise`` up and down, kept ``clearance`` off
    what lies straight above and below. A grid over the box marks the points that are free
    (:class:`~demon_data.blendswap.space.SceneSpace`, ``clearance`` from every surface) at
    three heights and in the camera's sight (the ray from the camera meets nothing before them:
    a window pane, a wall); the box loses its worst edge row or column until ``min_free`` of its
-   points and its four corners are marked. Window panes bound the volume (camera rays pass them, cameras do not);
-   the culled back faces of a box around a room (EEVEE's trick to keep the sky's light out) do not.
+   points and its four corners are marked. Window panes bound the volume (camera rays pass
+   them, cameras do not); the culled back faces of a box around a room (EEVEE's trick to keep
+   the sky's light out) do not.
 
 The volumes of all cameras that show something make the annotation; the sampler then rejects
 views that share less than ``min_shared`` of their pixels with what the cameras see
 (:mod:`demon_data.blendswap.framing`).
 
-``min_shared`` (0.2) was chosen on the scenes ``tests/stage_sets.py`` builds (stage sets with the
-camera inside, at the open side and outside, a closed room, a hallway and an open scene): the
-lowest threshold at which every one of them has a median shared fraction of at least 0.3 over
-the views sampled and cast at 128 x 96. It is reported on a Blender interior with windows and
-an open front (``tests/blender_scenes.py``) and on a real bedroom (docs/blendswap.md).
+``min_shared`` (0.3) was chosen on the scenes ``tests/stage_sets.py`` builds (stage sets with the
+camera inside, at the open side and outside, a closed room, a hallway and an open scene;
+``bench/framing.py``): the highest threshold, in steps of 0.1, at which the sampler still keeps at
+least 90 % of the camera proposals it keeps without the criterion, on every one of them. It is
+reported on scenes not used to choose it: a Blender interior with windows and an open front, a
+hallway whose camera a linked set brings, and a real bedroom (docs/blendswap.md).
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ import numpy as np
 
 from ..annotations.format import Annotation, Box, Framing
 from ..settings import FRACTION, NON_NEGATIVE, limited
+from .proposal import weighted_percentiles
+from .rooms import shrink_to_free
 from .stage import SceneCamera, image_grid
 
 #: Horizontal rays per direction that decide whether geometry bounds the space there, fanned over +-35 degrees.
@@ -120,13 +124,7 @@ def _from_camera(bounds, space, camera: SceneCamera, clearance, min_free, o: Cam
 
 def _look_at(local, weights, rotation, yaw, name) -> Box:
     """The box over the weighted 10th to 90th percentiles of the camera-frame points ``local``."""
-    low, high = np.empty(3), np.empty(3)
-    for axis in range(3):
-        order = np.argsort(local[:, axis])
-        cumulative = np.cumsum(weights[order]) / weights.sum()
-        values = local[order, axis]
-        low[axis] = values[min(np.searchsorted(cumulative, 0.1), len(values) - 1)]
-        high[axis] = values[min(np.searchsorted(cumulative, 0.9), len(values) - 1)]
+    low, high = np.array([weighted_percentiles(local[:, axis], weights, 10.0, 90.0) for axis in range(3)]).T
     high = np.maximum(high, low + 0.1)  # a wall seen square on is a thin slab: give it depth
     return Box(tuple(float(v) for v in rotation @ ((low + high) / 2)), tuple(float(v) for v in high - low), yaw,
                f"seen from camera {name} (proposed)")
@@ -229,24 +227,6 @@ def _in_sight(bounds, position, xs, ys, heights, rotation, clearance) -> np.ndar
     hit_distance = np.linalg.norm(locations - position, axis=1)
     blocked[np.flatnonzero(ahead)[rays]] = hit_distance < reach[ahead][rays]
     return marked & ~blocked.reshape(gx.shape)
-
-
-def shrink_to_free(free: np.ndarray, min_free: float, start) -> tuple[int, int, int, int]:
-    """Cell range ``(x0, x1, y0, y1)`` shrunk edge by edge from ``start`` until ``min_free`` is reached."""
-    x0, x1, y0, y1 = start
-    while x1 - x0 > 1 and y1 - y0 > 1 and free[x0:x1, y0:y1].mean() < min_free:
-        edges = {"x0": free[x0, y0:y1].mean(), "x1": free[x1 - 1, y0:y1].mean(),
-                 "y0": free[x0:x1, y0].mean(), "y1": free[x0:x1, y1 - 1].mean()}
-        worst = min(edges, key=edges.get)
-        if worst == "x0":
-            x0 += 1
-        elif worst == "x1":
-            x1 -= 1
-        elif worst == "y0":
-            y0 += 1
-        else:
-            y1 -= 1
-    return x0, x1, y0, y1
 
 
 def framed_annotation(found: list[CameraVolumes], scene_file: str, sha256: str | None, metres_per_unit: float | None,

@@ -41,8 +41,7 @@ import trimesh
 from scipy import ndimage
 
 from ..annotations.format import Annotation, Box
-from .camera_volumes import shrink_to_free
-from .rooms import Grid, Room, RoomOptions, cover_with_rectangles, find_rooms
+from .rooms import Grid, Room, RoomOptions, cover_with_rectangles, find_rooms, shrink_to_free
 from .space import SceneSpace
 from .stage import StageOptions, StageSet, find_stage_set, level
 
@@ -63,7 +62,8 @@ class ProposalOptions:
     min_reach: float = 2.0  # camera boxes end at most the look-at box's diagonal, and at least this, from it
 
 
-def _weighted_percentiles(values, weights, low=2.0, high=98.0):
+def weighted_percentiles(values, weights, low=2.0, high=98.0) -> tuple[float, float]:
+    """The ``low`` and ``high`` percentiles of ``values`` counted by ``weights``."""
     order = np.argsort(values)
     cumulative = np.cumsum(weights[order])
     cumulative /= cumulative[-1]
@@ -310,7 +310,7 @@ def _furniture_box(local, areas, furniture, inner_low, inner_high, floor, rotati
     to at most ``target_high`` (the whole inner rectangle when there is hardly any furniture)."""
     if furniture.sum() >= 4:
         weights = areas[furniture]
-        bounds = [_weighted_percentiles(local[furniture, axis], weights) for axis in range(3)]
+        bounds = [weighted_percentiles(local[furniture, axis], weights) for axis in range(3)]
         target_low = np.maximum([bounds[0][0], bounds[1][0]], inner_low)
         target_high = np.minimum([bounds[0][1], bounds[1][1]], inner_high)
         z_top = min(max(bounds[2][1], floor + 0.5), floor + o.target_high)

@@ -195,3 +195,21 @@ def cover_with_rectangles(mask: np.ndarray, max_boxes: int, min_share: float) ->
         rectangles.append(rectangle)
         remaining[x0:x1, y0:y1] = False
     return rectangles
+
+
+def shrink_to_free(free: np.ndarray, min_free: float, start) -> tuple[int, int, int, int]:
+    """Cell range ``(x0, x1, y0, y1)`` shrunk edge by edge from ``start`` until ``min_free`` is reached."""
+    x0, x1, y0, y1 = start
+    while x1 - x0 > 1 and y1 - y0 > 1 and free[x0:x1, y0:y1].mean() < min_free:
+        edges = {"x0": free[x0, y0:y1].mean(), "x1": free[x1 - 1, y0:y1].mean(),
+                 "y0": free[x0:x1, y0].mean(), "y1": free[x0:x1, y1 - 1].mean()}
+        worst = min(edges, key=edges.get)
+        if worst == "x0":
+            x0 += 1
+        elif worst == "x1":
+            x1 -= 1
+        elif worst == "y0":
+            y0 += 1
+        else:
+            y1 -= 1
+    return x0, x1, y0, y1

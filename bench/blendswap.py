@@ -81,23 +81,23 @@ CYCLES_FIELDS = ("samples", "use_adaptive_sampling", "adaptive_threshold", "use_
 
 
 @contextmanager
-def rendered_settings(width: int, height: int):
-    """The set of Cycles settings (``CYCLES_FIELDS`` values) every view of ``width`` x ``height``
-    rendered in the block was rendered at (the exposure probes, smaller, are left out)."""
-    from render import blender_render
+def rendered_settings():
+    """The set of Cycles settings (``CYCLES_FIELDS`` values) the views rendered in the block were
+    rendered at, read from the scene as ``BlenderRenderer.render`` starts (the exposure probes,
+    which render apart, are left out)."""
+    from render.blender import BlenderRenderer
 
-    seen, render_views = set(), blender_render.render_views
+    seen, render = set(), BlenderRenderer.render
 
-    def recording(scene, *args, **kwargs):
-        if (scene.render.resolution_x, scene.render.resolution_y) == (width, height):
-            seen.add(tuple(getattr(scene.cycles, name) for name in CYCLES_FIELDS))
-        return render_views(scene, *args, **kwargs)
+    def recording(self, state, *args, **kwargs):
+        seen.add(tuple(getattr(state.cycles, name) for name in CYCLES_FIELDS))
+        return render(self, state, *args, **kwargs)
 
-    blender_render.render_views = recording
+    BlenderRenderer.render = recording
     try:
         yield seen
     finally:
-        blender_render.render_views = render_views
+        BlenderRenderer.render = render
 
 
 def factory_settings() -> tuple:
@@ -124,14 +124,13 @@ def measure(quick: bool = True, pairs: int = 1, size: str | None = None) -> list
     if importlib.util.find_spec("bpy") is None:
         raise ImportError("bpy is not installed")
     size = size or ("64x48" if quick else "128x96")
-    width, height = (int(n) for n in size.split("x"))
     factory = factory_settings()
     with tempfile.TemporaryDirectory() as directory:
         scenes = Path(directory) / "scenes"
         assert main(["make-demo-scenes", "--out", str(scenes), "--rooms", "kitchen", "--quiet"]) == 0
-        with rendered_settings(width, height) as ours_settings:
+        with rendered_settings() as ours_settings:
             ours = timed_run(scenes, Path(directory) / "ours", pairs, size, cpu=True)
-        with rendered_settings(width, height) as baseline_settings:
+        with rendered_settings() as baseline_settings:
             baseline = timed_run(scenes, Path(directory) / "baseline", pairs, size, "--scene-settings", cpu=True)
     if baseline_settings != {factory}:
         raise SystemExit(f"bench/blendswap.py: the baseline rendered at {sorted(baseline_settings)}, not Blender's "

@@ -92,6 +92,7 @@ def run(args) -> int:
     from demon_data.pairs.presets import OFF, settings_for
     from demon_data.pairs.registry import PHOTO_ERROR_DEFAULT
     from demon_data.pairs.summary import SKIPPED_UNITS, rejection_table
+    from demon_data.sample import is_pair_count
     from demon_data.sources import colmap
 
     for flag, folder in (("--model", args.model), ("--images", args.images), ("--depth", args.depth)):
@@ -117,7 +118,7 @@ def run(args) -> int:
                             min_visibility=args.min_visibility, max_pose_correction=OFF,
                             max_rotation=OFF,  # the video filters' limit (Table 1's video rows); MVS turns more
                             max_photo_error=PHOTO_ERROR_DEFAULT if args.max_photo_error is None else args.max_photo_error)
-    if args.views > 2:
+    if not is_pair_count(args.views):
         if args.max_partners is not None:
             raise InputError(f"--max-partners: with --views {args.views} the source views are the "
                              f"{args.views - 1} best-scoring partners")

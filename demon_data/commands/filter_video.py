@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..pairs.presets import PRESETS, FilterSettings, settings_for
+from ..sample import is_pair_count
 from ..sources.registry import video_sources
 from . import common
 from .options import add_settings_options, settings_from_args
@@ -66,11 +67,12 @@ def filter_settings(args, preset: str) -> FilterSettings:
     overrides = {field.name: getattr(args, field.name) for field in dataclasses.fields(FilterSettings)
                  if "help" in field.metadata and hasattr(args, field.name)}
     views = getattr(args, "views", 2)
-    if views > 2 and overrides.get("max_partners") is not None and overrides["max_partners"] < views - 1:
+    groups = not is_pair_count(views)
+    if groups and overrides.get("max_partners") is not None and overrides["max_partners"] < views - 1:
         raise InputError(f"--max-partners {overrides['max_partners']}: --views {views} needs at least {views - 1}")
     try:
         settings = settings_for(preset, **overrides)
-        if views > 2 and overrides.get("max_partners") is None:
+        if groups and overrides.get("max_partners") is None:
             settings = dataclasses.replace(settings, max_partners=max(settings.max_partners, 2 * (views - 1)))
         return settings
     except (TypeError, ValueError) as error:

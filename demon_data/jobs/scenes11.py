@@ -96,7 +96,8 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
     cameras = [c for group in groups for c in (group[0].camera1, *(p.camera2 for p in group))]
     views = render_scene(scene, cameras, settings, timings) if cameras else []
     records = []
-    options = {key: params.to_dict().get(key) for key in ("scene", "cameras", "render", "assets", "textures")}
+    recorded = params.to_dict()
+    options = {key: recorded[key] for key in ("scene", "cameras", "render", "assets", "textures")}
     with timed(timings, "encode"):
         for index, group in enumerate(groups):
             rendered = views[index * (len(group) + 1):(index + 1) * (len(group) + 1)]

@@ -51,8 +51,10 @@ class VideoParams(ViewsParams):
     @classmethod
     def planned(cls, test_pairs: int, **fields) -> "VideoParams":
         """The parameters with a test split's ``test_pairs`` samples spread over the sequences."""
-        split, count = fields.get("split", "train"), len(fields["sequences"])
-        return cls(**fields, test_quota=tuple(quotas(test_pairs, count)) if split == "test" else None)
+        params = cls(**fields)
+        if params.split != "test":
+            return params
+        return dataclasses.replace(params, test_quota=tuple(quotas(test_pairs, len(params.sequences))))
 
 
 def job(params: VideoParams) -> Job:

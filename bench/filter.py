@@ -71,15 +71,29 @@ video 0, reported on the others). Tables per injected error and per rotation bin
 kept of judged, kept of all, and why the others cannot be judged (docs/writers.md, "Where the pose
 check cannot judge"). ``--data DIR`` keeps the measured rows for a rerun.
 
+Generality (``--generality``): what the defaults keep on every data set, the ones that chose a
+limit and the ones that only report (docs/pose-check-generality.md). Per set, the correct
+candidates (window 30, every frame a reference) that pass the geometric criteria of the
+defaults (baseline, visibility, valid depth of view 1, then rotation <= 30 deg), and the same
+pairs with view 2 turned by 2 degrees: judged, correct kept (of all and of judged), wrong
+kept, and why the correct ones not kept are not; then the same with each judging rule off in
+turn. Sets: ``--real`` (``tum``, chose the pose-correction, speed, uncertainty and spread
+limits), ``--real-report`` (``tum-fast``), ``--keyframes`` (``tum-keyframes``: JPEG key frames
+that translate; also written in filter-frames' per-frame layout without times and read back),
+``tum`` and ``tum-fast`` with their frame times removed, and ``--videos`` synthetic sensor
+videos (video 0 chose the shutter skew; the defaults measure it only with --shutter-readout).
+
 Run: ``.venv/bin/python bench/filter.py [--frames 60]``,
 ``.venv/bin/python bench/filter.py --photo-study``,
 ``.venv/bin/python bench/filter.py --pose-study`` and
-``.venv/bin/python bench/filter.py --judge-study --frames 40 --videos 3``.
+``.venv/bin/python bench/filter.py --judge-study --frames 40 --videos 3`` and
+``.venv/bin/python bench/filter.py --generality --frames 40 --videos 3``.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import json
 import os
 import subprocess
@@ -100,7 +114,7 @@ from demon_data.pairs import alignment, criteria, judging
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.pairs.presets import OFF, settings_for
 from demon_data.pairs.registry import POSE_CORRECTION_DEFAULT
-from demon_data.sources import sun3d, tum
+from demon_data.sources import posed_frames, sun3d, tum
 from demon_data.synth import video as synthetic
 
 SIZE = (640, 480)
@@ -274,11 +288,14 @@ def turned(R12, t12, degrees, rng):
     return turn @ R12, (turn @ t12[..., None])[..., 0]
 
 
-def geometric_candidates(sequence, views, window=30, stride=1):
-    """``(i, j)`` within ``window`` frames that pass baseline >= 5 cm and visibility >= 50 %."""
+def geometric_candidates(sequence, views, window=30, stride=1, min_valid_depth=None):
+    """``(i, j)`` within ``window`` frames that pass baseline >= 5 cm and visibility >= 50 % (and,
+    given ``min_valid_depth``, have depth on that share of view 1's pixels)."""
     K = torch.as_tensor(sequence.K, dtype=torch.float32)[None]
     found = []
     for i in sequence.usable[::stride]:
+        if min_valid_depth is not None and float(criteria.valid_depth_fraction(views.depth(i)[None])) < min_valid_depth:
+            continue
         for j in sequence.usable:
             if not 1 <= j - i <= window:
                 continue
@@ -567,17 +584,18 @@ class _ArrayViews(_Views):
         return R12.float(), t12.float()
 
 
-def _synthetic_rows(seed, frames, rng, offset=0.01):
+def _synthetic_rows(seed, frames, rng, offset=0.01, min_valid_depth=None):
     """A fast-turning sensor video (rolling shutter, blur, depth noise) at 320 x 240; the recorded
-    poses also ``offset`` seconds late (camera-to-motion-capture synchronisation)."""
+    poses also ``offset`` seconds late (camera-to-motion-capture synchronisation; None: not)."""
     sensor = synthetic.SensorModel()
     K, images, depths, R, t, times = synthetic.sensor_video(frames, (320, 240), sensor, seed=seed)
-    late = synthetic.shaky_trajectory(times + offset, sensor, seed=seed)
     views = _ArrayViews(images, depths, R, t)
     sequence = types.SimpleNamespace(K=K, usable=list(range(frames)))
     omega = judging.angular_velocity_deg(R, times)
-    return judge_rows(sequence, views, geometric_candidates(sequence, views, stride=2), omega, rng,
-                      {f"{1000 * offset:.0f} ms late": late})
+    late = {} if offset is None else {f"{1000 * offset:.0f} ms late": synthetic.shaky_trajectory(times + offset, sensor,
+                                                                                                   seed=seed)}
+    candidates = geometric_candidates(sequence, views, stride=2, min_valid_depth=min_valid_depth)
+    return judge_rows(sequence, views, candidates, omega, rng, late)
 
 
 def judge_study(args):
@@ -618,6 +636,168 @@ def judge_study(args):
     print(f"\n{time.process_time() - started:.0f} CPU seconds")
 
 
+# -- measured generality of the defaults ------------------------------------------------------------
+
+#: The defaults' limits that each data set chose (``--pose-study`` for the pose correction,
+#: :func:`calibrate_judge` for the others); every other set only reports.
+CHOSEN_ON = {"tum": "pose correction, angular speed, rotation uncertainty, point spread",
+             "synthetic video 0": "shutter skew (measured only with --shutter-readout)"}
+#: Decoded TUM depth written back as 16-bit PNG at TUM's own scale, so it reads back unchanged.
+TUM_DEPTH_SCALE = 5000.0
+
+
+def sequence_rows(sequence, rng) -> list[dict]:
+    """:func:`judge_rows` of a recording's candidates that pass the geometric criteria of the
+    defaults before the rotation limit (baseline, visibility, valid depth of view 1); frame
+    times from the recording (none: NaN speeds, which no rule counts)."""
+    views = _Views(sequence)
+    omega = judging.angular_velocity_deg(np.stack([f.R for f in sequence.frames]),
+                                         np.array([f.timestamp for f in sequence.frames], np.float64))
+    candidates = geometric_candidates(sequence, views, min_valid_depth=0.5)
+    return judge_rows(sequence, views, candidates, omega, rng)
+
+
+def without_times(sequence, root: str):
+    """The recording's decoded frames in filter-frames' per-frame layout (PNG colour, depth PNG
+    at TUM's scale, a camera-to-world 4 x 4 per row of ``poses.txt``, no times), read back by
+    that reader: what a user's recording without timestamps gives the filters."""
+    images, depths = zip(*(sequence.load(frame) for frame in sequence.frames))
+    R, t = np.stack([f.R for f in sequence.frames]), np.stack([f.t for f in sequence.frames])
+    options = posed_frames.write_sequence(root, "frames", list(images), list(depths), R, t, sequence.K,
+                                          depth_scale=TUM_DEPTH_SCALE)
+    read = posed_frames.read_sequence(root, "frames", **options)
+    if not np.isnan([f.timestamp for f in read.frames]).all():
+        raise RuntimeError(f"{root}: frames read back with times")
+    return read
+
+
+def untimed(rows) -> list[dict]:
+    """The same measurements with the frame times unknown (what a layout without them reads)."""
+    return [dict(r, speed1=float("nan"), speed2=float("nan"), **{"skew per second": float("nan")}) for r in rows]
+
+
+def keep_rates(rows, limits=judging.DEFAULT_LIMITS, readout=None) -> dict:
+    """Of the correct and the 2-degree rows within the rotation limit (all the geometric
+    criteria of the defaults): how many the pose check judges and keeps, and why the correct
+    ones not kept are not (``pose correction``: judged, corrected by more than the limit)."""
+    rows = judged(rows, limits, readout)
+    out = {}
+    for error in ("correct", "2 deg"):
+        group = [r for r in rows if r["error"] == error]
+        inside = [r for r in group if r["rotation"] <= judging.MAX_ROTATION_DEFAULT]
+        judge = [r for r in inside if r["reason"] is None]
+        kept = [r for r in judge if r["rotation_deg"] <= POSE_CORRECTION_DEFAULT]
+        out[error] = {"pairs": len(group), "geometric": len(inside), "judged": len(judge), "kept": len(kept),
+                      "why not": collections.Counter(r["reason"] or "pose correction" for r in inside
+                                                     if r not in kept)}
+    return out
+
+
+def _percent(part, whole) -> str:
+    return f"{100 * part / whole:.1f} %" if whole else "-"
+
+
+def print_generality(sets):
+    """The Markdown table of docs/pose-check-generality.md: ``sets`` is ``[(name, frames,
+    times, rows, readout)]``."""
+    print("\n| data set | frames | times | limits chosen here | pairs (baseline, visibility, depth) | "
+          "within 30 deg | judged | correct kept, of all | of judged | 2 deg wrong kept | "
+          "correct not kept: why |")
+    print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
+    for name, frames, times, rows, readout in sets:
+        rates = keep_rates(rows, readout=readout)
+        right, wrong = rates["correct"], rates["2 deg"]
+        why = ", ".join(f"{reason} {n}" for reason, n in right["why not"].most_common())
+        print(f"| {name} | {frames} | {times} | {CHOSEN_ON.get(name, 'none: report')} | {right['pairs']} | "
+              f"{right['geometric']} | {_percent(right['judged'], right['geometric'])} | "
+              f"{_percent(right['kept'], right['geometric'])} | {_percent(right['kept'], right['judged'])} | "
+              f"{_percent(wrong['kept'], wrong['geometric'])} | {why or '-'} |")
+
+
+def print_rule_costs(sets):
+    """Per data set, correct / 2-degree kept of all with the defaults and with each judging
+    rule turned off in turn: which rule costs the correct pairs, and what it buys."""
+    rules = ("max_angular_speed", "max_shutter_skew", "max_rotation_sd", "min_spread")
+    print(f"\n{'kept of all, correct / 2 deg (%)':<44} {'defaults':>13} "
+          + " ".join(f"{'no ' + rule.split('_', 1)[1]:>17}" for rule in rules))
+    for name, _, _, rows, readout in sets:
+        cells = []
+        for limits in (judging.DEFAULT_LIMITS, *(dataclasses.replace(judging.DEFAULT_LIMITS, **{rule: None})
+                                                 for rule in rules)):
+            rates = keep_rates(rows, limits, readout)
+            cells.append("/".join(f"{100 * rates[e]['kept'] / max(1, rates[e]['geometric']):.1f}"
+                                  for e in ("correct", "2 deg")))
+        print(f"{name:<44} {cells[0]:>13} " + " ".join(f"{c:>17}" for c in cells[1:]))
+
+
+def recordings(args) -> tuple:
+    """``(root, sequence)`` of the three real recordings: calibration, fast turns, JPEG key frames."""
+    return ((args.real, "rgbd_dataset_freiburg1_rpy"), (args.real_report, "rgbd_dataset_freiburg1_rpy"),
+            (args.keyframes, "rgbd_dataset_freiburg3_cabinet"))
+
+
+def generality_rows(args) -> dict:
+    """Measured rows per data set (each its own random turns), cached under ``--data``."""
+    cache = os.path.join(args.data, f"generality-rows-{args.videos}x{args.frames}.json") if args.data else None
+    if cache and os.path.isfile(cache):
+        with open(cache) as handle:
+            return json.load(handle)
+    rows = {}
+    for seed, (name, (root, sequence_name)) in enumerate(zip(("tum", "tum-fast", "tum-keyframes"), recordings(args))):
+        sequence = tum.read_sequence(root, sequence_name)
+        rows[name] = sequence_rows(sequence, np.random.default_rng(seed))
+        print(f"{name}: {len(sequence.frames)} frames, {len(rows[name]) // 2} candidates measured", flush=True)
+        if name == "tum-keyframes":
+            with tempfile.TemporaryDirectory() as folder:
+                rows[f"{name}, no times"] = sequence_rows(without_times(sequence, folder),
+                                                          np.random.default_rng(seed))
+    for seed in range(args.videos):
+        rows[f"synthetic video {seed}"] = _synthetic_rows(seed, args.frames, np.random.default_rng(100 + seed),
+                                                          offset=None, min_valid_depth=0.5)
+        print(f"synthetic video {seed}: {len(rows[f'synthetic video {seed}']) // 2} candidates measured", flush=True)
+    if cache:
+        os.makedirs(args.data, exist_ok=True)
+        with open(cache, "w") as handle:
+            json.dump(rows, handle)
+    return rows
+
+
+def generality_study(args):
+    torch.set_num_threads(1)
+    folders = [os.path.join(root, name) for root, name in recordings(args)]
+    if not all(os.path.isdir(folder) for folder in folders):
+        print(f"{', '.join(folders)}: one is absent, generality study skipped")
+        return
+    started = time.process_time()
+    rows = generality_rows(args)
+    videos = [rows[f"synthetic video {seed}"] for seed in range(args.videos)]
+    chosen = calibrate_judge(rows["tum"], videos[0])
+    print(f"\nlimits the calibration sets choose (calibrate_judge): angular speed <= {chosen.max_angular_speed:g} "
+          f"deg/s, rotation uncertainty <= {chosen.max_rotation_sd:g} deg, point spread >= {chosen.min_spread:g} "
+          f"(tum); shutter skew <= {chosen.max_shutter_skew:g} deg (synthetic video 0); defaults: "
+          f"{judging.DEFAULT_LIMITS}, pose correction <= {POSE_CORRECTION_DEFAULT} deg, rotation <= "
+          f"{judging.MAX_ROTATION_DEFAULT:g} deg")
+    others = [row for video in videos[1:] for row in video]
+    frames = {name: f"{len(sequence.frames)} {sequence.name}" for name, sequence in zip(
+        ("tum", "tum-fast", "tum-keyframes"), (tum.read_sequence(root, name) for root, name in recordings(args)))}
+    sets = [("tum", frames["tum"], "TUM", rows["tum"], None),
+            ("tum-fast", frames["tum-fast"], "TUM", rows["tum-fast"], None),
+            ("tum-keyframes", frames["tum-keyframes"], "TUM", rows["tum-keyframes"], None),
+            ("tum-keyframes, no times", frames["tum-keyframes"], "none (filter-frames)",
+             rows["tum-keyframes, no times"], None),
+            ("tum, no times", frames["tum"], "none", untimed(rows["tum"]), None),
+            ("tum-fast, no times", frames["tum-fast"], "none", untimed(rows["tum-fast"]), None),
+            ("synthetic video 0", f"{args.frames}, 320x240", "30 Hz", videos[0], None),
+            (f"synthetic videos 1-{args.videos - 1}", f"{args.videos - 1} x {args.frames}", "30 Hz", others, None),
+            (f"synthetic videos 1-{args.videos - 1}, --shutter-readout", f"{args.videos - 1} x {args.frames}",
+             "30 Hz", others, SYNTHETIC_READOUT)]
+    print_generality(sets)
+    print_rule_costs(sets)
+    for name, _, _, part, readout in sets:
+        print_judged(name, judged(part, judging.DEFAULT_LIMITS, readout), judging.MAX_ROTATION_DEFAULT)
+    print(f"\n{time.process_time() - started:.0f} CPU seconds")
+
+
 def main():
     parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--photo-study", action="store_true", help="measure the photo-consistency distributions")
@@ -631,17 +811,25 @@ def main():
     parser.add_argument("--real-report", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "realdata",
                                                               "tum-fast"),
                         help="real frames the judge study reports on (default ../shared/realdata/tum-fast)")
+    parser.add_argument("--generality", action="store_true",
+                        help="keep rates of correct and 2-degree-wrong pairs with the defaults on every real and "
+                             "synthetic set (docs/pose-check-generality.md)")
+    parser.add_argument("--keyframes", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "realdata",
+                                                            "tum-keyframes"),
+                        help="folder holding rgbd_dataset_freiburg3_cabinet (default ../shared/realdata/tum-keyframes)")
     parser.add_argument("--frames", type=count, default=60, help="frames per synthetic video (default 60)")
     parser.add_argument("--videos", type=count, default=3, help="videos in the photo study (default 3)")
     parser.add_argument("--baseline-candidates", type=count, default=40,
                         help="candidates the straightforward filter is timed on (default 40)")
     parser.add_argument("--data", default=None, help="reuse (or create) the benchmark videos here")
     args = parser.parse_args()
-    for option in ("real", "real_report"):  # the default folders may be absent (their studies skip); named ones not
+    for option in ("real", "real_report", "keyframes"):  # the default folders may be absent (their studies skip); named ones not
         folder = getattr(args, option)
         if folder != parser.get_default(option) and not os.path.isdir(folder):
             raise InputError(f"{folder}: no such folder (--{option.replace('_', '-')})")
-    if args.judge_study:
+    if args.generality:
+        generality_study(args)
+    elif args.judge_study:
         judge_study(args)
     elif args.pose_study:
         pose_study(args)

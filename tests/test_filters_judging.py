@@ -163,3 +163,57 @@ def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
     unknown = SequenceFilter(sequence, settings.replace(shutter_readout="off"), np.random.SeedSequence(0), record=True)
     unknown.run()
     assert not any("shutter skew" in reason for _, _, reason in unknown.decisions)
+
+
+def _bench_filter():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "filter.py"
+    spec = importlib.util.spec_from_file_location("bench_filter", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(error, rotation=15.0, speed=50.0, sd=0.05, spread=0.75, correction=0.5):
+    return {"i": 0, "error": error, "rotation": rotation, "speed1": speed, "speed2": speed, "skew per second": 10.0,
+            "rotation_deg": correction, "rotation_sd_deg": sd, "spread": spread}
+
+
+def test_generality_counts_a_pair_the_check_cannot_judge_as_not_kept():
+    bench = _bench_filter()
+    rows = [_row("correct"), _row("correct", speed=200.0), _row("correct", correction=2.0),
+            _row("correct", rotation=40.0), _row("correct", sd=float("nan")),
+            _row("2 deg", correction=2.5), _row("2 deg", correction=1.0)]
+    rates = bench.keep_rates(rows)
+    right, wrong = rates["correct"], rates["2 deg"]
+    # The 40-degree pair fails a geometric criterion (the rotation limit): outside both counts.
+    assert (right["pairs"], right["geometric"], right["judged"], right["kept"]) == (5, 4, 2, 1)
+    assert right["why not"] == {"angular speed": 1, "pose correction": 1, "rotation uncertainty": 1}
+    assert (wrong["geometric"], wrong["judged"], wrong["kept"]) == (2, 2, 1)
+    # Without frame times the speed rule cannot apply: the fast pair is judged (and kept).
+    untimed = bench.keep_rates(bench.untimed(rows))["correct"]
+    assert (untimed["judged"], untimed["kept"]) == (3, 2)
+    assert bench.keep_rates(rows, judging.JudgeLimits())["correct"]["judged"] == 4
+
+
+def test_a_recording_without_times_reads_the_same_frames_and_no_speeds(tmp_path):
+    from demon_data.sources import tum
+
+    bench = _bench_filter()
+    K = tum.camera_matrix("fr3", (64, 48))
+    _, images, depths, R, t, times = synthetic.sensor_video(6, (64, 48), synthetic.SensorModel(), seed=3, K=K)
+    tum.write_sequence(str(tmp_path / "tum"), "rgbd_dataset_freiburg3_room", images, depths, R, t)
+    timed = tum.read_sequence(str(tmp_path / "tum"), "rgbd_dataset_freiburg3_room")
+    read = bench.without_times(timed, str(tmp_path / "frames"))
+    assert np.isnan([f.timestamp for f in read.frames]).all()
+    assert np.allclose(read.K, timed.K, atol=1e-6)
+    for a, b in zip(timed.frames, read.frames):
+        (image_a, depth_a), (image_b, depth_b) = timed.load(a), read.load(b)
+        assert np.array_equal(image_a, image_b) and np.array_equal(depth_a, depth_b)
+        assert np.allclose(a.R, b.R, atol=1e-8) and np.allclose(a.t, b.t, atol=1e-8)
+    omega = judging.angular_velocity_deg(np.stack([f.R for f in read.frames]), [f.timestamp for f in read.frames])
+    assert np.isnan(omega).all()
+    assert np.isfinite(judging.angular_velocity_deg(np.stack([f.R for f in timed.frames]),
+                                                    [f.timestamp for f in timed.frames])).all()

@@ -33,12 +33,8 @@ from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..sample import Sample, View, pair_scores
 from ..shards.writer import sha256_of
-from ..sources.licences import BLENDSWAP
 from .params import RendererParams
 from .renderers import renderer_for
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = BLENDSWAP
 
 SOURCE = "blendswap"
 

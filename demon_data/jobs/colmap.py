@@ -15,11 +15,7 @@ from ..pairs.view_selection import ranked_sources, view_scores
 from ..pairs.views import ViewGroup, count_source_views, preferred_groups
 from ..sample import is_pair_count
 from ..sources import colmap
-from ..sources.licences import COLMAP
 from .params import ViewsParams
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = COLMAP
 
 #: The rejection counter of candidates that share no 3-D point with the key view (``--views``).
 NO_SHARED_POINTS = "rejected: shared points"

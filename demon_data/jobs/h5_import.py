@@ -11,11 +11,7 @@ import time
 from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
 from ..sources import demon_h5
-from ..sources.licences import DEMON_H5
 from .params import WriterParams
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = DEMON_H5
 
 #: What the job skips and counts (``groups skipped: <reason>``).
 SKIPPED_UNITS = ("groups",)

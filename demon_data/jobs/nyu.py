@@ -10,11 +10,7 @@ import time
 from ..errors import count_skip
 from ..executors import Job, UnitResult
 from ..sources import nyu
-from ..sources.licences import NYU_V2
 from .params import WriterParams
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = NYU_V2
 
 
 #: What the job skips and counts: labeled frames whose raw input is missing or unreadable

@@ -24,12 +24,8 @@ from ..sample import Sample, View, pair_scores
 from ..scenes.assets import find_assets
 from ..scenes.cameras import Scenes11CameraOptions, CameraSampler
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
-from ..sources.licences import SCENES11
 from .params import RendererParams
 from .renderers import renderer_for
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = SCENES11
 
 SOURCE = "scenes11"
 

@@ -11,16 +11,12 @@ from ..executors import Job, UnitResult, unit_rng
 from ..geometry import np as gn
 from ..sample import Sample, View
 from ..scenes.description import Camera
-from ..sources.licences import SYNTH
 from ..synth.cameras import (SynthCameraOptions, propose_pair_and_key, propose_source, rejection_reason,
                              source_rejection)
 from ..synth.raycast import render_depth
 from ..synth.scene import SynthSceneOptions, sample_scene
 from .params import RendererParams, as_json
 from .raycasters import SynthRayCaster
-
-#: The terms of what this writer's samples are made from (``demon-data card``).
-LICENCE = SYNTH
 
 PREVIEW_SIZE = (32, 24)
 

@@ -100,7 +100,7 @@ def test_the_real_bedroom_is_framed_by_its_cameras():
     from demon_data.blendswap.inspection import open_scene
 
     scene = open_scene(BEDROOM)
-    found = camera_volumes(scene.structure, scene.space, scene.cameras)
+    found = camera_volumes(scene.bounds, scene.space, scene.cameras)
     assert found and found[0].camera.name == "Camera"  # the active camera first
     annotation = framed_annotation(found, BEDROOM.name, None, 1.0, CameraVolumeOptions().min_shared)
     after = _median_shared(BEDROOM, annotation)

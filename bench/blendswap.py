@@ -51,7 +51,7 @@ def annotate_real(scene: Path, directory: Path) -> Path:
     """The proposal ``annotate`` makes for ``scene/bedroom.blend``, written to ``directory``."""
     from demon_data.annotations.format import file_sha256
     from demon_data.blendswap.proposal import propose
-    from demon_data.blendswap.inspection import open_scene
+    from demon_data.blendswap.opened_scene import open_scene
 
     opened = open_scene(scene / "bedroom.blend")
     proposal = propose(opened.structure.mesh, "bedroom.blend", file_sha256(scene / "bedroom.blend"), 1.0,

@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 from demon_data.cli import build_parser  # noqa: E402
 from demon_data.commands.render_scenes11 import job_params  # noqa: E402
-from render.settings import RenderSettings  # noqa: E402
+from render.render_settings import RenderSettings  # noqa: E402
 
 #: The reference Cycles settings each lever changes (12 samples, 2 bounces, no reuse, light tree on).
 REFERENCE = RenderSettings(samples=12, max_bounces=2, diffuse_bounces=1, glossy_bounces=1, persistent_data=False,

@@ -78,7 +78,7 @@ def main() -> int:
             space = SceneSpace(build())
             compare(name, space, space, space, [camera], args.thresholds, args.pairs)
     for path in args.blend:
-        from demon_data.blendswap.inspection import open_scene
+        from demon_data.blendswap.opened_scene import open_scene
 
         scene = open_scene(path)
         compare(path.stem, scene.space, scene.structure, scene.bounds, list(scene.cameras), args.thresholds, args.pairs)

@@ -41,7 +41,7 @@ from demon_data.commands import common  # noqa: E402
 from demon_data.commands.render_scenes11 import job_params  # noqa: E402
 from demon_data.jobs.scenes11 import job  # noqa: E402
 from demon_data.executors import run_job, unit_rng  # noqa: E402
-from render.settings import RenderSettings  # noqa: E402
+from render.render_settings import RenderSettings  # noqa: E402
 from demon_data.scenes.cameras import CameraSampler  # noqa: E402
 from demon_data.scenes.scenes11 import Scenes11SceneOptions, sample_scene  # noqa: E402
 from demon_data.shards.reader import iter_pair_samples  # noqa: E402

@@ -1,5 +1,5 @@
 """Fields of settings dataclasses (scene and camera distributions, camera checks) with the
-limits that their command-line options check at parse time (:mod:`demon_data.commands.options`),
+limits that their command-line options check at parse time (:mod:`demon_data.commands.generated_options`),
 the check that each ``<x>_min`` setting is at most its ``<x>_max``, and the image size option
 that the writers and the network share (:func:`parse_size`)."""
 

@@ -1,6 +1,6 @@
 """The Blender backend: the only package that imports bpy.
 
-- :mod:`render.settings` says how to render (:class:`RenderSettings`) and holds each
+- :mod:`render.render_settings` says how to render (:class:`RenderSettings`) and holds each
   renderer's defaults (``PRESETS``), which the commands' flags are made from; no bpy;
 - :mod:`render.blender` is Blender behind the renderer interface (build a scene, render
   cameras, read the views back; :mod:`demon_data.scenes.renderer`) that the work units call,
@@ -11,7 +11,7 @@
 - :mod:`render.blender_render` renders a list of cameras with given settings to EXR files;
 - :mod:`render.exr` reads those EXR files back as 8-bit images, planar depth and normals,
   and :mod:`render.exposure` measures probe renders (numpy only, no bpy);
-- :mod:`render.blendswap` opens a .blend and exports its triangles, applies an annotation's
+- :mod:`render.blend_file` opens a .blend and exports its triangles, applies an annotation's
   overrides; :mod:`render.scene_fixes` and :mod:`render.glass` prepare it for Cycles;
   :mod:`render.bake` bakes procedural textures for Workbench.
 

@@ -21,7 +21,7 @@ from demon_data.timing import timed
 
 from . import exposure
 from demon_data.scenes.renderer import RenderedView
-from .settings import RenderSettings
+from .render_settings import RenderSettings
 
 #: Transparent surfaces a camera ray may pass in a .blend scene (panes have two faces each).
 TRANSPARENT_BOUNCES = 16
@@ -45,7 +45,7 @@ class OpenedBlend:
 
 
 class BlenderRenderer:
-    """Renders with ``settings`` (:class:`render.settings.RenderSettings`)."""
+    """Renders with ``settings`` (:class:`render.render_settings.RenderSettings`)."""
 
     def __init__(self, settings: RenderSettings):
         self.settings = settings
@@ -65,9 +65,9 @@ class BlenderRenderer:
         return state
 
     def open(self, path) -> OpenedBlend:
-        """Open the .blend ``path`` (replacing Blender's state; :class:`render.blendswap.SceneLoadError`
+        """Open the .blend ``path`` (replacing Blender's state; :class:`render.blend_file.SceneLoadError`
         where it does not open) and prepare it for Cycles (:mod:`render.scene_fixes`)."""
-        from .blendswap import open_scene
+        from .blend_file import open_scene
         from .scene_fixes import prepare_for_cycles
 
         state = open_scene(path)
@@ -78,7 +78,7 @@ class BlenderRenderer:
         """Output, engine and sampling of an opened .blend, then the annotation's light and exposure tweaks.
 
         Every property this sets comes from these settings or from the file as it was opened
-        (:class:`render.blendswap.AsLoaded`), never from what configured ``state`` before (the
+        (:class:`render.blend_file.AsLoaded`), never from what configured ``state`` before (the
         exposure probes do, at their own settings). With ``keep_scene_settings`` only what reading
         the views back needs comes from these settings; the scene's own sampling, bounces,
         denoising and colour management stay as its author left them. With ``persistent`` Cycles
@@ -86,7 +86,7 @@ class BlenderRenderer:
         moves, and a real interior takes longer to synchronise than to render.
         """
         from . import blender_render
-        from .blendswap import AsLoaded, apply_overrides
+        from .blend_file import AsLoaded, apply_overrides
 
         loaded = AsLoaded.of(state)
         asked = (blender_render.output_fields(width, height, "CYCLES", self.settings.normals) if keep_scene_settings

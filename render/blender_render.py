@@ -20,7 +20,7 @@ import torch
 from demon_data.geometry import blender_to_opencv_camera_to_world, camera_center
 from demon_data.scenes.description import Camera
 
-from .settings import RenderSettings
+from .render_settings import RenderSettings
 
 #: Sensor width in mm; any value works, the focal length is expressed relative to it.
 _SENSOR_WIDTH = 36.0

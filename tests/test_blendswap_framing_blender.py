@@ -25,7 +25,7 @@ def _median_shared(path, annotation, pairs=4):
     """The median shared fraction of the views sampled for ``annotation`` in the scene at ``path``,
     each cast at 128 x 96 against all of the scene's cameras (the sampler frames by the annotation's)."""
     from demon_data.blendswap.framing import SceneFraming
-    from demon_data.blendswap.inspection import open_scene, preview_sampler
+    from demon_data.blendswap.opened_scene import open_scene, preview_sampler
 
     scene = open_scene(path)
     sampler = preview_sampler(scene, annotation)
@@ -37,7 +37,7 @@ def _median_shared(path, annotation, pairs=4):
 
 def _today(path):
     """The annotation today's finders (rooms, stage sets, open space) propose, as annotate called them."""
-    from demon_data.blendswap.inspection import open_scene
+    from demon_data.blendswap.opened_scene import open_scene
     from demon_data.blendswap.proposal import propose
 
     scene = open_scene(path)
@@ -97,7 +97,7 @@ def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(inte
 @pytest.mark.skipif(not BEDROOM.is_file(), reason=f"real scene not found at {BEDROOM}")
 def test_the_real_bedroom_is_framed_by_its_cameras():
     from demon_data.blendswap.camera_volumes import CameraVolumeOptions, camera_volumes, framed_annotation
-    from demon_data.blendswap.inspection import open_scene
+    from demon_data.blendswap.opened_scene import open_scene
 
     scene = open_scene(BEDROOM)
     found = camera_volumes(scene.bounds, scene.space, scene.cameras)

@@ -24,8 +24,8 @@ def annotated(tmp_path_factory):
     from demon_data.blendswap.proposal import propose
     from demon_data.blendswap.rooms import RoomOptions
     from demon_data.shards.writer import sha256_of
-    from render.blendswap import scene_triangles
-    from demon_data.blendswap.inspection import open_scene
+    from render.blend_file import scene_triangles
+    from demon_data.blendswap.opened_scene import open_scene
 
     scene = open_scene(SCENE / "bedroom.blend")
     mesh, face_objects, names = scene_triangles(scene.state)

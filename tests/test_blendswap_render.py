@@ -59,7 +59,7 @@ def test_annotation_matches_the_fresh_file(scenes):
 
 
 def test_exported_triangles_are_the_described_room(scenes):
-    from render.blendswap import open_scene, scene_triangles
+    from render.blend_file import open_scene, scene_triangles
 
     mesh, face_objects, names = scene_triangles(open_scene(scenes / "kitchen.blend"))
     reference = description(KITCHEN).world_mesh()
@@ -258,9 +258,9 @@ def test_make_render_verify_end_to_end(tmp_path, capsys):
 
 def test_light_and_exposure_overrides_change_the_image(scenes):
     from demon_data.annotations.format import Overrides
-    from demon_data.blendswap.inspection import open_scene, sample_preview_pairs
+    from demon_data.blendswap.opened_scene import open_scene, sample_preview_pairs
     from render.blender import render_view
-    from render.settings import RenderSettings
+    from render.render_settings import RenderSettings
 
     annotation = load_annotation(scenes / "annotations" / "kitchen.json")
     settings = RenderSettings(samples=4)

@@ -115,7 +115,7 @@ def test_rectangles_cover_an_l_shape():
 def test_preview_marks_the_other_room_and_shows_a_view_from_it(two_rooms, tmp_path):
     from PIL import Image
 
-    from demon_data.blendswap.preview import write_preview
+    from demon_data.blendswap.annotation_preview import write_preview
 
     _, _, space = two_rooms
     result = propose(space.mesh, "flat.blend", None, 1.0, space=space)

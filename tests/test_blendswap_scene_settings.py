@@ -88,7 +88,7 @@ def test_configure_leaves_the_same_state_whatever_ran_before(scenes):
     the state that one configure of the freshly opened scene leaves."""
     from demon_data.annotations.format import Overrides
     from render.blender import BlenderRenderer
-    from render.settings import RenderSettings
+    from render.render_settings import RenderSettings
 
     overrides = Overrides(exposure=0.5, light_scale=2.0, world_scale=0.5)
     renderer = BlenderRenderer(RenderSettings(samples=7, max_bounces=1, denoise=False))

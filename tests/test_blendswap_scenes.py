@@ -93,7 +93,7 @@ def test_exposure_brings_a_dark_room_to_mid_grey(dark_scene):
 
 
 def test_eevee_scene_is_prepared_for_cycles(tmp_path):
-    from render.blendswap import open_scene
+    from render.blend_file import open_scene
     from render.scene_fixes import prepare_for_cycles
 
     library = tmp_path / "props.blend"

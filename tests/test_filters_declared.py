@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 import pytest
 
-from demon_data.commands.options import add_settings_options
+from demon_data.commands.generated_options import add_settings_options
 from demon_data.pairs import alignment
 from demon_data.pairs.declaration import IMAGES, Criterion, Setting
 from demon_data.pairs.engine import SequenceFilter

@@ -7,7 +7,7 @@ import trimesh
 from demon_data.geometry import np as geometry
 from demon_data.scenes import Camera, Material, MeshObject, SceneDescription
 from demon_data.scenes import raycast
-from render.settings import RenderSettings
+from render.render_settings import RenderSettings
 
 pytest.importorskip("bpy")
 pytestmark = pytest.mark.blender

@@ -14,7 +14,7 @@ from demon_data.jobs.raycasters import SynthRayCaster, TriangleRayCaster
 from demon_data.jobs.renderers import BACKENDS, renderer_for
 from demon_data.scenes import Camera, Material, MeshObject, SceneDescription
 from demon_data.synth.scene import SynthSceneOptions, sample_scene
-from render.settings import ENGINES, PRESETS, RenderSettings
+from render.render_settings import ENGINES, PRESETS, RenderSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 RENDER = ROOT / "render"

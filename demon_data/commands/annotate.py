@@ -29,7 +29,7 @@ from render import require_bpy
 
 from ..errors import InputError
 from . import common
-from .options import add_settings_options, settings_from_args
+from .generated_options import add_settings_options, settings_from_args
 
 
 #: Rooms besides the chosen one that the preview renders a view from.
@@ -76,7 +76,7 @@ def run(args) -> int:
     from ..annotations.checks import looks_like_blend
     from ..shards.writer import sha256_of
     from ..blendswap.camera_volumes import CameraVolumeOptions, camera_volumes, framed_annotation
-    from ..blendswap.inspection import open_scene, preview, sample_preview_pairs
+    from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
     from ..blendswap.rooms import RoomOptions
     from ..blendswap.stage import StageOptions

@@ -40,7 +40,7 @@ def check_one(path: Path, args) -> list[str]:
     """The problems of one annotation (empty when it is good); writes its preview."""
     from ..annotations.checks import file_problems, scene_problems
     from ..annotations.format import AnnotationError, load_annotation
-    from ..blendswap.inspection import open_scene, preview, sample_preview_pairs
+    from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
 
     try:
         annotation = load_annotation(path)

@@ -39,7 +39,7 @@ COLMAP_OPTIONS = ("window", "stride", "max_partners", "min_baseline", "min_valid
 def register(subparsers) -> None:
     from demon_data.commands.common import (add_codec_argument, add_executor_arguments, add_size_argument,
                                             add_depth_all_arguments, add_views_argument, non_negative)
-    from demon_data.commands.options import add_settings_options
+    from demon_data.commands.generated_options import add_settings_options
     from demon_data.pairs.presets import FilterSettings
     from demon_data.pairs.registry import PHOTO_ERROR_DEFAULT
 

@@ -17,7 +17,7 @@ from ..pairs.presets import PRESETS, FilterSettings, settings_for
 from ..sample import is_pair_count
 from ..sources.registry import video_sources
 from . import common
-from .options import add_settings_options, settings_from_args
+from .generated_options import add_settings_options, settings_from_args
 
 
 def register(subparsers) -> None:

@@ -29,7 +29,7 @@ def run(args) -> int:
 
     from ..errors import InputError
     from ..shards.atomic import atomic_file
-    from ..inspection.preview import COLUMNS, contact_sheet
+    from ..inspection.contact_sheet import COLUMNS, contact_sheet
     from ..shards.reader import pair_dataset, record_pairs
 
     if args.out.suffix.lower() != ".png":

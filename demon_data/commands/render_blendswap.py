@@ -21,12 +21,12 @@ import dataclasses
 from pathlib import Path
 
 from render import require_bpy
-from render.settings import PRESETS
+from render.render_settings import PRESETS
 
 from ..errors import InputError
 from ..jobs.params import SOURCE_SEPARATION
 from . import common
-from .options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
+from .generated_options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
 #: Restart a worker process after this many units so Blender's memory stays flat.
 UNITS_PER_WORKER = 20

@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from render import require_bpy
-from render.settings import PRESETS
+from render.render_settings import PRESETS
 
 from ..errors import InputError
 from ..scenes.assets import pybullet_folder
@@ -22,7 +22,7 @@ from ..scenes.cameras import Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions
 from ..jobs.params import SOURCE_SEPARATION
 from . import common
-from .options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
+from .generated_options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
 #: Restart a worker process after this many scenes so Blender's memory stays flat.
 SCENES_PER_WORKER = 50

@@ -17,8 +17,8 @@ import dataclasses
 import numpy as np
 
 from render.blender import worker_threads
-from render.blendswap import SceneLoadError, scene_cameras, scene_triangles
-from render.settings import RenderSettings
+from render.blend_file import SceneLoadError, scene_cameras, scene_triangles
+from render.render_settings import RenderSettings
 
 from ..annotations.checks import scene_problems
 from ..annotations.format import Annotation, parse_annotation

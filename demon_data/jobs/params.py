@@ -6,7 +6,7 @@ directory when they agree on it (:meth:`demon_data.executors.Job.signature`), an
 unit is handed it and reads it back with ``from_dict()``. A unit therefore depends on nothing
 the manifest does not record, and ``rebuild`` runs a unit from the options an index line
 stores. Nested settings are typed too (:class:`~demon_data.pairs.presets.FilterSettings`,
-:class:`~render.settings.RenderSettings`, the scene and camera options) and serialised the way
+:class:`~render.render_settings.RenderSettings`, the scene and camera options) and serialised the way
 they always were.
 
 Fields added after outputs were first written (``views``, ``depth_all``, ``codec``) are left

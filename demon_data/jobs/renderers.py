@@ -1,4 +1,4 @@
-"""Which renderer renders a job's settings: each engine of :class:`render.settings.RenderSettings`
+"""Which renderer renders a job's settings: each engine of :class:`render.render_settings.RenderSettings`
 and the backend behind the renderer interface (:mod:`demon_data.scenes.renderer`) that renders it.
 
 The rendering jobs ask :func:`renderer_for` and name no backend; a new engine is one entry of
@@ -8,7 +8,7 @@ The rendering jobs ask :func:`renderer_for` and name no backend; a new engine is
 from __future__ import annotations
 
 from render.blender import BlenderRenderer
-from render.settings import RenderSettings
+from render.render_settings import RenderSettings
 
 from ..scenes.renderer import Renderer
 

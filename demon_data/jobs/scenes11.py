@@ -16,7 +16,7 @@ from collections import Counter
 import numpy as np
 
 from render.blender import worker_threads
-from render.settings import RenderSettings
+from render.render_settings import RenderSettings
 
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry

@@ -34,7 +34,7 @@ class Setting:
     ``default`` is its value in the ``paper`` preset, ``presets`` its value in others (preset
     name -> value); ``help`` makes it a command-line option of the filters (None: a preset's
     choice only), ``limits`` are checked when the option is parsed (``minimum``, ``maximum``,
-    ``above``: :mod:`demon_data.commands.options`). A setting typed ``X | None`` is a
+    ``above``: :mod:`demon_data.commands.generated_options`). A setting typed ``X | None`` is a
     threshold that ``off`` (None) disables.
     """
 

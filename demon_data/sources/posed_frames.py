@@ -46,7 +46,7 @@ from demon_data.sources.frames import (
     world_to_camera,
 )
 from demon_data.sources.licences import Licence
-from demon_data.sources.options import reader_option
+from demon_data.sources.reader_options import reader_option
 
 DIRECTIONS = ("camera-to-world", "world-to-camera")
 PIXEL_CENTRES = ("integer", "half")

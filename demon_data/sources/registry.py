@@ -4,7 +4,7 @@ A :class:`VideoSource` names a dataset (``sun3d``), the prefix of its shards (``
 its command (``filter-sun3d``), how to list and read its sequences, and the reader's options:
 a dataclass in the reader's module whose fields are the reader's keyword defaults and become
 the command's reader options (help text in the field metadata,
-:mod:`demon_data.sources.options`). :mod:`demon_data.commands.filter_video` makes one command
+:mod:`demon_data.sources.reader_options`). :mod:`demon_data.commands.filter_video` makes one command
 per registered source and :mod:`demon_data.jobs.video` looks the source up by name in every
 work unit, so a new dataset is a reader module and one :func:`register_source` call at the
 end of this file.

@@ -38,7 +38,7 @@ from demon_data.sources.frames import (
     read_pose_file,
     world_to_camera,
 )
-from demon_data.sources.options import reader_option
+from demon_data.sources.reader_options import reader_option
 
 DEPTH_UNIT = 1000.0  # depth PNG values per metre
 #: Frames per second of ScanNet's streams. SensReader names an exported frame by its number in the

@@ -59,7 +59,7 @@ from demon_data.sources.frames import (
     read_pose_file,
     world_to_camera,
 )
-from demon_data.sources.options import reader_option
+from demon_data.sources.reader_options import reader_option
 
 #: 7-Scenes' depth camera (its documentation): focal length and principal point, pixels.
 DEFAULT_FOCAL = 585.0

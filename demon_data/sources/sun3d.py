@@ -36,7 +36,7 @@ from demon_data.sources.frames import (
     world_to_camera,
 )
 from demon_data.sources.assumptions import depth_unit, pixel_centres, pose_direction
-from demon_data.sources.options import reader_option
+from demon_data.sources.reader_options import reader_option
 
 DEPTH_DIRS = ("depthTSDF", "depth")
 #: What the reader takes about every sequence (its layout's definitions; frame times are the file names').

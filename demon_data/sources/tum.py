@@ -47,7 +47,7 @@ from demon_data.sources.frames import (
     world_to_camera,
 )
 from demon_data.sources.assumptions import assumed, depth_unit, pixel_centres, pose_direction
-from demon_data.sources.options import reader_option
+from demon_data.sources.reader_options import reader_option
 from demon_data.sources.undistortion import undistort, undistortion_maps
 
 DEPTH_SCALE = 5000.0

@@ -49,7 +49,7 @@ def add_settings_options(group, settings_class, *, preset: bool = False, names=N
 
 
 def add_render_options(group, preset) -> None:
-    """The flags of a renderer's :class:`render.settings.RenderPreset`, defaulting to its settings."""
+    """The flags of a renderer's :class:`render.render_settings.RenderPreset`, defaulting to its settings."""
     add_settings_options(group, type(preset.defaults), names=preset.options, help=preset.help, defaults=preset.defaults,
                          reasons=preset.reasons)
 

@@ -1,5 +1,5 @@
 """A reader option: a field of a video reader's options dataclass, which is both the reader's
-keyword defaults and its command's reader options (:mod:`demon_data.commands.options`)."""
+keyword defaults and its command's reader options (:mod:`demon_data.commands.generated_options`)."""
 
 from __future__ import annotations
 

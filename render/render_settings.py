@@ -1,7 +1,7 @@
 """How to render, and each renderer's defaults: one dataclass and its presets (no bpy here).
 
 :class:`RenderSettings` is what the Blender backend reads; a field with ``help`` in its
-metadata can become a command-line flag (``demon_data/commands/options.py`` writes them, its
+metadata can become a command-line flag (``demon_data/commands/generated_options.py`` writes them, its
 metadata keys are described there). :data:`PRESETS` holds each renderer's defaults and the
 fields its command offers, so a renderer states its defaults once and the flags, the help
 and the recorded options follow from them.

@@ -51,7 +51,7 @@ class AsLoaded:
     def of(cls, scene) -> "AsLoaded":
         """The settings :func:`open_scene` kept on ``scene``."""
         if AS_LOADED_PROPERTY not in scene:
-            raise ValueError(f"scene {scene.name!r} was not opened by render.blendswap.open_scene")
+            raise ValueError(f"scene {scene.name!r} was not opened by render.blend_file.open_scene")
         return cls(**json.loads(scene[AS_LOADED_PROPERTY]))
 
 

@@ -8,14 +8,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from render.blender import BlenderRenderer, render_view
-from render.blendswap import SceneLoadError, glass_materials, other_cameras, scene_cameras, scene_triangles
-from render.settings import PRESETS
+from render.blend_file import SceneLoadError, glass_materials, other_cameras, scene_cameras, scene_triangles
+from render.render_settings import PRESETS
 
 from ..annotations.format import Annotation
 from ..errors import InputError
 from .exposure import scene_exposure
 from .framing import framing_of
-from .preview import write_preview
+from .annotation_preview import write_preview
 from .sampling import PairOptions, PairSampler, SampledPair
 from .space import SceneSpace
 from .stage import SceneCamera

@@ -44,7 +44,7 @@ def test_render_imports_only_descriptions_geometry_and_codecs():
 
 
 def test_the_settings_and_the_interface_import_no_blender():
-    for path in (RENDER / "settings.py", INTERFACE):
+    for path in (RENDER / "render_settings.py", INTERFACE):
         assert not {n for n in _imports(path) if n.split(".")[0] in ("bpy", "render")}
 
 

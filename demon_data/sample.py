@@ -1,13 +1,15 @@
 """A training sample: N views of one scene, a key view with its depth and N - 1 source views.
 
-The record layouts are fixed in docs/conventions.md ("A sample"). Format 1, a pair:
-``image1.png``, ``image2.png``, ``depth1.exr`` (+ optional ``depth2.exr``, ``normals1.exr``) and
-``meta.json`` with one ``K``, under a key ``{source}-{scene}-{frame1}-{frame2}`` sanitised to
-``[A-Za-z0-9_-]``. Format 2, N views each at its own size: ``image{i}``, ``depth{k}`` of the
-key view, optional ``depth{i}``, ``normals{i}`` and a ``meta.json`` with ``views`` and
-``keyview``. One type holds a sample in memory, :class:`Sample`, and chooses the format when
-it is encoded; :class:`PairSample` is a sample read as a pair (format 1's fields). With ``--codec webp`` or
-``demon-h5-like`` the images are ``.webp`` (:mod:`demon_data.codecs`).
+The record layouts are fixed in docs/conventions.md ("A sample") and declared here once:
+:data:`MEMBERS` (the arrays each view stores, ``image{i}``, ``depth{i}``, ``normals{i}``) and
+the ``meta.json`` fields (:data:`VIEW_FIELDS`, :data:`SAMPLE_FIELDS`, :data:`PAIR_FIELDS`), which
+the encoders and ``from_decoded`` here, the reader's member decoding and ``verify``'s checks
+read. Format 1, a pair: ``image1``, ``image2``, ``depth1`` (+ optional ``depth2``,
+``normals1``) and one ``K``, under a key ``{source}-{scene}-{frame1}-{frame2}`` sanitised to
+``[A-Za-z0-9_-]``. Format 2, N views each at its own size, with ``views`` and ``keyview`` in
+``meta.json``. One type holds a sample in memory, :class:`Sample`, and chooses the format when
+it is encoded; :class:`PairSample` is a sample read as a pair (format 1's fields). With
+``--codec webp`` or ``demon-h5-like`` the images are ``.webp`` (:mod:`demon_data.codecs`).
 """
 
 from __future__ import annotations
@@ -52,6 +54,182 @@ def _array(value, shape):
     return None if value is None else np.asarray(value, dtype=np.float64).reshape(shape)
 
 
+# What a sample stores, declared once: the encoders and ``from_decoded`` below, the reader's
+# member decoding (demon_data/shards/reader.py) and the checks of ``verify``
+# (demon_data/inspection/validate.py) all read these tables. docs/adding-a-sample-field.md.
+
+EVERY_VIEW, KEY_VIEW, WHERE_STORED = "every view", "key view", "where stored"
+
+
+@dataclasses.dataclass(frozen=True)
+class Member:
+    """An array stored per view as the member ``{stem}{i}.<extension>``, held by the
+    :class:`View` attribute ``stem`` and, for the views ``pair_views`` names (1: the key view,
+    2: the source view), by the :class:`PairSample` attribute ``{stem}{n}`` of format 1.
+
+    ``stored``: in every view, always in the key view (optional in the others), or only where
+    a writer stores it. ``channels``: the EXR channels of a float map, one (an ``[H, W]`` map)
+    or several (``[H, W, C]``); none: an 8-bit RGB image in the codec's image format.
+    ``codec_compression``: the EXR takes the codec's float-map compression (DWAB with ``webp``,
+    lossless only for channels DWAB does not treat as colour: not R, G, B, Y), else ZIP.
+    ``nonnegative``: a valid map has no negative value."""
+
+    stem: str
+    stored: str
+    pair_views: tuple[int, ...]
+    channels: tuple[str, ...] = ()
+    codec_compression: bool = False
+    nonnegative: bool = False
+
+    @property
+    def is_image(self) -> bool:
+        return not self.channels
+
+    def required(self, number: int, keyview: int) -> bool:
+        """Whether view ``number`` must store this member."""
+        return self.stored == EVERY_VIEW or (self.stored == KEY_VIEW and number == keyview)
+
+    def name(self, number: int, codec: "codecs.Codec") -> str:
+        return f"{self.stem}{number}.{self.extension(codec)}"
+
+    def extension(self, codec: "codecs.Codec") -> str:
+        return codec.image_format if self.is_image else "exr"
+
+    def encode(self, value: np.ndarray, codec: "codecs.Codec") -> bytes:
+        if self.is_image:
+            return codec.encode_image(value)
+        planes = [value] if len(self.channels) == 1 else [value[..., i] for i in range(len(self.channels))]
+        compression = codec.depth_compression if self.codec_compression else "ZIP"
+        return codec.encode_exr(dict(zip(self.channels, planes)), compression)
+
+    def decode(self, data: bytes) -> np.ndarray:
+        if self.is_image:
+            return codecs.decode_image(data)
+        channels = codecs.decode_exr(data)
+        if len(self.channels) == 1:
+            return channels[self.channels[0]]
+        return np.stack([channels[name] for name in self.channels], -1)
+
+    def read(self, record: dict, number: int, required: bool):
+        """View ``number``'s value in a decoded record (None where not stored); a KeyError where
+        ``required`` and missing (an image always is)."""
+        if self.is_image:
+            return image_member(record, f"{self.stem}{number}")
+        name = f"{self.stem}{number}.exr"
+        return record[name] if required else record.get(name)
+
+
+#: The members of a view, in the order they are checked (the image first: it gives the size).
+MEMBERS = (
+    Member("image", EVERY_VIEW, (1, 2)),
+    Member("depth", KEY_VIEW, (1, 2), ("Z",), codec_compression=True, nonnegative=True),
+    Member("normals", WHERE_STORED, (1,), codecs.NORMAL_CHANNELS),
+)
+IMAGE_STEMS = tuple(member.stem for member in MEMBERS if member.is_image)
+MEMBER_NAME = re.compile(rf"({'|'.join(member.stem for member in MEMBERS)})(\d+)\.(.*)$")
+
+
+def member_of(name: str) -> Member | None:
+    """The declared member a record's member name (``depth3.exr``) is, or None."""
+    match = MEMBER_NAME.match(name)
+    if match is None:
+        return None
+    member = next(member for member in MEMBERS if member.stem == match.group(1))
+    extensions = IMAGE_EXTENSIONS if member.is_image else ("exr",)
+    return member if match.group(3) in extensions else None
+
+
+_REQUIRED = object()
+
+
+@dataclasses.dataclass(frozen=True)
+class MetaField:
+    """A key of ``meta.json`` and the attribute of the same name that holds it: its JSON type
+    (``str``, ``bool``, ``int``, ``dict``; ``list``: of names), or for a float64 array its
+    shape (stored as nested lists). ``nullable``: null where unknown. ``default``: a factory
+    of the value a record without the key reads as (records written before it existed);
+    ``source_views``: stored for source views only; ``omit_empty``: left out where empty."""
+
+    name: str
+    type: type | tuple[int, ...]
+    nullable: bool = False
+    default: Any = _REQUIRED
+    source_views: bool = False
+    omit_empty: bool = False
+
+    @property
+    def shape(self) -> tuple[int, ...] | None:
+        return self.type if isinstance(self.type, tuple) else None
+
+    @property
+    def required(self) -> bool:
+        """Whether every record has this key (it has no default)."""
+        return self.default is _REQUIRED
+
+    def encode(self, value):
+        if self.shape is not None:
+            return _matrix(value)
+        if self.type is list:
+            return [str(item) for item in value]
+        return value if self.type is dict else self.type(value)
+
+    def decode(self, meta: dict):
+        value = meta[self.name] if self.required else meta.get(self.name, _REQUIRED)
+        if value is _REQUIRED:
+            return self.default()
+        if self.shape is not None:
+            return _array(value, self.shape)
+        return tuple(value) if self.type is list else value
+
+
+#: Each view object of format 2's ``views`` (its ``size`` is its image's, written by
+#: :meth:`View.meta` and checked against the image).
+VIEW_FIELDS = (
+    MetaField("frame", str),
+    MetaField("K", (3, 3)),
+    MetaField("R", (3, 3), nullable=True),
+    MetaField("t", (3,), nullable=True),
+    MetaField("scores", dict, default=dict, source_views=True),
+)
+#: What describes a sample as a whole, in both formats (besides ``format``, and format 2's
+#: ``keyview``, ``views`` and ``frames``, which :meth:`Sample.meta` derives from the views).
+SAMPLE_FIELDS = (
+    MetaField("metric_scale", bool),
+    MetaField("motion_known", bool),
+    MetaField("source", str),
+    MetaField("scene", str),
+    MetaField("scores", dict, default=dict),
+    MetaField("generator", dict, default=dict),
+    MetaField("extra", dict, default=dict, omit_empty=True),
+)
+#: Format 1's fields beside :data:`SAMPLE_FIELDS`; a 2-view format-2 sample writes them too
+#: (``frames``, which format 2 always writes, with the same value).
+PAIR_FIELDS = (
+    MetaField("K", (3, 3)),
+    MetaField("R", (3, 3), nullable=True),
+    MetaField("t", (3,), nullable=True),
+    MetaField("pose1", (3, 4), nullable=True, default=lambda: None),
+    MetaField("pose2", (3, 4), nullable=True, default=lambda: None),
+    MetaField("frames", list),
+)
+
+
+def encode_fields(fields, holder, **values) -> dict[str, Any]:
+    """``meta.json`` entries of ``fields`` from ``holder``'s attributes (``values`` given by name
+    instead), empty ``omit_empty`` ones left out."""
+    entries = {}
+    for field in fields:
+        value = values[field.name] if field.name in values else getattr(holder, field.name)
+        if not (field.omit_empty and not value):
+            entries[field.name] = field.encode(value)
+    return entries
+
+
+def decode_fields(fields, meta: dict) -> dict[str, Any]:
+    """The attributes of ``fields`` read from ``meta.json``."""
+    return {field.name: field.decode(meta) for field in fields}
+
+
 def is_pair_count(views: int) -> bool:
     """Whether samples of ``views`` views are pairs: the one place that says a pair is N = 2
     (a writer's counters and generator meta name pairs as they did before views existed)."""
@@ -84,10 +262,9 @@ class View:
         return None if self.R is None else pose_matrix(self.R, self.t)
 
     def meta(self, is_key: bool) -> dict[str, Any]:
-        """This view's object in ``meta.json`` ``views``."""
-        meta = {"frame": str(self.frame), "K": _matrix(self.K), "size": list(self.size),
-                "R": _matrix(self.R), "t": _matrix(self.t)}
-        return meta if is_key else {**meta, "scores": self.scores}
+        """This view's object in ``meta.json`` ``views`` (:data:`VIEW_FIELDS` and ``size``)."""
+        fields = [field for field in VIEW_FIELDS if not (is_key and field.source_views)]
+        return {**encode_fields(fields, self), "size": list(self.size)}
 
 
 def _relative(first: View, second: View):
@@ -161,20 +338,14 @@ class Sample:
             "format": MULTIVIEW_FORMAT_VERSION,
             "keyview": self.keyview,
             "views": [view.meta(number == self.keyview) for number, view in enumerate(self.views, 1)],
-            "metric_scale": bool(self.metric_scale),
-            "motion_known": bool(self.motion_known),
-            "source": self.source,
-            "scene": self.scene,
             "frames": list(self.frames),
-            "scores": self.scores,
-            "generator": self.generator,
-            **({"extra": self.extra} if self.extra else {}),
+            **encode_fields(SAMPLE_FIELDS, self),
         }
         if len(self.views) == 2:
             first, second = self.views
             r12, t12 = _relative(first, second)
-            meta.update(K=_matrix(first.K), R=_matrix(r12), t=_matrix(t12), pose1=_matrix(self._pose(first)),
-                        pose2=_matrix(self._pose(second)))
+            meta.update(encode_fields(PAIR_FIELDS, self, K=first.K, R=r12, t=t12, pose1=self._pose(first),
+                                      pose2=self._pose(second)))
         return meta
 
     def encode(self, codec: str | None = None, *, format: int | None = None) -> dict[str, bytes | str]:
@@ -187,11 +358,10 @@ class Sample:
         chosen = codecs.get_codec(codec)
         record = {"__key__": self.key}
         for number, view in enumerate(self.views, 1):
-            record[f"image{number}.{chosen.image_format}"] = chosen.encode_image(view.image)
-            if view.depth is not None:
-                record[f"depth{number}.exr"] = codecs.encode_depth(view.depth, chosen)
-            if view.normals is not None:
-                record[f"normals{number}.exr"] = codecs.encode_normals(view.normals, chosen)
+            for member in MEMBERS:
+                value = getattr(view, member.stem)
+                if value is not None or member.required(number, self.keyview):
+                    record[member.name(number, chosen)] = member.encode(value, chosen)
         record["meta.json"] = codecs.encode_json(self.meta())
         return record
 
@@ -202,14 +372,11 @@ class Sample:
         if "views" not in meta:
             return cls.from_pair(PairSample.from_decoded(record))
         views = [
-            View(image=image_member(record, f"image{number}"), K=_array(view["K"], (3, 3)), frame=view["frame"],
-                 R=_array(view["R"], (3, 3)), t=_array(view["t"], (3,)), depth=record.get(f"depth{number}.exr"),
-                 normals=record.get(f"normals{number}.exr"), scores=view.get("scores", {}))
+            View(**decode_fields(VIEW_FIELDS, view),
+                 **{member.stem: member.read(record, number, member.stored == EVERY_VIEW) for member in MEMBERS})
             for number, view in enumerate(meta["views"], 1)
         ]
-        return cls(views=views, source=meta["source"], scene=meta["scene"], keyview=meta["keyview"],
-                   metric_scale=meta["metric_scale"], motion_known=meta["motion_known"],
-                   scores=meta.get("scores", {}), generator=meta.get("generator", {}), extra=meta.get("extra", {}))
+        return cls(views=views, keyview=meta["keyview"], **decode_fields(SAMPLE_FIELDS, meta))
 
     @classmethod
     def from_pair(cls, pair: "PairSample") -> "Sample":
@@ -222,9 +389,11 @@ class Sample:
             else:
                 poses = [pose_matrix(np.eye(3), np.zeros(3)), pose_matrix(pair.R, pair.t)]
         (r1, t1), (r2, t2) = ((None, None) if pose is None else (pose[:, :3], pose[:, 3]) for pose in poses)
-        views = [View(pair.image1, np.asarray(pair.K, np.float64), pair.frames[0], r1, t1, pair.depth1, pair.normals1),
-                 View(pair.image2, np.asarray(pair.K, np.float64), pair.frames[1], r2, t2, pair.depth2,
-                      scores=dict(pair.scores))]
+        views = [View(K=np.asarray(pair.K, np.float64), frame=pair.frames[number - 1], R=r, t=t,
+                      scores=dict(pair.scores) if number == 2 else {},
+                      **{member.stem: getattr(pair, f"{member.stem}{number}") if number in member.pair_views else None
+                         for member in MEMBERS})
+                 for number, (r, t) in enumerate(((r1, t1), (r2, t2)), 1)]
         return cls(views=views, source=pair.source, scene=pair.scene, metric_scale=pair.metric_scale,
                    motion_known=pair.motion_known, generator=pair.generator, extra=pair.extra,
                    world_poses=world_poses)
@@ -243,11 +412,12 @@ class Sample:
             raise ValueError(f"views {self.keyview} and {number} differ in size or K; resample them to one first")
         r12, t12 = _relative(key, source)
         return PairSample(
-            image1=key.image, image2=source.image, depth1=key.depth, K=np.asarray(key.K, np.float64), R=r12, t=t12,
+            K=np.asarray(key.K, np.float64), R=r12, t=t12,
             source=self.source, scene=self.scene, frames=(key.frame, source.frame), pose1=self._pose(key),
             pose2=self._pose(source), metric_scale=self.metric_scale, motion_known=self.motion_known,
-            depth2=source.depth, normals1=key.normals, scores={**self.scores, **source.scores},
-            generator=self.generator, extra=self.extra,
+            scores={**self.scores, **source.scores}, generator=self.generator, extra=self.extra,
+            **{f"{member.stem}{number}": getattr(view, member.stem)
+               for member in MEMBERS for number, view in ((1, key), (2, source)) if number in member.pair_views},
         )
 
     def pairs(self) -> list["PairSample"]:
@@ -299,40 +469,19 @@ class PairSample:
         return sample_key(self.source, self.scene, self.frames)
 
     def meta(self) -> dict[str, Any]:
-        """The content of ``meta.json`` (format 1)."""
-        return {
-            "format": FORMAT_VERSION,
-            "K": _matrix(self.K),
-            "R": _matrix(self.R),
-            "t": _matrix(self.t),
-            "pose1": _matrix(self.pose1),
-            "pose2": _matrix(self.pose2),
-            "metric_scale": bool(self.metric_scale),
-            "motion_known": bool(self.motion_known),
-            "source": self.source,
-            "scene": self.scene,
-            "frames": [str(frame) for frame in self.frames],
-            "scores": self.scores,
-            "generator": self.generator,
-            **({"extra": self.extra} if self.extra else {}),
-        }
+        """The content of ``meta.json`` (format 1: :data:`PAIR_FIELDS` and :data:`SAMPLE_FIELDS`)."""
+        return {"format": FORMAT_VERSION, **encode_fields(PAIR_FIELDS + SAMPLE_FIELDS, self)}
 
     def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
         """The format-1 WebDataset record: ``__key__`` plus one bytes value per member, images
         and depth stored with ``codec`` (a name of :data:`demon_data.codecs.CODECS`; None: the default)."""
         chosen = codecs.get_codec(codec)
-        image = chosen.image_format
-        record = {
-            "__key__": self.key,
-            f"image1.{image}": chosen.encode_image(self.image1),
-            f"image2.{image}": chosen.encode_image(self.image2),
-            "depth1.exr": codecs.encode_depth(self.depth1, chosen),
-            "meta.json": codecs.encode_json(self.meta()),
-        }
-        if self.depth2 is not None:
-            record["depth2.exr"] = codecs.encode_depth(self.depth2, chosen)
-        if self.normals1 is not None:
-            record["normals1.exr"] = codecs.encode_normals(self.normals1, chosen)
+        record = {"__key__": self.key, "meta.json": codecs.encode_json(self.meta())}
+        for member in MEMBERS:
+            for number in member.pair_views:
+                value = getattr(self, f"{member.stem}{number}")
+                if value is not None or member.required(number, 1):
+                    record[member.name(number, chosen)] = member.encode(value, chosen)
         return record
 
     @classmethod
@@ -344,24 +493,9 @@ class PairSample:
         if len(meta.get("views", ())) > 2:
             raise ValueError(f"a {len(meta['views'])}-view sample is not a pair; read it as views or as pairs")
         return cls(
-            image1=image_member(record, "image1"),
-            image2=image_member(record, "image2"),
-            depth1=record["depth1.exr"],
-            K=_array(meta["K"], (3, 3)),
-            R=_array(meta["R"], (3, 3)),
-            t=_array(meta["t"], (3,)),
-            source=meta["source"],
-            scene=meta["scene"],
-            frames=tuple(meta["frames"]),
-            pose1=_array(meta.get("pose1"), (3, 4)),
-            pose2=_array(meta.get("pose2"), (3, 4)),
-            metric_scale=meta["metric_scale"],
-            motion_known=meta["motion_known"],
-            depth2=record.get("depth2.exr"),
-            normals1=record.get("normals1.exr"),
-            scores=meta.get("scores", {}),
-            generator=meta.get("generator", {}),
-            extra=meta.get("extra", {}),
+            **decode_fields(PAIR_FIELDS + SAMPLE_FIELDS, meta),
+            **{f"{member.stem}{number}": member.read(record, number, member.required(number, 1))
+               for member in MEMBERS for number in member.pair_views},
         )
 
 

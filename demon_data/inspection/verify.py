@@ -10,6 +10,7 @@ from tqdm import tqdm
 
 from ..codecs import CODECS
 from ..errors import InputError
+from ..sample import IMAGE_STEMS
 from ..shards import remote
 from ..shards.manifest import MANIFEST
 from ..shards.reader import decode_member, manifest_of, resolve_shards, set_folder
@@ -54,7 +55,7 @@ def _codec_problems(record: dict, codec: str | None) -> list[str]:
     if codec not in CODECS:
         return [f"the manifest's codec {codec!r} is unknown (known: {', '.join(CODECS)})"]
     extension = CODECS[codec].image_format
-    stems = sorted({name.split(".")[0] for name in record if name.startswith("image")}, key=lambda s: (len(s), s))
+    stems = sorted({name.split(".")[0] for name in record if name.startswith(IMAGE_STEMS)}, key=lambda s: (len(s), s))
     wrong = [name for name in stems if f"{name}.{extension}" not in record]
     return [f"{', '.join(wrong)} not stored as .{extension}, as the manifest's codec {codec} says"] if wrong else []
 

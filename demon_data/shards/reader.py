@@ -18,14 +18,16 @@ import webdataset as wds
 
 from .. import codecs
 from ..errors import InputError
-from ..sample import IMAGE_EXTENSIONS, PairSample, Sample
+from ..sample import IMAGE_EXTENSIONS, PairSample, Sample, member_of
 from . import remote
 from .manifest import MANIFEST, read_manifest
 
 remote.install()
 
-_DECODERS = {
+#: Decoders of members the sample format does not declare (:data:`demon_data.sample.MEMBERS`), by extension.
+_UNDECLARED_DECODERS = {
     **{extension: codecs.decode_image for extension in IMAGE_EXTENSIONS},
+    "exr": codecs.decode_depth,
     "json": codecs.decode_json,
 }
 
@@ -33,14 +35,16 @@ _DECODERS = {
 def decode_member(key: str, data: bytes):
     """A WebDataset decoder (``.decode(decode_member)``) for the members of a sample.
 
-    Images come back as ``[H, W, 3]`` uint8, depth as exact float32 ``[H, W]``, normals as
-    ``[H, W, 3]`` float32, ``meta.json`` as a dict; other members are left as bytes.
+    Each member the sample format declares (:data:`demon_data.sample.MEMBERS`) is decoded as
+    declared: images as ``[H, W, 3]`` uint8, depth as exact float32 ``[H, W]``, normals as
+    ``[H, W, 3]`` float32. ``meta.json`` comes back as a dict, other images and EXRs as an
+    image and a ``Z`` channel; other members are left as bytes.
     """
     name = key.lstrip(".").lower()  # webdataset passes ".normals1.exr"
-    extension = name.rsplit(".", 1)[-1]
-    if extension == "exr":
-        return codecs.decode_normals(data) if name.startswith("normals") else codecs.decode_depth(data)
-    decoder = _DECODERS.get(extension)
+    member = member_of(name)
+    if member is not None:
+        return member.decode(data)
+    decoder = _UNDECLARED_DECODERS.get(name.rsplit(".", 1)[-1])
     return None if decoder is None else decoder(data)
 
 

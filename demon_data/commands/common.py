@@ -77,7 +77,14 @@ def add_output_arguments(parser, samples_per_shard=256):
                         help=f"about this many samples per shard (a shard holds a fixed block of work units; default {samples_per_shard})")
 
 
-def add_executor_arguments(parser):
+def add_executor_arguments(parser, decisions: bool = True):
+    """The execution options, and ``--decisions`` for a writer that judges candidates."""
+    if decisions:
+        parser.add_argument("--decisions", type=Path, default=None, metavar="FILE.jsonl",
+                            help="also write a JSON line per candidate judged: its frames or cameras, every "
+                            "measurement made and the decision with its reason (docs/decisions.md); the shards "
+                            "stay the same. A job-array task writes FILE.task-I-of-N.jsonl; 'demon-data merge "
+                            "--decisions FILE.jsonl' joins them")
     group = parser.add_argument_group("execution (never changes the output)")
     group.add_argument("--workers", type=non_negative, default=None, metavar="W",
                        help="worker processes on this machine (default: one per core; 0 runs in this process)")
@@ -102,7 +109,7 @@ def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True)
     report = run_job(
         job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
         ray_address=args.ray_address, unit_timeout=args.unit_timeout, units_per_worker=units_per_worker,
-        command=["demon-data", *sys.argv[1:]], progress=not args.quiet,
+        command=["demon-data", *sys.argv[1:]], progress=not args.quiet, decisions=getattr(args, "decisions", None),
     )
     print_summary(job, report, counts)
     return report
@@ -136,6 +143,13 @@ def plural(number: int, noun: str) -> str:
     return f"{number} {noun}{'' if number == 1 else 's'}"
 
 
+def decisions_line(path, counts: dict) -> str:
+    """The summary's line naming the decision record and its lines per decision."""
+    total = sum(counts.values())
+    kinds = ", ".join(f"{key} {value}" for key, value in sorted(counts.items(), key=lambda kv: -kv[1]))
+    return f"  decisions: {path} ({plural(total, 'line')}{': ' + kinds if kinds else ''})"
+
+
 def print_summary(job, report, counts: bool = True) -> None:
     lines = [
         f"{job.name}-{job.split}: {plural(report.samples, 'sample')} in {plural(report.shards_written, 'new shard')} "
@@ -154,4 +168,6 @@ def print_summary(job, report, counts: bool = True) -> None:
         lines.append(f"  FAILED units (left out, recorded in the manifest): {len(report.failed_units)}")
         lines.extend(f"    unit {failure['unit']}: {failure['error']}" for failure in report.failed_units[:10])
     lines.append(f"  manifest: {report.manifest}")
+    if report.decisions is not None:
+        lines.append(decisions_line(report.decisions, report.decision_counts))
     print("\n".join(lines))

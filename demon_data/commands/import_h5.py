@@ -31,7 +31,7 @@ def register(subparsers) -> None:
     parser.add_argument("--split", default=None,
                         help="split in the shard names (default: test if every file name ends in _test, else train)")
     parser.add_argument("--strict", action="store_true", help="stop at the first malformed group")
-    add_executor_arguments(parser)
+    add_executor_arguments(parser, decisions=False)
     parser.set_defaults(func=run)
 
 

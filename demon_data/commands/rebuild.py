@@ -26,7 +26,7 @@ def register(subparsers):
                              "them as the index names them; not needed for synth")
     parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
     parser.add_argument("--strict", action="store_true", help="stop at the first missing or different source file")
-    common.add_executor_arguments(parser)
+    common.add_executor_arguments(parser, decisions=False)
     parser.set_defaults(func=run)
 
 

@@ -14,12 +14,14 @@ import numpy as np
 class UnitResult:
     """What one unit produced: encoded sample records in order, counters and stage timings, and
     for each ``... skipped: <reason>`` counter the messages naming the first files it counts
-    (:func:`demon_data.errors.count_skip`)."""
+    (:func:`demon_data.errors.count_skip`); ``decisions``: where the unit was called with
+    ``record=True``, a line per candidate it judged, in order (:mod:`.decisions`)."""
 
     records: list[dict] = dataclasses.field(default_factory=list)
     counters: dict[str, int] = dataclasses.field(default_factory=dict)
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
     examples: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    decisions: list[dict] = dataclasses.field(default_factory=list)
 
     def count(self, name: str, amount: int = 1) -> None:
         self.counters[name] = self.counters.get(name, 0) + amount

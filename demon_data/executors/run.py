@@ -2,7 +2,10 @@
 
 Units are submitted in order to a backend, a bounded number ahead; results are buffered per
 shard, and a shard is written (atomically) as soon as all its units have finished, then the
-manifest is rewritten. A unit that fails is retried once; if it fails again the shard is
+manifest is rewritten. With a decision record (``decisions``), each shard's decision lines are
+written beside it first (:mod:`.decisions`), and joined into the record at the end; shards an
+earlier run completed without them have their units run again for their lines alone (the
+shard is not rewritten). A unit that fails is retried once; if it fails again the shard is
 written without it and the hole is recorded, so no later sample moves. A unit that raises
 :class:`InputError` stops the run at once (shards already written stay valid).
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -23,6 +27,7 @@ from ..shards import manifest as manifests
 from ..shards.contents import SCENES, scene_counts
 from ..shards.lock import output_lock
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
+from . import decisions as record
 from .backends import InlineBackend, LocalPoolBackend, default_workers
 from .job import Job, UnitResult, task_shards
 
@@ -40,6 +45,10 @@ class RunReport:
     examples: dict = dataclasses.field(default_factory=dict)  # first skipped files per skip counter
     seconds: float = 0.0
     manifest: Path | None = None
+    entries: list = dataclasses.field(default_factory=list)  # the manifest entries of the task's shards
+    decisions: Path | None = None  # the decision record written
+    #: Its lines per counter they stand for (``kept``, ``rejected: <reason>``).
+    decision_counts: dict = dataclasses.field(default_factory=dict)
 
 
 def make_backend(executor: str, workers: int | None, unit_timeout: float | None, units_per_worker: int, ray_address=None):
@@ -65,7 +74,12 @@ class _ShardBuffer:
         return len(self.results) + len(self.failures) == len(self.units)
 
     def records(self) -> list[dict]:
-        return [record for unit in self.units if unit in self.results for record in self.results[unit].records]
+        return [sample for unit in self.units if unit in self.results for sample in self.results[unit].records]
+
+    def decisions(self) -> list[dict]:
+        """The units' decision lines, in unit order."""
+        return [line for unit in self.units if unit in self.results
+                for line in record.unit_lines(unit, self.results[unit].decisions)]
 
 
 def _output_directory(out) -> Path:
@@ -100,9 +114,12 @@ def run_job(
     command: list[str] | None = None,
     progress: bool = True,
     retries: int = 1,
+    decisions: Path | None = None,
 ) -> RunReport:
     """Write this task's shards of ``job`` into ``out`` and its (partial) manifest, holding
-    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile."""
+    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile; with ``decisions``,
+    the decision lines of the task's shards into that file (a job array's task: into its
+    part, :func:`.decisions.task_part`)."""
     start = time.monotonic()
     out = _output_directory(out)
     manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
@@ -121,17 +138,28 @@ def run_job(
     def new_backend():
         return make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
 
+    target = None if decisions is None else record.task_part(decisions, task_index, num_tasks)
     with output_lock(out, manifest_path.name, mine, (task_index, num_tasks)):
-        return _run_task(job, out, manifest_path, mine, header, new_backend, progress, retries, start)
+        report = _run_task(job, out, manifest_path, mine, header, new_backend, progress, retries, start,
+                           target is not None)
+        if target is not None:
+            report.decisions = target
+            report.decision_counts = dict(record.assemble(out, report.entries, target))
+        return report
 
 
 def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dict, new_backend, progress: bool,
-              retries: int, start: float) -> RunReport:
+              retries: int, start: float, recording: bool) -> RunReport:
     finished = _finished_shards(manifest_path, out, job)
     report = RunReport(manifest=manifest_path)
     report.shards_skipped = sum(1 for shard in mine if shard in finished)
     todo = [shard for shard in mine if shard not in finished]
-    remove_partial_shards(out, [shard_name(job.name, job.split, shard) for shard in mine])
+    # Shards complete without decision lines: their units run again for the lines alone.
+    unrecorded = [shard for shard in mine if recording and shard in finished
+                  and not record.has_sidecar(out, finished[shard])]
+    names = [shard_name(job.name, job.split, shard) for shard in mine]
+    remove_partial_shards(out, names)
+    record.remove_partial_sidecars(out, names)
     manifests.remove_partial_manifests(manifest_path)
     shards = {shard: finished[shard] for shard in mine if shard in finished}
 
@@ -140,21 +168,23 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
         body = dict(header, shards=entries, complete=complete, **_totals(entries))
         manifests.write_json_atomically(manifest_path, body)
 
-    units = [unit for shard in todo for unit in job.shard_units(shard)]
+    running_shards = sorted(todo + unrecorded)
+    units = [unit for shard in running_shards for unit in job.shard_units(shard)]
     done_units = sum(len(job.shard_units(shard)) for shard in mine) - len(units)
     bar = tqdm(total=done_units + len(units), initial=done_units, unit="unit", desc=f"{job.name}-{job.split}",
                disable=not progress, dynamic_ncols=True)
     backend = new_backend()
-    buffers = {shard: _ShardBuffer(job, shard) for shard in todo}
-    shard_of = {unit: shard for shard in todo for unit in job.shard_units(shard)}
+    buffers = {shard: _ShardBuffer(job, shard) for shard in running_shards}
+    shard_of = {unit: shard for shard in running_shards for unit in job.shard_units(shard)}
+    unit_fn = functools.partial(job.unit_fn, record=True) if recording else job.unit_fn
     running = {name: 0 for name in job.progress_counters}
     try:
-        for unit, result, error in _run_units(backend, job, units, retries):
+        for unit, result, error in _run_units(backend, unit_fn, job.params, units, retries):
             shard = shard_of[unit]
             buffer = buffers[shard]
             if error is None:
                 buffer.results[unit] = result
-                report.samples += len(result.records)
+                report.samples += len(result.records) if shard in todo else 0
                 for name in running:
                     running[name] += result.counters.get(name, 0)
             else:
@@ -165,9 +195,13 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
             rate = 60 * report.samples / max(time.monotonic() - start, 1e-9)
             bar.set_postfix(running, samples=report.samples, per_min=f"{rate:.1f}")
             if buffer.done():
-                shards[shard] = _write(out, job, shard, buffer)
+                if shard in todo:
+                    shards[shard] = _write(out, job, shard, buffer, recording)
+                    report.shards_written += 1
+                else:
+                    shards[shard] = dict(shards[shard], **{record.ENTRY: _write_decisions(out, shards[shard]["file"],
+                                                                                          buffer)})
                 del buffers[shard]
-                report.shards_written += 1
                 save(complete=False)
     except BaseException:
         backend.close(cancel=True)
@@ -179,6 +213,7 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
     totals = _totals(shards.values())
     report.counters, report.timings = totals["counters"], totals["timings"]
     report.examples = totals.get(manifests.SKIP_EXAMPLES, {})
+    report.entries = [shards[index] for index in sorted(shards)]
     report.seconds = time.monotonic() - start
     return report
 
@@ -194,7 +229,7 @@ def _totals(entries) -> dict:
     return totals
 
 
-def _run_units(backend, job: Job, units: list[int], retries: int):
+def _run_units(backend, unit_fn, params: dict, units: list[int], retries: int):
     """Yield ``(unit, result, error)`` as units finish, keeping a bounded number in flight."""
     window = max(4, 2 * backend.parallelism)
     queue = list(reversed(units))
@@ -203,7 +238,7 @@ def _run_units(backend, job: Job, units: list[int], retries: int):
     while queue or pending:
         while queue and len(pending) < window:
             unit = queue.pop()
-            pending[backend.submit(job.unit_fn, job.params, unit)] = unit
+            pending[backend.submit(unit_fn, params, unit)] = unit
         finished, _ = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
         for future in sorted(finished, key=pending.get):
             unit = pending.pop(future)
@@ -219,9 +254,15 @@ def _run_units(backend, job: Job, units: list[int], retries: int):
                     yield unit, None, _describe(error)
 
 
-def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
+def _write_decisions(out: Path, shard_file: str, buffer: _ShardBuffer) -> dict:
+    return record.write_sidecar(out, shard_file, buffer.decisions())
+
+
+def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer, recording: bool) -> dict:
+    """Write a shard (and before it, with ``recording``, its decision lines); return its manifest entry."""
     name = shard_name(job.name, job.split, shard)
     records = buffer.records()
+    recorded = {record.ENTRY: _write_decisions(out, name, buffer)} if recording else {}
     info = write_shard(out / name, records)
     counters = manifests.sum_counters(result.counters for result in buffer.results.values())
     timings = manifests.sum_counters(result.timings for result in buffer.results.values())
@@ -234,6 +275,7 @@ def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer) -> dict:
         "failed_units": [{"unit": unit, "error": error} for unit, error in sorted(buffer.failures.items())],
         "counters": counters,
         "timings": {key: round(value, 3) for key, value in timings.items()},
+        **recorded,
     }
     examples = manifests.merge_examples(buffer.results[unit].examples
                                         for unit in buffer.units if unit in buffer.results)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from ..executors import Job, UnitResult
-from ..pairs.engine import SequenceFilter
+from ..pairs.engine import SequenceFilter, decision_lines
 from ..pairs.presets import FilterSettings
 from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.view_selection import ranked_sources, view_scores
@@ -17,8 +17,9 @@ from ..sample import is_pair_count
 from ..sources import colmap
 from .params import ViewsParams
 
-#: The rejection counter of candidates that share no 3-D point with the key view (``--views``).
-NO_SHARED_POINTS = "rejected: shared points"
+#: The rejection of candidates that share no 3-D point with the key view (``--views``):
+#: ``rejected: shared points``.
+NO_SHARED_POINTS = "shared points"
 
 #: Memory for decoded frames (numpy arrays and tensors, about 23 bytes a pixel); every image
 #: is a candidate of every other, so the cache should hold the whole model where it can.
@@ -59,9 +60,9 @@ def cache_frames(sequence) -> int:
     return max(8, min(len(sequence.frames), CACHE_BYTES // (23 * width * height)))
 
 
-def colmap_unit(params: dict, unit: int):
+def colmap_unit(params: dict, unit: int, record: bool = False):
     """Work unit: filter one group of images of the model into encoded samples (``params``:
-    :meth:`ColmapParams.to_dict`)."""
+    :meth:`ColmapParams.to_dict`); with ``record``, every candidate's decision too."""
     params = ColmapParams.read(params)
     start = time.perf_counter()
     model = colmap.read_model(params.model)
@@ -70,8 +71,8 @@ def colmap_unit(params: dict, unit: int):
     read = time.perf_counter()
     seed = np.random.SeedSequence([params.seed, unit])
     pair_filter = SequenceFilter(sequence, params.settings, seed, strict=params.strict, device=params.device,
-                                 cache_frames=cache_frames(sequence))
-    groups = camera_group_samples(model, sequence, pair_filter, params.views)
+                                 cache_frames=cache_frames(sequence), record=record)
+    groups, lines = camera_group_samples(model, sequence, pair_filter, params.views)
     counters, frames = pair_filter.counters, pair_filter.frames
     filtered = time.perf_counter()
     counters["sequences"] += 1
@@ -85,21 +86,32 @@ def colmap_unit(params: dict, unit: int):
     counters["samples"] += len(records)
     counters["frames decoded"] = frames.decodes
     return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
-                                                "encode": time.perf_counter() - filtered}, pair_filter.examples)
+                                                "encode": time.perf_counter() - filtered}, pair_filter.examples,
+                      lines)
 
 
-def camera_group_samples(model: colmap.Model, sequence, pair_filter: SequenceFilter, views: int) -> list[ViewGroup]:
+def camera_group_samples(model: colmap.Model, sequence, pair_filter: SequenceFilter,
+                         views: int) -> tuple[list[ViewGroup], list[dict]]:
     """The samples of one camera group: each pair the filter keeps, or for N > 2 views each
     key image with the N - 1 best partners by the view-selection score that pass every
-    criterion, their partners' scores with that score and the points they share."""
+    criterion, their partners' scores with that score and the points they share; and the
+    decision lines where the filter records (each candidate's with its view-selection score)."""
     if is_pair_count(views):
-        return [ViewGroup(pair.i, [pair]) for pair in pair_filter.run().pairs]
+        result = pair_filter.run()
+        lines = [] if result.decisions is None else decision_lines(sequence, result.decisions, result.pairs,
+                                                                   result.sharpness)
+        return [ViewGroup(pair.i, [pair]) for pair in result.pairs], lines
     preferences, measures = source_preferences(model, sequence, pair_filter)
     groups = preferred_groups(pair_filter, preferences, views, pair_filter.counters)
     for group in groups:
         for pair in group.partners:
             pair.scores.update(measures[group.i, pair.j])
-    return groups
+    if pair_filter.decisions is None:
+        return groups, []
+    lines = decision_lines(sequence, pair_filter.decisions)
+    for line in lines:
+        line["measurements"].update(measures.get(tuple(line["index"]), {}))
+    return groups, lines
 
 
 def source_preferences(model: colmap.Model, sequence, pair_filter: SequenceFilter) -> tuple[dict, dict]:
@@ -107,18 +119,18 @@ def source_preferences(model: colmap.Model, sequence, pair_filter: SequenceFilte
     view-selection score first (:mod:`demon_data.pairs.view_selection`), and by ``(i, j)`` the
     ``view_score`` and ``shared_points`` a partner's scores keep. Usable frames within the
     filter's window that share no 3-D point with the reference are candidates rejected as
-    :data:`NO_SHARED_POINTS`."""
+    :data:`NO_SHARED_POINTS` (before the filter's own criteria)."""
     by_name = {image.name: image for image in model.images.values()}
     observed = [by_name[frame.name].point3D_ids for frame in sequence.frames]
     centres = np.array([-np.asarray(frame.R).T @ np.asarray(frame.t) for frame in sequence.frames])
     score, shared = view_scores(centres, observed, model.points)
-    window, counters = pair_filter.settings.window, pair_filter.counters
+    window = pair_filter.settings.window
     preferences = {}
     for i in pair_filter.usable[:: pair_filter.settings.stride]:
         others = {j for j in pair_filter.usable if j != i and (window is None or abs(j - i) <= window)}
         preferences[i] = [j for j in ranked_sources(score, shared, i) if j in others]
-        counters["candidates"] += len(others) - len(preferences[i])
-        counters[NO_SHARED_POINTS] += len(others) - len(preferences[i])
+        for j in sorted(others - set(preferences[i])):
+            pair_filter.reject(i, j, NO_SHARED_POINTS, {"shared_points": int(shared[i, j])})
     measures = {(i, j): {"view_score": round(float(score[i, j]), 6), "shared_points": int(shared[i, j])}
                 for i, ranked in preferences.items() for j in ranked}
     return preferences, measures

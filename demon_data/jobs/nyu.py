@@ -9,6 +9,7 @@ import time
 
 from ..errors import count_skip
 from ..executors import Job, UnitResult
+from ..executors import decisions as record_lines
 from ..sources import nyu
 from .params import WriterParams
 
@@ -51,8 +52,10 @@ def _labeled(path: str, depth: str):
     return _LABELED[key]
 
 
-def select_unit(params: dict, unit: int):
-    """Work unit: the test pair of one labeled frame (``params``: :meth:`NyuParams.to_dict`)."""
+def select_unit(params: dict, unit: int, record: bool = False):
+    """Work unit: the test pair of one labeled frame (``params``: :meth:`NyuParams.to_dict`);
+    with ``record``, its decision: the pair's frames and measurements, or the criterion that
+    left the labeled frame without one."""
     params = NyuParams.read(params)
     start = time.perf_counter()
     index = params.indices[unit]
@@ -64,7 +67,9 @@ def select_unit(params: dict, unit: int):
                                             params.threshold, params.max_offset, params.size, generator)
     except nyu.NoDifferentFrame as error:
         counters[f"rejected: {error.reason}"] += 1
-        return UnitResult([], dict(counters), {"select": time.perf_counter() - start})
+        line = record_lines.rejected(error.reason, source="nyu", labeled_index=index + 1, frames=None,
+                                     measurements={})
+        return UnitResult([], dict(counters), {"select": time.perf_counter() - start}, decisions=[line] if record else [])
     except nyu.PairSkipped as error:
         count_skip(counters, examples, f"labeled frames skipped: {error.reason}", error)
         print(f"demon-data: skipped {error}", file=sys.stderr)
@@ -73,8 +78,18 @@ def select_unit(params: dict, unit: int):
     counters[f"offset {selection.offset:03d}"] += 1
     counters["pairs"] += 1
     chosen = time.perf_counter()
+    lines = [_kept_line(sample, selection, index)] if record else []
     return UnitResult([sample.encode(params.codec)], dict(counters),
-                      {"select": chosen - start, "encode": time.perf_counter() - chosen})
+                      {"select": chosen - start, "encode": time.perf_counter() - chosen}, decisions=lines)
+
+
+def _kept_line(sample, selection, index: int) -> dict:
+    """The decision line of labeled frame ``index``'s pair: its raw frames, the chosen frame's
+    difference and offset, and the raw frames passed over on the way, by reason."""
+    skipped = {f"skipped_{reason}": count for reason, count in selection.skipped.items()}
+    return record_lines.kept(source="nyu", scene=sample.scene, labeled_index=index + 1,
+                             frames=sample.extra["raw_files"],
+                             measurements={"difference": selection.difference, "offset": selection.offset, **skipped})
 
 
 def offset_summary(counters: dict) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
-from ..pairs.engine import filter_sequence
+from ..pairs.engine import decision_lines, filter_sequence
 from ..pairs.presets import FilterSettings
 from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.testset import diverse_pairs, quotas
@@ -64,9 +64,9 @@ def job(params: VideoParams) -> Job:
                unit_names=list(params.sequences), progress_counters=("frames", "candidates", "pairs kept"))
 
 
-def filter_unit(params: dict, unit: int):
+def filter_unit(params: dict, unit: int, record: bool = False):
     """Work unit: filter sequence ``sequences[unit]`` into encoded samples (``params``:
-    :meth:`VideoParams.to_dict`)."""
+    :meth:`VideoParams.to_dict`); with ``record``, every candidate's decision too."""
     params = VideoParams.read(params)
     start = time.perf_counter()
     name = params.sequences[unit]
@@ -81,7 +81,7 @@ def filter_unit(params: dict, unit: int):
     read_done = time.perf_counter()
     counters.update(assumptions.counted(sequence.assumptions))
     result = filter_sequence(sequence, params.settings, np.random.SeedSequence([params.seed, unit]),
-                             strict=params.strict, device=params.device)
+                             strict=params.strict, device=params.device, record=record)
     counters.update(result.counters)
     groups = sample_groups(result.pairs, params.views, counters)
     if params.split == "test":
@@ -105,7 +105,7 @@ def filter_unit(params: dict, unit: int):
     counters["frames decoded"] = result.frames.decodes
     return UnitResult(records, dict(counters), {
         "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered},
-        result.examples)
+        result.examples, decision_lines(sequence, result.decisions, result.pairs, result.sharpness) if record else [])
 
 
 # -- checking sequences before the run ----------------------------------------------------------

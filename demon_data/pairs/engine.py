@@ -7,7 +7,8 @@ pose only (baseline, optical-axis angle, all candidates of a reference at once),
 frame (valid depth), then depth (visibility, two-way depth consistency), then the images
 (photo-consistency error, then the photometric pose check), running the criteria that
 :mod:`demon_data.pairs.registry` lists for each stage. A candidate is counted under the first
-criterion it fails (``rejected: <criterion>``). Frames are decoded through a bounded cache
+criterion it fails (``rejected: <criterion>``); with ``record``, every candidate's decision is
+kept with what was measured of it up to then (:class:`Decision`). Frames are decoded through a bounded cache
 (:class:`demon_data.pairs.frames.Frames`), so each is read once however many candidates use
 it, and the batched stages measure ``batch`` candidates at a time.
 """
@@ -56,6 +57,23 @@ class Pair:
 
 
 @dataclass
+class Decision:
+    """The fate of candidate ``(i, j)``: ``reason`` is ``"kept"`` or the criterion it failed
+    (as its ``rejected: <reason>`` counter names it), ``scores`` what was measured of it up to
+    then, ``bin_range`` the baseline bin it was tested in (the released script's groups).
+    Unpacks as ``(i, j, reason)``."""
+
+    i: int
+    j: int
+    reason: str
+    scores: dict
+    bin_range: tuple | None = None
+
+    def __iter__(self):
+        return iter((self.i, self.j, self.reason))
+
+
+@dataclass
 class FilterResult:
     """The kept pairs, the counters, and the sequence's decoded ``frames`` (the kept pairs'
     pixels, without decoding them again)."""
@@ -66,6 +84,8 @@ class FilterResult:
     sharpness: dict = field(default_factory=dict)
     #: The first skipped frames of each ``frames skipped: <reason>`` counter, by message.
     examples: dict = field(default_factory=dict)
+    #: With ``record``: every candidate's :class:`Decision`, in the order decided.
+    decisions: list[Decision] | None = None
 
 
 def _values(values) -> list:
@@ -82,8 +102,8 @@ class SequenceFilter:
                  strict: bool = False, device="cpu", batch: int = 8, cache_frames: int | None = None,
                  record: bool = False):
         self.sequence, self.settings, self.batch, self.device = sequence, settings, batch, device
-        #: With ``record``, every candidate's fate: ``(i, j, "kept" or the failed criterion)``.
-        self.decisions: list[tuple[int, int, str]] | None = [] if record else None
+        #: With ``record``, every candidate's :class:`Decision`.
+        self.decisions: list[Decision] | None = [] if record else None
         self.rng = np.random.default_rng(seed_sequence)
         self.counters = collections.Counter()
         self.examples: dict[str, list[str]] = {}
@@ -164,52 +184,54 @@ class SequenceFilter:
                     failed[row] = criterion.name
 
     # -- view and batched stages ----------------------------------------------------------
-    def _view_stage(self, i, js, scores) -> tuple[list, list[dict | str]]:
+    def _view_stage(self, i, js, scores) -> tuple[list, list[tuple[dict, str | None]]]:
         """The decoded views (reference, then each candidate's) and, per candidate, its scores
-        so far (``scores``) with the view stage's, or the name of its first failure."""
+        so far (``scores``) with the view stage's, and the name of its first failure (None
+        where it passed)."""
         views = self._criteria("view")
         reference = self.frames.get(i)
         if reference is None:
-            return [None] * (len(js) + 1), [FRAME_DATA] * len(js)
+            return [None] * (len(js) + 1), [(dict(known), FRAME_DATA) for known in scores]
         measured = {}
         for _, listed in views:
             for criterion in listed:
                 values, ok = criterion.function(self.frames, i, "reference", self.settings)
-                if not ok:
-                    return [None] * (len(js) + 1), [criterion.name] * len(js)
                 measured.update(values)
+                if not ok:
+                    return [None] * (len(js) + 1), [({**known, **measured}, criterion.name) for known in scores]
         decoded, outcome = [reference], []
         for j, known in zip(js, scores):
             other = self.frames.get(j)
             decoded.append(other)
-            outcome.append(FRAME_DATA if other is None else self._view_checks(views, j, {**known, **measured}))
+            joined = {**known, **measured}
+            outcome.append((joined, FRAME_DATA) if other is None else self._view_checks(views, j, joined))
         return decoded, outcome
 
-    def _view_checks(self, views, j, scores) -> dict | str:
+    def _view_checks(self, views, j, scores) -> tuple[dict, str | None]:
         for _, listed in views:
             for criterion in listed:
                 values, ok = criterion.function(self.frames, j, "candidate", self.settings)
-                if not ok:
-                    return criterion.name
                 scores.update(values)
-        return scores
+                if not ok:
+                    return scores, criterion.name
+        return scores, None
 
-    def _depth_image_stage(self, i, js, pose, scores) -> list[dict | str]:
+    def _depth_image_stage(self, i, js, pose, scores) -> list[tuple[dict, str | None]]:
         """The view and batched stages on candidates ``js`` that passed the pose stage (their
-        ``pose`` measures and ``scores``): the scores of each that passes, else the name of
-        its first failure."""
+        ``pose`` measures and ``scores``): each one's scores and the name of its first failure
+        (None where it passed every criterion)."""
         decoded, outcome = self._view_stage(i, js, scores)
-        alive = [k for k, result in enumerate(outcome) if isinstance(result, dict)]
+        alive = [k for k, (_, reason) in enumerate(outcome) if reason is None]
         for start in range(0, len(alive), self.batch):
             chunk = alive[start:start + self.batch]
             candidates = Candidates(self.settings, i, [js[k] for k in chunk], {n: v[chunk] for n, v in pose.items()},
                                     reference=decoded[0], others=[decoded[k + 1] for k in chunk], K=self.K,
                                     aligned=self._reference)
-            for k, result in zip(chunk, self._batched(candidates, [outcome[k] for k in chunk])):
+            for k, result in zip(chunk, self._batched(candidates, [outcome[k][0] for k in chunk])):
                 outcome[k] = result
         return outcome
 
-    def _batched(self, candidates: Candidates, scores: list[dict]) -> list[dict | str]:
+    def _batched(self, candidates: Candidates, scores: list[dict]) -> list[tuple[dict, str | None]]:
         """The batched stages on one batch of candidates, each stage on the survivors of the last."""
         failed: list[str | None] = [None] * len(candidates)
         for stage, listed in self.batched:
@@ -218,7 +240,7 @@ class SequenceFilter:
             if rows:
                 entering = candidates if len(rows) == len(candidates) else candidates.subset(rows)
                 self._apply(listed, entering, rows, scores, failed)
-        return [failed[k] or scores[k] for k in range(len(candidates))]
+        return list(zip(scores, failed))
 
     def _reference(self, i, frame) -> alignment.Reference:
         """View ``i`` (decoded: ``frame``) prepared for the pose check, once for all its candidates."""
@@ -245,7 +267,7 @@ class SequenceFilter:
         scores, failed = self._pose_stage(i, js, pose, bin_range)
         for k, reason in enumerate(failed):
             if reason:
-                self._decide(i, js[k], reason)
+                self._decide(i, js[k], reason, scores[k], bin_range)
         alive = [k for k in range(len(js)) if failed[k] is None]
         if s.partner_choice == "random":
             # The first k survivors in a uniformly random order are a uniformly random k-subset
@@ -258,26 +280,36 @@ class SequenceFilter:
             position += len(chunk)
             results = self._depth_image_stage(i, [js[k] for k in chunk], {n: v[chunk] for n, v in pose.items()},
                                               [scores[k] for k in chunk])
-            for k, result in zip(chunk, results):
-                if isinstance(result, str):
-                    self._decide(i, js[k], result)
+            for k, (measured, reason) in zip(chunk, results):
+                if reason is not None:
+                    self._decide(i, js[k], reason, measured, bin_range)
                 else:
-                    survivors.append((js[k], result))
-        for j, _ in survivors[s.max_partners:]:
-            self._decide(i, j, "partner limit")
+                    survivors.append((js[k], measured))
+        for j, measured in survivors[s.max_partners:]:
+            self._decide(i, j, "partner limit", measured, bin_range)
         for k in alive[position:]:
-            self._decide(i, js[k], "partner limit")
+            self._decide(i, js[k], "partner limit", scores[k], bin_range)
         chosen = sorted(survivors[: s.max_partners], key=lambda item: item[0])
-        for j, _ in chosen:
+        for j, measured in chosen:
             self.counters[f"{bins[js.index(j)]}: kept"] += 1
-        if self.decisions is not None:
-            self.decisions.extend((i, j, "kept") for j, _ in chosen)
+            self._record(i, j, "kept", measured, bin_range)
         return chosen
 
-    def _decide(self, i: int, j: int, reason: str) -> None:
+    def _decide(self, i: int, j: int, reason: str, scores: dict, bin_range=None) -> None:
+        """Count candidate ``(i, j)`` as rejected by ``reason`` (and record it, with its ``scores``)."""
         self.counters[f"rejected: {reason}"] += 1
+        self._record(i, j, reason, scores, bin_range)
+
+    def reject(self, i: int, j: int, reason: str, scores: dict) -> None:
+        """Count (and record) a candidate that a caller's own criterion rejected before the filter's."""
+        self.counters["candidates"] += 1
+        self._decide(i, j, reason, scores)
+
+    def _record(self, i, j, reason, scores, bin_range=None) -> None:
+        """Where recording, keep the :class:`Decision` on ``(i, j)`` with its ``scores`` as they
+        are now (a kept pair's gain more later)."""
         if self.decisions is not None:
-            self.decisions.append((i, j, reason))
+            self.decisions.append(Decision(i, j, reason, dict(scores), bin_range))
 
     def run(self) -> FilterResult:
         s = self.settings
@@ -297,7 +329,7 @@ class SequenceFilter:
                 pair.scores["sharpness1"], pair.scores["sharpness2"] = sharpness[pair.i], sharpness[pair.j]
         self.counters["pairs kept"] += len(pairs)
         self.counters["frames decoded"] += self.frames.decodes
-        return FilterResult(pairs, self.counters, self.frames, sharpness, self.examples)
+        return FilterResult(pairs, self.counters, self.frames, sharpness, self.examples, self.decisions)
 
     def _sharp_frames(self):
         values = np.full(len(self.sequence.frames), -np.inf)
@@ -343,6 +375,36 @@ class SequenceFilter:
                 scores["baseline_bin"] = b
                 pairs.append(Pair(a, c, scores))
         return pairs
+
+
+def decision_lines(sequence: Sequence, decisions: list[Decision], pairs: list[Pair] = (),
+                   sharpness: dict | None = None) -> list[dict]:
+    """The decision record's lines of one filtered sequence (:mod:`demon_data.executors.decisions`):
+    a line per candidate in the order decided (``decisions``), with its frames and what was
+    measured of it (the frames' ``sharpness`` where the run measured it), then, in the
+    released script's groups, a kept line per pair a group made (of ``pairs``) that was not
+    tested as a candidate (``tested``)."""
+    from demon_data.executors import decisions as record
+
+    def fields(i, j, scores, **extra):
+        measured = dict(scores)
+        if sharpness:
+            measured.update(sharpness1=sharpness.get(i), sharpness2=sharpness.get(j))
+        frames = sequence.frames
+        return dict(source=sequence.source, sequence=sequence.name, frames=[frames[i].name, frames[j].name],
+                    index=[i, j], measurements=measured, **extra)
+
+    lines = []
+    for decision in decisions:
+        extra = {} if decision.bin_range is None else {"baseline_range": list(decision.bin_range)}
+        line = fields(decision.i, decision.j, decision.scores, **extra)
+        lines.append(record.kept(**line) if decision.reason == "kept" else record.rejected(decision.reason, **line))
+    for pair in pairs:
+        tested = pair.scores.get("tested", "reference-partner")
+        if tested != "reference-partner":
+            measured = {k: v for k, v in pair.scores.items() if k not in ("tested", "baseline_bin")}
+            lines.append(record.kept(**fields(pair.i, pair.j, measured, tested=tested)))
+    return lines
 
 
 def filter_sequence(sequence: Sequence, settings: FilterSettings, seed_sequence=None, **kwargs):

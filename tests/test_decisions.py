@@ -249,3 +249,93 @@ def test_a_record_missing_for_a_finished_shard_is_refused_by_merge(videos, tmp_p
     assert run("merge", out, "--decisions", tmp_path / "d.jsonl") == 2
     assert not (tmp_path / "d.jsonl").exists()
     shutil.rmtree(out)
+
+
+# -- the renderers -------------------------------------------------------------------------------
+
+def check_renderer_record(out: Path, path: Path, views: int) -> list[dict]:
+    """A renderer's record: counted like the summary, a kept line per written sample (in order)
+    naming every camera, each rejected proposal its cameras."""
+    noun = "pairs" if views == 2 else "samples"
+    lines = check_record(out, path, noun)
+    for line in lines:
+        assert line["proposal"] in ("camera", "pair", "source", "sample") and isinstance(line["sample"], int)
+        assert all(len(camera["R"]) == 3 and len(camera["t"]) == 3 for camera in line["cameras"])
+        if line["decision"] == "kept":
+            assert len(line["cameras"]) == views and line["measurements"]["visibility"] >= 0.5
+            assert (views > 2) == ("source_measurements" in line)
+    return lines
+
+
+def sample_poses(out: Path) -> list:
+    from demon_data.shards.reader import iter_samples
+
+    return [[np.asarray(view.R).tolist() for view in sample.views] for sample in iter_samples(str(out))]
+
+
+@pytest.mark.parametrize("views", [2, 3])
+def test_synth_records_each_camera_proposal(views, tmp_path):
+    argv = ["synth", "--n", "8", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
+            "--views", str(views), "--workers", "0", *QUIET]
+    path = tmp_path / "decisions.jsonl"
+    assert run(*argv, "--out", tmp_path / "plain") == 0
+    assert run(*argv, "--out", tmp_path / "out", "--decisions", path) == 0
+    assert shard_hashes(tmp_path / "plain") == shard_hashes(tmp_path / "out")
+    lines = check_renderer_record(tmp_path / "out", path, views)
+    rejected = [line for line in lines if line["decision"] == "rejected"]
+    assert all(line["measurements"] for line in rejected if line["proposal"] != "sample")
+    low = [line["measurements"]["visibility"] for line in rejected if line["reason"] == "low visibility"]
+    assert (views == 2 or low) and all(value < 0.5 for value in low)
+    kept_poses = [[camera["R"] for camera in line["cameras"]] for line in lines if line["decision"] == "kept"]
+    assert np.allclose(kept_poses, sample_poses(tmp_path / "out"))
+
+
+def test_scenes11_records_each_camera_proposal(tmp_path):
+    argv = ["render-scenes11", "--n", "2", "--seed", "8", "--size", "64x48", "--samples", "1", "--pairs-per-scene",
+            "2", "--engine", "workbench", "--min-visible", "0.7", "--workers", "0", *QUIET]
+    path = tmp_path / "decisions.jsonl"
+    assert run(*argv, "--out", tmp_path / "plain") == 0
+    assert run(*argv, "--out", tmp_path / "out", "--decisions", path) == 0
+    assert shard_hashes(tmp_path / "plain") == shard_hashes(tmp_path / "out")
+    lines = check_renderer_record(tmp_path / "out", path, 2)
+    rejected = {line["reason"] for line in lines if line["decision"] == "rejected"}
+    assert "low visibility" in rejected, rejected
+    kept_poses = [[camera["R"] for camera in line["cameras"]] for line in lines if line["decision"] == "kept"]
+    assert np.allclose(kept_poses, sample_poses(tmp_path / "out"))
+
+
+def test_blendswap_records_each_camera_proposal_and_rendered_sample(tmp_path):
+    scenes = tmp_path / "scenes"
+    assert run("make-demo-scenes", "--out", scenes, "--rooms", "kitchen", "--quiet") == 0
+    argv = ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", "2",
+            "--pairs-per-scene", "2", "--pairs-per-unit", "1", "--size", "64x48", "--samples", "1", "--seed", "3",
+            "--clearance", "0.6", "--min-visible", "0.7", "--workers", "0", *QUIET]
+    path = tmp_path / "decisions.jsonl"
+    assert run(*argv, "--out", tmp_path / "plain") == 0
+    assert run(*argv, "--out", tmp_path / "out", "--decisions", path) == 0
+    assert shard_hashes(tmp_path / "plain") == shard_hashes(tmp_path / "out")
+    lines = check_renderer_record(tmp_path / "out", path, 2)
+    assert {line["unit"] for line in lines} == {0, 1}
+    rejected = [line for line in lines if line["decision"] == "rejected" and line["proposal"] == "camera"]
+    assert all(line["measurements"] or line["reason"] in ("camera excluded", "target excluded") for line in rejected)
+    close = [line["measurements"]["clearance"] for line in rejected if line["reason"] == "too close"]
+    assert close and max(close) < 0.6
+    low = [line["measurements"]["visibility"] for line in lines if line["reason"] == "low visibility"]
+    assert low and max(low) < 0.7
+    kept_poses = [[camera["R"] for camera in line["cameras"]] for line in lines if line["decision"] == "kept"]
+    assert np.allclose(kept_poses, sample_poses(tmp_path / "out"))
+
+
+def test_a_later_check_overrules_a_kept_sample():
+    from demon_data.scenes.cameras import Rejections
+
+    rejections = Rejections(lines=[])
+    rejections.reject("too_close", "camera", [(np.eye(3), np.zeros(3))], {"clearance": 0.1})
+    rejections.keep([(np.eye(3), np.zeros(3))] * 2, {"visibility": 0.8})
+    rejections.overrule(rejections.last_kept[0], "flat_view")
+    assert dict(rejections) == {"too_close": 1, "flat_view": 1}
+    assert [(line["decision"], line["reason"]) for line in rejections.lines] == [
+        ("rejected", "too close"), ("rejected", "flat view")]
+    silent = Rejections()
+    silent.reject("too_close", "camera")
+    assert silent.lines is None and dict(silent) == {"too_close": 1}

@@ -31,7 +31,6 @@ triangulation angle 20.2 / 10.3 deg (Table 1: 23.1 / 17.1 and 20.1 / 13.6).
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,7 +38,7 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
-from ..scenes.cameras import CameraChecks, draw_pairs, relative_visibility
+from ..scenes.cameras import CameraChecks, Rejections, draw_pairs, pair_measures, relative_visibility, view_measures
 from ..scenes.description import Camera
 from ..settings import FRACTION, NON_NEGATIVE, limited
 from .framing import SceneFraming
@@ -86,14 +85,15 @@ class SampledPair:
 
 @dataclass
 class PairSampler:
-    """Draws checked camera pairs for one annotated scene; ``rejections`` counts reasons."""
+    """Draws checked camera pairs for one annotated scene; ``rejections`` counts reasons (and
+    records each decision where it has ``lines``)."""
 
     space: SceneSpace
     annotation: Annotation
     width: int
     height: int
     options: PairOptions = field(default_factory=PairOptions)
-    rejections: Counter = field(default_factory=Counter)
+    rejections: Rejections = field(default_factory=Rejections)
     framing: SceneFraming | None = None  # the scene's cameras whose view every sampled view must share
 
     def __post_init__(self):
@@ -116,7 +116,7 @@ class PairSampler:
         while attempts < self.options.max_attempts:
             target = self.targets.sample(rng)
             if target is None:
-                self.rejections["target_excluded"] += 1
+                self.rejections.reject("target_excluded", "camera")
                 attempts += 1
                 continue
             first = None
@@ -155,7 +155,8 @@ class PairSampler:
                 continue
             if geometry.too_near_other_sources(first.camera1.centre, pair.camera2.centre,
                                                [s.camera2.centre for s in sources], separation):
-                self.rejections["sources_too_close"] += 1
+                self.rejections.reject("sources_too_close", "source", (first.camera1, pair.camera2),
+                                       pair_measures(pair))
             else:
                 sources.append(pair)
         return sources if len(sources) == views - 1 else None
@@ -165,30 +166,36 @@ class PairSampler:
         o = self.options
         centre = self.cameras.sample(rng)
         if centre is None:
-            self.rejections["camera_excluded"] += 1
+            self.rejections.reject("camera_excluded", "camera")
             return None
         distance = float(np.linalg.norm(target - centre))
+        measured = {"target_distance": distance}
         if distance < o.min_target_distance:
-            self.rejections["near_target"] += 1
+            self.rejections.reject("near_target", "camera", (), measured)
             return None
         aim = target + rng.uniform(-1.0, 1.0, 3) * self.noise_factor * distance
         forward = (aim - centre) / np.linalg.norm(aim - centre)
+        measured["vertical"] = float(abs(forward[2]))
         if abs(forward[2]) > o.max_vertical:
-            self.rejections["vertical"] += 1
+            self.rejections.reject("vertical", "camera", (), measured)
             return None
-        if self.space.clearance(centre)[0] < o.clearance:
-            self.rejections["too_close"] += 1
+        measured["clearance"] = float(self.space.clearance(centre)[0])
+        if measured["clearance"] < o.clearance:
+            self.rejections.reject("too_close", "camera", (), measured)
             return None
         r, t = geometry.look_at(centre, aim)
         camera = Camera(r, t, self.K, self.width, self.height)
         cast = raycast.cast(self.space.caster, camera, o.check_width, o.check_height)
         reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
         if reason is not None:
-            self.rejections[reason] += 1
+            self.rejections.reject(reason, "camera", (camera,), {**measured, **view_measures(cast)}
+                                   if self.rejections.recording else None)
             return None
-        if self.framing is not None and self.framing.shared(camera, cast)[0] < self.framing.min_shared:
-            self.rejections["little_shared"] += 1
-            return None
+        if self.framing is not None:
+            shared = self.framing.shared(camera, cast)[0]
+            if shared < self.framing.min_shared:
+                self.rejections.reject("little_shared", "camera", (camera,), {**measured, "shared": shared})
+                return None
         return camera, cast, aim
 
     def _pair(self, target, first, second) -> SampledPair | None:
@@ -198,11 +205,12 @@ class PairSampler:
             c2 = geometry.camera_center(camera2.R, camera2.t)
             reach = np.linalg.norm(c1 - target) + np.linalg.norm(c2 - target)
             if np.linalg.norm(c2 - c1) > self.options.max_baseline_ratio * reach / 2:
-                self.rejections["wide_baseline"] += 1
+                self.rejections.reject("wide_baseline", "pair", (camera1, camera2),
+                                       {"baseline_ratio": float(2 * np.linalg.norm(c2 - c1) / reach)})
                 return None
         r12, t12, visible = relative_visibility(camera1, camera2, view1, view2, self.check_K)
         if visible < self.options.min_visible:
-            self.rejections["low_visibility"] += 1
+            self.rejections.reject("low_visibility", "pair", (camera1, camera2), {"visibility": visible})
             return None
         return SampledPair(
             camera1,

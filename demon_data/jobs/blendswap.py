@@ -32,6 +32,7 @@ from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..sample import Sample, View, pair_scores
+from ..scenes.cameras import Rejections
 from ..shards.writer import sha256_of
 from .params import RendererParams
 from .renderers import renderer_for
@@ -94,8 +95,9 @@ def job(params: BlendswapParams, units_per_shard: int) -> Job:
     )
 
 
-def blendswap_unit(params: dict, unit: int) -> UnitResult:
-    """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`)."""
+def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+    """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`); with
+    ``record``, each camera proposal's and rendered sample's decision too."""
     params = BlendswapParams.read(params)
     block = params.blocks[unit]
     entry = params.scenes[block.scene]
@@ -124,7 +126,8 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
             framing = framing_of(annotation, space, cameras)
         except ValueError as error:
             return _skipped("framing_camera_missing", f"{entry.annotation_file}: {error}")
-        sampler = PairSampler(space, annotation, width, height, params.cameras, framing=framing)
+        sampler = PairSampler(space, annotation, width, height, params.cameras, framing=framing,
+                              rejections=Rejections(lines=[] if record else None))
     with timed(timings, "exposure"):
         exposure = scene_exposure(renderer, state, sampler, annotation, params.seed, block.scene,
                                   params.auto_exposure)
@@ -144,13 +147,15 @@ def blendswap_unit(params: dict, unit: int) -> UnitResult:
                          **_aims(group), "options": options, "annotation": annotation.to_json(), **rendering}
             records.append(scene_sample(params, index, annotation, group, group_views, generator).encode(params.codec))
     counters = {"blocks": 1, f"{params.noun}s": len(records), **rejection_counters(sampler.rejections)}
-    return UnitResult(records=records, counters=counters, timings=timings)
+    lines = [{"scene": annotation.scene_name, **line} for line in sampler.rejections.lines or ()]
+    return UnitResult(records=records, counters=counters, timings=timings, decisions=lines)
 
 
 def render_informative(renderer, state, draw, wanted: int, timings: dict, options, rejections, rounds: int = 3):
     """Up to ``wanted`` ``(group, views)``: ``draw(count)`` samples groups of pairs sharing camera
     1 (a sample's key-source pairs), rendered as camera 1 then each pair's camera 2; a group is
-    kept when all its views pass the information check."""
+    kept when all its views pass the information check (else ``rejections`` overrules the
+    sampler's decision to keep it)."""
     kept = []
     for _ in range(rounds):
         with timed(timings, "sample"):
@@ -159,14 +164,15 @@ def render_informative(renderer, state, draw, wanted: int, timings: dict, option
             break
         cameras = [c for group in groups for c in (group[0].camera1, *(pair.camera2 for pair in group))]
         views = iter(renderer.render(state, cameras, timings))
-        for group in groups:
+        lines = rejections.last_kept if rejections.recording else [None] * len(groups)
+        for group, line in zip(groups, lines):
             group_views = [next(views) for _ in range(len(group) + 1)]
             reason = next(filter(None, (information_rejection(view.image, options.max_clipped, options.min_gradient)
                                         for view in group_views)), None)
             if reason is None:
                 kept.append((group, group_views))
             else:
-                rejections[reason] += 1
+                rejections.overrule(line, reason)
         if len(kept) == wanted:
             break
     return kept

@@ -22,7 +22,7 @@ from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..sample import Sample, View, pair_scores
 from ..scenes.assets import find_assets
-from ..scenes.cameras import Scenes11CameraOptions, CameraSampler
+from ..scenes.cameras import CameraSampler, Rejections, Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from .params import RendererParams
 from .renderers import renderer_for
@@ -65,9 +65,10 @@ def pairs_in_unit(params: Scenes11Params, unit: int) -> int:
     return min(params.pairs_per_scene, params.pairs - unit * params.pairs_per_scene)
 
 
-def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = None):
+def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = None, record: bool = False):
     """Scene ``unit`` and its checked cameras (no Blender): ``(scene, sampler, groups)``, each
-    group the ``views - 1`` camera pairs of one sample, sharing the key camera.
+    group the ``views - 1`` camera pairs of one sample, sharing the key camera; with ``record``
+    the sampler's rejections keep each decision's line.
 
     Unreadable assets are replaced and counted in ``skipped`` when it is given, else raise.
     """
@@ -76,18 +77,19 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     assets = find_assets(params.assets) if params.assets else ()
     textures = find_textures(params.textures) if params.textures else ()
     scene = sample_scene(rng, params.scene, f"{unit:06d}", assets, params.assets, textures, skipped=skipped)
-    sampler = CameraSampler(scene, width, height, params.cameras)
+    sampler = CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
     groups = sampler.sample_views(rng, pairs_in_unit(params, unit), params.views, params.source_separation)
     return scene, sampler, groups
 
 
-def scenes11_unit(params: dict, unit: int) -> UnitResult:
-    """Render the samples of Scenes11 scene ``unit`` (``params``: :meth:`Scenes11Params.to_dict`)."""
+def scenes11_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+    """Render the samples of Scenes11 scene ``unit`` (``params``: :meth:`Scenes11Params.to_dict`);
+    with ``record``, each camera proposal's decision too."""
     params = Scenes11Params.read(params)
     timings: dict[str, float] = {}
     skipped = Counter()
     with timed(timings, "sample"):
-        scene, sampler, groups = sample_unit(params, unit, skipped)
+        scene, sampler, groups = sample_unit(params, unit, skipped, record)
     settings = dataclasses.replace(params.render, seed=params.seed, threads=worker_threads())
     cameras = [c for group in groups for c in (group[0].camera1, *(p.camera2 for p in group))]
     views = render_scene(scene, cameras, settings, timings) if cameras else []
@@ -101,7 +103,8 @@ def scenes11_unit(params: dict, unit: int) -> UnitResult:
                          "scene": scene.summary()}
             records.append(scene_sample(params, index, scene, group, rendered, generator).encode(params.codec))
     counters = {f"{params.noun}s": len(records), "scenes": 1, **skipped, **rejection_counters(sampler.rejections)}
-    return UnitResult(records=records, counters=counters, timings=timings)
+    lines = [{"scene": scene.name, **line} for line in sampler.rejections.lines or ()]
+    return UnitResult(records=records, counters=counters, timings=timings, decisions=lines)
 
 
 def render_scene(scene, cameras, settings, timings: dict) -> list:

@@ -7,9 +7,10 @@ import dataclasses
 import math
 import time
 
-from ..executors import Job, UnitResult, unit_rng
+from ..executors import Job, UnitResult, rejection_counters, unit_rng
 from ..geometry import np as gn
 from ..sample import Sample, View
+from ..scenes.cameras import Rejections
 from ..scenes.description import Camera
 from ..synth.cameras import (SynthCameraOptions, propose_pair_and_key, propose_source, rejection_reason,
                              source_rejection)
@@ -49,8 +50,9 @@ def job(params: SynthParams, units_per_shard: int) -> Job:
     )
 
 
-def synth_unit(params: dict, unit: int) -> UnitResult:
-    """Scene ``unit`` of a synth job (``params``: :meth:`SynthParams.to_dict`)."""
+def synth_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+    """Scene ``unit`` of a synth job (``params``: :meth:`SynthParams.to_dict`); with ``record``,
+    each camera proposal's decision too."""
     params = SynthParams.read(params)
     rng = unit_rng(params.seed, unit)
     scene = sample_scene(rng, params.scene)
@@ -59,12 +61,14 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
     first = unit * params.pairs_per_scene
     count = min(params.pairs_per_scene, params.n - first)
     result = UnitResult(counters={"scenes": 1})
+    rejections = Rejections(lines=[] if record else None)
     for index in range(count):
+        rejections.draw = index
         started = time.perf_counter()
-        poses = _accepted_views(rng, scene, params, preview_k, result)
+        poses = _accepted_views(rng, scene, params, preview_k, rejections)
         result.add_time("camera_sampling", time.perf_counter() - started)
         if poses is None:
-            result.count(f"rejected: {params.noun} given up")
+            rejections.reject(f"{params.noun}_given_up", "sample")
             continue
         started = time.perf_counter()
         sample = _render_sample(scene, poses, k, params, unit, index)
@@ -73,6 +77,8 @@ def synth_unit(params: dict, unit: int) -> UnitResult:
         result.add_time("raycast", rendered - started)
         result.add_time("encode", time.perf_counter() - rendered)
         result.count(f"{params.noun}s")
+    result.counters.update(rejection_counters(rejections))
+    result.decisions = [{"scene": f"{unit:06d}", **line} for line in rejections.lines or ()]
     return result
 
 
@@ -80,43 +86,48 @@ def _preview(scene, pose, preview_k):
     return render_depth(scene, *pose, preview_k, PREVIEW_SIZE)[0]
 
 
-def _accepted_views(rng, scene, params: SynthParams, preview_k, result: UnitResult):
+def _accepted_views(rng, scene, params: SynthParams, preview_k, rejections: Rejections):
     """The key camera's and ``params.views - 1`` source cameras' poses, or None: each try draws
     a key camera with a first source camera (as a pair), then further sources for that key."""
     options = params.cameras
     for _ in range(options.max_attempts):
         pose, key = propose_pair_and_key(rng, scene, options)
         preview1 = _preview(scene, pose[:2], preview_k)
+        measured = {}
         reason = rejection_reason(scene, pose, preview1, _preview(scene, pose[2:], preview_k), preview_k,
-                                  PREVIEW_SIZE, options)
+                                  PREVIEW_SIZE, options, measured)
         if reason is None:
-            sources = _further_sources(rng, scene, params, key, [pose[2:]], preview1, preview_k, result)
+            sources, measures = _further_sources(rng, scene, params, key, [pose[2:]], preview1, preview_k, rejections)
             if sources is not None:
+                rejections.keep([pose[:2], *sources], measured, measures or None)
                 return [pose[:2], *sources]
             reason = "further_sources_given_up"
-        result.count(f"rejected: {reason.replace('_', ' ')}")
+        rejections.reject(reason, "pair", (pose[:2], pose[2:]), measured)
     return None
 
 
-def _further_sources(rng, scene, params: SynthParams, key, sources, preview1, preview_k, result: UnitResult):
+def _further_sources(rng, scene, params: SynthParams, key, sources, preview1, preview_k, rejections: Rejections):
     """``sources`` extended to ``params.views - 1`` source cameras for ``key`` within
-    ``max_attempts`` proposals, or None."""
+    ``max_attempts`` rejections (or None), and what was measured of each further source."""
     options = params.cameras
+    measures = []
     for _ in range(options.max_attempts):
         if len(sources) == params.views - 1:
             break
         pose = propose_source(rng, key, options)
         centres = [gn.camera_center(*source) for source in sources]
+        measured = {}
         if gn.too_near_other_sources(key.eye, gn.camera_center(*pose), centres, params.source_separation):
             reason = "sources_too_close"
         else:
             reason = source_rejection(scene, key, pose, preview1, _preview(scene, pose, preview_k), preview_k,
-                                      PREVIEW_SIZE, options)
+                                      PREVIEW_SIZE, options, measured)
         if reason is None:
             sources.append(pose)
+            measures.append(measured)
         else:
-            result.count(f"rejected: {reason.replace('_', ' ')}")
-    return sources if len(sources) == params.views - 1 else None
+            rejections.reject(reason, "source", ((key.R, key.t), pose), measured)
+    return (sources, measures) if len(sources) == params.views - 1 else (None, measures)
 
 
 def _render_sample(scene, poses, k, params: SynthParams, unit, index) -> Sample:

@@ -18,7 +18,9 @@ A proposal is rejected, and the reason counted, when a camera is inside geometry
 rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
 the triangulation angle, or when view 2 sees less than ``min_visible`` of view 1: occlusion
 is tested against view 2's ray-cast depth (:func:`demon_data.geometry.unoccluded`), at the
-check resolution, and again at the output size for proposals near the threshold.
+check resolution, and again at the output size for proposals near the threshold. Where the
+unit records its decisions (:class:`Rejections` with ``lines``), each rejected proposal is a
+line with its cameras and what its checks measured, and each sample a kept line.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
+from demon_data.executors import decisions as record
 from demon_data.geometry import np as geometry
 from demon_data.settings import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
@@ -41,6 +44,68 @@ from .description import Camera, SceneDescription
 RECHECK_BAND = 0.1
 #: Degrees above the horizon.
 ELEVATION = {"minimum": -90, "maximum": 90}
+
+
+class Rejections(Counter):
+    """A camera sampler's rejections by reason; with ``lines`` (a list: the unit records its
+    decisions) also each decision's line (:mod:`demon_data.executors.decisions`): a rejected
+    proposal with its cameras and measurements, a sample given up, a sample kept. ``draw``
+    numbers the unit's sample draws; ``last_kept`` holds the kept lines of the last
+    :func:`draw_pairs`, in the order of the samples it returned (a later check may reject one:
+    :meth:`overrule`)."""
+
+    def __init__(self, *args, lines: list | None = None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.lines = lines
+        self.draw = 0
+        self.last_kept: list[dict] = []
+
+    @property
+    def recording(self) -> bool:
+        return self.lines is not None
+
+    def reject(self, reason: str, proposal: str, cameras=(), measured: dict | None = None) -> None:
+        """Count ``reason`` (a snake_case name) and record the ``proposal`` (``camera``, ``pair``,
+        ``source``, ``sample``) of ``cameras`` (:func:`camera_pose`) with what was ``measured`` of it."""
+        self[reason] += 1
+        if self.recording:
+            self.lines.append(record.rejected(reason.replace("_", " "), **self._fields(proposal, cameras, measured)))
+
+    def keep(self, cameras, measured: dict, sources: list[dict] | None = None) -> None:
+        """Record a kept sample of ``cameras`` (key first), its pair's and its further sources' measurements."""
+        if self.recording:
+            extra = {} if sources is None else {"source_measurements": sources}
+            line = record.kept(**self._fields("sample", cameras, measured), **extra)
+            self.lines.append(line)
+            self.last_kept.append(line)
+
+    def overrule(self, line: dict | None, reason: str) -> None:
+        """Count a kept sample as rejected by a later check's ``reason`` (its line, where recording, too)."""
+        self[reason] += 1
+        if line is not None:
+            line.update(decision=record.REJECTED, reason=reason.replace("_", " "))
+
+    def _fields(self, proposal, cameras, measured) -> dict:
+        return dict(sample=self.draw, proposal=proposal, cameras=[camera_pose(camera) for camera in cameras],
+                    measurements=measured or {})
+
+
+def camera_pose(camera) -> dict:
+    """A camera's world-to-camera pose (a :class:`Camera`, or ``(R, t)``) as a decision line holds it."""
+    R, t = (camera.R, camera.t) if hasattr(camera, "R") else camera
+    return {"R": np.asarray(R, float).tolist(), "t": np.asarray(t, float).tolist()}
+
+
+def view_measures(cast) -> dict:
+    """What :func:`raycast.view_rejection` judges a check view by: its shares of sky and back-face hits."""
+    hit = np.isfinite(cast.depth)
+    return {"sky": float(1 - hit.mean()), "back_facing": float(cast.back_facing[hit].mean()) if hit.any() else None}
+
+
+def pair_measures(pair) -> dict:
+    """A checked pair's measures (a :class:`CameraPair` or Blendswap's sampled pair)."""
+    return {"rotation": pair.rotation_deg, "triangulation": pair.triangulation_deg, "visibility": pair.visible,
+            "sky1": pair.sky1, "sky2": pair.sky2}
 
 
 @dataclass
@@ -98,13 +163,14 @@ class CameraPair:
 
 @dataclass
 class CameraSampler:
-    """Samples checked camera pairs in one scene; ``rejections`` counts reasons."""
+    """Samples checked camera pairs in one scene; ``rejections`` counts reasons (and records
+    each decision where it has ``lines``)."""
 
     scene: SceneDescription
     width: int
     height: int
     options: Scenes11CameraOptions = field(default_factory=Scenes11CameraOptions)
-    rejections: Counter = field(default_factory=Counter)
+    rejections: Rejections = field(default_factory=Rejections)
 
     def __post_init__(self):
         self.mesh = self.scene.world_mesh()
@@ -160,7 +226,7 @@ class CameraSampler:
                 pair = self._propose_second(rng, key, view1, rotation, triangulation)
                 if pair is not None and geometry.too_near_other_sources(
                         key.centre, pair.camera2.centre, [s.camera2.centre for s in sources], separation):
-                    self.rejections["sources_too_close"] += 1
+                    self.rejections.reject("sources_too_close", "source", (key, pair.camera2), pair_measures(pair))
                 elif pair is not None:
                     sources.append(pair)
                     break
@@ -191,13 +257,15 @@ class CameraSampler:
         """The check-resolution ray cast of a valid view, or None (reason counted)."""
         o = self.options
         centre = geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
-        if raycast.clearance(self.caster, centre, self.directions) < o.clearance:
-            self.rejections["too_close"] += 1
+        clearance = raycast.clearance(self.caster, centre, self.directions)
+        if clearance < o.clearance:
+            self.rejections.reject("too_close", "camera", (camera,), {"clearance": clearance})
             return None
         cast = raycast.cast(self.caster, camera, o.check_width, o.check_height)
         reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
         if reason is not None:
-            self.rejections[reason] += 1
+            measured = {"clearance": clearance, **view_measures(cast)} if self.rejections.recording else None
+            self.rejections.reject(reason, "camera", (camera,), measured)
             return None
         return cast
 
@@ -210,7 +278,8 @@ class CameraSampler:
         direction = _unit(rng)
         baseline = self._baseline_for(view1.depth, camera1, r2, centre1, direction, triangulation)
         if baseline is None:
-            self.rejections["no_baseline"] += 1
+            self.rejections.reject("no_baseline", "pair", (camera1,), {
+                "rotation": float(np.degrees(rotation)), "triangulation": float(np.degrees(triangulation))})
             return None
         camera2 = self._camera(r2, -r2 @ (centre1 + baseline * direction))
         view2 = self._check_view(camera2)
@@ -220,7 +289,8 @@ class CameraSampler:
         if o.min_visible <= visible < o.min_visible + RECHECK_BAND:
             visible = self._visible_at_output_size(camera1, camera2)
         if visible < o.min_visible:
-            self.rejections["low_visibility"] += 1
+            self.rejections.reject("low_visibility", "pair", (camera1, camera2), {
+                "rotation": float(np.degrees(rotation)), "baseline": float(baseline), "visibility": visible})
             return None
         measured = float(geometry.median_triangulation_angle(view1.depth, self.check_K, r12, t12))
         return CameraPair(
@@ -258,15 +328,21 @@ class CameraSampler:
         return scipy.optimize.brentq(excess, 0.0, high, xtol=1e-6 * high)
 
 
-def draw_pairs(sample_pair, rng, count: int, rejections: Counter) -> list:
-    """Up to ``count`` results of ``sample_pair(rng)``; each None counts as ``pair_given_up``."""
+def draw_pairs(sample_pair, rng, count: int, rejections: Rejections) -> list:
+    """Up to ``count`` results of ``sample_pair(rng)`` (a pair, or the pairs of an N-view
+    sample sharing camera 1); each None counts as ``pair_given_up``, each result is a kept sample."""
     pairs = []
+    rejections.last_kept = []
     for _ in range(count):
         pair = sample_pair(rng)
         if pair is None:
-            rejections["pair_given_up"] += 1
+            rejections.reject("pair_given_up", "sample")
         else:
             pairs.append(pair)
+            group = pair if isinstance(pair, list) else [pair]
+            rejections.keep([group[0].camera1, *(p.camera2 for p in group)], pair_measures(group[0]),
+                            [pair_measures(p) for p in group[1:]] or None)
+        rejections.draw += 1
     return pairs
 
 

@@ -92,29 +92,41 @@ def propose_pair_and_key(rng: np.random.Generator, scene: SynthScene, options: S
     return (key.R, key.t, *propose_source(rng, key, options)), key
 
 
-def _too_close(scene, r, t, options: SynthCameraOptions) -> str | None:
-    return "too_close_to_geometry" if clearance(scene, gn.camera_center(r, t)) < options.min_clearance else None
+def _too_close(scene, r, t, options: SynthCameraOptions, measured: dict, name: str) -> str | None:
+    measured[name] = clearance(scene, gn.camera_center(r, t))
+    return "too_close_to_geometry" if measured[name] < options.min_clearance else None
 
 
-def _low_visibility(key_pose, source_pose, depth1, depth2, k, size, options: SynthCameraOptions) -> str | None:
+def _low_visibility(key_pose, source_pose, depth1, depth2, k, size, options: SynthCameraOptions,
+                    measured: dict) -> str | None:
     r12, t12 = gn.relative_motion(*key_pose, *source_pose)
     width, height = size
     visible = gn.visible_fraction(depth1, k, r12, t12, (height, width), depth2=depth2)
+    measured["visibility"] = float(visible)
     return "low_visibility" if visible < options.min_visible_fraction else None
 
 
-def rejection_reason(scene, pose, depth1, depth2, k, size, options: SynthCameraOptions) -> str | None:
+def rejection_reason(scene, pose, depth1, depth2, k, size, options: SynthCameraOptions,
+                     measured: dict | None = None) -> str | None:
     """Why a proposal is rejected (None when it is kept), from preview depths of both views
-    (visibility counts only the view-1 points view 2 is not occluded from)."""
+    (visibility counts only the view-1 points view 2 is not occluded from); what the checks
+    measured up to the decision goes into ``measured``."""
+    measured = {} if measured is None else measured
     r1, t1, r2, t2 = pose
-    reason = _too_close(scene, r1, t1, options) or _too_close(scene, r2, t2, options)
-    if reason is None and np.isinf(depth1).mean() > options.max_sky_fraction:
-        reason = "mostly_sky"
-    return reason or _low_visibility((r1, t1), (r2, t2), depth1, depth2, k, size, options)
+    reason = _too_close(scene, r1, t1, options, measured, "clearance1") or _too_close(
+        scene, r2, t2, options, measured, "clearance2")
+    if reason is None:
+        measured["sky"] = float(np.isinf(depth1).mean())
+        if measured["sky"] > options.max_sky_fraction:
+            reason = "mostly_sky"
+    return reason or _low_visibility((r1, t1), (r2, t2), depth1, depth2, k, size, options, measured)
 
 
-def source_rejection(scene, key: KeyCamera, pose, depth1, depth2, k, size, options: SynthCameraOptions) -> str | None:
+def source_rejection(scene, key: KeyCamera, pose, depth1, depth2, k, size, options: SynthCameraOptions,
+                     measured: dict | None = None) -> str | None:
     """Why a further source camera ``pose`` is rejected (None when it is kept), from the key
     view's and its own preview depth: too close to the geometry, or too little of the key view
-    visible in it."""
-    return _too_close(scene, *pose, options) or _low_visibility((key.R, key.t), pose, depth1, depth2, k, size, options)
+    visible in it; what the checks measured goes into ``measured``."""
+    measured = {} if measured is None else measured
+    return _too_close(scene, *pose, options, measured, "clearance") or _low_visibility(
+        (key.R, key.t), pose, depth1, depth2, k, size, options, measured)

@@ -29,7 +29,7 @@ from demon_data.cli import OneLineErrorParser  # noqa: E402
 from demon_data.commands.common import count  # noqa: E402
 from demon_data.errors import exit_on_bad_input  # noqa: E402
 from demon_data.geometry import camera_center, pixel_rays  # noqa: E402
-from demon_data.settings import parse_size  # noqa: E402
+from demon_data.setting_fields import parse_size  # noqa: E402
 
 # The previous ray caster: every ray against every object, float64 [rays, objects, 3] tensors.
 _CHUNK = 1 << 16

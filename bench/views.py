@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from demon_data.cli import OneLineErrorParser  # noqa: E402
 from demon_data.commands.common import bounded, count  # noqa: E402
 from demon_data.errors import exit_on_bad_input  # noqa: E402
-from demon_data.settings import parse_size  # noqa: E402
+from demon_data.setting_fields import parse_size  # noqa: E402
 
 
 def _cpu_seconds(function) -> float:

@@ -22,7 +22,7 @@ from demon_data import geometry
 from demon_data.crops import to_intrinsics
 from demon_data.errors import InputError
 from demon_data.sample import PairSample
-from demon_data.settings import parse_size
+from demon_data.setting_fields import parse_size
 from demon_data.shards import reader
 
 from .stream import batched, each, mixed, positioned, resampled_shards, shuffled

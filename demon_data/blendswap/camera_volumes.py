@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..annotations.format import Annotation, Box, Framing
-from ..settings import FRACTION, NON_NEGATIVE, limited
+from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .proposal import weighted_percentiles
 from .rooms import shrink_to_free
 from .stage import SceneCamera, image_grid

@@ -40,7 +40,7 @@ from ..geometry import np as geometry
 from ..scenes import raycast
 from ..scenes.cameras import CameraChecks, Rejections, draw_pairs, pair_measures, relative_visibility, view_measures
 from ..scenes.description import Camera
-from ..settings import FRACTION, NON_NEGATIVE, limited
+from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .framing import SceneFraming
 from .space import SceneSpace
 from .volumes import Region

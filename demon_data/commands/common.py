@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import InputError, nothing_usable, skip_lines
 from ..executors import resolve_task, run_job
-from ..settings import parse_size
+from ..setting_fields import parse_size
 
 DEFAULT_SIZE = (256, 192)
 

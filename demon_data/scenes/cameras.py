@@ -33,7 +33,7 @@ import scipy.optimize
 
 from demon_data.executors import decisions as record
 from demon_data.geometry import np as geometry
-from demon_data.settings import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
+from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
 from . import raycast
 from .description import Camera, SceneDescription

@@ -18,7 +18,7 @@ import numpy as np
 import trimesh
 
 from demon_data.errors import InputError
-from demon_data.settings import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
+from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
 from .assets import asset_name, load_asset
 from .description import Material, MeshObject, SceneDescription, Sun, World

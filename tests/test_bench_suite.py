@@ -1,27 +1,19 @@
 """bench/read.py's layouts hold the same pairs, and bench/run.py's table and ratios."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
-from conftest import run_cli
+from conftest import load_bench, run_cli
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
     from demon_data.shards.reader import iter_pair_samples
     from demon_data.sources import demon_h5
 
-    read = _load("read")
+    read = load_bench("read")
     assert run_cli("synth", "--n", 4, "--size", "64x48", "--pairs-per-scene", 2, "--out", tmp_path / "s",
                    "--workers", 0, "--quiet") == 0
     samples = list(iter_pair_samples(str(tmp_path / "s")))
@@ -44,7 +36,7 @@ def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
 
 
 def test_table_ratios_favour_the_better_figure(capsys):
-    run = _load("run")
+    run = load_bench("run")
     rows = [{"stage": "rate", "ours": 30.0, "baseline": 10.0},
             {"stage": "memory", "ours": 50.0, "baseline": 200.0, "higher_is_better": False},
             {"stage": "broken: no measure()", "error": True}]
@@ -67,7 +59,7 @@ def test_nyu_threshold_bench_explains_itself_with_help():
 
 
 def test_performance_table_is_regenerated_for_the_benchmarks_run_only():
-    run = _load("run")
+    run = load_bench("run")
     page = "\n".join(["# Performance", run.TABLE_BEGIN, "| stage | ours | baseline | ratio | bench |",
                       "|---|---:|---:|---:|---|", "| rendering | 30 | 3 | 10.00x | bench/render.py |",
                       "| old synth | 2 | 1 | 2.00x | bench/synth.py |", "| loader | 9 | 3 | 3.00x | bench/train.py |",
@@ -82,7 +74,7 @@ def test_performance_table_is_regenerated_for_the_benchmarks_run_only():
 
 
 def test_the_performance_page_holds_the_table_that_run_regenerates():
-    run = _load("run")
+    run = load_bench("run")
     text = run.PAGE.read_text()
     assert run.PAGE.name == "performance.md" and run.TABLE_BEGIN in text and run.TABLE_END in text
     assert run.update_page(text, []) == text  # nothing measured: every row stays as it is
@@ -116,7 +108,7 @@ def test_bench_scripts_report_a_bad_option_value_in_one_line():
 def test_learn_writes_the_real_test_split_into_a_work_folder_it_creates(tmp_path, monkeypatch):
     from demon_data.errors import InputError
 
-    learn = _load("learn")
+    learn = load_bench("learn")
     (tmp_path / "tum" / "empty-sequence").mkdir(parents=True)
     monkeypatch.setattr(learn, "REAL_ROOTS", [tmp_path / "tum"])
     data = tmp_path / "new" / "work" / "data"

@@ -8,26 +8,13 @@ pytest.importorskip("bpy")
 
 import bpy  # noqa: E402
 
-from blender_scenes import add_lamp, principled  # noqa: E402
+from blender_scenes import add_camera, add_lamp, principled  # noqa: E402
 from demon_data.annotations.format import load_annotation  # noqa: E402
 from demon_data.cli import main  # noqa: E402
 from render import blender_render, blender_state  # noqa: E402
 from stage_sets import INSIDE, LENGTH, WIDTH, look_from, stage_set  # noqa: E402
 
 pytestmark = pytest.mark.blender
-
-
-def _add_camera(camera, active=False):
-    data = bpy.data.cameras.new(camera.name)
-    data.sensor_fit, data.sensor_width = "HORIZONTAL", 36.0
-    data.lens = 36.0 / 2 / camera.tan_half_fov[0]
-    obj = bpy.data.objects.new(camera.name, data)
-    matrix = np.eye(4)
-    matrix[:3, :3], matrix[:3, 3] = camera.rotation, camera.position
-    obj.matrix_world = matrix.T.tolist()  # Blender's matrices are set row by row
-    bpy.context.scene.collection.objects.link(obj)
-    if active:
-        bpy.context.scene.camera = obj
 
 
 def test_annotate_proposes_the_set_seen_from_the_active_camera(tmp_path, capsys):
@@ -40,8 +27,8 @@ def test_annotate_proposes_the_set_seen_from_the_active_camera(tmp_path, capsys)
     add_lamp((0.0, 0.0, 2.2), 300.0)
     scene = bpy.context.scene
     scene.render.resolution_x, scene.render.resolution_y = 640, 480
-    _add_camera(look_from("A sky view", (0, -5, 1.7), (0, -9, 30)))  # first by name, not active: no set
-    _add_camera(look_from("Front", (0, -5, 1.7), INSIDE), active=True)
+    add_camera(look_from("A sky view", (0, -5, 1.7), (0, -9, 30)))  # first by name, not active: no set
+    add_camera(look_from("Front", (0, -5, 1.7), INSIDE), active=True)
     path = tmp_path / "set.blend"
     with blender_render.silenced():
         bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=False, check_existing=False)

@@ -166,14 +166,9 @@ def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
 
 
 def _bench_filter():
-    import importlib.util
-    from pathlib import Path
+    from conftest import load_bench
 
-    path = Path(__file__).resolve().parents[1] / "bench" / "filter.py"
-    spec = importlib.util.spec_from_file_location("bench_filter", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("filter")
 
 
 def _row(error, rotation=15.0, speed=50.0, sd=0.05, spread=0.75, correction=0.5):

@@ -148,14 +148,9 @@ def test_warp_error_of_a_pair_with_occlusion_is_small_once_occluded_pixels_are_m
 
 def _previous_caster():
     """bench/synth.py's previous ray caster (every ray against every object, torch float64)."""
-    import importlib.util
-    from pathlib import Path
+    from conftest import load_bench
 
-    path = Path(__file__).resolve().parents[1] / "bench" / "synth.py"
-    spec = importlib.util.spec_from_file_location("bench_synth", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("synth")
 
 
 def _views(seed):

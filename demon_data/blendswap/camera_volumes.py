@@ -46,7 +46,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..annotations.format import Annotation, Box, Framing
-from ..scenes.raycast import hit_distances
 from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .proposal import weighted_percentiles
 from .rooms import shrink_to_free
@@ -137,7 +136,10 @@ def _bounded(bounds, position, rotation, heading: float, limit: float) -> float 
     ``limit``; None when most do not (nothing bounds the space that way)."""
     angles = heading + FAN
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], 1) @ rotation.T
-    reach = hit_distances(bounds.caster, position, directions) * np.cos(FAN)
+    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape),
+                                                              directions, multiple_hits=False)
+    reach = np.full(len(angles), np.inf)
+    reach[rays] = np.linalg.norm(locations - position, axis=1) * np.cos(FAN[rays])
     near = reach <= limit
     return float(np.median(reach[near])) if near.mean() > 0.5 else None
 
@@ -207,17 +209,23 @@ def _extent(bound: float | None, open_extent: float, clearance: float) -> float:
 def _in_sight(bounds, position, xs, ys, heights, rotation, clearance) -> np.ndarray:
     """``[len(xs), len(ys)]``: grid points (camera frame) free at every height and in the camera's sight."""
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    ground = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T  # z 0: the frame turns about z
     marked = np.ones(gx.shape, bool)
     for z in heights:
-        marked &= bounds.free(np.column_stack([ground[:, :2], np.full(gx.size, z)]), clearance).reshape(gx.shape)
-    points = np.column_stack([ground[:, :2], np.full(gx.size, position[2])])
+        local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
+        points = local @ rotation.T
+        points[:, 2] = z
+        marked &= bounds.free(points, clearance).reshape(gx.shape)
+    points = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T
+    points[:, 2] = position[2]
     offsets = points - position
     reach = np.linalg.norm(offsets, axis=1)
     ahead = reach > 1e-6
     directions = offsets[ahead] / reach[ahead, None]
+    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
+                                                              multiple_hits=False)
     blocked = np.zeros(gx.size, bool)
-    blocked[ahead] = hit_distances(bounds.caster, position, directions) < reach[ahead]
+    hit_distance = np.linalg.norm(locations - position, axis=1)
+    blocked[np.flatnonzero(ahead)[rays]] = hit_distance < reach[ahead][rays]
     return marked & ~blocked.reshape(gx.shape)
 
 

@@ -14,7 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
+from ..geometry import camera_center, pixel_rays
 from ..scenes import raycast
 from ..scenes.description import Camera
 from .space import SceneSpace
@@ -28,10 +30,14 @@ OCCLUSION_TOLERANCE = 0.005
 def view_points(camera: Camera, cast: raycast.RayCast) -> np.ndarray:
     """World points ``[N, 3]`` of the pixels of ``cast`` (rays through ``camera`` at the cast's size) that hit."""
     height, width = cast.depth.shape
-    centre, rays = raycast.pixel_rays_world(camera, width, height)
+    k = np.asarray(camera.K, float).copy()
+    k[0] *= width / camera.width
+    k[1] *= height / camera.height
+    r = torch.as_tensor(np.asarray(camera.R, float))
+    rays = (pixel_rays(torch.as_tensor(k)[None], height, width)[0].reshape(-1, 3) @ r).numpy()
     hit = np.isfinite(cast.distance.ravel())
     directions = rays[hit] / np.linalg.norm(rays[hit], axis=1, keepdims=True)
-    return centre + directions * cast.distance.ravel()[hit, None]
+    return camera_center(r, torch.as_tensor(np.asarray(camera.t, float))).numpy() + directions * cast.distance.ravel()[hit, None]
 
 
 def seen_by(space: SceneSpace, scene_camera: SceneCamera, points) -> np.ndarray:
@@ -50,7 +56,10 @@ def seen_by(space: SceneSpace, scene_camera: SceneCamera, points) -> np.ndarray:
         return seen
     distance = np.linalg.norm(offsets[candidates], axis=1)
     directions = offsets[candidates] / distance[:, None]
-    reach = raycast.hit_distances(space.caster, position, directions)
+    locations, rays, _ = space.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
+                                                          multiple_hits=False)
+    reach = np.full(len(candidates), np.inf)
+    reach[rays] = np.linalg.norm(locations - position, axis=1)
     seen[candidates] = reach >= distance * (1 - OCCLUSION_TOLERANCE)
     return seen
 

@@ -35,22 +35,17 @@ def intersector(mesh: trimesh.Trimesh):
         return trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
 
 
-def pixel_rays_world(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(centre [3], rays [H * W, 3])``: the camera centre and its rays through the pixel centres of a
-    ``width`` x ``height`` grid (K rescaled to it), in world coordinates, each of length 1 at z = 1."""
+def cast(caster, camera: Camera, width: int | None = None, height: int | None = None) -> RayCast:
+    """Ray-cast ``camera`` through pixel centres; ``width``/``height`` rescale K to a smaller grid."""
+    width, height = width or camera.width, height or camera.height
     k = np.asarray(camera.K, float).copy()
     k[0] *= width / camera.width
     k[1] *= height / camera.height
     r = torch.as_tensor(np.asarray(camera.R, float))
     t = torch.as_tensor(np.asarray(camera.t, float))
     rays_camera = pixel_rays(torch.as_tensor(k)[None], height, width)[0].reshape(-1, 3)  # z = 1
-    return camera_center(r, t).numpy(), (rays_camera @ r).numpy()  # R^T d: camera rays in world coordinates
-
-
-def cast(caster, camera: Camera, width: int | None = None, height: int | None = None) -> RayCast:
-    """Ray-cast ``camera`` through pixel centres; ``width``/``height`` rescale K to a smaller grid."""
-    width, height = width or camera.width, height or camera.height
-    origin, directions = pixel_rays_world(camera, width, height)
+    directions = (rays_camera @ r).numpy()  # R^T d: camera rays in world coordinates
+    origin = camera_center(r, t).numpy()
     origins = np.broadcast_to(origin, directions.shape)
     locations, ray_index, triangle_index = caster.intersects_location(origins, directions, multiple_hits=False)
     count = height * width
@@ -68,16 +63,6 @@ def cast(caster, camera: Camera, width: int | None = None, height: int | None = 
     triangle[ray_index] = triangle_index
     shape = (height, width)
     return RayCast(depth.reshape(shape), back.reshape(shape), distance.reshape(shape), triangle.reshape(shape))
-
-
-def hit_distances(caster, origins, directions) -> np.ndarray:
-    """Distance to the first hit of each ray (+inf: none) from ``origins`` along unit ``directions``
-    (``[N, 3]`` each, or one of them a single point or direction)."""
-    origins, directions = np.broadcast_arrays(np.asarray(origins, float), np.asarray(directions, float))
-    locations, rays, _ = caster.intersects_location(origins, directions, multiple_hits=False)
-    distance = np.full(len(origins), np.inf)
-    distance[rays] = np.linalg.norm(locations - origins[rays], axis=1)
-    return distance
 
 
 def sphere_directions(count: int = 256) -> np.ndarray:

@@ -36,7 +36,6 @@ from demon_data.sources.frames import (
     posed_frame,
     read_depth_png,
     read_pose_file,
-    to_pixel_centres,
     world_to_camera,
 )
 from demon_data.sources.reader_options import reader_option
@@ -56,7 +55,9 @@ def read_intrinsics(path: str) -> np.ndarray:
         K = None
     if K is None:
         raise SequenceError("no intrinsics", f"{path}: missing or not a 4x4 matrix")
-    return to_pixel_centres(K)
+    K[0, 2] += 0.5
+    K[1, 2] += 0.5
+    return K
 
 
 def frame_numbers(color_dir: str) -> list[int]:

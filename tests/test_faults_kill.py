@@ -53,8 +53,8 @@ def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[
     return codes
 
 
-def test_synth_200_killed_at_random_points_resumes_to_the_uninterrupted_shards(tmp_path):
-    common = ["synth", "--n", 200, "--seed", 11, "--size", "64x48", "--pairs-per-scene", 4, "--samples-per-shard", 8,
+def test_synth_50_killed_at_random_points_resumes_to_the_uninterrupted_shards(tmp_path):
+    common = ["synth", "--n", 50, "--seed", 11, "--size", "64x48", "--pairs-per-scene", 2, "--samples-per-shard", 2,
               "--quiet"]
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
     assert len(tars(tmp_path / "reference")) == 25

@@ -5,6 +5,12 @@ The local pool restarts each worker after a bounded number of units (so memory h
 long-lived library, Blender's above all, stays flat), turns a crashed or hung worker into
 a failed future instead of a broken pool, and fixes each worker's thread count so results
 do not depend on how many workers run.
+
+Workers are forked from a multiprocessing *forkserver*: a clean process, started once, that
+has imported the unit's module (torch, trimesh, the job's code) before any worker exists.
+A worker, or a restarted one, then starts in milliseconds instead of importing for seconds,
+and the imported libraries' memory is shared between workers until written. Like spawned
+workers, forked ones inherit nothing of the writing process's state (threads, Blender).
 """
 
 from __future__ import annotations
@@ -41,10 +47,20 @@ class InlineBackend:
         pass
 
 
-class LocalPoolBackend:
-    """A pebble process pool of ``workers`` spawned processes."""
+def _forkserver(preload: tuple[str, ...]):
+    """The forkserver context, importing ``preload`` when it starts (once per process: a
+    forkserver already running keeps what it imported)."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(preload))
+    return context
 
-    def __init__(self, workers: int, threads_per_worker: int = 1, units_per_worker: int = 0, timeout: float | None = None):
+
+class LocalPoolBackend:
+    """A pebble process pool of ``workers`` processes forked from a forkserver that imported
+    the modules in ``preload`` (the unit's)."""
+
+    def __init__(self, workers: int, threads_per_worker: int = 1, units_per_worker: int = 0, timeout: float | None = None,
+                 preload: tuple[str, ...] = ()):
         self.timeout = timeout
         self.parallelism = workers
         self.pool = pebble.ProcessPool(
@@ -52,7 +68,7 @@ class LocalPoolBackend:
             max_tasks=units_per_worker,
             initializer=_limit_threads,
             initargs=(threads_per_worker,),
-            context=multiprocessing.get_context("spawn"),
+            context=_forkserver(preload),
         )
 
     def submit(self, fn, params, unit):

@@ -51,7 +51,8 @@ class RunReport:
     decision_counts: dict = dataclasses.field(default_factory=dict)
 
 
-def make_backend(executor: str, workers: int | None, unit_timeout: float | None, units_per_worker: int, ray_address=None):
+def make_backend(executor: str, workers: int | None, unit_timeout: float | None, units_per_worker: int, ray_address=None,
+                 preload: tuple[str, ...] = ()):
     if executor == "ray":
         from .ray_backend import RayBackend
 
@@ -59,7 +60,8 @@ def make_backend(executor: str, workers: int | None, unit_timeout: float | None,
     workers = default_workers() if workers is None else workers
     if workers == 0:
         return InlineBackend()
-    return LocalPoolBackend(workers, threads_per_worker=1, units_per_worker=units_per_worker, timeout=unit_timeout)
+    return LocalPoolBackend(workers, threads_per_worker=1, units_per_worker=units_per_worker, timeout=unit_timeout,
+                            preload=preload)
 
 
 class _ShardBuffer:
@@ -136,7 +138,7 @@ def run_job(
         header["task"] = {"index": task_index, "count": num_tasks}
 
     def new_backend():
-        return make_backend(executor, workers, unit_timeout, units_per_worker, ray_address)
+        return make_backend(executor, workers, unit_timeout, units_per_worker, ray_address, (job.unit_fn.__module__,))
 
     target = None if decisions is None else record.task_part(decisions, task_index, num_tasks)
     with output_lock(out, manifest_path.name, mine, (task_index, num_tasks)):

@@ -209,14 +209,11 @@ def _extent(bound: float | None, open_extent: float, clearance: float) -> float:
 def _in_sight(bounds, position, xs, ys, heights, rotation, clearance) -> np.ndarray:
     """``[len(xs), len(ys)]``: grid points (camera frame) free at every height and in the camera's sight."""
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    ground = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T  # z 0: the frame turns about z
     marked = np.ones(gx.shape, bool)
     for z in heights:
-        local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1)
-        points = local @ rotation.T
-        points[:, 2] = z
-        marked &= bounds.free(points, clearance).reshape(gx.shape)
-    points = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], 1) @ rotation.T
-    points[:, 2] = position[2]
+        marked &= bounds.free(np.column_stack([ground[:, :2], np.full(gx.size, z)]), clearance).reshape(gx.shape)
+    points = np.column_stack([ground[:, :2], np.full(gx.size, position[2])])
     offsets = points - position
     reach = np.linalg.norm(offsets, axis=1)
     ahead = reach > 1e-6

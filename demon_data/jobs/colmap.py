@@ -12,7 +12,7 @@ from ..pairs.engine import SequenceFilter, decision_lines
 from ..pairs.presets import FilterSettings
 from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.view_selection import ranked_sources, view_scores
-from ..pairs.views import ViewGroup, count_source_views, preferred_groups
+from ..pairs.views import ViewGroup, count_source_views, preferred_groups, sample_groups
 from ..sample import is_pair_count
 from ..sources import colmap
 from .params import ViewsParams
@@ -100,7 +100,7 @@ def camera_group_samples(model: colmap.Model, sequence, pair_filter: SequenceFil
         result = pair_filter.run()
         lines = [] if result.decisions is None else decision_lines(sequence, result.decisions, result.pairs,
                                                                    result.sharpness)
-        return [ViewGroup(pair.i, [pair]) for pair in result.pairs], lines
+        return sample_groups(result.pairs, views, pair_filter.counters), lines
     preferences, measures = source_preferences(model, sequence, pair_filter)
     groups = preferred_groups(pair_filter, preferences, views, pair_filter.counters)
     for group in groups:

@@ -26,6 +26,7 @@ import re
 import cv2
 import numpy as np
 
+from demon_data.sources.assumptions import assumed
 from demon_data.sources.frames import Frame, FrameError, SequenceError, check_depth, check_image, read_depth_png
 
 COLOUR_EXTENSIONS = (".png", ".jpg", ".jpeg")
@@ -35,6 +36,8 @@ PNG_DEPTH_SCALE = 1000.0
 #: EXR channel names that hold depth, in the order they are looked for.
 EXR_DEPTH_CHANNELS = ("Z", "Y", "R", "depth", "D")
 WILDCARDS = re.compile(r"[*?\[]")
+#: What an EXR or NPY depth frame read without ``depth_scale`` is taken to hold.
+METRE_DEPTH = assumed("depth", "metres", "the default for EXR and NPY", "--depth-scale")
 
 
 def natural_key(text: str) -> list:
@@ -176,6 +179,15 @@ def depth_size(path: str, depth_scale: float | None) -> tuple[int, int]:
     except FrameError as error:
         raise SequenceError(error.reason, str(error)) from None
     return depth.shape[1], depth.shape[0]
+
+
+def resampled_colour(colour: tuple[int, int], depth: tuple[int, int]) -> list[str]:
+    """The assumption of colour frames resampled into smaller depth maps' pixels
+    (:func:`camera_at_depth_size`); none where the sizes agree."""
+    if colour == depth:
+        return []
+    return [assumed("colour", f"resampled from {colour[0]}x{colour[1]} to the depth maps' {depth[0]}x{depth[1]}",
+                    "depth taken as registered to the colour camera")]
 
 
 def camera_at_depth_size(K: np.ndarray, colour: tuple[int, int], depth: tuple[int, int], where: str) -> np.ndarray:

@@ -31,7 +31,7 @@ import os
 import numpy as np
 
 from demon_data.sources import frame_files
-from demon_data.sources.assumptions import NO_FRAME_TIMES, assumed, depth_unit, pixel_centres, pose_direction
+from demon_data.sources.assumptions import NO_FRAME_TIMES, depth_unit, pixel_centres, pose_direction
 from demon_data.sources.frames import Frame, Sequence, SequenceError, camera_to_world, posed_frame, world_to_camera
 
 #: OpenGL / Blender camera axes to OpenCV's, and back: flip y and z.
@@ -135,7 +135,7 @@ def read_transforms(folder: str, scene: str, options) -> Sequence:
             scale = 1.0 / DEFAULT_UNIT_FACTOR
             stated.append(depth_unit(scale, "nerfstudio's default depth_unit_scale_factor 0.001, the file has none"))
         else:
-            stated.append(assumed("depth", "metres", "the default for EXR and NPY", "--depth-scale"))
+            stated.append(frame_files.METRE_DEPTH)
     first_depth = os.path.join(base, entries[0][1]["depth_file_path"])
     size = frame_files.depth_size(first_depth, scale)
     K = frame_files.camera_at_depth_size(K_colour, colour_size, size, first_depth)
@@ -149,9 +149,7 @@ def read_transforms(folder: str, scene: str, options) -> Sequence:
         maps = undistortion_maps(K_cv, distortion, size)
     if options.frame_rate is None:
         stated.append(NO_FRAME_TIMES)
-    if colour_size != size:
-        stated.append(assumed("colour", f"resampled from {colour_size[0]}x{colour_size[1]} to the depth maps' "
-                              f"{size[0]}x{size[1]}", "depth taken as registered to the colour camera"))
+    stated += frame_files.resampled_colour(colour_size, size)
     frames = []
     for k, (number, entry, matrix) in enumerate(entries):
         pose = np.vstack([matrix[:3], [0, 0, 0, 1]])

@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from demon_data.sources import frame_files, nerfstudio
-from demon_data.sources.assumptions import NO_FRAME_TIMES, assumed, depth_unit, pixel_centres, pose_direction
+from demon_data.sources.assumptions import NO_FRAME_TIMES, depth_unit, pixel_centres, pose_direction
 from demon_data.sources.frames import (
     Frame,
     Sequence,
@@ -164,12 +164,10 @@ def frame_assumptions(depth_path: str, options: FramesOptions, no_times: bool, c
         if depth_path.lower().endswith(".png"):
             stated.append(depth_unit(frame_files.PNG_DEPTH_SCALE, "the default for 16-bit PNG"))
         else:
-            stated.append(assumed("depth", "metres", "the default for EXR and NPY", "--depth-scale"))
+            stated.append(frame_files.METRE_DEPTH)
     if no_times and options.frame_rate is None:
         stated.append(NO_FRAME_TIMES)
-    if colour_size != size:
-        stated.append(assumed("colour", f"resampled from {colour_size[0]}x{colour_size[1]} to the depth maps' "
-                              f"{size[0]}x{size[1]}", "depth taken as registered to the colour camera"))
+    stated += frame_files.resampled_colour(colour_size, size)
     return stated
 
 

@@ -143,12 +143,14 @@ class PairSampler:
         first = self.sample_pair(rng)
         if first is None:
             return None
-        key = (first.camera1, raycast.cast(self.space.caster, first.camera1, self.options.check_width,
-                                           self.options.check_height), first.aims[0])
+        key = None  # the key camera with its check cast, made only where a further source needs it
         sources = [first]
         for _ in range(self.options.max_attempts):
             if len(sources) == views - 1:
                 return sources
+            if key is None:
+                key = (first.camera1, raycast.cast(self.space.caster, first.camera1, self.options.check_width,
+                                                   self.options.check_height), first.aims[0])
             view = self.propose(rng, first.target)
             pair = None if view is None else self._pair(first.target, key, view)
             if pair is None:

@@ -216,10 +216,11 @@ class CameraSampler:
         first = self.sample_pair(rng)
         if first is None:
             return None
-        key, view1 = first.camera1, self._check_view(first.camera1)
+        key, view1 = first.camera1, None  # its check cast, again only where a further source needs it
         sources = [first]
         o = self.options
         while len(sources) < views - 1:
+            view1 = view1 if view1 is not None else self._check_view(key)
             rotation = np.radians(_gamma(rng, o.rotation_mean, o.rotation_sd))
             triangulation = np.radians(_gamma(rng, o.triangulation_mean, o.triangulation_sd))
             for _ in range(o.max_attempts):

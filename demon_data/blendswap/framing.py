@@ -14,9 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from ..geometry import camera_center, pixel_rays
 from ..scenes import raycast
 from ..scenes.description import Camera
 from .space import SceneSpace
@@ -30,14 +28,10 @@ OCCLUSION_TOLERANCE = 0.005
 def view_points(camera: Camera, cast: raycast.RayCast) -> np.ndarray:
     """World points ``[N, 3]`` of the pixels of ``cast`` (rays through ``camera`` at the cast's size) that hit."""
     height, width = cast.depth.shape
-    k = np.asarray(camera.K, float).copy()
-    k[0] *= width / camera.width
-    k[1] *= height / camera.height
-    r = torch.as_tensor(np.asarray(camera.R, float))
-    rays = (pixel_rays(torch.as_tensor(k)[None], height, width)[0].reshape(-1, 3) @ r).numpy()
+    centre, rays = raycast.pixel_rays_world(camera, width, height)
     hit = np.isfinite(cast.distance.ravel())
     directions = rays[hit] / np.linalg.norm(rays[hit], axis=1, keepdims=True)
-    return camera_center(r, torch.as_tensor(np.asarray(camera.t, float))).numpy() + directions * cast.distance.ravel()[hit, None]
+    return centre + directions * cast.distance.ravel()[hit, None]
 
 
 def seen_by(space: SceneSpace, scene_camera: SceneCamera, points) -> np.ndarray:

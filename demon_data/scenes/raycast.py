@@ -35,17 +35,22 @@ def intersector(mesh: trimesh.Trimesh):
         return trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
 
 
-def cast(caster, camera: Camera, width: int | None = None, height: int | None = None) -> RayCast:
-    """Ray-cast ``camera`` through pixel centres; ``width``/``height`` rescale K to a smaller grid."""
-    width, height = width or camera.width, height or camera.height
+def pixel_rays_world(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(centre [3], rays [H * W, 3])``: the camera centre and its rays through the pixel centres of a
+    ``width`` x ``height`` grid (K rescaled to it), in world coordinates, each of length 1 at z = 1."""
     k = np.asarray(camera.K, float).copy()
     k[0] *= width / camera.width
     k[1] *= height / camera.height
     r = torch.as_tensor(np.asarray(camera.R, float))
     t = torch.as_tensor(np.asarray(camera.t, float))
     rays_camera = pixel_rays(torch.as_tensor(k)[None], height, width)[0].reshape(-1, 3)  # z = 1
-    directions = (rays_camera @ r).numpy()  # R^T d: camera rays in world coordinates
-    origin = camera_center(r, t).numpy()
+    return camera_center(r, t).numpy(), (rays_camera @ r).numpy()  # R^T d: camera rays in world coordinates
+
+
+def cast(caster, camera: Camera, width: int | None = None, height: int | None = None) -> RayCast:
+    """Ray-cast ``camera`` through pixel centres; ``width``/``height`` rescale K to a smaller grid."""
+    width, height = width or camera.width, height or camera.height
+    origin, directions = pixel_rays_world(camera, width, height)
     origins = np.broadcast_to(origin, directions.shape)
     locations, ray_index, triangle_index = caster.intersects_location(origins, directions, multiple_hits=False)
     count = height * width

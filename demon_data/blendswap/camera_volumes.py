@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..annotations.format import Annotation, Box, Framing
+from ..scenes.raycast import hit_distances
 from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .proposal import weighted_percentiles
 from .rooms import shrink_to_free
@@ -136,10 +137,7 @@ def _bounded(bounds, position, rotation, heading: float, limit: float) -> float 
     ``limit``; None when most do not (nothing bounds the space that way)."""
     angles = heading + FAN
     directions = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], 1) @ rotation.T
-    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape),
-                                                              directions, multiple_hits=False)
-    reach = np.full(len(angles), np.inf)
-    reach[rays] = np.linalg.norm(locations - position, axis=1) * np.cos(FAN[rays])
+    reach = hit_distances(bounds.caster, position, directions) * np.cos(FAN)
     near = reach <= limit
     return float(np.median(reach[near])) if near.mean() > 0.5 else None
 
@@ -218,11 +216,8 @@ def _in_sight(bounds, position, xs, ys, heights, rotation, clearance) -> np.ndar
     reach = np.linalg.norm(offsets, axis=1)
     ahead = reach > 1e-6
     directions = offsets[ahead] / reach[ahead, None]
-    locations, rays, _ = bounds.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
-                                                              multiple_hits=False)
     blocked = np.zeros(gx.size, bool)
-    hit_distance = np.linalg.norm(locations - position, axis=1)
-    blocked[np.flatnonzero(ahead)[rays]] = hit_distance < reach[ahead][rays]
+    blocked[ahead] = hit_distances(bounds.caster, position, directions) < reach[ahead]
     return marked & ~blocked.reshape(gx.shape)
 
 

@@ -50,10 +50,7 @@ def seen_by(space: SceneSpace, scene_camera: SceneCamera, points) -> np.ndarray:
         return seen
     distance = np.linalg.norm(offsets[candidates], axis=1)
     directions = offsets[candidates] / distance[:, None]
-    locations, rays, _ = space.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
-                                                          multiple_hits=False)
-    reach = np.full(len(candidates), np.inf)
-    reach[rays] = np.linalg.norm(locations - position, axis=1)
+    reach = raycast.hit_distances(space.caster, position, directions)
     seen[candidates] = reach >= distance * (1 - OCCLUSION_TOLERANCE)
     return seen
 

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from ..scenes.raycast import hit_distances
+
 
 @dataclass
 class RoomOptions:
@@ -99,27 +101,18 @@ def grid_over(mesh, floor: float, rotation: np.ndarray, options: RoomOptions) ->
     return Grid(low, step, shape, rotation)
 
 
-def _hit_distances(caster, origins, direction) -> np.ndarray:
-    """Distance to the first hit of a ray from each origin along ``direction`` (+inf: none)."""
-    directions = np.broadcast_to(np.asarray(direction, float), origins.shape)
-    locations, rays, _ = caster.intersects_location(origins, directions, multiple_hits=False)
-    distance = np.full(len(origins), np.inf)
-    distance[rays] = np.linalg.norm(locations - origins[rays], axis=1)
-    return distance
-
-
 def enclosed_cells(space, grid: Grid, floor: float, clearance: float, options: RoomOptions):
     """``(enclosed [nx, ny] bool, cover_height [nx, ny])``: cells that are covered, walled and free."""
     everywhere = np.ones(grid.shape, bool)
     points = grid.points(everywhere, floor + options.probe_height)
-    up = _hit_distances(space.caster, points, (0.0, 0.0, 1.0))
+    up = hit_distances(space.caster, points, (0.0, 0.0, 1.0))
     cover_height = options.probe_height + up
     covered = cover_height <= options.max_ceiling
     walled = np.zeros(len(points))
     candidates = np.flatnonzero(covered)
     for angle in np.arange(options.directions) * 2 * math.pi / options.directions:
         direction = grid.rotation @ np.array([math.cos(angle), math.sin(angle), 0.0])
-        walled[candidates] += _hit_distances(space.caster, points[candidates], direction) <= options.wall_reach
+        walled[candidates] += hit_distances(space.caster, points[candidates], direction) <= options.wall_reach
     enclosed = covered & (walled >= options.enclosure * options.directions)
     probe = np.flatnonzero(enclosed)
     enclosed[probe] = space.free(points[probe], clearance)

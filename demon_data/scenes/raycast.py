@@ -70,6 +70,16 @@ def cast(caster, camera: Camera, width: int | None = None, height: int | None = 
     return RayCast(depth.reshape(shape), back.reshape(shape), distance.reshape(shape), triangle.reshape(shape))
 
 
+def hit_distances(caster, origins, directions) -> np.ndarray:
+    """Distance to the first hit of each ray (+inf: none) from ``origins`` along unit ``directions``
+    (``[N, 3]`` each, or one of them a single point or direction)."""
+    origins, directions = np.broadcast_arrays(np.asarray(origins, float), np.asarray(directions, float))
+    locations, rays, _ = caster.intersects_location(origins, directions, multiple_hits=False)
+    distance = np.full(len(origins), np.inf)
+    distance[rays] = np.linalg.norm(locations - origins[rays], axis=1)
+    return distance
+
+
 def sphere_directions(count: int = 256) -> np.ndarray:
     """``count`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
     index = np.arange(count) + 0.5

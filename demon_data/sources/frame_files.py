@@ -27,7 +27,15 @@ import cv2
 import numpy as np
 
 from demon_data.sources.assumptions import assumed
-from demon_data.sources.frames import Frame, FrameError, SequenceError, check_depth, check_image, read_depth_png
+from demon_data.sources.frames import (
+    Frame,
+    FrameError,
+    SequenceError,
+    check_depth,
+    check_image,
+    read_depth_png,
+    to_pixel_centres,
+)
 
 COLOUR_EXTENSIONS = (".png", ".jpg", ".jpeg")
 DEPTH_EXTENSIONS = (".png", ".exr", ".npy")
@@ -112,11 +120,7 @@ def parse_intrinsics(folder: str, text: str) -> tuple[np.ndarray, str]:
 def to_our_pixel_centres(K: np.ndarray, convention: str) -> np.ndarray:
     """K with pixel centres at ``(x + 0.5, y + 0.5)`` from K in ``convention``: ``integer``
     (OpenCV's: pixel (0, 0) centred at (0, 0)) or ``half`` (ours already)."""
-    K = np.array(K, np.float64)
-    if convention == "integer":
-        K[0, 2] += 0.5
-        K[1, 2] += 0.5
-    return K
+    return to_pixel_centres(K) if convention == "integer" else np.array(K, np.float64)
 
 
 def read_depth(path: str, depth_scale: float | None) -> np.ndarray:

@@ -118,6 +118,14 @@ def checked_pose(R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return rotation, -rotation @ centre, None, correction
 
 
+def to_pixel_centres(K_opencv: np.ndarray) -> np.ndarray:
+    """OpenCV's integer pixel centres -> this project's ``(x + 0.5, y + 0.5)`` centres."""
+    K = np.array(K_opencv, dtype=np.float64)
+    K[0, 2] += 0.5
+    K[1, 2] += 0.5
+    return K
+
+
 def posed_frame(frame: Frame, R: np.ndarray, t: np.ndarray, where: str) -> Frame:
     """``frame`` with the checked pose ``R, t`` set, or its problem recorded (``where`` names
     the file and entry the pose came from)."""

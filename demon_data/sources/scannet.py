@@ -36,6 +36,7 @@ from demon_data.sources.frames import (
     posed_frame,
     read_depth_png,
     read_pose_file,
+    to_pixel_centres,
     world_to_camera,
 )
 from demon_data.sources.reader_options import reader_option
@@ -55,9 +56,7 @@ def read_intrinsics(path: str) -> np.ndarray:
         K = None
     if K is None:
         raise SequenceError("no intrinsics", f"{path}: missing or not a 4x4 matrix")
-    K[0, 2] += 0.5
-    K[1, 2] += 0.5
-    return K
+    return to_pixel_centres(K)
 
 
 def frame_numbers(color_dir: str) -> list[int]:

@@ -57,6 +57,7 @@ from demon_data.sources.frames import (
     posed_frame,
     read_depth_png,
     read_pose_file,
+    to_pixel_centres,
     world_to_camera,
 )
 from demon_data.sources.reader_options import reader_option
@@ -100,12 +101,10 @@ def read_intrinsics(seq_dir: str) -> np.ndarray:
     if path is None:
         return default_intrinsics()
     try:
-        K = np.loadtxt(path, dtype=np.float64).reshape(3, 3).copy()
+        K = np.loadtxt(path, dtype=np.float64).reshape(3, 3)
     except (OSError, ValueError) as error:
         raise SequenceError("intrinsics unreadable", f"{path}: not a 3x3 matrix ({error})")
-    K[0, 2] += 0.5
-    K[1, 2] += 0.5
-    return K
+    return to_pixel_centres(K)
 
 
 def layout_assumptions(seq_dir: str, options: "SevenScenesOptions") -> tuple[str, ...]:

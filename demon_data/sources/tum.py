@@ -44,6 +44,7 @@ from demon_data.sources.frames import (
     nearest_index,
     posed_frame,
     read_depth_png,
+    to_pixel_centres,
     world_to_camera,
 )
 from demon_data.sources.assumptions import assumed, depth_unit, pixel_centres, pose_direction
@@ -105,14 +106,6 @@ def intrinsics(camera: str, size: tuple[int, int] = CALIBRATED_SIZE) -> tuple[np
 def camera_matrix(camera: str, size: tuple[int, int] = CALIBRATED_SIZE) -> np.ndarray:
     """K of a TUM camera at ``size`` in this project's pixel-centre convention (undistorted)."""
     return to_pixel_centres(intrinsics(camera, size)[0])
-
-
-def to_pixel_centres(K_opencv: np.ndarray) -> np.ndarray:
-    """OpenCV's integer pixel centres -> this project's ``(x + 0.5, y + 0.5)`` centres."""
-    K = np.array(K_opencv, dtype=np.float64)
-    K[0, 2] += 0.5
-    K[1, 2] += 0.5
-    return K
 
 
 def read_list(path: str, columns: int) -> tuple[np.ndarray, list[list[str]]]:

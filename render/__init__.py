@@ -20,17 +20,33 @@ the codecs of ``demon_data``; the work units that drive it are in :mod:`demon_da
 Importing it does not import bpy; the Blender modules do, on first use.
 """
 
+import importlib.abc
 import importlib.util
 import re
 import sys
 
 from demon_data.errors import InputError
 
-if "bpy" not in sys.modules:
-    # A spawned worker inherits its parent's sys.path. Where the parent had imported bpy, that
-    # path holds Blender's bundled script folders, whose pure-Python "bpy" package would
-    # shadow the compiled module and fail on "import _bpy"; drop them until bpy loads.
-    sys.path[:] = [p for p in sys.path if not re.search(r"[/\\]bpy[/\\][0-9.]+[/\\]scripts", p)]
+
+class _CompiledBpyFirst(importlib.abc.MetaPathFinder):
+    """Clears the way for the compiled bpy module when it is first imported in this process.
+
+    A worker process starts with its parent's sys.path (spawned or forked from a forkserver,
+    the path is set again as each worker starts). Where the parent had imported bpy, that path
+    holds Blender's bundled script folders, whose pure-Python "bpy" package would shadow the
+    compiled module and fail on "import _bpy": they are dropped just before the first import
+    of bpy. Then this finder steps aside, since the compiled module adds those folders back
+    and imports the package from them while it loads."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "bpy":
+            sys.path[:] = [p for p in sys.path if not re.search(r"[/\\]bpy[/\\][0-9.]+[/\\]scripts", p)]
+            sys.meta_path.remove(self)
+        return None  # the usual finders find it
+
+
+if "bpy" not in sys.modules and not any(isinstance(finder, _CompiledBpyFirst) for finder in sys.meta_path):
+    sys.meta_path.insert(0, _CompiledBpyFirst())
 
 
 def require_bpy() -> None:

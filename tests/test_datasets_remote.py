@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import threading
+import types
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from conftest import run_cli
 from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_data.shards.reader import decode_member, iter_pair_samples, resolve_shards
-from demon_model import runlog
+from demon_model import runlog, train
 
 
 class Files(http.server.SimpleHTTPRequestHandler):
@@ -53,7 +54,8 @@ def serve():
     def start(folder, drops=None):
         handler = type("Handler", (Files,), {"drops": dict(drops or {})})
         server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(handler, directory=str(folder)))
-        threading.Thread(target=server.serve_forever, daemon=True).start()
+        # shutdown() waits for the loop's next poll (every 0.5 s by default)
+        threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
         servers.append(server)
         return f"http://127.0.0.1:{server.server_address[1]}/"
 
@@ -61,6 +63,13 @@ def serve():
     for server in servers:
         server.shutdown()
         server.server_close()
+
+
+@pytest.fixture(autouse=True)
+def no_backoff(monkeypatch):
+    """Tries follow one another at once: how often a fetch is tried and what a failure names do
+    not depend on the pause between tries (0.2 s, doubling)."""
+    monkeypatch.setattr(remote, "time", types.SimpleNamespace(sleep=lambda seconds: None))
 
 
 @pytest.fixture(scope="module")
@@ -163,13 +172,14 @@ def test_a_pipe_command_is_checked_against_the_manifest_beside_its_shard(synth_s
 
 @pytest.mark.slow
 def test_training_from_a_url_equals_training_from_the_folder(synth_set, serve, tmp_path):
+    """Three steps on the set's URL give the losses of three on its folder (both trained in this
+    process); the command stops at a truncated shard behind a URL with one error line naming it."""
     url = serve(synth_set.parent) + "set/"
     losses = []
     for name, shards in (("folder", str(synth_set)), ("url", url)):
-        subprocess.run([sys.executable, "-m", "demon_model.train", "--shards", shards, "--out", str(tmp_path / name),
-                        "--size", "64x64", "--batch-size", "2", "--width", "0.125", "--workers", "0",
-                        "--no-tensorboard", "--steps", "3", "--log-every", "1", "--stage", "joint"],
-                       check=True, capture_output=True)
+        train.main(["--shards", shards, "--out", str(tmp_path / name), "--size", "64x64", "--batch-size", "2",
+                    "--width", "0.125", "--workers", "0", "--no-tensorboard", "--steps", "3", "--log-every", "1",
+                    "--stage", "joint"])
         losses.append([row["joint/loss"] for row in runlog.read(tmp_path / name / "train.csv")[1]])
     assert len(losses[0]) == 3 and losses[0] == losses[1]
     copy = tmp_path / "damaged" / "set"

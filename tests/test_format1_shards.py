@@ -4,8 +4,6 @@ verified, previewed, summarised and trained on by today's code."""
 
 import io
 import json
-import subprocess
-import sys
 import tarfile
 from pathlib import Path
 
@@ -15,6 +13,7 @@ from PIL import Image
 
 from conftest import run_cli
 from demon_data.shards.reader import iter_pair_samples, iter_samples
+from demon_model import train
 
 OLD_SET = Path(__file__).parent / "data" / "format1-synth"
 
@@ -64,7 +63,7 @@ def test_the_old_shard_verifies_previews_and_has_statistics(tmp_path):
 
 @pytest.mark.slow
 def test_the_old_shard_trains(tmp_path):
-    subprocess.run([sys.executable, "-m", "demon_model.train", "--shards", str(OLD_SET), "--out", str(tmp_path / "run"),
-                    "--size", "64x64", "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard",
-                    "--steps", "2", "--log-every", "1", "--stage", "joint"], check=True, capture_output=True)
+    train.main(["--shards", str(OLD_SET), "--out", str(tmp_path / "run"), "--size", "64x64", "--batch-size", "2",
+                "--width", "0.125", "--workers", "0", "--no-tensorboard", "--steps", "2", "--log-every", "1",
+                "--stage", "joint"])
     assert (tmp_path / "run" / "last.pt").is_file()

@@ -1,4 +1,6 @@
-"""evaluate on predictions folders: any method's maps, the checkpoint's saved ones, bad folders."""
+"""evaluate on predictions folders: any method's maps, the checkpoint's saved ones, bad folders.
+Scoring runs in this process (``evaluate.main``, what ``python -m demon_model.evaluate`` runs);
+the errors a user meets run as the command."""
 
 import json
 import subprocess
@@ -7,17 +9,18 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from demon_data.shards import reader
+from demon_model import evaluate, train
 
 PY = sys.executable
-EVAL = [PY, "-m", "demon_model.evaluate", "--size", "128x96"]
+EVAL = ["--size", "128x96"]
 
 
 @pytest.fixture(scope="module")
 def shards(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth") / "D"
-    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "4", "--size", "128x96", "--out", str(out),
-                    "--workers", "0", "--quiet"], check=True)
+    assert run_cli("synth", "--n", 4, "--size", "128x96", "--out", out, "--workers", 0, "--quiet") == 0
     return str(out)
 
 
@@ -35,15 +38,23 @@ def _write_scaled(shards, folder, factor, method_json=True):
     return keys
 
 
-def _evaluate(*args, check=True):
-    return subprocess.run([*EVAL, *args], capture_output=True, text=True, check=check)
+def _evaluate(capsys, *args):
+    """Evaluate in this process; what it printed (``out``, ``err``)."""
+    capsys.readouterr()
+    evaluate.main([*EVAL, *args])
+    return capsys.readouterr()
 
 
-def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(shards, tmp_path):
+def _command(*args):
+    """Evaluate as the command a user types, for the error it stops with; the finished process."""
+    return subprocess.run([PY, "-m", "demon_model.evaluate", *EVAL, *args], capture_output=True, text=True)
+
+
+def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(shards, tmp_path, capsys):
     _write_scaled(shards, tmp_path / "P", 1.5)
     out = tmp_path / "m.json"
-    _evaluate("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none", "--protocol", "all",
-              "--metrics-json", str(out), "--csv", str(tmp_path / "e.csv"))
+    _evaluate(capsys, "--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none", "--protocol",
+              "all", "--metrics-json", str(out), "--csv", str(tmp_path / "e.csv"))
     m = json.loads(out.read_text())
     assert {"demon", "dpsnet", "robustmvd", "deepv2d", "by_source", "by_dataset"} <= set(m)
     demon, dpsnet, deepv2d = m["demon"]["scaled"], m["dpsnet"]["scaled"], m["deepv2d"]["scaled"]
@@ -59,43 +70,42 @@ def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(sha
     assert expected <= set(header)
 
 
-def test_a_missing_prediction_names_the_key_or_is_skipped_and_counted(shards, tmp_path):
+def test_a_missing_prediction_names_the_key_or_is_skipped_and_counted(shards, tmp_path, capsys):
     keys = _write_scaled(shards, tmp_path / "P", 1.0)
     (tmp_path / "P" / f"{keys[1]}.npy").unlink()
-    failed = _evaluate("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none",
-                       "--csv", str(tmp_path / "e.csv"), check=False)
+    failed = _command("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none",
+                      "--csv", str(tmp_path / "e.csv"))
     assert failed.returncode == 2 and keys[1] in failed.stderr and "Traceback" not in failed.stderr
     assert failed.stderr.strip().splitlines()[-1].startswith("error:")
-    skipped = _evaluate("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none",
+    skipped = _evaluate(capsys, "--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none",
                         "--allow-missing", "--metrics-json", str(tmp_path / "m.json"), "--csv", str(tmp_path / "e.csv"))
-    assert "skipped 1 samples" in skipped.stderr
+    assert "skipped 1 samples" in skipped.err
     assert json.loads((tmp_path / "m.json").read_text())["demon"]["scaled"]["pairs"] == 3
 
 
-def test_a_misshapen_prediction_and_an_unsaid_kind_are_one_line_errors(shards, tmp_path):
+def test_a_misshapen_prediction_and_an_unsaid_kind_are_one_line_errors(shards, tmp_path, capsys):
     keys = _write_scaled(shards, tmp_path / "P", 1.0)
     np.save(tmp_path / "P" / f"{keys[0]}.npy", np.zeros((48, 64), np.float32))
-    failed = _evaluate("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none", check=False)
+    failed = _command("--predictions", str(tmp_path / "P"), "--shards", shards, "--references", "none")
     assert failed.returncode == 2 and keys[0] in failed.stderr and "Traceback" not in failed.stderr
     assert "(64, 48)" in failed.stderr and "(128, 96)" in failed.stderr
     _write_scaled(shards, tmp_path / "Q", 1.0, method_json=False)
-    unsaid = _evaluate("--predictions", str(tmp_path / "Q"), "--shards", shards, "--references", "none", check=False)
+    unsaid = _command("--predictions", str(tmp_path / "Q"), "--shards", shards, "--references", "none")
     assert unsaid.returncode == 2 and str(tmp_path / "Q") in unsaid.stderr and "--prediction-kind" in unsaid.stderr
-    said = _evaluate("--predictions", f"mine={tmp_path / 'Q'}", "--prediction-kind", "depth", "--depth-unit", "gt",
-                     "--shards", shards, "--references", "none", "--csv", str(tmp_path / "e.csv"))
-    assert "| mine |" in said.stdout
+    said = _evaluate(capsys, "--predictions", f"mine={tmp_path / 'Q'}", "--prediction-kind", "depth", "--depth-unit",
+                     "gt", "--shards", shards, "--references", "none", "--csv", str(tmp_path / "e.csv"))
+    assert "| mine |" in said.out
 
 
 @pytest.mark.slow
-def test_saved_checkpoint_predictions_reproduce_its_figures_exactly(shards, tmp_path):
-    subprocess.run([PY, "-m", "demon_model.train", "--shards", shards, "--out", str(tmp_path / "R"), "--size", "128x96",
-                    "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard", "--steps", "2"],
-                   check=True, capture_output=True)
+def test_saved_checkpoint_predictions_reproduce_its_figures_exactly(shards, tmp_path, capsys):
+    train.main(["--shards", shards, "--out", str(tmp_path / "R"), "--size", "128x96", "--batch-size", "2", "--width",
+                "0.125", "--workers", "0", "--no-tensorboard", "--steps", "2"])
     ckpt = str(tmp_path / "R" / "last.pt")
     common = ["--shards", shards, "--protocol", "all", "--references", "none", "--csv", str(tmp_path / "e.csv")]
-    _evaluate("--checkpoint", ckpt, "--save-predictions", str(tmp_path / "P"), "--metrics-json",
+    _evaluate(capsys, "--checkpoint", ckpt, "--save-predictions", str(tmp_path / "P"), "--metrics-json",
               str(tmp_path / "a.json"), *common)
-    _evaluate("--predictions", str(tmp_path / "P"), "--metrics-json", str(tmp_path / "b.json"), *common)
+    _evaluate(capsys, "--predictions", str(tmp_path / "P"), "--metrics-json", str(tmp_path / "b.json"), *common)
     a, b = (json.loads((tmp_path / n).read_text()) for n in ("a.json", "b.json"))
     for protocol in ("demon", "dpsnet", "robustmvd", "deepv2d"):
         ours, saved = a[protocol]["DeMoN"], b[protocol]["DeMoN"]
@@ -103,11 +113,11 @@ def test_saved_checkpoint_predictions_reproduce_its_figures_exactly(shards, tmp_
     assert a["demon"]["DeMoN"]["epe"] is not None and b["demon"]["DeMoN"]["epe"] is None
 
 
-def test_references_are_rows_of_every_table_and_the_oracle_has_the_true_motion(shards, tmp_path):
+def test_references_are_rows_of_every_table_and_the_oracle_has_the_true_motion(shards, tmp_path, capsys):
     out = tmp_path / "m.json"
-    done = _evaluate("--shards", shards, "--references", "constant,oracle", "--protocol", "demon,deepv2d",
+    done = _evaluate(capsys, "--shards", shards, "--references", "constant,oracle", "--protocol", "demon,deepv2d",
                      "--metrics-json", str(out), "--csv", str(tmp_path / "e.csv"))
-    assert "| constant |" in done.stdout and "| Base-Oracle |" in done.stdout and "### deepv2d" in done.stdout
+    assert "| constant |" in done.out and "| Base-Oracle |" in done.out and "### deepv2d" in done.out
     m = json.loads(out.read_text())
     oracle = m["demon"]["Base-Oracle"]
     assert oracle["rot"] == pytest.approx(0, abs=1e-6) and oracle["tran"] == pytest.approx(0, abs=1e-4)

@@ -1,4 +1,7 @@
-"""Training, evaluation and prediction on small synth pairs (128 x 96, batch 2, width 0.125)."""
+"""Training, evaluation and prediction on small synth pairs (128 x 96, batch 2, width 0.125).
+Training runs in this process (``train.main``, what ``python -m demon_model.train`` runs); a run
+that resumes from a checkpoint runs as a command of its own, so that all it continues with comes
+from the checkpoint."""
 
 import csv
 import json
@@ -13,10 +16,11 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import run_cli
 from demon_data.geometry import np as gnp
 from demon_data.shards import reader
 from demon_data import geometry
-from demon_model import baseline, data, evaluate, metrics, runlog, scoring
+from demon_model import baseline, data, evaluate, metrics, runlog, scoring, train
 from demon_model import losses as L
 
 PY = sys.executable
@@ -26,12 +30,19 @@ SMALL = ["--size", "128x96", "--batch-size", "2", "--width", "0.125", "--workers
 @pytest.fixture(scope="module")
 def shards(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth") / "D"
-    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "8", "--size", "128x96", "--out", str(out),
-                    "--workers", "0", "--quiet", "--samples-per-shard", "4"], check=True)
+    assert run_cli("synth", "--n", 8, "--size", "128x96", "--out", out, "--workers", 0, "--quiet",
+                   "--samples-per-shard", 4) == 0
     return str(out)
 
 
 def _train(shards, out, *extra):
+    """Train in this process; the rows of train.csv."""
+    train.main(["--shards", shards, "--out", str(out), *SMALL, *extra])
+    return runlog.read(Path(out) / "train.csv")[1]
+
+
+def _train_command(shards, out, *extra):
+    """Train in a process of its own, as a user (re)runs the command; the rows of train.csv."""
     cmd = [PY, "-m", "demon_model.train", "--shards", shards, "--out", str(out), *SMALL, *extra]
     subprocess.run(cmd, check=True, capture_output=True)
     return runlog.read(Path(out) / "train.csv")[1]
@@ -85,28 +96,29 @@ def test_classic_baseline_runs_on_a_synth_pair(shards):
 
 @pytest.mark.slow
 def test_training_overfits_two_pairs_and_writes_a_checkpoint(tmp_path):
+    """At 64 x 64, where the loss falls faster than at 128 x 96, 60 steps on two pairs take it
+    below a third of the first step's."""
     two = tmp_path / "two"
-    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "2", "--size", "128x96", "--out", str(two),
-                    "--workers", "0", "--quiet"], check=True)
-    rows = _train(str(two), tmp_path / "R", "--stage", "joint", "--steps", "80", "--lr", "1e-3", "--ramp", "0",
-                  "--no-augment", "--log-every", "1", "--shuffle-buffer", "1")
+    assert run_cli("synth", "--n", 2, "--size", "128x96", "--out", two, "--workers", 0, "--quiet") == 0
+    rows = _train(str(two), tmp_path / "R", "--size", "64x64", "--stage", "joint", "--steps", "60", "--lr", "1e-3",
+                  "--ramp", "0", "--no-augment", "--log-every", "1", "--shuffle-buffer", "1")
     losses = [float(r["joint/loss"]) for r in rows]
-    assert len(losses) == 80 and losses[-1] < losses[0] / 3
+    assert len(losses) == 60 and losses[-1] < losses[0] / 3
     state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
-    assert state["step"] == 80 and state["config"]["width"] == 0.125
+    assert state["step"] == 60 and state["config"]["width"] == 0.125
 
 
 @pytest.mark.slow
 def test_resume_across_a_recipe_stage_boundary_matches_an_uninterrupted_run(shards, tmp_path):
     """12 steps of the released recipe: flow1 3, dm1 3, dm2 1, iterative 4, refine 1 (flow2's
     share rounds to 0). Stopping at the flow1 -> dm1 boundary and inside iterative, then
-    resuming, gives the same losses and learning rates as one run."""
+    resuming (in fresh processes), gives the same losses and learning rates as one run."""
     common = ["--recipe", "released-v2", "--steps", "12", "--log-every", "1", "--checkpoint-every", "100"]
     straight = _train(shards, tmp_path / "A", *common)
     _train(shards, tmp_path / "B", *common, "--until", "3")
     assert torch.load(tmp_path / "B" / "last.pt", weights_only=False)["stage"] == "flow1"
-    _train(shards, tmp_path / "B", *common, "--until", "9")
-    resumed = _train(shards, tmp_path / "B", *common)
+    _train_command(shards, tmp_path / "B", *common, "--until", "9")
+    resumed = _train_command(shards, tmp_path / "B", *common)
     assert [r["step"] for r in resumed] == [str(i) for i in range(1, 13)]
     assert [r["stage"] for r in resumed] == ["flow1"] * 3 + ["dm1"] * 3 + ["dm2"] + ["iterative"] * 4 + ["refine"]
     for a, b in zip(straight, resumed):
@@ -141,8 +153,7 @@ def test_evaluation_at_the_ground_truth_resolution_maps_the_prediction(tmp_path)
     """The ground truth at 256x192 predicted at 128x96: mapped back it scores almost perfectly,
     and a 1.2x depth / +0.01 flow error comes out as 0.2 L1-rel / 0.01 sqrt(2) EPE."""
     big = tmp_path / "big"
-    subprocess.run([PY, "-m", "demon_data.cli", "synth", "--n", "1", "--size", "256x192", "--out", str(big),
-                    "--workers", "0", "--quiet"], check=True)
+    assert run_cli("synth", "--n", 1, "--size", "256x192", "--out", big, "--workers", 0, "--quiet") == 0
     sample = next(reader.iter_pair_samples(str(big)))
     arrays = data.to_size(sample, (128, 96))
     low = scoring.ground_truth(arrays)
@@ -235,24 +246,24 @@ def test_train_csv_is_a_plain_csv_with_a_loss_column_per_stage(shards, tmp_path)
 
 
 @pytest.mark.slow
-def test_minutes_stop_training_when_the_cpu_budget_is_spent(shards, tmp_path):
-    """A 3-CPU-second budget stops a 100,000-step plan early with a checkpoint, the plan
-    printed first; a rerun resumes with nothing left to spend; without --steps (9 seconds)
+def test_minutes_stop_training_when_the_cpu_budget_is_spent(shards, tmp_path, capsys):
+    """A 1.2-CPU-second budget stops a 100,000-step plan early with a checkpoint, the plan
+    printed first; a rerun resumes with nothing left to spend; without --steps (3 seconds)
     the plan is the steps that fit the budget."""
-    budget = ["--minutes", "0.05", "--threads", "1", "--log-every", "1"]
-    cmd = [PY, "-m", "demon_model.train", "--shards", shards, "--out", str(tmp_path / "R"), *SMALL, *budget]
-    run = subprocess.run([*cmd, "--steps", "100000"], check=True, capture_output=True, text=True)
-    assert "plan: recipe bootstrap" in run.stderr and re.search(r"flow1 +65,217 steps, lr 0.001", run.stderr)
+    steady = ["--threads", "1", "--log-every", "1"]
+    budget = ["--minutes", "0.02", "--steps", "100000", *steady]
+    _train(shards, tmp_path / "R", *budget)
+    printed = capsys.readouterr().err
+    assert "plan: recipe bootstrap" in printed and re.search(r"flow1 +65,217 steps, lr 0.001", printed)
     state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
-    assert 0 < state["step"] < 100_000 and state["budget_used_s"] >= 3.0
+    assert 0 < state["step"] < 100_000 and state["budget_used_s"] >= 1.2
     rows = runlog.read(tmp_path / "R" / "train.csv")[1]
-    assert int(rows[-1]["step"]) == state["step"] and float(rows[-1]["minutes"]) >= 0.05
-    subprocess.run([*cmd, "--steps", "100000"], check=True, capture_output=True)
+    assert int(rows[-1]["step"]) == state["step"] and float(rows[-1]["minutes"]) >= 0.02
+    _train_command(shards, tmp_path / "R", *budget)
     assert torch.load(tmp_path / "R" / "last.pt", weights_only=False)["step"] == state["step"]
 
-    cmd[cmd.index("0.05")] = "0.15"  # room for the measurement of the cost per step
-    fitted = subprocess.run([*cmd, "--out", str(tmp_path / "F")], check=True, capture_output=True, text=True)
+    _train(shards, tmp_path / "F", "--minutes", "0.05", *steady)  # room for the measurement of the cost per step
     options = json.loads((tmp_path / "F" / "run.json").read_text())
     fit = int(re.search(r"fit ([\d,]+) steps", options["why"])[1].replace(",", ""))
     assert sum(n for _, n in options["plan"]) == fit and [s for s, _ in options["plan"]] == ["flow1", "dm1"]
-    assert set(options["cost"]) == {"flow1", "dm1"} and "budget spent" in fitted.stderr
+    assert set(options["cost"]) == {"flow1", "dm1"} and "budget spent" in capsys.readouterr().err

@@ -4,6 +4,7 @@ import importlib.util
 import json
 import logging
 import os
+import re
 import subprocess
 import sys
 
@@ -34,16 +35,21 @@ def local_ray():
     ray.shutdown()
 
 
-def test_synth_on_a_fresh_local_ray_instance_equals_a_local_run(tmp_path):
-    """The command as a user types it: the executor starts a private Ray instance (on
-    loopback) itself and shuts it down."""
-    command = [sys.executable, "-m", "demon_data", *SYNTH]
+@pytest.fixture(scope="module")
+def fresh_ray_run(tmp_path_factory):
+    """The command as a user types it: the executor starts a private Ray instance itself, says
+    where, and shuts it down; its output directory and stderr."""
+    out = tmp_path_factory.mktemp("fresh") / "ray"
+    command = [sys.executable, "-m", "demon_data", *SYNTH, "--out", str(out), "--executor", "ray"]
     env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
-    subprocess.run(command + ["--out", str(tmp_path / "ray"), "--executor", "ray"], check=True, capture_output=True,
-                   timeout=300, env=env)
+    result = subprocess.run(command, check=True, capture_output=True, text=True, timeout=300, env=env)
+    return out, result.stderr
+
+
+def test_synth_on_a_fresh_local_ray_instance_equals_a_local_run(tmp_path, fresh_ray_run):
     assert run_cli(*SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
     assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(4)]
-    assert same_output(tmp_path / "ray", tmp_path / "local")
+    assert same_output(fresh_ray_run[0], tmp_path / "local")
 
 
 @pytest.mark.blender
@@ -59,11 +65,12 @@ def test_render_scenes11_on_ray_equals_a_local_run(tmp_path, local_ray):
 def test_a_hung_task_is_cancelled_retried_once_then_reported(tmp_path, local_ray):
     """Unit 1 hangs once (its retry succeeds), unit 2 every time (reported, its shard written without it).
 
-    The timeout leaves room for a replaced Ray worker to start on a busy machine (10 s did not)."""
+    The timeout counts from when a task starts running, so the retries' wait for new worker
+    processes (the hung ones were killed), seconds on a busy machine, does not count."""
     report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out", executor="ray",
-                     unit_timeout=30, progress=False)
+                     unit_timeout=3, progress=False)
     assert [failure["unit"] for failure in report.failed_units] == [2]
-    assert "ran past --unit-timeout 30 s" in report.failed_units[0]["error"]
+    assert "ran past --unit-timeout 3 s" in report.failed_units[0]["error"]
     assert attempts(tmp_path) == ["1", "2", "2", "1"]
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert [shard["samples"] for shard in manifest["shards"]] == [2, 1] and manifest["complete"]
@@ -75,12 +82,11 @@ def test_a_crashed_worker_is_replaced_and_its_unit_retried_once(tmp_path, local_
     assert report.samples == 3 and attempts(tmp_path) == ["2", "1", "1", "2"]
 
 
-def test_a_private_instance_listens_on_loopback():
-    script = ("from demon_data.executors.ray_backend import RayBackend; backend = RayBackend(); import ray; "
-              "print(ray.get_runtime_context().gcs_address); backend.close()")
-    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
-    assert result.stdout.strip().startswith("127.0.0.1:"), result.stdout + result.stderr[-2000:]
+def test_a_private_instance_listens_on_loopback(fresh_ray_run):
+    """The fresh run's private instance has a 127.0.0.1 (GCS) address, as its backend reports."""
+    stderr = fresh_ray_run[1]
+    address = re.search(r"units run on a private Ray instance at (\S+),", stderr)
+    assert address and address[1].startswith("127.0.0.1:"), stderr[-2000:]
 
 
 def test_a_failing_task_reports_its_own_error_not_rays_wrapper(tmp_path, local_ray):

@@ -97,7 +97,7 @@ def add_executor_arguments(parser, decisions: bool = True):
     group.add_argument("--ray-address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else a private local Ray instance on this "
                        "machine; 'auto': the cluster this node joined with `ray start`)")
     group.add_argument("--unit-timeout", type=bounded(float, above=0), default=None, metavar="S",
-                       help="give up on a work unit after S seconds (it is retried once, then reported)")
+                       help="give up on a work unit after it has run S seconds on a worker (it is retried once, then reported)")
     group.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

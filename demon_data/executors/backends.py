@@ -72,6 +72,9 @@ class LocalPoolBackend:
         )
 
     def submit(self, fn, params, unit):
+        """``timeout`` bounds the time the unit runs: pebble counts it from when a worker process
+        starts the unit (takes it, its initializer done), not while the unit waits for a worker
+        (a free one, or a new process after one was killed)."""
         return self.pool.schedule(fn, args=(params, unit), timeout=self.timeout)
 
     def close(self, cancel=False):

@@ -3,9 +3,13 @@
 ``--executor ray`` changes where units run, never what they produce: each task fixes its
 thread count like a local pool worker, and Ray's own retries are off (the executor retries
 a failed unit once, whatever the backend). At most one task per cluster CPU is handed to
-Ray at a time, so a task starts about when it is handed over and ``timeout`` can count
-from then; a task past it is cancelled (its worker process killed) and fails with a
-:class:`TimeoutError`.
+Ray at a time; the backend says on stderr where they run (the instance's or the cluster's
+address) and how many at a time.
+
+``timeout`` bounds the time a unit runs, as on the local pool: it counts from when a worker
+process starts the unit (each task reports that before it runs its unit), not while the
+unit waits for a worker (a free one, or a new process after one was killed). A task past it
+is cancelled (its worker process killed) and fails with a :class:`TimeoutError`.
 
 The nodes must be able to import ``demon_data`` (install the package on every node, or
 start the cluster with a ``runtime_env``); paths in ``params`` must be readable there.
@@ -15,8 +19,11 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import dataclasses
 import logging
+import math
 import os
+import sys
 import threading
 import time
 
@@ -30,8 +37,33 @@ _LOOPBACK_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
 def _run_unit(fn, params, unit):
+    """A streaming task: yields ``None`` once the worker starts the unit (its thread count
+    fixed), then the unit's result."""
     _limit_threads(1)
-    return fn(params, unit)
+    yield None
+    yield fn(params, unit)
+
+
+@dataclasses.dataclass
+class _Handed:
+    """A unit handed to Ray; ``deadline`` is set when its task reports that it started."""
+
+    future: concurrent.futures.Future
+    unit: int
+    deadline: float | None = None
+
+
+def _init_ray(ray, address: str | None) -> None:
+    """Join the cluster at ``address``, or without one start a private local instance."""
+    options = {"logging_level": logging.WARNING, "log_to_driver": False}
+    if address is None:
+        options.update(address="local", include_dashboard=False)
+    else:
+        options["address"] = address
+    try:
+        ray.init(**options)
+    except ConnectionError as error:
+        raise InputError(f"--ray-address {address}: cannot connect to Ray ({error})") from None
 
 
 class RayBackend:
@@ -53,19 +85,15 @@ class RayBackend:
         self.timeout = timeout
         self._owns_connection = not ray.is_initialized()
         if self._owns_connection:
-            options = {"logging_level": logging.WARNING, "log_to_driver": False}
-            if address is None:
-                options.update(address="local", include_dashboard=False)
-            else:
-                options["address"] = address
-            try:
-                ray.init(**options)
-            except ConnectionError as error:
-                raise InputError(f"--ray-address {address}: cannot connect to Ray ({error})") from None
+            _init_ray(ray, address)
         self.parallelism = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        self._task = ray.remote(_run_unit).options(num_cpus=1, max_retries=0, retry_exceptions=False)
+        where = "a private Ray instance" if self._owns_connection and address is None else "Ray"
+        print(f"demon-data: units run on {where} at {ray.get_runtime_context().gcs_address}, "
+              f"{self.parallelism} at a time (one per CPU)", file=sys.stderr)
+        self._task = ray.remote(_run_unit).options(num_cpus=1, max_retries=0, retry_exceptions=False,
+                                                   num_returns="streaming")
         self._waiting: collections.deque = collections.deque()  # (future, fn, params, unit) not yet handed over
-        self._running: dict = {}  # ObjectRef -> (future, unit, deadline)
+        self._running: dict = {}  # ObjectRefGenerator -> _Handed
         self._wake = threading.Condition()
         self._stopping = False
         self._monitor = threading.Thread(target=self._serve, name="ray-units", daemon=True)
@@ -79,21 +107,23 @@ class RayBackend:
         return future
 
     def _serve(self) -> None:
-        """Hand units to Ray, collect finished ones, cancel those past their time; if Ray
-        itself fails (the cluster is gone), fail every unit not finished yet with its error."""
+        """Hand units to Ray, note when they start, collect finished ones, cancel those past
+        their time; if Ray itself fails (the cluster is gone), fail every unit not finished yet
+        with its error."""
         try:
             while self._step():
                 pass
         except Exception as error:
             with self._wake:
-                left = [future for future, *_ in self._running.values()] + [item[0] for item in self._waiting]
+                left = [handed.future for handed in self._running.values()] + [item[0] for item in self._waiting]
                 self._running.clear()
                 self._waiting.clear()
             for future in left:
                 future.set_exception(error)
 
     def _step(self) -> bool:
-        """One round: hand over, wait up to a poll interval, settle; False once closing."""
+        """One round: hand over, wait up to a poll interval for tasks' next items, take them;
+        False once closing."""
         with self._wake:
             while not self._stopping and not self._waiting and not self._running:
                 self._wake.wait()
@@ -101,36 +131,46 @@ class RayBackend:
                 return False
             while self._waiting and len(self._running) < self.parallelism:
                 future, fn, params, unit = self._waiting.popleft()
-                deadline = None if self.timeout is None else time.monotonic() + self.timeout
-                self._running[self._task.remote(fn, params, unit)] = (future, unit, deadline)
-            refs = list(self._running)
-        ready, rest = self._ray.wait(refs, num_returns=1, timeout=_POLL_SECONDS)
+                self._running[self._task.remote(fn, params, unit)] = _Handed(future, unit)
+            tasks = list(self._running)
+        ready, rest = self._ray.wait(tasks, num_returns=1, timeout=_POLL_SECONDS)
         if ready and rest:
             more, rest = self._ray.wait(rest, num_returns=len(rest), timeout=0)
             ready += more
-        for ref in ready:
-            self._settle(ref)
-        now = time.monotonic()
-        for ref in rest:
-            future, unit, deadline = self._running[ref]
-            if deadline is not None and now > deadline:
-                self._ray.cancel(ref, force=True)
-                self._pop(ref)
-                future.set_exception(TimeoutError(f"unit {unit} ran past --unit-timeout {self.timeout:g} s"))
+        for task in ready:
+            self._take(task)
+        self._cancel_late(rest)
         return True
 
-    def _pop(self, ref):
-        with self._wake:
-            return self._running.pop(ref)
-
-    def _settle(self, ref) -> None:
-        future, _, _ = self._pop(ref)
+    def _take(self, task) -> None:
+        """The task's next item: its start (the unit's time counts from now), result or error."""
+        handed = self._running[task]
         try:
-            result = self._ray.get(ref)
+            item = self._ray.get(next(task))
         except Exception as error:  # the unit's own exception rather than Ray's wrapper of it
-            future.set_exception(getattr(error, "cause", None) or error)
+            self._pop(task)
+            handed.future.set_exception(getattr(error, "cause", None) or error)
+            return
+        if handed.deadline is None:
+            handed.deadline = math.inf if self.timeout is None else time.monotonic() + self.timeout
         else:
-            future.set_result(result)
+            self._pop(task)
+            handed.future.set_result(item)
+
+    def _cancel_late(self, tasks) -> None:
+        """Cancel the tasks whose unit has run past its deadline (their worker processes killed)."""
+        now = time.monotonic()
+        for task in tasks:
+            handed = self._running[task]
+            if handed.deadline is not None and now > handed.deadline:
+                self._ray.cancel(task, force=True)
+                self._pop(task)
+                error = TimeoutError(f"unit {handed.unit} ran past --unit-timeout {self.timeout:g} s")
+                handed.future.set_exception(error)
+
+    def _pop(self, task) -> _Handed:
+        with self._wake:
+            return self._running.pop(task)
 
     def close(self, cancel: bool = False) -> None:
         with self._wake:
@@ -138,9 +178,9 @@ class RayBackend:
             self._wake.notify()
         self._monitor.join()
         if cancel:
-            for ref, (future, _, _) in self._running.items():
-                self._ray.cancel(ref, force=True)
-                future.cancel()
+            for task, handed in self._running.items():
+                self._ray.cancel(task, force=True)
+                handed.future.cancel()
             for future, *_ in self._waiting:
                 future.cancel()
         if self._owns_connection:

@@ -1,6 +1,8 @@
-"""deploy/ray/run.sh on a local Ray instance (no RAY_ADDRESS): the same shards as a local run."""
+"""deploy/ray/run.sh as a user runs it without RAY_ADDRESS: the command starts a private Ray
+instance itself (on loopback), says where, shuts it down, and writes the local run's shards."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -8,11 +10,24 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from faults import same_output
+from faults import same_output, tars
 
 pytest.importorskip("ray")
 RUN = Path(__file__).resolve().parents[1] / "deploy" / "ray" / "run.sh"
-SYNTH = ["--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4", "--seed", "2", "--quiet"]
+SYNTH = ["--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4", "--seed", "3", "--quiet"]
+N = 16
+
+
+@pytest.fixture(scope="module")
+def run_sh(tmp_path_factory):
+    """run.sh writing synth on a private instance: its output folder and stderr."""
+    out = tmp_path_factory.mktemp("ray") / "out"
+    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
+    env.update(PATH=os.pathsep.join([str(Path(sys.executable).parent), env["PATH"]]), COMMAND="synth", N=str(N),
+               OUT=str(out))
+    result = subprocess.run(["bash", str(RUN), *SYNTH], check=True, capture_output=True, text=True, env=env,
+                            timeout=300)
+    return out, result.stderr
 
 
 def test_script_parses():
@@ -20,10 +35,14 @@ def test_script_parses():
 
 
 @pytest.mark.slow
-def test_run_sh_writes_the_local_runs_shards(tmp_path):
-    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
-    env.update(PATH=os.pathsep.join([str(Path(sys.executable).parent), env["PATH"]]), COMMAND="synth", N="8",
-               OUT=str(tmp_path / "ray"))
-    subprocess.run(["bash", str(RUN), *SYNTH], check=True, capture_output=True, env=env, timeout=300)
-    assert run_cli("synth", "--n", 8, *SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
-    assert same_output(tmp_path / "ray", tmp_path / "local")
+def test_run_sh_on_a_fresh_private_instance_writes_the_local_runs_shards(run_sh, tmp_path):
+    assert run_cli("synth", "--n", N, *SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
+    assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(4)]
+    assert same_output(run_sh[0], tmp_path / "local")
+
+
+@pytest.mark.slow
+def test_a_private_instance_listens_on_loopback(run_sh):
+    """The private instance has a 127.0.0.1 (GCS) address, as the backend reports it."""
+    address = re.search(r"units run on a private Ray instance at (\S+),", run_sh[1])
+    assert address and address[1].startswith("127.0.0.1:"), run_sh[1][-2000:]

@@ -1,4 +1,5 @@
-"""deploy/torchrun/train.sh: two gloo processes on the CPU train a few steps and checkpoint."""
+"""deploy/torchrun/train.sh: two gloo processes on the CPU (DDP) train a few steps and checkpoint,
+each rank reading its own shards."""
 
 import os
 import socket
@@ -7,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from conftest import run_cli
 
@@ -37,4 +39,6 @@ def test_two_processes_train_and_write_a_checkpoint(tmp_path):
         capture_output=True, text=True, env=env, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "2 process(es)" in result.stdout + result.stderr
-    assert (tmp_path / "run" / "last.pt").is_file()
+    state = torch.load(tmp_path / "run" / "last.pt", weights_only=False)
+    assert state["step"] == 2 and state["config"]["world_size"] == 2 and len(state["ranks"]) == 2
+    assert state["ranks"][0]["positions"].keys() != state["ranks"][1]["positions"].keys()

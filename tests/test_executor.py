@@ -122,7 +122,7 @@ def test_kill_minus_9_mid_run_then_rerun_gives_the_uninterrupted_shards(tmp_path
     argv = [sys.executable, "-m", "demon_data", "synth", "--n", "40", "--seed", "9", "--size", "64x48",
             "--pairs-per-scene", "2", "--samples-per-shard", "4", "--workers", "1", "--quiet"]
     reference = tmp_path / "reference"
-    subprocess.run(argv + ["--out", str(reference)], check=True, capture_output=True)
+    assert run_cli(*argv[3:], "--workers", 0, "--out", reference) == 0  # in this process, without a pool
     killed = tmp_path / "killed"
     process = subprocess.Popen(argv + ["--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
@@ -132,7 +132,7 @@ def test_kill_minus_9_mid_run_then_rerun_gives_the_uninterrupted_shards(tmp_path
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
     assert len(list(killed.glob("*.tar"))) < 10, "the run finished before it could be killed"
-    subprocess.run(argv + ["--out", str(killed)], check=True, capture_output=True)
+    assert run_cli(*argv[3:], "--out", killed) == 0  # the rerun, in this process
     assert _tars(killed) == _tars(reference)
     assert not [p for p in killed.iterdir() if p.name.endswith((".part", ".tmp"))]
     assert _shard_entries(killed) == _shard_entries(reference)

@@ -1,10 +1,11 @@
 """kill -9 of a writer at random points, then the same command again: the uninterrupted shards.
 
-Each killed run is a process group (the command and its pool workers) killed with SIGKILL,
-either from outside at a random moment after a random number of finished shards (most of
+Each killed run is a process group killed with SIGKILL, either from outside at a random
+moment after a random number of finished shards (the command and its pool worker; most of
 the time is spent rendering or ray casting), or by the command itself at the k-th arrival
 (k random) at a point that a random moment rarely hits: half-way through writing a shard,
-just before a shard's rename, just before the manifest's rename. The run after the kills
+just before a shard's rename, just before the manifest's rename (points in the writing
+process, so these runs have no pool). The run after the kills
 must leave byte-identical shards, an identical complete manifest and no temporary files.
 (tests/test_executor.py kills synth once after three shards; this extends that to random
 points, repeated kills, a renderer and a filter.)
@@ -39,17 +40,19 @@ def _kill_at_random_moment(argv, out: Path, shards_first: int, rng: random.Rando
 
 
 def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[str]) -> list[int]:
-    """Kill runs of ``argv`` (writing ``out``) at ``points``, then finish it. A random moment may
-    fall after the last shard (the run then died finishing, or finished): put those last."""
+    """Kill runs of ``argv`` (writing ``out``, without ``--workers``) at ``points``, then finish it
+    with one worker. A random moment may fall after the last shard (the run then died
+    finishing, or finished): put those last."""
     rng = random.Random(seed)
     codes = []
     for point in points:
         done = len(list(out.glob("*.tar"))) if out.exists() else 0
         if point == "random":
-            codes.append(_kill_at_random_moment(argv, out, rng.randint(done, max(done, num_shards - 2)), rng))
+            codes.append(_kill_at_random_moment([*argv, "--workers", "1"], out,
+                                                rng.randint(done, max(done, num_shards - 2)), rng))
         else:  # the k-th arrival, k at most the shards still to write (each gives one arrival at least)
-            codes.append(kill_at_point(argv, point, rng.randint(1, max(1, min(3, num_shards - done)))))
-    assert run_cli(*argv) == 0
+            codes.append(kill_at_point([*argv, "--workers", "0"], point, rng.randint(1, max(1, min(3, num_shards - done)))))
+    assert run_cli(*argv, "--workers", 1) == 0
     return codes
 
 
@@ -58,7 +61,7 @@ def test_synth_50_killed_at_random_points_resumes_to_the_uninterrupted_shards(tm
               "--quiet"]
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
     assert len(tars(tmp_path / "reference")) == 25
-    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed")]
     codes = _kill_then_resume(argv, tmp_path / "killed", 25, seed=1,
                               points=["mid-shard", "shard-rename", "manifest-rename", "random"])
     assert codes[:3] == [-signal.SIGKILL] * 3, codes  # the runs really died there
@@ -88,7 +91,7 @@ def test_render_scenes11_killed_mid_render_and_mid_shard_resumes_identically(tmp
     common = ["render-scenes11", "--n", 8, "--seed", 4, "--size", "64x48", "--samples", 1, "--pairs-per-scene", 2,
               "--samples-per-shard", 2, "--quiet"]
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
-    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed")]
     codes = _kill_then_resume(argv, tmp_path / "killed", 4, seed=2, points=["mid-shard", "random"])
     assert codes[0] == -signal.SIGKILL, codes
     assert same_output(tmp_path / "killed", tmp_path / "reference")
@@ -111,7 +114,7 @@ def test_filter_sun3d_killed_at_random_points_resumes_identically(tmp_path, sun3
     common = ["filter-sun3d", "--root", sun3d_root, "--size", "64x48", "--stride", 3, "--window", 12, "--quiet"]
     assert run_cli(*common, "--out", tmp_path / "reference", "--workers", 0) == 0
     assert len(tars(tmp_path / "reference")) == 6
-    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed"), "--workers", "1"]
+    argv = [str(a) for a in common] + ["--out", str(tmp_path / "killed")]
     codes = _kill_then_resume(argv, tmp_path / "killed", 6, seed=3, points=["shard-rename", "random"])
     assert codes[0] == -signal.SIGKILL, codes
     assert same_output(tmp_path / "killed", tmp_path / "reference")

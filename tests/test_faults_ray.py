@@ -1,12 +1,10 @@
-"""``--executor ray`` on a local Ray instance: the same shards as a local run, timeouts, errors."""
+"""``--executor ray`` on a local Ray instance: the same shards as a local run, timeouts, errors.
+
+The command on a private instance it starts itself: tests/test_deploy_ray.py (deploy/ray/run.sh)."""
 
 import importlib.util
 import json
 import logging
-import os
-import re
-import subprocess
-import sys
 
 import pytest
 
@@ -19,9 +17,6 @@ from test_faults_units import attempts, toy_job
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow
 
-SYNTH = ["synth", "--n", "16", "--seed", "3", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
-         "--quiet"]
-
 
 @pytest.fixture(scope="module")
 def local_ray():
@@ -33,23 +28,6 @@ def local_ray():
     ray.cloudpickle.register_pickle_by_value(test_faults_units)
     yield
     ray.shutdown()
-
-
-@pytest.fixture(scope="module")
-def fresh_ray_run(tmp_path_factory):
-    """The command as a user types it: the executor starts a private Ray instance itself, says
-    where, and shuts it down; its output directory and stderr."""
-    out = tmp_path_factory.mktemp("fresh") / "ray"
-    command = [sys.executable, "-m", "demon_data", *SYNTH, "--out", str(out), "--executor", "ray"]
-    env = {key: value for key, value in os.environ.items() if not key.startswith("RAY_")}
-    result = subprocess.run(command, check=True, capture_output=True, text=True, timeout=300, env=env)
-    return out, result.stderr
-
-
-def test_synth_on_a_fresh_local_ray_instance_equals_a_local_run(tmp_path, fresh_ray_run):
-    assert run_cli(*SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
-    assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(4)]
-    assert same_output(fresh_ray_run[0], tmp_path / "local")
 
 
 @pytest.mark.blender
@@ -80,13 +58,6 @@ def test_a_crashed_worker_is_replaced_and_its_unit_retried_once(tmp_path, local_
     report = run_job(toy_job(tmp_path, crashes={"0": 1, "3": 9}), tmp_path / "out", executor="ray", progress=False)
     assert [failure["unit"] for failure in report.failed_units] == [3]
     assert report.samples == 3 and attempts(tmp_path) == ["2", "1", "1", "2"]
-
-
-def test_a_private_instance_listens_on_loopback(fresh_ray_run):
-    """The fresh run's private instance has a 127.0.0.1 (GCS) address, as its backend reports."""
-    stderr = fresh_ray_run[1]
-    address = re.search(r"units run on a private Ray instance at (\S+),", stderr)
-    assert address and address[1].startswith("127.0.0.1:"), stderr[-2000:]
 
 
 def test_a_failing_task_reports_its_own_error_not_rays_wrapper(tmp_path, local_ray):

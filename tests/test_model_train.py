@@ -6,7 +6,6 @@ from the checkpoint."""
 import csv
 import json
 import math
-import os
 import re
 import subprocess
 import sys
@@ -165,18 +164,6 @@ def test_evaluation_at_the_ground_truth_resolution_maps_the_prediction(tmp_path)
         row = evaluate.score(p["depth"], p["R"], p["t"], p["flow"], gt)
         assert row["l1_rel"] == pytest.approx(l1_rel, abs=0.01) and row["epe"] == pytest.approx(epe, abs=1e-3)
         assert row["rot_deg"] == pytest.approx(0, abs=1e-6) and row["tran_deg"] == pytest.approx(0, abs=1e-4)
-
-
-@pytest.mark.slow
-def test_two_process_gloo_ddp_takes_two_steps(shards, tmp_path):
-    torchrun = Path(PY).with_name("torchrun")
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "demon_model.train", "--shards", shards,
-           "--out", str(tmp_path / "R"), *SMALL, "--steps", "2", "--log-every", "1"]
-    subprocess.run(cmd, check=True, capture_output=True, env=env, timeout=300)
-    state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
-    assert state["step"] == 2 and state["config"]["world_size"] == 2 and len(state["ranks"]) == 2
-    assert state["ranks"][0]["positions"].keys() != state["ranks"][1]["positions"].keys()
 
 
 @pytest.mark.slow

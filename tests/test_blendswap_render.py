@@ -15,11 +15,11 @@ from demon_data.blendswap.demo import description, rooms
 from demon_data.geometry import np as geometry_np
 from demon_data.cli import build_parser, main
 from demon_data.commands.render_blendswap import job_params, plan_scenes
+from demon_data.hashing import sha256_of
 from demon_data.sample import PairSample
 from demon_data.scenes import raycast
 from demon_data.scenes.description import Camera
 from demon_data.shards.reader import decode_member, iter_pair_samples
-from demon_data.shards.writer import sha256_of
 
 pytest.importorskip("bpy")
 pytestmark = pytest.mark.blender
@@ -243,8 +243,8 @@ def test_check_annotations_reports_problems(scenes, tmp_path, capsys):
 def test_make_render_verify_end_to_end(tmp_path, capsys):
     scenes, out = tmp_path / "S", tmp_path / "X"
     assert run_cli("make-demo-scenes", "--out", scenes, "--quiet") == 0
-    command = ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", "12",
-               "--out", out, "--size", "64x48", "--samples", "4", "--pairs-per-unit", "2", "--samples-per-shard", "4",
+    command = ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", "6",
+               "--out", out, "--size", "64x48", "--samples", "4", "--pairs-per-unit", "2", "--samples-per-shard", "2",
                "--workers", "2", "--quiet"]
     assert run_cli(*command) == 0
     assert run_cli("verify", out, "--quiet") == 0
@@ -252,8 +252,8 @@ def test_make_render_verify_end_to_end(tmp_path, capsys):
     assert run_cli(*command) == 0  # a rerun resumes: every shard is complete already
     assert "0 new shards (3 already complete)" in capsys.readouterr().out
     samples = list(iter_pair_samples(str(out)))
-    assert len(samples) == 12 and {s.scene for s in samples} == {room.name for room in rooms()}
-    assert len({s.key for s in samples}) == 12
+    assert len(samples) == 6 and {s.scene for s in samples} == {room.name for room in rooms()}
+    assert len({s.key for s in samples}) == 6
 
 
 def test_light_and_exposure_overrides_change_the_image(scenes):

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from conftest import run_cli
 from faults import same_output
 
@@ -27,6 +29,7 @@ def test_scripts_parse_and_sbatch_options_are_well_formed():
     assert re.fullmatch(r"0-\d+", dict(options)["array"])
 
 
+@pytest.mark.slow
 def test_two_array_tasks_then_merge_equal_one_run(tmp_path):
     out = tmp_path / "array"
     for task in (1, 0):

@@ -8,8 +8,8 @@ do not depend on how many workers run.
 
 Workers are forked from a multiprocessing *forkserver*: a clean process, started once, that
 has imported the unit's module (torch, trimesh, the job's code) before any worker exists.
-A worker, or a restarted one, then starts in milliseconds instead of importing for seconds,
-and the imported libraries' memory is shared between workers until written. Like spawned
+Once it is up, a worker, or a restarted one, starts in milliseconds instead of importing for
+seconds, and the imported libraries' memory is shared between workers until written. Like spawned
 workers, forked ones inherit nothing of the writing process's state (threads, Blender).
 """
 

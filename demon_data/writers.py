@@ -1,12 +1,12 @@
 """The writers: one registration per writer, read by ``card`` (licences), ``index`` and
-``rebuild`` (how a set's samples are made again) and the manifest (which id an old manifest's
-unit stood for).
+``rebuild`` (how a set's samples are made again).
 
 A :class:`Writer` is identified by its work unit's stable id, the ``unit_id`` its job gives
 (``manifest['job']['unit']``, an index line's ``writer``). It names its job module and unit
-function rather than importing them: the manifest, which every job's executor writes, reads
-this registry, so the registry sits below the jobs and a job module is imported only when its
-unit is asked for (:meth:`Writer.unit_fn`). A new writer is a job module and one
+function rather than importing them, so the registry sits below the jobs and a job module is
+imported only when its unit is asked for (:meth:`Writer.unit_fn`). Which id an old manifest's
+unit stood for is the manifest's own table (:data:`demon_data.shards.manifest.LEGACY_UNITS`),
+which the shards, below this registry, read without it. A new writer is a job module and one
 :func:`register_writer` call at the end of this file.
 """
 
@@ -16,6 +16,7 @@ import importlib
 from dataclasses import dataclass
 from typing import Callable
 
+from .shards.manifest import LEGACY_UNITS
 from .sources import licences
 from .sources.licences import Licence
 
@@ -38,8 +39,12 @@ class Writer:
     rebuild: str  # FROM_SOURCES, FROM_OPTIONS or RERUN
     #: The key of a sample's ``meta.json`` ``generator`` that names the unit it came from.
     unit_field: str | None = None
-    #: The unit function's import paths that manifests written before stable unit ids name.
-    legacy_units: tuple[str, ...] = ()
+
+    @property
+    def legacy_units(self) -> tuple[str, ...]:
+        """The unit function's import paths that manifests written before stable unit ids name
+        (:data:`demon_data.shards.manifest.LEGACY_UNITS`)."""
+        return tuple(path for path, unit_id in LEGACY_UNITS.items() if unit_id == self.id)
 
     def unit_fn(self) -> Callable:
         return getattr(importlib.import_module(self.module), self.unit)
@@ -62,14 +67,6 @@ def find_writer(unit_id: str | None) -> Writer | None:
 def all_writers() -> list[Writer]:
     """Every registered writer, in registration order."""
     return list(_WRITERS.values())
-
-
-def unit_id_of_legacy(path: str) -> str:
-    """The stable id an old manifest's unit function path stood for (the path if none)."""
-    for writer in _WRITERS.values():
-        if path in writer.legacy_units:
-            return writer.id
-    return path
 
 
 def rebuilt(unit_id: str | None) -> str:
@@ -103,29 +100,25 @@ def source_licence(source: str) -> Licence | None:
 
 register_writer(Writer(
     id="synth", module="demon_data.jobs.synth", unit="synth_unit", licence=licences.SYNTH, rebuild=FROM_OPTIONS,
-    unit_field="unit", legacy_units=("demon_data.synth.pairs.synth_unit",),
+    unit_field="unit",
 ))
 register_writer(Writer(
     id="scenes11", module="demon_data.jobs.scenes11", unit="scenes11_unit", licence=licences.SCENES11,
-    rebuild=FROM_OPTIONS, unit_field="scene_unit", legacy_units=("render.worker.scenes11_unit",),
+    rebuild=FROM_OPTIONS, unit_field="scene_unit",
 ))
 register_writer(Writer(
     id="blendswap", module="demon_data.jobs.blendswap", unit="blendswap_unit", licence=licences.BLENDSWAP,
-    rebuild=FROM_OPTIONS, unit_field="unit", legacy_units=("render.blendswap.blendswap_unit",),
+    rebuild=FROM_OPTIONS, unit_field="unit",
 ))
 register_writer(Writer(
     id=VIDEO_FILTER, module="demon_data.jobs.video", unit="filter_unit", licence=None, rebuild=FROM_SOURCES,
-    legacy_units=("demon_data.pairs.video_job.filter_unit",),
 ))
 register_writer(Writer(
     id="colmap", module="demon_data.jobs.colmap", unit="colmap_unit", licence=licences.COLMAP, rebuild=RERUN,
-    legacy_units=("demon_data.commands.filter_colmap.colmap_unit",),
 ))
 register_writer(Writer(
     id="nyu", module="demon_data.jobs.nyu", unit="select_unit", licence=licences.NYU_V2, rebuild=RERUN,
-    legacy_units=("demon_data.commands.select_nyu.select_unit",),
 ))
 register_writer(Writer(
     id="h5-import", module="demon_data.jobs.h5_import", unit="import_unit", licence=licences.DEMON_H5, rebuild=RERUN,
-    legacy_units=("demon_data.commands.import_h5.import_unit",),
 ))

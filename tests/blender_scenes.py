@@ -8,7 +8,7 @@ import trimesh
 
 from demon_data.annotations.format import Annotation, Box
 from demon_data.blendswap.demo import DemoRoom, description
-from demon_data.shards.writer import sha256_of
+from demon_data.hashing import sha256_of
 from render import blender_render, blender_state
 
 

@@ -8,7 +8,7 @@ import trimesh
 from demon_data.annotations.checks import file_problems, scene_problems
 from demon_data.annotations.format import Annotation, Box
 from demon_data.blendswap.space import SceneSpace
-from demon_data.shards.writer import sha256_of
+from demon_data.hashing import sha256_of
 
 
 def _scene():

@@ -23,7 +23,7 @@ def annotated(tmp_path_factory):
     """The proposal as annotate writes it, and the bedroom's floor outline from the scene itself."""
     from demon_data.blendswap.proposal import propose
     from demon_data.blendswap.rooms import RoomOptions
-    from demon_data.shards.writer import sha256_of
+    from demon_data.hashing import sha256_of
     from render.blend_file import scene_triangles
     from demon_data.blendswap.opened_scene import open_scene
 

@@ -8,7 +8,7 @@ import pytest
 
 from demon_data.annotations.format import load_annotation
 from demon_data.cli import main
-from demon_data.shards.writer import sha256_of
+from demon_data.hashing import sha256_of
 
 bpy = pytest.importorskip("bpy")
 pytestmark = pytest.mark.blender

@@ -7,8 +7,8 @@ import json
 import pytest
 
 from conftest import run_cli
+from demon_data.hashing import sha256_of
 from demon_data.shards.reader import iter_pair_samples
-from demon_data.shards.writer import sha256_of
 from demon_data.sources.registry import video_sources
 from demon_data.writers import VIDEO_FILTER, all_writers, writer_licence
 from faults import SMALL

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from demon_data.cli import main
+from demon_data.decision_lines import line_key
 from demon_data.executors import decisions as record
 from demon_data.sources import posed_frames, scannet, sevenscenes, sun3d, tum
 from demon_data.synth import video as synthetic
@@ -28,7 +29,7 @@ def lines_of(path: Path) -> list[dict]:
 
 
 def reason_counts(lines: list[dict]) -> dict:
-    return dict(collections.Counter(record.line_key(line) for line in lines))
+    return dict(collections.Counter(line_key(line) for line in lines))
 
 
 def counted(out: Path, kept: str) -> dict:
@@ -146,6 +147,7 @@ def test_resume_completes_the_record_also_of_shards_written_without_it(videos, t
     assert path.read_bytes() == whole.read_bytes()
 
 
+@pytest.mark.slow
 def test_a_killed_run_leaves_no_partial_record_and_its_resume_completes_it(videos, tmp_path):
     root, _ = videos["filter-sun3d"]
     whole, path, out = tmp_path / "whole.jsonl", tmp_path / "decisions.jsonl", tmp_path / "out"

@@ -318,7 +318,7 @@ def _drop_room(scenes, room):
 
 def truncated_blend(inputs, tmp_path):
     """A .blend cut in half (its header still says BLENDER), annotated with its new sha256."""
-    from demon_data.shards.writer import sha256_of
+    from demon_data.hashing import sha256_of
 
     scenes = _demo_scenes(inputs, tmp_path)
     _drop_room(scenes, "bedroom")

@@ -10,9 +10,10 @@ from PIL import Image
 
 from demon_data.cli import build_parser
 from demon_data.codecs import encode_json
+from demon_data.hashing import sha256_of
 from demon_data.shards.manifest import write_json_atomically
 from demon_data.shards.reader import iter_pair_samples
-from demon_data.shards.writer import sha256_of, write_shard
+from demon_data.shards.writer import write_shard
 from conftest import run_cli
 
 

@@ -7,9 +7,9 @@ import pytest
 
 from demon_data import cli
 from demon_data.commands import common
-from demon_data.shards.manifest import job_signature
+from demon_data.shards.manifest import LEGACY_UNITS, job_signature, unit_id_of_legacy
 from demon_data.sources.registry import video_sources
-from demon_data.writers import VIDEO_FILTER, all_writers, find_writer, unit_id_of_legacy
+from demon_data.writers import VIDEO_FILTER, all_writers, find_writer
 from test_faults_determinism import WRITERS, inputs  # noqa: F401  (fixture)
 from test_nyu_select import nyu_files  # noqa: F401  (fixture)
 
@@ -57,3 +57,8 @@ def test_a_manifest_naming_the_unit_by_its_old_import_path_has_the_writers_id():
             assert unit_id_of_legacy(path) == writer.id
             assert job_signature({"job": {"unit_fn": path, "name": "x"}}) == {"unit": writer.id, "name": "x"}
     assert unit_id_of_legacy("somewhere.else_unit") == "somewhere.else_unit"
+
+
+def test_every_old_unit_path_stands_for_a_registered_writer():
+    """The manifest's table of old unit paths (below the registry, which reads it) names only writers' ids."""
+    assert set(LEGACY_UNITS.values()) <= {writer.id for writer in all_writers()}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..shards.writer import sha256_of
+from ..hashing import sha256_of
 from .format import Annotation
 
 #: Volumes may reach this share of the scene's diagonal beyond its bounding box.

@@ -74,7 +74,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from ..annotations.checks import looks_like_blend
-    from ..shards.writer import sha256_of
+    from ..hashing import sha256_of
     from ..blendswap.camera_volumes import CameraVolumeOptions, camera_volumes, framed_annotation
     from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose

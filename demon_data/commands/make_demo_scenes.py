@@ -33,7 +33,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ..shards.writer import sha256_of
+    from ..hashing import sha256_of
     from ..blendswap.demo import annotation, description, rooms
 
     require_bpy()

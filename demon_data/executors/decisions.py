@@ -1,5 +1,8 @@
 """The decision record (``--decisions FILE.jsonl``): one JSON line per candidate a writer judged.
 
+A candidate's line is made where it is judged (:mod:`demon_data.decision_lines`: ``kept``,
+``rejected``); this module stamps it with its unit and writes and joins the files.
+
 A unit that records (its function called with ``record=True``) returns its lines in
 :attr:`UnitResult.decisions <demon_data.executors.job.UnitResult>`, in the order it decided.
 Each shard's lines are written beside the shard, atomically, before the manifest lists the
@@ -21,6 +24,7 @@ import json
 import math
 from pathlib import Path
 
+from ..decision_lines import line_key
 from ..errors import InputError
 from ..shards.atomic import atomic_file, remove_temporaries
 
@@ -29,18 +33,6 @@ SCHEMA = 1
 #: The manifest key of a shard entry that names its decision lines.
 ENTRY = "decisions"
 PART_SUFFIX = ".part"
-KEPT = "kept"
-REJECTED = "rejected"
-
-
-def kept(**fields) -> dict:
-    """A kept candidate's line (``fields``: its frames or cameras and ``measurements``)."""
-    return {**fields, "decision": KEPT, "reason": None}
-
-
-def rejected(reason: str, **fields) -> dict:
-    """A rejected candidate's line; ``reason`` is the criterion, as its ``rejected: <reason>`` counter names it."""
-    return {**fields, "decision": REJECTED, "reason": reason}
 
 
 def plain(value):
@@ -137,8 +129,3 @@ def assemble(directory: Path, entries: list[dict], target: Path) -> collections.
                 counts[line_key(line)] += 1
                 file.write(json.dumps(line, allow_nan=False) + "\n")
     return counts
-
-
-def line_key(line: dict) -> str:
-    """The counter a line stands for: ``kept`` or ``rejected: <reason>``."""
-    return KEPT if line["decision"] == KEPT else f"rejected: {line['reason']}"

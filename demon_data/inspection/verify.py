@@ -10,12 +10,12 @@ from tqdm import tqdm
 
 from ..codecs import CODECS
 from ..errors import InputError
+from ..hashing import sha256_of
 from ..sample import IMAGE_STEMS
 from ..shards import remote
 from ..shards.manifest import MANIFEST
 from ..shards.reader import decode_member, manifest_of, resolve_shards, set_folder
 from ..shards.remote import shard_problem
-from ..shards.writer import sha256_of
 from .validate import sample_problems
 
 

@@ -31,9 +31,9 @@ from ..blendswap.stage import SceneCamera
 from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
+from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
 from ..scenes.cameras import Rejections
-from ..shards.writer import sha256_of
 from .params import RendererParams
 from .renderers import renderer_for
 

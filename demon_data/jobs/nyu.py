@@ -7,9 +7,9 @@ import dataclasses
 import sys
 import time
 
+from .. import decision_lines as record_lines
 from ..errors import count_skip
 from ..executors import Job, UnitResult
-from ..executors import decisions as record_lines
 from ..sources import nyu
 from .params import WriterParams
 

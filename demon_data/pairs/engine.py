@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from demon_data.decision_lines import kept, rejected
 from demon_data.errors import InputError, count_skip
 from demon_data.pairs import alignment, criteria, judging
 from demon_data.pairs.candidates import Candidates
@@ -379,12 +380,11 @@ class SequenceFilter:
 
 def decision_lines(sequence: Sequence, decisions: list[Decision], pairs: list[Pair] = (),
                    sharpness: dict | None = None) -> list[dict]:
-    """The decision record's lines of one filtered sequence (:mod:`demon_data.executors.decisions`):
+    """The decision record's lines of one filtered sequence (:mod:`demon_data.decision_lines`):
     a line per candidate in the order decided (``decisions``), with its frames and what was
     measured of it (the frames' ``sharpness`` where the run measured it), then, in the
     released script's groups, a kept line per pair a group made (of ``pairs``) that was not
     tested as a candidate (``tested``)."""
-    from demon_data.executors import decisions as record
 
     def fields(i, j, scores, **extra):
         measured = dict(scores)
@@ -398,12 +398,12 @@ def decision_lines(sequence: Sequence, decisions: list[Decision], pairs: list[Pa
     for decision in decisions:
         extra = {} if decision.bin_range is None else {"baseline_range": list(decision.bin_range)}
         line = fields(decision.i, decision.j, decision.scores, **extra)
-        lines.append(record.kept(**line) if decision.reason == "kept" else record.rejected(decision.reason, **line))
+        lines.append(kept(**line) if decision.reason == "kept" else rejected(decision.reason, **line))
     for pair in pairs:
         tested = pair.scores.get("tested", "reference-partner")
         if tested != "reference-partner":
             measured = {k: v for k, v in pair.scores.items() if k not in ("tested", "baseline_bin")}
-            lines.append(record.kept(**fields(pair.i, pair.j, measured, tested=tested)))
+            lines.append(kept(**fields(pair.i, pair.j, measured, tested=tested)))
     return lines
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
-from demon_data.executors import decisions as record
+from demon_data import decision_lines as record
 from demon_data.geometry import np as geometry
 from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
@@ -48,7 +48,7 @@ ELEVATION = {"minimum": -90, "maximum": 90}
 
 class Rejections(Counter):
     """A camera sampler's rejections by reason; with ``lines`` (a list: the unit records its
-    decisions) also each decision's line (:mod:`demon_data.executors.decisions`): a rejected
+    decisions) also each decision's line (:mod:`demon_data.decision_lines`): a rejected
     proposal with its cameras and measurements, a sample given up, a sample kept. ``draw``
     numbers the unit's sample draws; ``last_kept`` holds the kept lines of the last
     :func:`draw_pairs`, in the order of the samples it returned (a later check may reject one:

@@ -13,7 +13,6 @@ from importlib import metadata
 from pathlib import Path
 
 from ..errors import EXAMPLES_KEPT, InputError
-from ..writers import unit_id_of_legacy
 from .atomic import atomic_file, remove_temporaries
 
 MANIFEST = "manifest.json"
@@ -64,12 +63,32 @@ def read_manifest(path: Path) -> dict:
     return manifest
 
 
+#: The unit functions' import paths that manifests written before work units had stable ids
+#: name (``job['unit_fn']``), each with the id of the writer it stood for (demon_data/writers.py,
+#: whose :attr:`Writer.legacy_units <demon_data.writers.Writer.legacy_units>` reads this). Only
+#: old manifests name a path: a new writer has a stable id from the start and adds none.
+LEGACY_UNITS = {
+    "demon_data.synth.pairs.synth_unit": "synth",
+    "render.worker.scenes11_unit": "scenes11",
+    "render.blendswap.blendswap_unit": "blendswap",
+    "demon_data.pairs.video_job.filter_unit": "video-filter",
+    "demon_data.commands.filter_colmap.colmap_unit": "colmap",
+    "demon_data.commands.select_nyu.select_unit": "nyu",
+    "demon_data.commands.import_h5.import_unit": "h5-import",
+}
+
+
+def unit_id_of_legacy(path: str) -> str:
+    """The stable id an old manifest's unit function path stood for (the path if none)."""
+    return LEGACY_UNITS.get(path, path)
+
+
 def job_signature(manifest: dict) -> dict:
     """The part of a manifest that must agree for two runs to share an output directory.
 
     Manifests written before work units had stable ids name the unit by its function's
-    import path (``unit_fn``); that becomes the id it stood for (the writer registry keeps
-    each writer's old paths), so they still resume.
+    import path (``unit_fn``); that becomes the id it stood for (:data:`LEGACY_UNITS`), so
+    they still resume.
     """
     job = manifest["job"]
     if "unit_fn" not in job:

@@ -7,11 +7,11 @@ mtime, owner and order, so the same records always give the same bytes.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 from pathlib import Path
 
 import webdataset as wds
 
+from ..hashing import sha256_of
 from .atomic import atomic_file, remove_temporaries
 
 FIXED_MTIME = 0
@@ -21,14 +21,6 @@ PART_SUFFIX = ".part"
 
 def shard_name(name: str, split: str, index: int) -> str:
     return f"{name}-{split}-{index:06d}.tar"
-
-
-def sha256_of(path: Path, chunk: int = 1 << 20) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as file:
-        while block := file.read(chunk):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def write_shard(path: Path, records: list[dict]) -> dict:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import os
 
-from ..shards.writer import sha256_of
+from ..hashing import sha256_of
 
 #: The ``meta.json`` ``extra`` key of a sample's source files.
 SOURCE_FILES = "source_files"

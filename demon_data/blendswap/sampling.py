@@ -17,9 +17,8 @@ of view 1 is visible in view 2. A rejected camera is drawn again with the same t
 For N views (:meth:`PairSampler.sample_views`) a pair is drawn as above, its camera 1 the key
 camera; each further source camera is drawn the same way for the same target (position
 uniform in the camera volumes, its own target noise) and checked as camera 2 against the key
-camera (baseline ratio, visibility), and is rejected (``sources_too_close``) nearer to a
-source already chosen than ``separation`` times the shorter of the two's baselines to the key
-camera.
+camera (baseline ratio, visibility), within ``max_attempts`` proposals for all further sources,
+and kept apart from the other sources by :mod:`demon_data.scenes.source_views`.
 
 The paper gives no limit on how far apart the two cameras may be; in room-sized volumes
 unlimited pairs turn by 40 degrees on average (sd 37), far more than its Table 1 (23.1 /
@@ -31,6 +30,7 @@ triangulation angle 20.2 / 10.3 deg (Table 1: 23.1 / 17.1 and 20.1 / 13.6).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,7 +38,7 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
-from ..scenes.cameras import CameraChecks, Rejections, draw_pairs, pair_measures, relative_visibility, view_measures
+from ..scenes.cameras import CameraChecks, Rejections, draw_pairs, pair_sources, relative_visibility, view_measures
 from ..scenes.description import Camera
 from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .framing import SceneFraming
@@ -143,25 +143,19 @@ class PairSampler:
         first = self.sample_pair(rng)
         if first is None:
             return None
-        key = None  # the key camera with its check cast, made only where a further source needs it
-        sources = [first]
-        for _ in range(self.options.max_attempts):
-            if len(sources) == views - 1:
-                return sources
-            if key is None:
-                key = (first.camera1, raycast.cast(self.space.caster, first.camera1, self.options.check_width,
-                                                   self.options.check_height), first.aims[0])
+        o = self.options
+        # the key view's check cast, made once and only where a further source needs it
+        key_cast = functools.cache(lambda: raycast.cast(self.space.caster, first.camera1, o.check_width,
+                                                        o.check_height))
+
+        def propose():
+            key = (first.camera1, key_cast(), first.aims[0])
             view = self.propose(rng, first.target)
-            pair = None if view is None else self._pair(first.target, key, view)
-            if pair is None:
-                continue
-            if geometry.too_near_other_sources(first.camera1.centre, pair.camera2.centre,
-                                               [s.camera2.centre for s in sources], separation):
-                self.rejections.reject("sources_too_close", "source", (first.camera1, pair.camera2),
-                                       pair_measures(pair))
-            else:
-                sources.append(pair)
-        return sources if len(sources) == views - 1 else None
+            return None if view is None else self._pair(first.target, key, view)
+
+        tries = (propose() for _ in range(o.max_attempts))  # one budget for all further sources
+        sources, growth = [first], pair_sources(first.camera1, separation, self.rejections)
+        return sources if growth.grow(sources, views - 1, lambda: tries) else None
 
     def propose(self, rng, target) -> tuple[Camera, raycast.RayCast, np.ndarray] | None:
         """One camera in the camera volumes looking at the noisy target, with its check ray cast."""

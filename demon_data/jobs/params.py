@@ -25,7 +25,7 @@ from ..codecs import DEFAULT_CODEC
 from ..sample import is_pair_count
 
 #: The renderers' source cameras stand at least this times the shorter of their two
-#: baselines to the key camera apart (``geometry.np.too_near_other_sources``).
+#: baselines to the key camera apart (:mod:`demon_data.scenes.source_views`).
 SOURCE_SEPARATION = 0.25
 _ADDED = "added"
 

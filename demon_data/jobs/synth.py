@@ -12,6 +12,7 @@ from ..geometry import np as gn
 from ..sample import Sample, View
 from ..scenes.cameras import Rejections
 from ..scenes.description import Camera
+from ..scenes.source_views import SourceViews
 from ..synth.cameras import (SynthCameraOptions, propose_pair_and_key, propose_source, rejection_reason,
                              source_rejection)
 from ..synth.raycast import render_depth
@@ -108,26 +109,26 @@ def _accepted_views(rng, scene, params: SynthParams, preview_k, rejections: Reje
 
 def _further_sources(rng, scene, params: SynthParams, key, sources, preview1, preview_k, rejections: Rejections):
     """``sources`` extended to ``params.views - 1`` source cameras for ``key`` within
-    ``max_attempts`` rejections (or None), and what was measured of each further source."""
+    ``max_attempts`` proposals for all further sources (or None), and what was measured of
+    each further source kept. The separation is tested before the checks, which render a
+    preview."""
     options = params.cameras
     measures = []
-    for _ in range(options.max_attempts):
-        if len(sources) == params.views - 1:
-            break
-        pose = propose_source(rng, key, options)
-        centres = [gn.camera_center(*source) for source in sources]
+
+    def check(pose) -> bool:
         measured = {}
-        if gn.too_near_other_sources(key.eye, gn.camera_center(*pose), centres, params.source_separation):
-            reason = "sources_too_close"
-        else:
-            reason = source_rejection(scene, key, pose, preview1, _preview(scene, pose, preview_k), preview_k,
-                                      PREVIEW_SIZE, options, measured)
-        if reason is None:
-            sources.append(pose)
-            measures.append(measured)
-        else:
+        reason = source_rejection(scene, key, pose, preview1, _preview(scene, pose, preview_k), preview_k,
+                                  PREVIEW_SIZE, options, measured)
+        if reason is not None:
             rejections.reject(reason, "source", ((key.R, key.t), pose), measured)
-    return (sources, measures) if len(sources) == params.views - 1 else (None, measures)
+            return False
+        measures.append(measured)
+        return True
+
+    tries = (propose_source(rng, key, options) for _ in range(options.max_attempts))
+    growth = SourceViews((key.R, key.t), key.eye, params.source_separation, rejections,
+                         centre=lambda pose: gn.camera_center(*pose), line=lambda pose: (pose, {}))
+    return (sources if growth.grow(sources, params.views - 1, lambda: tries, check) else None), measures
 
 
 def _render_sample(scene, poses, k, params: SynthParams, unit, index) -> Sample:

@@ -10,9 +10,9 @@ proposal is rejected, so rejections do not bias the distributions.
 
 For N views (:meth:`CameraSampler.sample_views`) the key camera and the first source camera
 are drawn as a pair is; each further source camera is drawn like camera 2 relative to the
-key camera (its own rotation and triangulation angles, the same checks against the key
-view), and is rejected (``sources_too_close``) nearer to a source camera already chosen than
-``separation`` times the shorter of the two's baselines to the key camera.
+key camera (its own rotation and triangulation angles and its own ``max_attempts``, the same
+checks against the key view), and kept apart from the other sources by
+:mod:`demon_data.scenes.source_views`.
 
 A proposal is rejected, and the reason counted, when a camera is inside geometry (most
 rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
@@ -28,6 +28,8 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
+import functools
+
 import numpy as np
 import scipy.optimize
 
@@ -37,6 +39,7 @@ from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_mi
 
 from . import raycast
 from .description import Camera, SceneDescription
+from .source_views import SourceViews, gamma
 
 
 #: Proposals whose check-resolution visibility lies this close above ``min_visible`` are
@@ -106,6 +109,13 @@ def pair_measures(pair) -> dict:
     """A checked pair's measures (a :class:`CameraPair` or Blendswap's sampled pair)."""
     return {"rotation": pair.rotation_deg, "triangulation": pair.triangulation_deg, "visibility": pair.visible,
             "sky1": pair.sky1, "sky2": pair.sky2}
+
+
+def pair_sources(key: Camera, separation: float, rejections: Rejections) -> SourceViews:
+    """The source views of a Scenes11 or Blendswap N-view sample: checked pairs with the key
+    camera ``key`` as camera 1, each pair's camera 2 a source camera."""
+    return SourceViews(key, key.centre, separation, rejections, centre=lambda pair: pair.camera2.centre,
+                       line=lambda pair: (pair.camera2, pair_measures(pair)))
 
 
 @dataclass
@@ -189,8 +199,7 @@ class CameraSampler:
 
     def sample_pair(self, rng) -> CameraPair | None:
         o = self.options
-        rotation = np.radians(_gamma(rng, o.rotation_mean, o.rotation_sd))
-        triangulation = np.radians(_gamma(rng, o.triangulation_mean, o.triangulation_sd))
+        rotation, triangulation = self._angles(rng)
         camera1 = view1 = None
         for _ in range(o.max_attempts):
             if camera1 is None:
@@ -216,24 +225,24 @@ class CameraSampler:
         first = self.sample_pair(rng)
         if first is None:
             return None
-        key, view1 = first.camera1, None  # its check cast, again only where a further source needs it
-        sources = [first]
+        key = first.camera1
+        # the key view's check cast (sample_pair keeps none), once and only where a further source needs it
+        key_view = functools.cache(lambda: self._check_view(key))
+
+        def tries():  # each source its own angles and its own max_attempts
+            view1 = key_view()
+            rotation, triangulation = self._angles(rng)
+            return (self._propose_second(rng, key, view1, rotation, triangulation)
+                    for _ in range(self.options.max_attempts))
+
+        sources, growth = [first], pair_sources(key, separation, self.rejections)
+        return sources if growth.grow(sources, views - 1, tries) else None
+
+    def _angles(self, rng) -> tuple[float, float]:
+        """Camera 2's rotation and triangulation angle (radians), drawn in this order."""
         o = self.options
-        while len(sources) < views - 1:
-            view1 = view1 if view1 is not None else self._check_view(key)
-            rotation = np.radians(_gamma(rng, o.rotation_mean, o.rotation_sd))
-            triangulation = np.radians(_gamma(rng, o.triangulation_mean, o.triangulation_sd))
-            for _ in range(o.max_attempts):
-                pair = self._propose_second(rng, key, view1, rotation, triangulation)
-                if pair is not None and geometry.too_near_other_sources(
-                        key.centre, pair.camera2.centre, [s.camera2.centre for s in sources], separation):
-                    self.rejections.reject("sources_too_close", "source", (key, pair.camera2), pair_measures(pair))
-                elif pair is not None:
-                    sources.append(pair)
-                    break
-            else:
-                return None
-        return sources
+        rotation = np.radians(gamma(rng, o.rotation_mean, o.rotation_sd))
+        return rotation, np.radians(gamma(rng, o.triangulation_mean, o.triangulation_sd))
 
     def _camera(self, r, t) -> Camera:
         return Camera(np.asarray(r, float), np.asarray(t, float), self.K, self.width, self.height)
@@ -355,12 +364,6 @@ def relative_visibility(camera1: Camera, camera2: Camera, view1: raycast.RayCast
     r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
     visible = geometry.visible_fraction(view1.depth, check_K, r12, t12, view2.depth.shape, depth2=view2.depth)
     return r12, t12, float(visible)
-
-
-def _gamma(rng, mean, sd):
-    """A gamma-distributed draw with the given mean and standard deviation (> 0)."""
-    shape = (mean / sd) ** 2
-    return float(rng.gamma(shape, sd * sd / mean))
 
 
 def _unit(rng):

@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from ..geometry import np as gn
+from ..scenes.source_views import gamma
 from .scene import SynthScene
 
 
@@ -31,12 +32,6 @@ class SynthCameraOptions:
     max_sky_fraction: float = 0.6
     min_visible_fraction: float = 0.5
     max_attempts: int = 50
-
-
-def gamma(rng: np.random.Generator, mean: float, sd: float) -> float:
-    """A Gamma-distributed draw with the given mean and standard deviation."""
-    shape = (mean / sd) ** 2
-    return float(rng.gamma(shape, sd * sd / mean))
 
 
 def random_rotation(rng: np.random.Generator, angle: float) -> np.ndarray:

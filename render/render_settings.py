@@ -57,7 +57,7 @@ class RenderSettings:
 
     def __post_init__(self):
         if self.engine not in ENGINES:
-            raise ValueError(f"unknown engine {self.engine!r}; choose cycles or workbench")
+            raise ValueError(f"unknown engine {self.engine!r}; choose one of {', '.join(ENGINES)}")
         if self.workbench_aa not in WORKBENCH_AA:
             raise ValueError(f"workbench anti-aliasing must be OFF, FXAA, 5, 8, 11, 16 or 32, not {self.workbench_aa!r}")
         if self.workbench_texture_size < 0:

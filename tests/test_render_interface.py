@@ -69,6 +69,13 @@ def _render_options(*argv):
     return {name: getattr(args, name) for name in ("samples", "max_bounces", "denoise")}
 
 
+def test_an_unknown_engine_is_refused_naming_every_engine_there_is():
+    with pytest.raises(ValueError) as refused:
+        RenderSettings(engine="eevee")
+    assert str(refused.value) == f"unknown engine 'eevee'; choose one of {', '.join(ENGINES)}"
+    assert all(engine in str(refused.value) for engine in ENGINES)
+
+
 def test_each_renderer_states_its_defaults_and_the_flags_follow():
     scenes11 = _render_options("render-scenes11", "--n", "1")
     blendswap = _render_options("render-blendswap", "--scenes", ".", "--annotations", ".")

@@ -81,4 +81,7 @@ if __name__ == "__main__":
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         from run import print_table
 
+        from demon_data.cli import OneLineErrorParser
+
+        OneLineErrorParser(description=__doc__.split("\n\n")[0]).parse_args()
         print_table(measure(quick=False))

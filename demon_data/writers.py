@@ -16,7 +16,6 @@ import importlib
 from dataclasses import dataclass
 from typing import Callable
 
-from .shards.manifest import LEGACY_UNITS
 from .sources import licences
 from .sources.licences import Licence
 
@@ -39,12 +38,6 @@ class Writer:
     rebuild: str  # FROM_SOURCES, FROM_OPTIONS or RERUN
     #: The key of a sample's ``meta.json`` ``generator`` that names the unit it came from.
     unit_field: str | None = None
-
-    @property
-    def legacy_units(self) -> tuple[str, ...]:
-        """The unit function's import paths that manifests written before stable unit ids name
-        (:data:`demon_data.shards.manifest.LEGACY_UNITS`)."""
-        return tuple(path for path, unit_id in LEGACY_UNITS.items() if unit_id == self.id)
 
     def unit_fn(self) -> Callable:
         return getattr(importlib.import_module(self.module), self.unit)

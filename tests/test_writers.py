@@ -52,10 +52,9 @@ def test_every_command_that_runs_a_job_is_a_writers_or_rebuild():
 
 
 def test_a_manifest_naming_the_unit_by_its_old_import_path_has_the_writers_id():
-    for writer in all_writers():
-        for path in writer.legacy_units:
-            assert unit_id_of_legacy(path) == writer.id
-            assert job_signature({"job": {"unit_fn": path, "name": "x"}}) == {"unit": writer.id, "name": "x"}
+    for path, unit_id in LEGACY_UNITS.items():
+        assert unit_id_of_legacy(path) == unit_id
+        assert job_signature({"job": {"unit_fn": path, "name": "x"}}) == {"unit": unit_id, "name": "x"}
     assert unit_id_of_legacy("somewhere.else_unit") == "somewhere.else_unit"
 
 

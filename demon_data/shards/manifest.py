@@ -64,9 +64,9 @@ def read_manifest(path: Path) -> dict:
 
 
 #: The unit functions' import paths that manifests written before work units had stable ids
-#: name (``job['unit_fn']``), each with the id of the writer it stood for (demon_data/writers.py,
-#: whose :attr:`Writer.legacy_units <demon_data.writers.Writer.legacy_units>` reads this). Only
-#: old manifests name a path: a new writer has a stable id from the start and adds none.
+#: name (``job['unit_fn']``), each with the id of the writer it stood for (its registration in
+#: demon_data/writers.py). Only old manifests name a path: a new writer has a stable id from the
+#: start and adds none.
 LEGACY_UNITS = {
     "demon_data.synth.pairs.synth_unit": "synth",
     "render.worker.scenes11_unit": "scenes11",

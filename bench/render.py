@@ -40,7 +40,7 @@ from demon_data.errors import exit_on_bad_input  # noqa: E402
 from demon_data.commands import common  # noqa: E402
 from demon_data.commands.render_scenes11 import job_params  # noqa: E402
 from demon_data.jobs.scenes11 import job  # noqa: E402
-from demon_data.executors import run_job, unit_rng  # noqa: E402
+from demon_data.executors import ExecutorOptions, run_job, unit_rng  # noqa: E402
 from render.render_settings import RenderSettings  # noqa: E402
 from demon_data.scenes.cameras import CameraSampler  # noqa: E402
 from demon_data.scenes.scenes11 import Scenes11SceneOptions, sample_scene  # noqa: E402
@@ -83,7 +83,8 @@ def throughput(out: Path, pairs: int, pairs_per_scene: int, workers: int, *optio
     params = job_params(args)
     cpu_before = _cpu_seconds()
     start = time.perf_counter()
-    report = run_job(job(params, common.units_per_shard(256, pairs_per_scene)), out, workers=workers, progress=False)
+    report = run_job(job(params, common.units_per_shard(256, pairs_per_scene)), out,
+                     ExecutorOptions(workers=workers, progress=False))
     seconds = time.perf_counter() - start
     cpu = (_cpu_seconds() - cpu_before) / report.samples
     return {

@@ -1,22 +1,26 @@
-"""The writers: one registration per writer, read by ``card`` (licences), ``index`` and
-``rebuild`` (how a set's samples are made again).
+"""The writers: each registers itself in its job module, where its unit is defined; read by
+``card`` (licences), ``index`` and ``rebuild`` (how a set's samples are made again), by
+``tests/test_writers.py`` and ``bench/identity.py`` (each writer's example runs).
 
-A :class:`Writer` is identified by its work unit's stable id, the ``unit_id`` its job gives
-(``manifest['job']['unit']``, an index line's ``writer``). It names its job module and unit
-function rather than importing them, so the registry sits below the jobs and a job module is
-imported only when its unit is asked for (:meth:`Writer.unit_fn`). Which id an old manifest's
-unit stood for is the manifest's own table (:data:`demon_data.shards.manifest.LEGACY_UNITS`),
-which the shards, below this registry, read without it. A new writer is a job module and one
-:func:`register_writer` call at the end of this file.
+A :class:`Writer` is identified by its work unit's stable id (``manifest['job']['unit']``,
+an index line's ``writer``), written once, in its registration; its job takes the id from
+there (:meth:`Writer.job`). The registry sits below the jobs: it imports none of them until
+it is first asked, and then every module of :mod:`demon_data.jobs`, found by listing the
+package as :mod:`demon_data.cli` finds the commands, so a new writer is a job module and
+touches no central list. Which id an old manifest's unit stood for is the manifest's own
+table (:data:`demon_data.shards.manifest.LEGACY_UNITS`), which the shards, below this
+registry, read without it.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
+import pkgutil
 from dataclasses import dataclass
-from typing import Callable
+from pathlib import Path
 
-from .sources import licences
+from .executors.job import Job, Unit
 from .sources.licences import Licence
 
 #: How ``rebuild`` makes a writer's samples again.
@@ -29,37 +33,73 @@ VIDEO_FILTER = "video-filter"
 
 
 @dataclass(frozen=True)
+class Example:
+    """A run of one of the writer's commands on fixed inputs: ``bench/identity.py`` hashes
+    its shards, ``tests/test_writers.py`` checks that the command's job is this writer's.
+
+    ``argv`` is the command line without ``--out`` and the execution options; ``{inputs}``
+    in it stands for the folder of example inputs (``tests/writer_examples.py`` makes it),
+    ``{real_tum}`` for the real TUM RGB-D frames. ``needs``: a folder under ``{inputs}``
+    without which the example does not run (made only where the real frames are present)."""
+
+    name: str
+    argv: tuple[str, ...]
+    needs: str | None = None
+
+    def runs_on(self, inputs: Path) -> bool:
+        return self.needs is None or (inputs / self.needs).is_dir()
+
+    def command(self, inputs: Path, real_tum: Path) -> list[str]:
+        return [arg.format(inputs=inputs, real_tum=real_tum) for arg in self.argv]
+
+
+@dataclass(frozen=True)
 class Writer:
     id: str  # the work unit's stable id
-    module: str  # the job module, which makes the job and holds the unit function
-    unit: str  # the unit function's name there: (params, unit) -> UnitResult
+    unit: Unit  # the unit function, defined in the job module that registers the writer
     #: What its samples are made from; None for the video filters: the source's registration has it.
     licence: Licence | None
     rebuild: str  # FROM_SOURCES, FROM_OPTIONS or RERUN
+    examples: tuple[Example, ...]  # at least one (tests/test_writers.py)
     #: The key of a sample's ``meta.json`` ``generator`` that names the unit it came from.
     unit_field: str | None = None
 
-    def unit_fn(self) -> Callable:
-        return getattr(importlib.import_module(self.module), self.unit)
+    def job(self, name: str, split: str, num_units: int, units_per_shard: int, params, *,
+            unit_names: list[str] | None = None, progress_counters: tuple[str, ...] = ()) -> Job:
+        """A job of this writer's unit, with its id; ``params``: the writer's typed parameters."""
+        return Job(name=name, split=split, num_units=num_units, units_per_shard=units_per_shard, unit_fn=self.unit,
+                   params=params, unit_names=unit_names, progress_counters=progress_counters, unit_id=self.id)
 
 
 _WRITERS: dict[str, Writer] = {}
+_JOB_MODULES = "demon_data.jobs"
 
 
-def register_writer(writer: Writer) -> None:
+def register_writer(writer: Writer) -> Writer:
+    """Register ``writer`` (a job module does, once, where it defines the unit) and return it."""
     if writer.id in _WRITERS:
         raise ValueError(f"writer {writer.id!r} is registered twice")
     _WRITERS[writer.id] = writer
+    return writer
+
+
+@functools.cache
+def _registered() -> dict[str, Writer]:
+    """Every writer: each job module imported, the first time the registry is asked."""
+    package = importlib.import_module(_JOB_MODULES)
+    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda module: module.name):
+        importlib.import_module(f"{_JOB_MODULES}.{info.name}")
+    return _WRITERS
 
 
 def find_writer(unit_id: str | None) -> Writer | None:
     """The writer whose unit has this id; None for other jobs (``rebuild``, ad-hoc ones)."""
-    return _WRITERS.get(unit_id)
+    return _WRITERS.get(unit_id) or _registered().get(unit_id)
 
 
 def all_writers() -> list[Writer]:
-    """Every registered writer, in registration order."""
-    return list(_WRITERS.values())
+    """Every registered writer, by id."""
+    return sorted(_registered().values(), key=lambda writer: writer.id)
 
 
 def rebuilt(unit_id: str | None) -> str:
@@ -89,29 +129,3 @@ def source_licence(source: str) -> Licence | None:
             return registered.licence
     writer = find_writer(source)
     return None if writer is None or writer.id == VIDEO_FILTER else writer.licence
-
-
-register_writer(Writer(
-    id="synth", module="demon_data.jobs.synth", unit="synth_unit", licence=licences.SYNTH, rebuild=FROM_OPTIONS,
-    unit_field="unit",
-))
-register_writer(Writer(
-    id="scenes11", module="demon_data.jobs.scenes11", unit="scenes11_unit", licence=licences.SCENES11,
-    rebuild=FROM_OPTIONS, unit_field="scene_unit",
-))
-register_writer(Writer(
-    id="blendswap", module="demon_data.jobs.blendswap", unit="blendswap_unit", licence=licences.BLENDSWAP,
-    rebuild=FROM_OPTIONS, unit_field="unit",
-))
-register_writer(Writer(
-    id=VIDEO_FILTER, module="demon_data.jobs.video", unit="filter_unit", licence=None, rebuild=FROM_SOURCES,
-))
-register_writer(Writer(
-    id="colmap", module="demon_data.jobs.colmap", unit="colmap_unit", licence=licences.COLMAP, rebuild=RERUN,
-))
-register_writer(Writer(
-    id="nyu", module="demon_data.jobs.nyu", unit="select_unit", licence=licences.NYU_V2, rebuild=RERUN,
-))
-register_writer(Writer(
-    id="h5-import", module="demon_data.jobs.h5_import", unit="import_unit", licence=licences.DEMON_H5, rebuild=RERUN,
-))

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from demon_data.errors import InputError
-from demon_data.executors import Job, UnitResult, run_job
+from demon_data.executors import ExecutorOptions, Job, UnitResult, run_job
 from demon_data.executors.tasks import resolve_task
 from demon_data.shards.manifest import merge
 from conftest import run_cli
@@ -33,7 +33,7 @@ def _record(unit: int, index: int) -> dict:
     return {"__key__": f"u{unit}-{index}", "txt": f"{unit}:{index}".encode()}
 
 
-def counting_unit(params, unit):
+def counting_unit(params, unit, *, record=False):
     """Fails on the units listed in params['fail'] the first ``failures`` times (counted in files)."""
     marker = Path(params["markers"]) / f"unit-{unit}"
     attempts = int(marker.read_text()) + 1 if marker.exists() else 1
@@ -84,10 +84,12 @@ def test_merge_refuses_missing_tasks_and_overlaps(tmp_path):
 
 
 def test_a_unit_that_fails_is_retried_once_then_left_as_a_recorded_hole(tmp_path):
-    report = run_job(_job(tmp_path, fail=[2, 3], failures=1), tmp_path / "once", workers=0, progress=False)
+    report = run_job(_job(tmp_path, fail=[2, 3], failures=1), tmp_path / "once",
+                     ExecutorOptions(workers=0, progress=False))
     assert report.failed_units == [] and report.samples == 12  # one failure each: the retry succeeded
     (tmp_path / "m2").mkdir()
-    report = run_job(_job(tmp_path / "m2", fail=[3], failures=5), tmp_path / "hole", workers=0, progress=False)
+    report = run_job(_job(tmp_path / "m2", fail=[3], failures=5), tmp_path / "hole",
+                     ExecutorOptions(workers=0, progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [3]
     assert "unit 3 broke" in report.failed_units[0]["error"]
     manifest = json.loads((tmp_path / "hole" / "manifest.json").read_text())
@@ -99,22 +101,22 @@ def test_a_unit_that_fails_is_retried_once_then_left_as_a_recorded_hole(tmp_path
 @pytest.mark.slow
 def test_a_crashed_worker_process_is_replaced_and_its_unit_retried(tmp_path):
     job = _job(tmp_path, fail=[1], failures=1, crash=True)
-    report = run_job(job, tmp_path / "out", workers=2, progress=False)
+    report = run_job(job, tmp_path / "out", ExecutorOptions(workers=2, progress=False))
     assert report.failed_units == [] and report.samples == 12
     assert int((tmp_path / "markers" / "unit-1").read_text()) == 2
 
 
 def test_rerun_skips_complete_shards_and_refuses_a_different_job(tmp_path):
     out = tmp_path / "out"
-    run_job(_job(tmp_path), out, workers=0, progress=False)
+    run_job(_job(tmp_path), out, ExecutorOptions(workers=0, progress=False))
     first = _tars(out)
     (out / "toy-train-000001.tar").unlink()
     (out / "toy-train-000002.tar.part").write_bytes(b"half")
-    report = run_job(_job(tmp_path), out, workers=0, progress=False)
+    report = run_job(_job(tmp_path), out, ExecutorOptions(workers=0, progress=False))
     assert (report.shards_skipped, report.shards_written) == (2, 1)
     assert _tars(out) == first and not list(out.glob("*.part"))
     with pytest.raises(InputError, match="different job"):
-        run_job(_job(tmp_path, failures=9), out, workers=0, progress=False)
+        run_job(_job(tmp_path, failures=9), out, ExecutorOptions(workers=0, progress=False))
 
 
 @pytest.mark.slow
@@ -148,7 +150,7 @@ def test_task_index_defaults_to_the_schedulers_variables():
         resolve_task(4, 4, {})
 
 
-def bad_input_unit(params, unit):
+def bad_input_unit(params, unit, *, record=False):
     if unit == 3:
         raise InputError(f"{params['file']}: unreadable")
     return UnitResult(records=[_record(unit, 0)])
@@ -157,7 +159,7 @@ def bad_input_unit(params, unit):
 def test_bad_input_inside_a_unit_stops_the_run_at_once_with_its_error(tmp_path):
     job = Job("toy", "train", 6, 2, bad_input_unit, {"file": "scene.blend"})
     with pytest.raises(InputError, match="scene.blend: unreadable"):
-        run_job(job, tmp_path / "out", workers=0, progress=False)
+        run_job(job, tmp_path / "out", ExecutorOptions(workers=0, progress=False))
     assert (tmp_path / "out" / "toy-train-000000.tar").exists()  # finished shards stay
     assert not list((tmp_path / "out").glob("*.part"))
 

@@ -9,7 +9,7 @@ import logging
 import pytest
 
 import test_faults_units
-from demon_data.executors import run_job
+from demon_data.executors import ExecutorOptions, run_job
 from conftest import run_cli
 from faults import same_output, tars
 from test_faults_units import attempts, toy_job
@@ -45,8 +45,8 @@ def test_a_hung_task_is_cancelled_retried_once_then_reported(tmp_path, local_ray
 
     The timeout counts from when a task starts running, so the retries' wait for new worker
     processes (the hung ones were killed), seconds on a busy machine, does not count."""
-    report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out", executor="ray",
-                     unit_timeout=3, progress=False)
+    report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out",
+                     ExecutorOptions(executor="ray", unit_timeout=3, progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [2]
     assert "ran past --unit-timeout 3 s" in report.failed_units[0]["error"]
     assert attempts(tmp_path) == ["1", "2", "2", "1"]
@@ -55,12 +55,14 @@ def test_a_hung_task_is_cancelled_retried_once_then_reported(tmp_path, local_ray
 
 
 def test_a_crashed_worker_is_replaced_and_its_unit_retried_once(tmp_path, local_ray):
-    report = run_job(toy_job(tmp_path, crashes={"0": 1, "3": 9}), tmp_path / "out", executor="ray", progress=False)
+    report = run_job(toy_job(tmp_path, crashes={"0": 1, "3": 9}), tmp_path / "out",
+                     ExecutorOptions(executor="ray", progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [3]
     assert report.samples == 3 and attempts(tmp_path) == ["2", "1", "1", "2"]
 
 
 def test_a_failing_task_reports_its_own_error_not_rays_wrapper(tmp_path, local_ray):
-    report = run_job(toy_job(tmp_path, **{"raise": [0]}), tmp_path / "out", executor="ray", progress=False)
+    report = run_job(toy_job(tmp_path, **{"raise": [0]}), tmp_path / "out",
+                     ExecutorOptions(executor="ray", progress=False))
     assert report.failed_units == [{"unit": 0, "error": "ValueError: unit 0: bad scene"}]
     assert report.samples == 3

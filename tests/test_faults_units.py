@@ -5,10 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from demon_data.executors import Job, UnitResult, run_job
+from demon_data.executors import ExecutorOptions, Job, UnitResult, run_job
 
 
-def sleepy_unit(params, unit):
+def sleepy_unit(params, unit, *, record=False):
     """Hangs on unit u for its first params['hangs'][u] attempts, kills its worker process for
     the first params['crashes'][u], raises on params['raise'] units (attempts are counted in
     files, so they survive the worker process)."""
@@ -41,8 +41,8 @@ def attempts(tmp_path) -> list[str]:
 @pytest.mark.slow
 def test_a_hung_worker_is_killed_retried_once_then_reported(tmp_path):
     """Unit 1 hangs once (its retry succeeds), unit 2 every time (reported, its shard written without it)."""
-    report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out", workers=2, unit_timeout=3,
-                     progress=False)
+    report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out",
+                     ExecutorOptions(workers=2, unit_timeout=3, progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [2]
     assert "TimeoutError" in report.failed_units[0]["error"]
     assert attempts(tmp_path) == ["1", "2", "2", "1"]
@@ -52,6 +52,6 @@ def test_a_hung_worker_is_killed_retried_once_then_reported(tmp_path):
 
 
 def test_an_error_in_a_unit_is_reported_with_its_message(tmp_path):
-    report = run_job(toy_job(tmp_path, **{"raise": [0]}), tmp_path / "out", workers=0, progress=False)
+    report = run_job(toy_job(tmp_path, **{"raise": [0]}), tmp_path / "out", ExecutorOptions(workers=0, progress=False))
     assert report.failed_units == [{"unit": 0, "error": "ValueError: unit 0: bad scene"}]
     assert report.samples == 3 and attempts(tmp_path) == ["2", "1", "1", "1"]

@@ -1,27 +1,42 @@
 """The writer registry: every writer command's job is a registered writer's (its unit id and
-unit function), and every command that runs a job is a writer's or ``rebuild``."""
+unit function), every registered writer has an example run, and every command that runs a
+job is a writer's or ``rebuild``. The expected writers and commands are the registry's and
+the CLI's, never a list written here."""
 
+import importlib.util
 import inspect
 
 import pytest
 
+from conftest import run_cli
 from demon_data import cli
 from demon_data.commands import common
 from demon_data.shards.manifest import LEGACY_UNITS, job_signature, unit_id_of_legacy
 from demon_data.sources.registry import video_sources
 from demon_data.writers import VIDEO_FILTER, all_writers, find_writer
-from test_faults_determinism import WRITERS, inputs  # noqa: F401  (fixture)
-from test_nyu_select import nyu_files  # noqa: F401  (fixture)
+from realdata import TUM_ROOT
+from writer_examples import make_inputs
+
+EXAMPLES = [(writer, example) for writer in all_writers() for example in writer.examples]
 
 
 class Made(Exception):
     """Stops a command once it made its job, before any unit runs."""
 
 
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    """The examples' inputs, less the real frames' layouts (bench/identity.py runs those)."""
+    base = make_inputs(tmp_path_factory.mktemp("inputs"), real=False)
+    if importlib.util.find_spec("bpy") is not None:
+        assert run_cli("make-demo-scenes", "--out", base / "scenes", "--rooms", "kitchen", "--quiet") == 0
+    return base
+
+
 def job_of(argv, monkeypatch, tmp_path):
     made = []
 
-    def capture(job, out, **options):
+    def capture(job, out, *options, **more):
         made.append(job)
         raise Made
 
@@ -31,24 +46,41 @@ def job_of(argv, monkeypatch, tmp_path):
     return made[0]
 
 
-@pytest.mark.parametrize("writer", WRITERS, ids=lambda writer: writer.__name__.strip("_").replace("_", "-"))
-def test_every_writer_commands_job_is_a_registered_writer(writer, inputs, tmp_path, request, monkeypatch):  # noqa: F811
-    job = job_of(writer(inputs, tmp_path, request), monkeypatch, tmp_path)
+def running_commands() -> set[str]:
+    """The CLI's commands whose module runs a job."""
+    parser = cli.build_parser()
+    (subparsers,) = [action for action in parser._actions if action.choices and "synth" in action.choices]
+    return {name for name, sub in subparsers.choices.items()
+            if "run_with_executor" in inspect.getsource(inspect.getmodule(sub.get_default("func")))}
+
+
+@pytest.mark.parametrize(("writer", "example"), EXAMPLES, ids=[example.name for _, example in EXAMPLES])
+def test_every_writer_commands_job_is_a_registered_writer(writer, example, inputs, tmp_path, monkeypatch):
+    if example.argv[0].startswith("render-") and importlib.util.find_spec("bpy") is None:
+        pytest.skip("needs bpy")
+    if not example.runs_on(inputs):
+        pytest.skip(f"{example.needs}: the real frames' layouts are made by bench/identity.py")
+    job = job_of(example.command(inputs, TUM_ROOT), monkeypatch, tmp_path)
     registered = find_writer(job.unit_id)
-    assert registered is not None, f"{job.unit_id} is not in demon_data/writers.py"
-    assert registered.unit_fn() is job.unit_fn
+    assert registered is not None, f"{job.unit_id} is not a registered writer"
+    assert registered is writer and registered.unit is job.unit_fn
+
+
+def test_every_registered_writer_has_an_example_run():
+    """bench/identity.py and the test above run each writer through its examples."""
+    assert all_writers(), "no writer registered"
+    assert [writer.id for writer in all_writers() if not writer.examples] == []
+    names = [example.name for _, example in EXAMPLES]
+    assert len(names) == len(set(names)), "two examples share a name"
 
 
 def test_every_command_that_runs_a_job_is_a_writers_or_rebuild():
-    parser = cli.build_parser()
-    (subparsers,) = [action for action in parser._actions if action.choices and "synth" in action.choices]
-    running = {name for name, sub in subparsers.choices.items()
-               if "run_with_executor" in inspect.getsource(inspect.getmodule(sub.get_default("func")))}
-    writers = {"synth", "render-scenes11", "render-blendswap", "filter-colmap", "select-nyu", "import-h5",
-               *(source.command for source in video_sources())}
-    assert running == writers | {"rebuild"}
-    assert {writer.id for writer in all_writers()} == {"synth", "scenes11", "blendswap", VIDEO_FILTER, "colmap", "nyu",
-                                                       "h5-import"}
+    """A writer's commands are its examples' and, for the video filter, every video source's."""
+    writers = {example.argv[0] for _, example in EXAMPLES}
+    videos = {source.command for source in video_sources()}
+    assert videos & writers, "no example runs a video source's command"
+    assert {example.argv[0] for writer, example in EXAMPLES if writer.id == VIDEO_FILTER} <= videos
+    assert running_commands() == writers | videos | {"rebuild"}
 
 
 def test_a_manifest_naming_the_unit_by_its_old_import_path_has_the_writers_id():

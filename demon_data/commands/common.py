@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError, nothing_usable, skip_lines
-from ..executors import resolve_task, run_job
+from ..executors import ExecutorOptions, resolve_task, run_job
 from ..setting_fields import parse_size
 
 DEFAULT_SIZE = (256, 192)
@@ -78,8 +78,11 @@ def add_output_arguments(parser, samples_per_shard=256):
 
 
 def add_executor_arguments(parser, decisions: bool = True):
-    """The execution options, and ``--decisions`` for a writer that judges candidates."""
-    if decisions:
+    """The execution options, and ``--decisions`` for a writer that judges candidates; the
+    command reads them back as one object with :func:`executor_options`."""
+    if not decisions:
+        parser.set_defaults(decisions=None)
+    else:
         parser.add_argument("--decisions", type=Path, default=None, metavar="FILE.jsonl",
                             help="also write a JSON line per candidate judged: its frames or cameras, every "
                             "measurement made and the decision with its reason (docs/decisions.md); the shards "
@@ -101,23 +104,29 @@ def add_executor_arguments(parser, decisions: bool = True):
     group.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def executor_options(args) -> ExecutorOptions:
+    """The options :func:`add_executor_arguments` added, from the parsed ``args``: the job
+    array's task resolved (:func:`demon_data.executors.resolve_task`)."""
+    task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
+    return ExecutorOptions(workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
+                           ray_address=args.ray_address, unit_timeout=args.unit_timeout, progress=not args.quiet,
+                           decisions=args.decisions)
+
+
 def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True):
     """Run ``job`` with the command's execution options and print the summary (without the
     counters' line where ``counts`` is false: the command prints its own table). The job's
     params already hold the ``--codec`` (:class:`demon_data.jobs.params.WriterParams`)."""
-    task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
-    report = run_job(
-        job, args.out, workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
-        ray_address=args.ray_address, unit_timeout=args.unit_timeout, units_per_worker=units_per_worker,
-        command=["demon-data", *sys.argv[1:]], progress=not args.quiet, decisions=getattr(args, "decisions", None),
-    )
+    report = run_job(job, args.out, executor_options(args), units_per_worker=units_per_worker,
+                     command=["demon-data", *sys.argv[1:]])
     print_summary(job, report, counts)
     return report
 
 
-def print_skips(args, report, whats: tuple[str, ...]) -> None:
-    """Print the summary's lines naming the skipped input (:func:`demon_data.errors.skip_lines`)."""
-    lines = skip_lines(report.counters, report.examples, whats, strict_option=hasattr(args, "strict"))
+def print_skips(report, whats: tuple[str, ...], strict_option: bool) -> None:
+    """Print the summary's lines naming the skipped input (:func:`demon_data.errors.skip_lines`);
+    ``strict_option``: the command has ``--strict``."""
+    lines = skip_lines(report.counters, report.examples, whats, strict_option=strict_option)
     if lines:
         print("\n".join(lines))
 
@@ -126,7 +135,7 @@ def check_something_usable(args, where, report, whats: tuple[str, ...]) -> None:
     """Raise the one-line InputError of a run that found nothing usable in ``where``
     (:func:`demon_data.errors.nothing_usable`). A task of a job array sees only its share of
     the input, the other tasks may hold the data: nothing usable there is no error."""
-    if resolve_task(args.task_index, args.num_tasks)[1] == 1:
+    if executor_options(args).num_tasks == 1:
         problem = nothing_usable(where, report.counters, report.examples, whats)
         if problem:
             raise InputError(problem)

@@ -55,7 +55,7 @@ def run(args) -> int:
     job = h5_import.job(params, args.name, args.split or h5_import.default_split(files),
                         units_per_shard(args.samples_per_shard, h5_import.SAMPLES_PER_UNIT))
     report = run_with_executor(job, args)
-    print_skips(args, report, h5_import.SKIPPED_UNITS)
+    print_skips(report, h5_import.SKIPPED_UNITS, strict_option=True)
     if args.strict and report.failed_units:
         error = report.failed_units[0]["error"]
         raise InputError(error.split(": ", 1)[1] if ": " in error else error)

@@ -40,7 +40,7 @@ def run(args) -> int:
         raise InputError(f"{args.root}: not a folder")
     args.codec = DEFAULT_CODEC  # each sample is stored with the codec its index line names
     report = run_with_executor(job(str(args.index), None if args.root is None else str(args.root), args.strict), args)
-    print_skips(args, report, SKIPPED_UNITS)
+    print_skips(report, SKIPPED_UNITS, strict_option=True)
     check_something_usable(args, args.root or args.index, report, SKIPPED_UNITS)
     differ = report.counters.get(DIFFER, 0)
     if differ:

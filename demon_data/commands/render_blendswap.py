@@ -165,7 +165,7 @@ def run(args) -> int:
     report = common.run_with_executor(job, args, units_per_worker=UNITS_PER_WORKER)
     for line in plan.skipped:
         print(f"  skipped: {line}")
-    common.print_skips(args, report, blendswap.SKIPPED_UNITS)
+    common.print_skips(report, blendswap.SKIPPED_UNITS, strict_option=False)
     if report.failed_units:
         return 1
     common.check_something_usable(args, args.scenes, report, blendswap.SKIPPED_UNITS)

@@ -73,7 +73,7 @@ def run(args) -> int:
     job = nyu_job.job(params, units_per_shard(args.samples_per_shard, 1))
     report = run_with_executor(job, args)
     print(nyu_job.offset_summary(report.counters))
-    print_skips(args, report, nyu_job.SKIPPED_UNITS)
+    print_skips(report, nyu_job.SKIPPED_UNITS, strict_option=False)
     if report.failed_units:
         return 1
     check_something_usable(args, args.raw, report, nyu_job.SKIPPED_UNITS)

@@ -6,8 +6,10 @@ numbered units and calls :func:`run_job`; shard ``k`` always holds the samples o
 """
 
 from ..timing import timed
-from .job import Job, UnitResult, rejection_counters, unit_rng
+from .job import Job, Unit, UnitResult, rejection_counters, unit_rng
+from .options import ExecutorOptions
 from .run import RunReport, run_job
 from .tasks import resolve_task
 
-__all__ = ["Job", "UnitResult", "rejection_counters", "timed", "unit_rng", "RunReport", "run_job", "resolve_task"]
+__all__ = ["ExecutorOptions", "Job", "Unit", "UnitResult", "rejection_counters", "timed", "unit_rng", "RunReport",
+           "run_job", "resolve_task"]

@@ -1,11 +1,19 @@
-"""A job: numbered units of work, the function that runs one, and how units map to shards."""
+"""A job: numbered units of work, the function that runs one, and how units map to shards.
+
+The executor's contract with a work unit is :class:`Unit`: it is called as
+``unit_fn(params, unit, record=...)`` with the job's recorded params (a JSON dict), the
+unit's number and whether to record its decisions, and returns a :class:`UnitResult`. A
+:class:`Job` checks its unit against that call when it is made.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 import json
 import math
-from typing import Any, Callable
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -36,33 +44,61 @@ def rejection_counters(rejections) -> dict[str, int]:
     return {f"rejected: {reason.replace('_', ' ')}": count for reason, count in sorted(rejections.items())}
 
 
+class Unit(Protocol):
+    """A work unit: a picklable top-level function, deterministic in ``(params, unit)``.
+
+    ``params`` is the job's :attr:`Job.recorded_params`, ``unit`` the unit's number. With
+    ``record`` true (``--decisions``) the result's ``decisions`` hold a line per candidate judged
+    (:mod:`demon_data.decision_lines`); a unit that judges nothing leaves them empty. Recording
+    changes no sample.
+    """
+
+    def __call__(self, params: dict[str, Any], unit: int, *, record: bool) -> UnitResult: ...
+
+
+def check_unit(unit_fn) -> None:
+    """Raise TypeError unless ``unit_fn`` can be called as a :class:`Unit` is, so that a unit
+    without ``record`` fails when its job is made, not on every attempt of every unit."""
+    try:
+        inspect.signature(unit_fn).bind({}, 0, record=False)
+    except TypeError as error:
+        raise TypeError(f"{unit_fn.__qualname__} is no work unit: the executor calls it as "
+                        f"unit_fn(params, unit, record=...) (demon_data.executors.job.Unit): {error}") from None
+    if "<locals>" in unit_fn.__qualname__:
+        raise TypeError(f"{unit_fn.__qualname__} is no work unit: workers import it by name, so it must be top-level")
+
+
 @dataclasses.dataclass(frozen=True)
 class Job:
-    """``unit_fn(params, unit) -> UnitResult`` must be a picklable top-level function that is
-    deterministic in ``(params, unit)``; ``params`` must be JSON-serialisable (it is recorded in
-    the manifest and decides, with the unit index, every sample). A writer's job gives its
-    parameter class's ``to_dict()`` and the class as ``params_type`` (:mod:`demon_data.jobs.params`);
-    the unit reads the params back with it. Nothing changes a job once it is made.
+    """``unit_fn`` is a :class:`Unit`. ``params`` are given once: a writer's typed parameters
+    (:class:`demon_data.jobs.params.WriterParams`), whose ``to_dict()`` is what the manifest
+    records and the unit is handed (it decides, with the unit index, every sample), or for a
+    job without a parameter class the JSON dict itself. Nothing changes a job once it is made.
 
     ``unit_id`` names what the unit function does (``"scenes11"``), independently of where
     the function lives, so that moving the code does not orphan existing output directories;
-    every writer gives one.
+    a writer's job takes it from the writer's registration (:meth:`demon_data.writers.Writer.job`).
     """
 
     name: str
     split: str
     num_units: int
     units_per_shard: int
-    unit_fn: Callable[[dict, int], UnitResult]
-    params: dict[str, Any]
+    unit_fn: Unit
+    params: Any
     unit_names: list[str] | None = None
     progress_counters: tuple[str, ...] = ()  # counters whose running sums the progress bar shows
     unit_id: str | None = None
-    params_type: type | None = None
 
     def __post_init__(self):
+        check_unit(self.unit_fn)
         if self.unit_id is None:  # ad-hoc jobs: the import path, which moving the function changes
             object.__setattr__(self, "unit_id", f"{self.unit_fn.__module__}.{self.unit_fn.__qualname__}")
+
+    @functools.cached_property
+    def recorded_params(self) -> dict[str, Any]:
+        """The params as the manifest records them and the unit is handed them."""
+        return self.params if isinstance(self.params, dict) else self.params.to_dict()
 
     @property
     def num_shards(self) -> int:
@@ -81,19 +117,20 @@ class Job:
             "units_per_shard": self.units_per_shard,
             "num_shards": self.num_shards,
             "unit": self.unit_id,
-            "params": self.params,
+            "params": self.recorded_params,
             "unit_names": self.unit_names,
         }))
 
     def same_output(self, signature: dict) -> bool:
         """Whether a previous run's ``signature`` is this job's: equal as recorded, or once its
-        params are read back through ``params_type`` (which knows the names older releases gave)."""
+        params are read back through the typed params' class (which knows the names older
+        releases gave)."""
         if signature == self.signature():
             return True
-        if self.params_type is None:
+        if isinstance(self.params, dict):
             return False
         try:
-            params = self.params_type.from_dict(signature.get("params", {})).to_dict()
+            params = type(self.params).from_dict(signature.get("params", {})).to_dict()
         except (KeyError, TypeError, ValueError):
             return False
         return json.loads(json.dumps(dict(signature, params=params))) == self.signature()

@@ -30,6 +30,7 @@ from ..shards.writer import remove_partial_shards, shard_name, write_shard
 from . import decisions as record
 from .backends import InlineBackend, LocalPoolBackend, default_workers
 from .job import Job, UnitResult, task_shards
+from .options import ExecutorOptions
 
 
 @dataclasses.dataclass
@@ -102,26 +103,15 @@ def _describe(error: BaseException) -> str:
     return text.splitlines()[0][:500] if text else type(error).__name__
 
 
-def run_job(
-    job: Job,
-    out: Path,
-    *,
-    workers: int | None = None,
-    task_index: int = 0,
-    num_tasks: int = 1,
-    executor: str = "local",
-    ray_address: str | None = None,
-    unit_timeout: float | None = None,
-    units_per_worker: int = 0,
-    command: list[str] | None = None,
-    progress: bool = True,
-    retries: int = 1,
-    decisions: Path | None = None,
-) -> RunReport:
+def run_job(job: Job, out: Path, options: ExecutorOptions = ExecutorOptions(), *, units_per_worker: int = 0,
+            command: list[str] | None = None, retries: int = 1) -> RunReport:
     """Write this task's shards of ``job`` into ``out`` and its (partial) manifest, holding
-    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile; with ``decisions``,
-    the decision lines of the task's shards into that file (a job array's task: into its
-    part, :func:`.decisions.task_part`)."""
+    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile; with
+    ``options.decisions``, the decision lines of the task's shards into that file (a job
+    array's task: into its part, :func:`.decisions.task_part`). ``units_per_worker``: units a
+    worker process runs before it is replaced (0: no limit); ``command``: the command line the
+    manifest records (default ``sys.argv``)."""
+    task_index, num_tasks = options.task_index, options.num_tasks
     start = time.monotonic()
     out = _output_directory(out)
     manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
@@ -130,19 +120,20 @@ def run_job(
         "format": manifests.FORMAT_VERSION,
         "job": job.signature(),
         "command": list(sys.argv if command is None else command),
-        "seed": job.params.get("seed"),
-        "codec": job.params.get("codec", DEFAULT_CODEC),
+        "seed": job.recorded_params.get("seed"),
+        "codec": job.recorded_params.get("codec", DEFAULT_CODEC),
         "versions": manifests.package_versions(),
     }
     if num_tasks > 1:
         header["task"] = {"index": task_index, "count": num_tasks}
 
     def new_backend():
-        return make_backend(executor, workers, unit_timeout, units_per_worker, ray_address, (job.unit_fn.__module__,))
+        return make_backend(options.executor, options.workers, options.unit_timeout, units_per_worker,
+                            options.ray_address, (job.unit_fn.__module__,))
 
-    target = None if decisions is None else record.task_part(decisions, task_index, num_tasks)
+    target = None if options.decisions is None else record.task_part(options.decisions, task_index, num_tasks)
     with output_lock(out, manifest_path.name, mine, (task_index, num_tasks)):
-        report = _run_task(job, out, manifest_path, mine, header, new_backend, progress, retries, start,
+        report = _run_task(job, out, manifest_path, mine, header, new_backend, options.progress, retries, start,
                            target is not None)
         if target is not None:
             report.decisions = target
@@ -178,10 +169,10 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
     backend = new_backend()
     buffers = {shard: _ShardBuffer(job, shard) for shard in running_shards}
     shard_of = {unit: shard for shard in running_shards for unit in job.shard_units(shard)}
-    unit_fn = functools.partial(job.unit_fn, record=True) if recording else job.unit_fn
+    unit_fn = functools.partial(job.unit_fn, record=recording)
     running = {name: 0 for name in job.progress_counters}
     try:
-        for unit, result, error in _run_units(backend, unit_fn, job.params, units, retries):
+        for unit, result, error in _run_units(backend, unit_fn, job.recorded_params, units, retries):
             shard = shard_of[unit]
             buffer = buffers[shard]
             if error is None:

@@ -34,6 +34,8 @@ from ..geometry import np as geometry
 from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
 from ..scenes.cameras import Rejections
+from ..sources import licences
+from ..writers import FROM_OPTIONS, Example, Writer, register_writer
 from .params import RendererParams
 from .renderers import renderer_for
 
@@ -81,18 +83,9 @@ class BlendswapParams(RendererParams):
 
 def job(params: BlendswapParams, units_per_shard: int) -> Job:
     names = [params.scenes[block.scene].annotation["name"] for block in params.blocks]
-    return Job(
-        name="blendswap",
-        split="train",
-        num_units=len(params.blocks),
-        units_per_shard=units_per_shard,
-        unit_fn=blendswap_unit,
-        unit_id="blendswap",
-        params=params.to_dict(),
-        params_type=BlendswapParams,
-        unit_names=[f"{name}:{block.first}" for name, block in zip(names, params.blocks)],
-        progress_counters=("pairs",),
-    )
+    return WRITER.job("blendswap", "train", num_units=len(params.blocks), units_per_shard=units_per_shard,
+                      params=params, unit_names=[f"{name}:{block.first}" for name, block in zip(names, params.blocks)],
+                      progress_counters=("pairs",))
 
 
 def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
@@ -149,6 +142,15 @@ def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
     counters = {"blocks": 1, f"{params.noun}s": len(records), **rejection_counters(sampler.rejections)}
     lines = [{"scene": annotation.scene_name, **line} for line in sampler.rejections.lines or ()]
     return UnitResult(records=records, counters=counters, timings=timings, decisions=lines)
+
+
+_EXAMPLE = ("render-blendswap", "--scenes", "{inputs}/scenes", "--annotations", "{inputs}/scenes/annotations", "--n", "4",
+            "--pairs-per-scene", "4", "--pairs-per-unit", "2", "--samples-per-shard", "2", "--size", "64x48",
+            "--samples", "1", "--seed", "3")
+WRITER = register_writer(Writer(
+    id="blendswap", unit=blendswap_unit, licence=licences.BLENDSWAP, rebuild=FROM_OPTIONS, unit_field="unit",
+    examples=(Example("blendswap", _EXAMPLE), Example("blendswap-views3", (*_EXAMPLE, "--views", "3", "--depth-all"))),
+))
 
 
 def render_informative(renderer, state, draw, wanted: int, timings: dict, options, rejections, rounds: int = 3):

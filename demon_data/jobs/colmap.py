@@ -14,7 +14,8 @@ from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.view_selection import ranked_sources, view_scores
 from ..pairs.views import ViewGroup, count_source_views, preferred_groups, sample_groups
 from ..sample import is_pair_count
-from ..sources import colmap
+from ..sources import colmap, licences
+from ..writers import RERUN, Example, Writer, register_writer
 from .params import ViewsParams
 
 #: The rejection of candidates that share no 3-D point with the key view (``--views``):
@@ -48,10 +49,9 @@ class ColmapParams(ViewsParams):
 
 
 def job(params: ColmapParams) -> Job:
-    return Job(name="mvs", split=params.split, num_units=len(params.units), units_per_shard=1,
-               unit_fn=colmap_unit, unit_id="colmap", params=params.to_dict(), params_type=ColmapParams,
-               progress_counters=("candidates", "pairs kept"),
-               unit_names=[f"{params.scene} camera group {i}" for i in range(len(params.units))])
+    return WRITER.job("mvs", params.split, num_units=len(params.units), units_per_shard=1, params=params,
+                      progress_counters=("candidates", "pairs kept"),
+                      unit_names=[f"{params.scene} camera group {i}" for i in range(len(params.units))])
 
 
 def cache_frames(sequence) -> int:
@@ -88,6 +88,15 @@ def colmap_unit(params: dict, unit: int, record: bool = False):
     return UnitResult(records, dict(counters), {"read": read - start, "filter": filtered - read,
                                                 "encode": time.perf_counter() - filtered}, pair_filter.examples,
                       lines)
+
+
+_DENSE = "{inputs}/colmap/plane-scene/dense"
+_EXAMPLE = ("filter-colmap", "--model", f"{_DENSE}/sparse", "--images", f"{_DENSE}/images", "--depth",
+            f"{_DENSE}/stereo/depth_maps", "--size", "64x48")
+WRITER = register_writer(Writer(
+    id="colmap", unit=colmap_unit, licence=licences.COLMAP, rebuild=RERUN,
+    examples=(Example("filter-colmap", _EXAMPLE), Example("filter-colmap-views3", (*_EXAMPLE, "--views", "3"))),
+))
 
 
 def camera_group_samples(model: colmap.Model, sequence, pair_filter: SequenceFilter,

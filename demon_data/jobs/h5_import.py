@@ -10,7 +10,8 @@ import time
 
 from ..errors import InputError, count_skip
 from ..executors import Job, UnitResult
-from ..sources import demon_h5
+from ..sources import demon_h5, licences
+from ..writers import RERUN, Example, Writer, register_writer
 from .params import WriterParams
 
 #: What the job skips and counts (``groups skipped: <reason>``).
@@ -35,9 +36,8 @@ class H5ImportParams(WriterParams):
 
 
 def job(params: H5ImportParams, name: str, split: str, units_per_shard: int) -> Job:
-    return Job(name=name, split=split, num_units=len(params.units), units_per_shard=units_per_shard,
-               unit_fn=import_unit, unit_id="h5-import", params=params.to_dict(), params_type=H5ImportParams,
-               progress_counters=("groups", "samples"),
+    return WRITER.job(name, split, num_units=len(params.units), units_per_shard=units_per_shard, params=params,
+                      progress_counters=("groups", "samples"),
                unit_names=[f"{os.path.basename(params.files[f])}:{s}-{e}" for f, s, e in params.units])
 
 
@@ -84,9 +84,9 @@ def _open(path: str):
     return _OPEN[path]
 
 
-def import_unit(params: dict, unit: int):
+def import_unit(params: dict, unit: int, *, record: bool = False):
     """Work unit: the groups ``[start, end)`` of one file as encoded samples (``params``:
-    :meth:`H5ImportParams.to_dict`)."""
+    :meth:`H5ImportParams.to_dict`); it judges nothing, so ``record`` adds no lines."""
     params = H5ImportParams.read(params)
     file_index, start, end = params.units[unit]
     path = params.files[file_index]
@@ -112,6 +112,14 @@ def import_unit(params: dict, unit: int):
         decode += middle - began
         encode += time.perf_counter() - middle
     return UnitResult(records, dict(counters), {"decode": decode, "encode": encode}, examples)
+
+
+WRITER = register_writer(Writer(
+    id="h5-import", unit=import_unit, licence=licences.DEMON_H5, rebuild=RERUN, examples=(
+        Example("import-h5", ("import-h5", "{inputs}/sun3d_train.h5", "{inputs}/rgbd_train.h5",
+                              "--samples-per-shard", "32")),
+    ),
+))
 
 
 def default_split(files: list[str]) -> str:

@@ -10,7 +10,8 @@ import time
 from .. import decision_lines as record_lines
 from ..errors import count_skip
 from ..executors import Job, UnitResult
-from ..sources import nyu
+from ..sources import licences, nyu
+from ..writers import RERUN, Example, Writer, register_writer
 from .params import WriterParams
 
 
@@ -36,9 +37,8 @@ class NyuParams(WriterParams):
 
 
 def job(params: NyuParams, units_per_shard: int) -> Job:
-    return Job(name="nyu", split="test", num_units=len(params.indices), units_per_shard=units_per_shard,
-               unit_fn=select_unit, unit_id="nyu", params=params.to_dict(), params_type=NyuParams,
-               progress_counters=("pairs",), unit_names=[f"labeled {i + 1}" for i in params.indices])
+    return WRITER.job("nyu", "test", num_units=len(params.indices), units_per_shard=units_per_shard, params=params,
+                      progress_counters=("pairs",), unit_names=[f"labeled {i + 1}" for i in params.indices])
 
 
 _LABELED: dict = {}
@@ -81,6 +81,14 @@ def select_unit(params: dict, unit: int, record: bool = False):
     lines = [_kept_line(sample, selection, index)] if record else []
     return UnitResult([sample.encode(params.codec)], dict(counters),
                       {"select": chosen - start, "encode": time.perf_counter() - chosen}, decisions=lines)
+
+
+WRITER = register_writer(Writer(
+    id="nyu", unit=select_unit, licence=licences.NYU_V2, rebuild=RERUN, examples=(
+        Example("select-nyu", ("select-nyu", "--labeled", "{inputs}/nyu_depth_v2_labeled.mat", "--raw",
+                               "{inputs}/nyu-raw", "--samples-per-shard", "1")),
+    ),
+))
 
 
 def _kept_line(sample, selection, index: int) -> dict:

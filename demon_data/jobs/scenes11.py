@@ -24,6 +24,8 @@ from ..sample import Sample, View, pair_scores
 from ..scenes.assets import find_assets
 from ..scenes.cameras import CameraSampler, Rejections, Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
+from ..sources import licences
+from ..writers import FROM_OPTIONS, Example, Writer, register_writer
 from .params import RendererParams
 from .renderers import renderer_for
 
@@ -49,16 +51,8 @@ class Scenes11Params(RendererParams):
 
 
 def job(params: Scenes11Params, units_per_shard: int) -> Job:
-    return Job(
-        name="scenes11",
-        split=params.split,
-        num_units=math.ceil(params.pairs / params.pairs_per_scene),
-        units_per_shard=units_per_shard,
-        unit_fn=scenes11_unit,
-        unit_id="scenes11",
-        params=params.to_dict(),
-        params_type=Scenes11Params,
-    )
+    return WRITER.job("scenes11", params.split, num_units=math.ceil(params.pairs / params.pairs_per_scene),
+                      units_per_shard=units_per_shard, params=params)
 
 
 def pairs_in_unit(params: Scenes11Params, unit: int) -> int:
@@ -105,6 +99,15 @@ def scenes11_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
     counters = {f"{params.noun}s": len(records), "scenes": 1, **skipped, **rejection_counters(sampler.rejections)}
     lines = [{"scene": scene.name, **line} for line in sampler.rejections.lines or ()]
     return UnitResult(records=records, counters=counters, timings=timings, decisions=lines)
+
+
+_EXAMPLE = ("render-scenes11", "--n", "4", "--seed", "8", "--size", "64x48", "--samples", "2", "--pairs-per-scene", "2",
+            "--samples-per-shard", "2")
+WRITER = register_writer(Writer(
+    id="scenes11", unit=scenes11_unit, licence=licences.SCENES11, rebuild=FROM_OPTIONS, unit_field="scene_unit",
+    examples=(Example("scenes11-cycles", _EXAMPLE), Example("scenes11-cycles-views3", (*_EXAMPLE, "--views", "3")),
+              Example("scenes11-workbench", (*_EXAMPLE, "--engine", "workbench"))),
+))
 
 
 def render_scene(scene, cameras, settings, timings: dict) -> list:

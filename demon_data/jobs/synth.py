@@ -13,10 +13,12 @@ from ..sample import Sample, View
 from ..scenes.cameras import Rejections
 from ..scenes.description import Camera
 from ..scenes.source_views import SourceViews
+from ..sources import licences
 from ..synth.cameras import (SynthCameraOptions, propose_pair_and_key, propose_source, rejection_reason,
                              source_rejection)
 from ..synth.raycast import render_depth
 from ..synth.scene import SynthSceneOptions, sample_scene
+from ..writers import FROM_OPTIONS, Example, Writer, register_writer
 from .params import RendererParams, as_json
 from .raycasters import SynthRayCaster
 
@@ -39,16 +41,8 @@ class SynthParams(RendererParams):
 
 
 def job(params: SynthParams, units_per_shard: int) -> Job:
-    return Job(
-        name="synth",
-        split="train",
-        num_units=math.ceil(params.n / params.pairs_per_scene),
-        units_per_shard=units_per_shard,
-        unit_fn=synth_unit,
-        unit_id="synth",
-        params=params.to_dict(),
-        params_type=SynthParams,
-    )
+    return WRITER.job("synth", "train", num_units=math.ceil(params.n / params.pairs_per_scene),
+                      units_per_shard=units_per_shard, params=params)
 
 
 def synth_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
@@ -81,6 +75,16 @@ def synth_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
     result.counters.update(rejection_counters(rejections))
     result.decisions = [{"scene": f"{unit:06d}", **line} for line in rejections.lines or ()]
     return result
+
+
+WRITER = register_writer(Writer(
+    id="synth", unit=synth_unit, licence=licences.SYNTH, rebuild=FROM_OPTIONS, unit_field="unit", examples=(
+        Example("synth", ("synth", "--n", "12", "--seed", "4", "--size", "64x48", "--pairs-per-scene", "2",
+                          "--samples-per-shard", "4")),
+        Example("synth-views3", ("synth", "--n", "6", "--seed", "4", "--size", "64x48", "--pairs-per-scene", "2",
+                                 "--views", "3", "--depth-all")),
+    ),
+))
 
 
 def _preview(scene, pose, preview_k):

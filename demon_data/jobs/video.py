@@ -26,6 +26,7 @@ from ..pairs.views import count_source_views, sample_groups
 from ..sources import assumptions
 from ..sources.frames import SequenceError
 from ..sources.registry import get_source
+from ..writers import FROM_SOURCES, VIDEO_FILTER, Example, Writer, register_writer
 from .params import ViewsParams
 
 
@@ -59,9 +60,9 @@ class VideoParams(ViewsParams):
 
 def job(params: VideoParams) -> Job:
     source = get_source(params.source)
-    return Job(name=source.shard_name, split=params.split, num_units=len(params.sequences), units_per_shard=1,
-               unit_fn=filter_unit, unit_id="video-filter", params=params.to_dict(), params_type=VideoParams,
-               unit_names=list(params.sequences), progress_counters=("frames", "candidates", "pairs kept"))
+    return WRITER.job(source.shard_name, params.split, num_units=len(params.sequences), units_per_shard=1,
+                      params=params, unit_names=list(params.sequences),
+                      progress_counters=("frames", "candidates", "pairs kept"))
 
 
 def filter_unit(params: dict, unit: int, record: bool = False):
@@ -106,6 +107,28 @@ def filter_unit(params: dict, unit: int, record: bool = False):
     return UnitResult(records, dict(counters), {
         "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered},
         result.examples, decision_lines(sequence, result.decisions, result.pairs, result.sharpness) if record else [])
+
+
+_SMALL = ("--size", "64x48", "--stride", "3", "--window", "8", "--seed", "1")
+_REAL = ("--size", "64x48")
+#: The real TUM frames in each layout (made where they are present), and as they are.
+_REAL_EXAMPLES = (
+    Example("real-filter-rgbd", ("filter-rgbd", "--root", "{inputs}/real-tum", *_REAL), needs="real-tum"),
+    Example("real-filter-rgbd-views3", ("filter-rgbd", "--root", "{inputs}/real-tum", *_REAL, "--views", "3"),
+            needs="real-tum"),
+    Example("real-filter-sun3d", ("filter-sun3d", "--root", "{inputs}/real-sun3d", *_REAL), needs="real-tum"),
+    Example("real-filter-7scenes", ("filter-7scenes", "--root", "{inputs}/real-7scenes", *_REAL), needs="real-tum"),
+    Example("real-filter-scannet", ("filter-scannet", "--root", "{inputs}/real-scannet", *_REAL), needs="real-tum"),
+    Example("real-filter-rgbd-native", ("filter-rgbd", "--root", "{real_tum}", "--size", "native", "--stride", "4",
+                                        "--window", "8"), needs="real-tum"),
+)
+WRITER = register_writer(Writer(
+    id=VIDEO_FILTER, unit=filter_unit, licence=None, rebuild=FROM_SOURCES, examples=(
+        Example("filter-sun3d", ("filter-sun3d", "--root", "{inputs}/sun3d", *_SMALL)),
+        Example("filter-rgbd", ("filter-rgbd", "--root", "{inputs}/tum", *_SMALL)),
+        *_REAL_EXAMPLES,
+    ),
+))
 
 
 # -- checking sequences before the run ----------------------------------------------------------

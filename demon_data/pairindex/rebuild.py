@@ -91,8 +91,9 @@ def job(index: str, root: str | None, strict: bool) -> Job:
                progress_counters=("samples",))
 
 
-def rebuild_unit(params: dict, unit: int) -> UnitResult:
-    """Work unit ``unit``: the samples of one group of index lines, compared with the index."""
+def rebuild_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
+    """Work unit ``unit``: the samples of one group of index lines, compared with the index (a
+    rebuild judges nothing, so ``record`` adds no lines)."""
     by_group = _index(params["index"], params["index_sha256"])
     name = groups([line for lines in by_group.values() for line in lines])[unit]
     lines = by_group[name]
@@ -197,12 +198,12 @@ def _view_group(indices: list[int], line: dict):
 
 
 def _generated_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[str, dict]:
-    unit_fn = find_writer(lines[0]["writer"]).unit_fn()
+    unit_fn = find_writer(lines[0]["writer"]).unit
     try:
         options = rooted_params(lines[0]["params"], params["root"], params["index"])
     except ValueError as error:
         raise InputError(str(error)) from None
-    made = unit_fn(options, lines[0]["unit"])
+    made = unit_fn(options, lines[0]["unit"], record=False)
     result.counters.update({key: value for key, value in made.counters.items() if " skipped: " in key})
     result.examples.update(made.examples)
     wanted = {line["key"] for line in lines}

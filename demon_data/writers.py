@@ -19,9 +19,12 @@ import importlib
 import pkgutil
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .executors.job import Job, Unit
 from .sources.licences import Licence
+
+if TYPE_CHECKING:  # the executors import torch: importing the registry stays cheap until it is asked
+    from .executors.job import Job, Unit
 
 #: How ``rebuild`` makes a writer's samples again.
 FROM_SOURCES = "from the sources"  # read the receiver's copy of the source files the index names
@@ -67,6 +70,8 @@ class Writer:
     def job(self, name: str, split: str, num_units: int, units_per_shard: int, params, *,
             unit_names: list[str] | None = None, progress_counters: tuple[str, ...] = ()) -> Job:
         """A job of this writer's unit, with its id; ``params``: the writer's typed parameters."""
+        from .executors.job import Job
+
         return Job(name=name, split=split, num_units=num_units, units_per_shard=units_per_shard, unit_fn=self.unit,
                    params=params, unit_names=unit_names, progress_counters=progress_counters, unit_id=self.id)
 

@@ -1,7 +1,9 @@
 """The writers' jobs: one module per writer with its work unit and the :class:`Job` around it.
 
-A command parses its options into JSON ``params`` and calls its module's ``job(...)``; the
-executor (:mod:`demon_data.executors`) runs the unit function on any backend. Every module
+Each writer's module registers it after its unit (:func:`demon_data.writers.register_writer`),
+and the registry finds every module here. A command parses its options into the writer's typed
+parameters and calls its module's ``job(...)``; the executor (:mod:`demon_data.executors`) runs
+the unit function on any backend. Every module
 here imports without Blender: the rendering units render through the renderer interface
 (:mod:`demon_data.scenes.renderer`), whose Blender side imports bpy on first use.
 

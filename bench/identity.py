@@ -36,7 +36,7 @@ def writers(inputs: Path) -> dict[str, list[str]]:
 
     from demon_data.writers import all_writers
 
-    return {example.name: example.command(inputs, TUM_ROOT)
+    return {example.name: example.command(inputs, TUM_ROOT.resolve())
             for writer in all_writers() for example in writer.examples if example.runs_on(inputs)}
 
 

@@ -88,7 +88,7 @@ def job(params: BlendswapParams, units_per_shard: int) -> Job:
                       progress_counters=("pairs",))
 
 
-def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
     """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`); with
     ``record``, each camera proposal's and rendered sample's decision too."""
     params = BlendswapParams.read(params)

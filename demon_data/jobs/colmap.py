@@ -60,7 +60,7 @@ def cache_frames(sequence) -> int:
     return max(8, min(len(sequence.frames), CACHE_BYTES // (23 * width * height)))
 
 
-def colmap_unit(params: dict, unit: int, record: bool = False):
+def colmap_unit(params: dict, unit: int, *, record: bool = False):
     """Work unit: filter one group of images of the model into encoded samples (``params``:
     :meth:`ColmapParams.to_dict`); with ``record``, every candidate's decision too."""
     params = ColmapParams.read(params)

@@ -52,7 +52,7 @@ def _labeled(path: str, depth: str):
     return _LABELED[key]
 
 
-def select_unit(params: dict, unit: int, record: bool = False):
+def select_unit(params: dict, unit: int, *, record: bool = False):
     """Work unit: the test pair of one labeled frame (``params``: :meth:`NyuParams.to_dict`);
     with ``record``, its decision: the pair's frames and measurements, or the criterion that
     left the labeled frame without one."""

@@ -76,7 +76,7 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     return scene, sampler, groups
 
 
-def scenes11_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+def scenes11_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
     """Render the samples of Scenes11 scene ``unit`` (``params``: :meth:`Scenes11Params.to_dict`);
     with ``record``, each camera proposal's decision too."""
     params = Scenes11Params.read(params)

@@ -45,7 +45,7 @@ def job(params: SynthParams, units_per_shard: int) -> Job:
                       units_per_shard=units_per_shard, params=params)
 
 
-def synth_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
+def synth_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
     """Scene ``unit`` of a synth job (``params``: :meth:`SynthParams.to_dict`); with ``record``,
     each camera proposal's decision too."""
     params = SynthParams.read(params)

@@ -65,7 +65,7 @@ def job(params: VideoParams) -> Job:
                       progress_counters=("frames", "candidates", "pairs kept"))
 
 
-def filter_unit(params: dict, unit: int, record: bool = False):
+def filter_unit(params: dict, unit: int, *, record: bool = False):
     """Work unit: filter sequence ``sequences[unit]`` into encoded samples (``params``:
     :meth:`VideoParams.to_dict`); with ``record``, every candidate's decision too."""
     params = VideoParams.read(params)

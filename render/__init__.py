@@ -2,10 +2,10 @@
 
 - :mod:`render.render_settings` says how to render (:class:`RenderSettings`) and holds each
   renderer's defaults (``PRESETS``), which the commands' flags are made from; no bpy;
-- :mod:`render.blender` is Blender behind the renderer interface (build a scene, render
-  cameras, read the views back; :mod:`demon_data.scenes.renderer`) that the work units call,
-  the one entry point of rendering (the ray casters are the other backends,
-  ``demon_data/jobs/raycasters.py``; ``demon_data/jobs/renderers.py`` says which engine is which);
+- :mod:`render.blender` is Blender behind the renderer interfaces (build a scene or open a
+  .blend, render cameras, read the views back; :mod:`demon_data.scenes.renderer`) that the work
+  units call, the one entry point of rendering (the ray casters are the other backends,
+  ``demon_data/jobs/raycasters.py``; ``demon_data/scenes/backends.py`` registers which engine is which);
 - :mod:`render.blender_state` builds Blender state from a
   :class:`demon_data.scenes.SceneDescription`, or loads and saves ``.blend`` files;
 - :mod:`render.blender_render` renders a list of cameras with given settings to EXR files;

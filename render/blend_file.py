@@ -1,10 +1,10 @@
 """Blender side of .blend scenes: open one, hand its triangles to trimesh, apply an annotation's overrides.
 
-:class:`render.blender.BlenderRenderer` opens and configures a scene with these; the camera
-checks get its render-visible triangles (world coordinates) from :func:`scene_triangles`.
-Opening a scene keeps its settings as loaded (:class:`AsLoaded`) on it, so that configuring it
-starts from the file's values whatever configured it before. Importing this module does not
-import bpy.
+:class:`render.blender.BlenderRenderer` opens, configures and reads a scene with these, behind the
+scene-file interface (:class:`demon_data.scenes.renderer.SceneFileRenderer`); the camera checks
+get its render-visible triangles (world coordinates) from :func:`scene_triangles`. Opening a
+scene keeps its settings as loaded (:class:`AsLoaded`) on it, so that configuring it starts
+from the file's values whatever configured it before. Importing this module does not import bpy.
 """
 
 from __future__ import annotations
@@ -14,12 +14,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from demon_data.scenes.renderer import SceneLoadError
+
 #: Object types whose evaluated geometry Blender can turn into a mesh.
 _GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "META", "FONT"}
-
-
-class SceneLoadError(Exception):
-    """The .blend file does not open."""
 
 
 #: The scene's custom property that holds its :class:`AsLoaded` (JSON).

@@ -1,47 +1,30 @@
-"""Blender behind the renderer interface (:mod:`demon_data.scenes.renderer`): the entry point of rendering.
+"""Blender behind the renderer interfaces (:mod:`demon_data.scenes.renderer`): the entry point of rendering.
 
 ``render-scenes11`` builds Blender state from a scene description
 (:meth:`BlenderRenderer.build`); ``render-blendswap`` opens a .blend prepared for Cycles
-(:meth:`BlenderRenderer.open`), sets its exposure from probe renders
-(:meth:`BlenderRenderer.probe_exposure`) and configures it with its annotation's overrides
-(:meth:`BlenderRenderer.configure`). Either way :meth:`BlenderRenderer.render` renders the
-cameras to EXR files in a scratch folder (in memory where ``/dev/shm`` exists) and reads
+(:meth:`BlenderRenderer.open`), exports what the camera sampler needs of it
+(:meth:`BlenderRenderer.triangles`, :meth:`BlenderRenderer.cameras`), sets its exposure from
+probe renders (:meth:`BlenderRenderer.probe_exposure`) and configures it with its annotation's
+overrides (:meth:`BlenderRenderer.configure`). Either way :meth:`BlenderRenderer.render` renders
+the cameras to EXR files in a scratch folder (in memory where ``/dev/shm`` exists) and reads
 them back as images, planar depth and normals. Importing this module does not import bpy;
 the methods do.
 """
 
 from __future__ import annotations
 
-import os
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 from demon_data.timing import timed
 
 from . import exposure
-from demon_data.scenes.renderer import RenderedView
+from demon_data.scenes.renderer import OpenedFile, RenderedView
 from .render_settings import RenderSettings
 
 #: Transparent surfaces a camera ray may pass in a .blend scene (panes have two faces each).
 TRANSPARENT_BOUNCES = 16
-
-
-def worker_threads() -> int:
-    """Render threads: the executor's per-worker count, else every core (in-process runs).
-
-    Mesa's software OpenGL (Workbench) reads its own thread count when Blender first opens
-    a context; it gets the same number.
-    """
-    threads = int(os.environ.get("DEMON_WORKER_THREADS", 0)) or len(os.sched_getaffinity(0))
-    os.environ.setdefault("LP_NUM_THREADS", str(threads))
-    return threads
-
-
-@dataclass
-class OpenedBlend:
-    state: object  # Blender's scene
-    fixes: object  # render.scene_fixes.SceneFixes: what was changed for Cycles
 
 
 class BlenderRenderer:
@@ -64,14 +47,35 @@ class BlenderRenderer:
             blender_render.configure(state, self.settings, width, height)
         return state
 
-    def open(self, path) -> OpenedBlend:
-        """Open the .blend ``path`` (replacing Blender's state; :class:`render.blend_file.SceneLoadError`
+    def open(self, path) -> OpenedFile:
+        """Open the .blend ``path`` (replacing Blender's state; :class:`demon_data.scenes.renderer.SceneLoadError`
         where it does not open) and prepare it for Cycles (:mod:`render.scene_fixes`)."""
-        from .blend_file import open_scene
+        from .blend_file import glass_materials, open_scene
         from .scene_fixes import prepare_for_cycles
 
         state = open_scene(path)
-        return OpenedBlend(state, prepare_for_cycles(state))
+        fixes = prepare_for_cycles(state)
+        return OpenedFile(state, fixes.summary, frozenset(fixes.see_through),
+                          frozenset(glass_materials(fixes.see_through)))
+
+    def triangles(self, state, leave_out=frozenset()):
+        """The render-visible triangles of the opened ``state`` but those of the materials ``leave_out``
+        (:func:`render.blend_file.scene_triangles`)."""
+        from .blend_file import scene_triangles
+
+        return scene_triangles(state, leave_out)[0]
+
+    def cameras(self, state) -> list[tuple]:
+        """The scene's perspective cameras, the active one first (:func:`render.blend_file.scene_cameras`)."""
+        from .blend_file import scene_cameras
+
+        return scene_cameras(state)
+
+    def other_cameras(self, state) -> list[str]:
+        """The scene's other cameras, ``"NAME (kind)"`` (:func:`render.blend_file.other_cameras`)."""
+        from .blend_file import other_cameras
+
+        return other_cameras(state)
 
     def configure(self, state, width: int, height: int, overrides, keep_scene_settings: bool = False,
                   persistent: bool = True) -> None:
@@ -121,13 +125,6 @@ class BlenderRenderer:
             paths = blender_render.render_views(state, cameras, self.settings, directory, timings)
             with timed(timings, "readback"):
                 return [exr.read_render(path, camera, self.settings.normals) for path, camera in zip(paths, cameras)]
-
-
-def render_view(state, camera, settings: RenderSettings, overrides):
-    """One 8-bit view of the opened .blend ``state`` with the annotation's ``overrides`` (for previews)."""
-    renderer = BlenderRenderer(settings)
-    renderer.configure(state, camera.width, camera.height, overrides)
-    return renderer.render(state, [camera])[0].image
 
 
 def save_scene(description, path) -> Path:

@@ -12,7 +12,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-ENGINES = ("cycles", "workbench")
+from demon_data.scenes.backends import BACKENDS, scene_file_engines
+
+#: The engines of the registered backends (:mod:`demon_data.scenes.backends`).
+ENGINES = tuple(BACKENDS)
 WORKBENCH_AA = ("OFF", "FXAA", "5", "8", "11", "16", "32")
 
 
@@ -25,7 +28,8 @@ class RenderSettings:
     """
 
     engine: str = field(default="cycles", metadata={"choices": ENGINES, "help": (
-        "Cycles path tracing, or the fast Workbench (textures baked per scene, studio lighting)")})
+        "Cycles path tracing, the fast Workbench (textures baked per scene, studio lighting), or another "
+        "registered backend")})
     # 256 x 192 Scenes11 views: about 32 dB PSNR against 256 samples at 12 samples
     samples: int = field(default=12, metadata={"minimum": 1, "help": "Cycles samples per pixel"})
     max_bounces: int = field(default=2, metadata={"option": "bounces", "minimum": 0, "help": (
@@ -104,9 +108,10 @@ PRESETS = {
     # Interiors lit by lamps: more bounces, denoised at fewer samples.
     "blendswap": RenderPreset(
         RenderSettings(samples=8, max_bounces=3, diffuse_bounces=2, glossy_bounces=2, denoise=True),
-        ("samples", "max_bounces", "denoise", "normals", "clip_start"),
+        ("engine", "samples", "max_bounces", "denoise", "normals", "clip_start"),
         reasons={"samples": "denoised, 36 dB against 16 on a real interior for three quarters of the time",
                  "denoise": "interiors lit by lamps are noisy at 8 samples"},
-        help={"denoise": "run OpenImageDenoise on the renders"},
+        help={"denoise": "run OpenImageDenoise on the renders",
+              "engine": f"an engine whose backend renders .blend scenes: {', '.join(scene_file_engines())}"},
     ),
 }

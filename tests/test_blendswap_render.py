@@ -258,8 +258,7 @@ def test_make_render_verify_end_to_end(tmp_path, capsys):
 
 def test_light_and_exposure_overrides_change_the_image(scenes):
     from demon_data.annotations.format import Overrides
-    from demon_data.blendswap.opened_scene import open_scene, sample_preview_pairs
-    from render.blender import render_view
+    from demon_data.blendswap.opened_scene import open_scene, render_view, sample_preview_pairs
     from render.render_settings import RenderSettings
 
     annotation = load_annotation(scenes / "annotations" / "kitchen.json")

@@ -18,7 +18,7 @@ EXPOSURE_PROBE_PAIRS = 2
 
 def scene_exposure(renderer, state, sampler, annotation, seed: int, scene_index: int, auto: bool) -> dict:
     """``{"stops": ..., "from": "annotation" | "probes" | "off", "probe_median": ...}`` for the scene
-    opened as ``state`` by ``renderer`` (a :class:`render.blender.BlenderRenderer`)."""
+    opened as ``state`` by ``renderer`` (a :class:`demon_data.scenes.renderer.SceneFileRenderer`)."""
     if annotation.overrides.exposure is not None:
         return {"stops": annotation.overrides.exposure, "from": "annotation"}
     if not auto:

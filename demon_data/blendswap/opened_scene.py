@@ -1,5 +1,6 @@
-"""What ``annotate`` and ``check-annotations`` share: a scene opened in Blender, its free space,
-and a preview with sampled pairs and one rendered view (runs Blender in this process)."""
+"""What ``annotate`` and ``check-annotations`` share: a scene opened by the scene-file renderer
+``render-blendswap`` renders with (:func:`demon_data.jobs.renderers.scene_file_renderer_for`), its
+free space, and a preview with sampled pairs and one rendered view (renders in this process)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from render.blender import BlenderRenderer, render_view
-from render.blend_file import SceneLoadError, glass_materials, other_cameras, scene_cameras, scene_triangles
 from render.render_settings import PRESETS
 
 from ..annotations.format import Annotation
 from ..errors import InputError
+from ..jobs.renderers import scene_file_renderer_for
+from ..scenes.renderer import SceneLoadError
 from .exposure import scene_exposure
 from .framing import framing_of
 from .annotation_preview import write_preview
@@ -25,9 +26,9 @@ PREVIEW_SIZE = (256, 192)
 
 @dataclass
 class OpenedScene:
-    state: object  # Blender's scene
+    state: object  # the renderer's state of the scene
     space: SceneSpace | None  # what camera rays meet (the checks); None when the scene has no triangles
-    fixes: object = None  # render.scene_fixes.SceneFixes: what was changed for Cycles
+    changes: str = ""  # what was changed so that it renders as its author meant (OpenedFile.changes)
     structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too (finds rooms)
     cameras: tuple = ()  # SceneCamera: the scene's own perspective cameras, the active one first
     other_cameras: tuple = ()  # "NAME (orthographic)": cameras not used
@@ -35,21 +36,22 @@ class OpenedScene:
 
 
 def open_scene(path) -> OpenedScene:
-    """Open ``path`` in Blender (InputError when it does not open), prepare it for Cycles the way
-    ``render-blendswap`` does, and export its triangles."""
+    """Open ``path`` (InputError when it does not open) the way ``render-blendswap`` does, and export
+    its triangles."""
+    renderer = scene_file_renderer_for(PRESETS["blendswap"].defaults)
     try:
-        opened = BlenderRenderer(PRESETS["blendswap"].defaults).open(path)
+        opened = renderer.open(path)
     except SceneLoadError as error:
         raise InputError(str(error)) from None
-    state, fixes = opened.state, opened.fixes
-    mesh, _, _ = scene_triangles(state, fixes.see_through)
+    state, see_through = opened.state, opened.see_through
+    mesh = renderer.triangles(state, see_through)
     space = SceneSpace(mesh) if len(mesh.faces) else None
-    structure = SceneSpace(scene_triangles(state)[0]) if fixes.see_through and space is not None else space
-    panes = glass_materials(fixes.see_through)
-    culled = fixes.see_through - panes
-    bounds = space if not panes or space is None else structure if not culled else SceneSpace(scene_triangles(state, culled)[0])
-    cameras = tuple(SceneCamera(*camera) for camera in scene_cameras(state))
-    return OpenedScene(state, space, fixes, structure, cameras, tuple(other_cameras(state)), bounds)
+    structure = SceneSpace(renderer.triangles(state)) if see_through and space is not None else space
+    culled = see_through - opened.panes
+    bounds = (space if not opened.panes or space is None else structure if not culled
+              else SceneSpace(renderer.triangles(state, culled)))
+    cameras = tuple(SceneCamera(*camera) for camera in renderer.cameras(state))
+    return OpenedScene(state, space, opened.changes, structure, cameras, tuple(renderer.other_cameras(state)), bounds)
 
 
 def preview_sampler(scene: OpenedScene, annotation: Annotation) -> PairSampler:
@@ -91,5 +93,13 @@ def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[Sample
 def exposed(scene: OpenedScene, annotation: Annotation, settings):
     """The annotation's overrides with the exposure ``render-blendswap`` would use (probes unless set)."""
     sampler = preview_sampler(scene, annotation)
-    exposure = scene_exposure(BlenderRenderer(settings), scene.state, sampler, annotation, 0, 0, True)
+    exposure = scene_exposure(scene_file_renderer_for(settings), scene.state, sampler, annotation, 0, 0, True)
     return replace(annotation.overrides, exposure=exposure["stops"])
+
+
+def render_view(state, camera, settings, overrides):
+    """One 8-bit view of the opened scene ``state`` with the annotation's ``overrides``, rendered with
+    ``settings`` as ``render-blendswap`` renders (for previews)."""
+    renderer = scene_file_renderer_for(settings)
+    renderer.configure(state, camera.width, camera.height, overrides)
+    return renderer.render(state, [camera])[0].image

@@ -127,7 +127,7 @@ def run(args) -> int:
         _print_camera_evidence(args, scene, annotation, found, proposal, unused)
     else:
         _print_geometry_evidence(args, scene, annotation, proposal)
-    print(f"  for Cycles: {scene.fixes.summary}")
+    print(f"  for Cycles: {scene.changes}")
     names = [camera.name for camera in scene.cameras]
     print(f"  cameras (active first): {', '.join(names) or 'none'}"
           + (f"; not used: {', '.join(scene.other_cameras)}" if scene.other_cameras else ""))

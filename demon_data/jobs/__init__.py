@@ -5,7 +5,8 @@ executor (:mod:`demon_data.executors`) runs the unit function on any backend. Ev
 here imports without Blender: the rendering units render through the renderer interface
 (:mod:`demon_data.scenes.renderer`), whose Blender side imports bpy on first use.
 
-- :mod:`.renderers`: the renderer each engine of the render settings names (:func:`renderer_for`);
+- :mod:`.renderers`: the renderer each engine of the render settings names (:func:`renderer_for`,
+  and for real .blend scenes :func:`scene_file_renderer_for`);
 - :mod:`.raycasters`: the synth and triangle ray casters behind that interface;
 - :mod:`.synth`: ``synth``, one procedural scene per unit, ray-cast in torch;
 - :mod:`.scenes11`: ``render-scenes11``, one sampled scene per unit, rendered in Blender;

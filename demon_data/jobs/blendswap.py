@@ -1,10 +1,11 @@
 """The ``render-blendswap`` job: a unit is one annotated .blend scene and a block of its pairs.
 
-The unit checks the scene file against its annotation (sha256), opens it in Blender with its
-own materials and lights, prepared for Cycles (the renderer its render settings name,
-:mod:`.renderers`), exports the triangles camera rays meet for the camera checks, sets the
-scene's exposure (:mod:`demon_data.blendswap.exposure`) and renders pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views carry
-enough information (:func:`render_informative`), and encodes them: samples of a key view
+The unit checks the scene file against its annotation (sha256), opens it with its own
+materials and lights, ready to render as its author meant (with the scene-file renderer its
+render settings name, :func:`.renderers.scene_file_renderer_for`), exports the triangles camera
+rays meet for the camera checks, sets the scene's exposure (:mod:`demon_data.blendswap.exposure`)
+and renders pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views
+carry enough information (:func:`render_informative`), and encodes them: samples of a key view
 and N - 1 source views (:meth:`PairSampler.sample_views`; N = 2: pairs). A scene that
 changed, does not open or fails its annotation's checks is skipped with its reason.
 """
@@ -16,8 +17,6 @@ import dataclasses
 
 import numpy as np
 
-from render.blender import worker_threads
-from render.blend_file import SceneLoadError, scene_cameras, scene_triangles
 from render.render_settings import RenderSettings
 
 from ..annotations.checks import scene_problems
@@ -34,8 +33,9 @@ from ..geometry import np as geometry
 from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
 from ..scenes.cameras import Rejections
+from ..scenes.renderer import SceneLoadError
 from .params import RendererParams
-from .renderers import renderer_for
+from .renderers import scene_file_renderer_for, worker_threads
 
 SOURCE = "blendswap"
 
@@ -103,7 +103,7 @@ def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
     entry = params.scenes[block.scene]
     annotation = parse_annotation(entry.annotation, entry.annotation_file)
     timings: dict[str, float] = {}
-    renderer = renderer_for(dataclasses.replace(params.render, seed=params.seed, threads=worker_threads()))
+    renderer = scene_file_renderer_for(dataclasses.replace(params.render, seed=params.seed, threads=worker_threads()))
     with timed(timings, "load"):
         if sha256_of(entry.file) != annotation.sha256:
             return _skipped("scene_changed", f"{entry.file}: changed since it was annotated (sha256 differs "
@@ -112,10 +112,10 @@ def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
             opened = renderer.open(entry.file)
         except SceneLoadError as error:
             return _skipped("unreadable_blend", str(error))
-        state, fixes = opened.state, opened.fixes
-        mesh, _, _ = scene_triangles(state, fixes.see_through)
+        state = opened.state
+        mesh = renderer.triangles(state, opened.see_through)
         # The scene's cameras where the annotation frames views by them, read before a render moves the active one.
-        cameras = [SceneCamera(*camera) for camera in scene_cameras(state)] if annotation.framing else []
+        cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)] if annotation.framing else []
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
         problems = scene_problems(annotation, space, mesh.bounds if space else None, entry.annotation_file)
@@ -140,7 +140,7 @@ def blendswap_unit(params: dict, unit: int, record: bool = False) -> UnitResult:
     recorded = params.to_dict()
     options = {key: recorded[key] for key in ("cameras", "render", "keep_scene_settings", "auto_exposure",
                                               "persistent_data")}
-    rendering = {"exposure": exposure, "scene_fixes": fixes.summary}
+    rendering = {"exposure": exposure, "scene_fixes": opened.changes}
     with timed(timings, "encode"):
         for index, (group, group_views) in enumerate(rendered, block.first):
             generator = {"seed": params.seed, "unit": unit, **params.numbered(index),

@@ -15,7 +15,6 @@ from collections import Counter
 
 import numpy as np
 
-from render.blender import worker_threads
 from render.render_settings import RenderSettings
 
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
@@ -25,7 +24,7 @@ from ..scenes.assets import find_assets
 from ..scenes.cameras import CameraSampler, Rejections, Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from .params import RendererParams
-from .renderers import renderer_for
+from .renderers import renderer_for, worker_threads
 
 SOURCE = "scenes11"
 

@@ -123,8 +123,8 @@ def job_params(args, plan: Plan):
 
     if args.pairs_per_unit < 1 or args.pairs_per_scene < 1:
         raise InputError(f"--pairs-per-unit ({args.pairs_per_unit}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
+    render = render_settings(args)
     try:
-        render = render_settings_from_args(args, PRESETS["blendswap"])
         cameras = PairOptions(**settings_from_args(args, PairOptions))
     except (TypeError, ValueError) as error:
         raise InputError(f"bad option: {error}") from error
@@ -136,6 +136,14 @@ def job_params(args, plan: Plan):
         persistent_data=args.persistent_data, render=render, cameras=cameras, codec=args.codec,
         scenes=tuple(BlendScene(s["file"], s["annotation_file"], s["annotation"]) for s in plan.scenes),
         blocks=tuple(blocks))
+
+
+def render_settings(args):
+    """The :class:`render.render_settings.RenderSettings` of the command line."""
+    try:
+        return render_settings_from_args(args, PRESETS["blendswap"])
+    except (TypeError, ValueError) as error:
+        raise InputError(f"bad option: {error}") from error
 
 
 def _evidence(scenes: list[dict]) -> str:
@@ -154,7 +162,9 @@ def _evidence(scenes: list[dict]) -> str:
 
 def run(args) -> int:
     from ..jobs import blendswap
+    from ..jobs.renderers import scene_file_renderer_for
 
+    scene_file_renderer_for(render_settings(args))  # an engine that renders no .blend scene says so here
     require_bpy()
     plan = plan_scenes(args)
     params = job_params(args, plan)

@@ -11,8 +11,11 @@ import trimesh
 from demon_data.cli import build_parser
 from demon_data.geometry import np as geometry
 from demon_data.jobs.raycasters import SynthRayCaster, TriangleRayCaster
-from demon_data.jobs.renderers import BACKENDS, renderer_for
+from demon_data.cli import main
+from demon_data.jobs.renderers import renderer_for, scene_file_renderer_for
 from demon_data.scenes import Camera, Material, MeshObject, SceneDescription
+from demon_data.scenes.backends import BACKENDS, scene_file_engines
+from demon_data.scenes.renderer import SceneFileRenderer
 from demon_data.synth.scene import SynthSceneOptions, sample_scene
 from render.render_settings import ENGINES, PRESETS, RenderSettings
 
@@ -20,6 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 RENDER = ROOT / "render"
 #: The renderer interface, beside the scene descriptions.
 INTERFACE = ROOT / "demon_data" / "scenes" / "renderer.py"
+#: Where the backends are registered (names, not imports).
+REGISTRY = ROOT / "demon_data" / "scenes" / "backends.py"
+#: What renders real .blend scenes: they ask for a renderer by its settings, as the Scenes11 job does.
+SCENE_FILE_USERS = (ROOT / "demon_data" / "jobs" / "blendswap.py",
+                    ROOT / "demon_data" / "blendswap" / "opened_scene.py")
 #: What render/ may import from demon_data: scene descriptions, the geometry, the codecs (and
 #: the one-line input error and the stage timer, which sit below everything).
 ALLOWED = ("demon_data.scenes", "demon_data.geometry", "demon_data.codecs",
@@ -48,6 +56,16 @@ def test_the_settings_and_the_interface_import_no_blender():
         assert not {n for n in _imports(path) if n.split(".")[0] in ("bpy", "render")}
 
 
+def test_the_registry_imports_no_renderer():
+    assert not {n for n in _imports(REGISTRY) if n.split(".")[0] in ("bpy", "render") or "jobs" in n}
+
+
+def test_blendswap_asks_for_a_renderer_by_its_settings_and_imports_no_blender_module():
+    for path in SCENE_FILE_USERS:
+        assert {n for n in _imports(path) if n.split(".")[0] == "render"} <= {"render.render_settings"}, path.name
+        assert "BlenderRenderer" not in path.read_text() and "scene_file_renderer_for" in path.read_text()
+
+
 def test_the_interface_is_outside_the_blender_package_and_jobs_ask_for_a_renderer_by_its_settings():
     assert not (RENDER / "renderer.py").exists()
     for path in (ROOT / "demon_data" / "jobs").glob("*.py"):
@@ -61,6 +79,22 @@ def test_every_engine_has_a_backend_that_renders_with_the_settings():
         settings = RenderSettings(engine=engine, samples=3)
         renderer = renderer_for(settings)
         assert renderer.settings is settings and callable(renderer.build) and callable(renderer.render)
+
+
+def test_every_scene_file_backend_has_the_scene_file_methods():
+    assert scene_file_engines() == ["cycles"]
+    for engine in scene_file_engines():
+        settings = RenderSettings(engine=engine)
+        renderer = scene_file_renderer_for(settings)
+        assert isinstance(renderer, SceneFileRenderer) and renderer.settings is settings
+
+
+def test_an_engine_that_renders_no_scene_file_says_so_in_one_line(tmp_path, capsys):
+    assert main(["render-blendswap", "--scenes", str(tmp_path), "--annotations", str(tmp_path),
+                 "--engine", "workbench", "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == ("demon-data: error: the workbench engine does not render .blend scenes; "
+                                       "choose cycles\n")
+    assert not (tmp_path / "out").exists()
 
 
 def _render_options(*argv):

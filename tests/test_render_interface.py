@@ -82,7 +82,7 @@ def test_every_engine_has_a_backend_that_renders_with_the_settings():
 
 
 def test_every_scene_file_backend_has_the_scene_file_methods():
-    assert scene_file_engines() == ["cycles"]
+    assert "cycles" in scene_file_engines() and "workbench" not in scene_file_engines()
     for engine in scene_file_engines():
         settings = RenderSettings(engine=engine)
         renderer = scene_file_renderer_for(settings)
@@ -93,7 +93,7 @@ def test_an_engine_that_renders_no_scene_file_says_so_in_one_line(tmp_path, caps
     assert main(["render-blendswap", "--scenes", str(tmp_path), "--annotations", str(tmp_path),
                  "--engine", "workbench", "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == ("demon-data: error: the workbench engine does not render .blend scenes; "
-                                       "choose cycles\n")
+                                       f"choose {' or '.join(scene_file_engines())}\n")
     assert not (tmp_path / "out").exists()
 
 

@@ -4,6 +4,7 @@ with grey images and the triangle ray caster's depth, and that refuses .blend sc
 no other file needs a change, and the page's file count holds."""
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -77,7 +78,7 @@ def _changed(root: Path) -> set[str]:
 
 def _demon_data(root: Path, *argv) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "demon_data", *map(str, argv)], cwd=root, capture_output=True,
-                          text=True, env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(root)}, timeout=300)
+                          text=True, env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
 
 
 def test_the_worked_example_renders_grey_pairs_with_the_triangle_ray_casters_depth(grey_package, tmp_path):

@@ -15,7 +15,6 @@ from collections import Counter
 
 import numpy as np
 
-from render.blender import worker_threads
 from render.render_settings import RenderSettings
 
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
@@ -27,7 +26,7 @@ from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
 from .params import RendererParams
-from .renderers import renderer_for
+from .renderers import renderer_for, worker_threads
 
 SOURCE = "scenes11"
 

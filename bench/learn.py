@@ -38,7 +38,10 @@ from demon_data.commands.common import bounded, count
 from demon_data.errors import InputError, exit_on_bad_input
 from demon_model import checkpoint, data, evaluate, metrics, scoring, train
 from demon_model.networks import count_parameters
+from demon_model.stage_training import prepare
 from demon_model.stages import inference, set_trainable
+from demon_model.train_config import TrainConfig
+from demon_model.trainer import Trainer
 
 SYNTH = {"train": (3200, 1000), "val": (64, 1001), "test": (200, 1002)}
 REAL_ROOTS = [Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / name for name in ("tum", "tum-fast")]
@@ -87,7 +90,7 @@ def make_real(out: Path, size: str) -> list[str]:
     return specs
 
 
-def trainer_args(args, out: Path) -> argparse.Namespace:
+def trainer_config(args, out: Path) -> TrainConfig:
     """The trainer's options: the default schedule for a budget of ``--minutes`` CPU minutes."""
     argv = ["--shards", args.train, "--out", str(out), "--fresh", "--stage", args.stage, "--recipe", args.recipe,
             "--minutes", str(args.minutes), "--clock", "cpu", "--width", str(args.width), "--size", args.size,
@@ -95,7 +98,7 @@ def trainer_args(args, out: Path) -> argparse.Namespace:
             "--log-every", "10", "--checkpoint-every", "1000000", *args.train_option]
     if args.batch_size:
         argv += ["--batch-size", str(args.batch_size)]
-    return train.build_parser().parse_args(argv)
+    return train.parse_config(argv)
 
 
 class Validation:
@@ -120,12 +123,12 @@ class Validation:
     def __call__(self, trainer) -> dict[str, float]:
         model = trainer.model
         model.eval()
-        _, local, _ = trainer.stage_at(max(trainer.step - 1, 0))
+        _, local, _ = trainer.plan.stage_at(max(trainer.step - 1, 0))
         ramp = trainer.schedule.ramp(local)
         losses = []
         for batch in self.batches:
-            x, gt = train.prepare(batch, trainer.device)
-            losses.append(float(sum(trainer.step_module(x, gt, ramp).values())))
+            x, gt = prepare(batch, trainer.device)
+            losses.append(float(sum(trainer.training.stage_step(x, gt, ramp).values())))
         rows = evaluate.evaluate_network(model, self.spec, self.size, trainer.device, limit=self.limit,
                                          **inference(trainer.trained))
         set_trainable(model, trainer.stage)
@@ -152,7 +155,7 @@ class Curve:
     def __call__(self, trainer) -> None:
         self.window.append(float(trainer.last_losses["loss"].detach()))
         done = trainer.step >= trainer.end() or trainer.spent()
-        boundary = trainer.stage_at(trainer.step)[0] != trainer.stage
+        boundary = trainer.plan.stage_at(trainer.step)[0] != trainer.stage
         if not (done or boundary or (self.marks and trainer.used >= self.marks[0])):
             return
         while self.marks and trainer.used >= self.marks[0]:
@@ -169,7 +172,7 @@ class Curve:
 def train_for_budget(args, out: Path, work: Path) -> tuple[list[dict], object]:
     """Train the default schedule for the budget, a validation curve alongside."""
     curve = Curve(args, out)
-    trainer = train.Trainer(trainer_args(args, work / "run"), hook=curve)
+    trainer = Trainer(trainer_config(args, work / "run"), hook=curve)
     curve.start(trainer)
     trainer.run()
     return curve.rows, trainer
@@ -309,7 +312,7 @@ def main() -> None:
         model, config = checkpoint.load_model(work / "run" / "last.pt")
     else:
         curve, trainer = train_for_budget(args, out, work)
-        model, config = trainer.model, trainer.config()
+        model, config = trainer.model, trainer.run_config()
     report(args, out, curve, model.eval(), config)
 
 

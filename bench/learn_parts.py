@@ -30,8 +30,10 @@ from demon_data import geometry
 from demon_data.cli import OneLineErrorParser
 from demon_data.commands.common import bounded, count
 from demon_data.errors import exit_on_bad_input
-from demon_model import data, losses as L, train
+from demon_model import data, losses as L
 from demon_model.networks import MOTION_GRID, DeMoN
+from demon_model.stage_training import prepare
+from demon_model.train_config import loss_weights
 
 SIZE = (128, 96)
 MOTION_ONLY = {"depth": 0.0, "depth_gradient": 0.0, "normals": 0.0}
@@ -42,7 +44,7 @@ def batches(spec: str, batch_size: int, training: bool):
                               shuffle_buffer=256 if training else 1)
     for batch in stream:
         batch.pop("stream")
-        yield train.prepare(batch, torch.device("cpu"))
+        yield prepare(batch, torch.device("cpu"))
 
 
 def flow_input(model, mode: str, x, gt) -> dict:
@@ -147,7 +149,7 @@ def main() -> None:
     if args.part == "linear":
         linear_motion(args)
         return
-    weights = {**(MOTION_ONLY if args.motion_only else {}), **train._weights(args.weight)}
+    weights = {**(MOTION_ONLY if args.motion_only else {}), **loss_weights(args.weight)}
     weights = L.LossWeights(**{**L.LossWeights().as_dict(), **weights})
     model = DeMoN(0.25)
     net = getattr(model, args.part)

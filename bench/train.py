@@ -39,8 +39,9 @@ def loader_rate(shards: str, size, batch: int, batches: int) -> float:
 def _train_rate(shards, size, batch, steps, width) -> dict:
     import torch
 
-    from demon_model import data, train
+    from demon_model import data
     from demon_model.networks import DeMoN, count_parameters
+    from demon_model.stage_training import prepare
     from demon_model.stages import StageStep, set_trainable
 
     torch.manual_seed(0)
@@ -50,7 +51,7 @@ def _train_rate(shards, size, batch, steps, width) -> dict:
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-4)
     batch_data = next(iter(data.TrainStream(data.shard_sets([[shards]]), batch, size)))
     batch_data.pop("stream")
-    x, gt = train.prepare(batch_data, torch.device("cpu"))
+    x, gt = prepare(batch_data, torch.device("cpu"))
 
     def one():
         loss = sum(step_module(x, gt).values())

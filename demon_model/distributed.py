@@ -1,0 +1,78 @@
+"""The training processes as one of them sees them: one process, or several started by
+torchrun (``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``), joined in a process group (NCCL on
+GPUs, gloo on CPUs); and the collective steps the trainer takes so that every process
+decides alike (all of them must call these at the same points)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import torch
+import torch.distributed as dist
+from torch import nn
+
+
+@dataclass(frozen=True)
+class Processes:
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def first(self) -> bool:
+        """Whether this is the process that writes the logs and the checkpoint."""
+        return self.rank == 0
+
+    def gather(self, obj) -> list:
+        """``obj`` of every process, in rank order."""
+        if self.world == 1:
+            return [obj]
+        out = [None] * self.world
+        dist.all_gather_object(out, obj)
+        return out
+
+    def mean(self, values: dict[str, torch.Tensor]) -> dict[str, float]:
+        """Each value averaged over the processes."""
+        names = sorted(values)
+        stacked = torch.stack([values[n].detach().float() for n in names])
+        if self.world > 1:
+            dist.all_reduce(stacked)
+            stacked /= self.world
+        return dict(zip(names, stacked.tolist()))
+
+    def most(self, values: torch.Tensor) -> torch.Tensor:
+        """Each element's maximum over the processes."""
+        if self.world > 1:
+            dist.all_reduce(values, op=dist.ReduceOp.MAX)
+        return values
+
+    def wrap(self, module: nn.Module) -> nn.Module:
+        """``module`` as it trains: wrapped by DistributedDataParallel when there are several
+        processes, so that their gradients are averaged."""
+        if self.world == 1:
+            return module
+        from torch.nn.parallel import DistributedDataParallel
+
+        ids = [self.device.index] if self.device.type == "cuda" else None
+        return DistributedDataParallel(module, device_ids=ids)
+
+    def close(self) -> None:
+        if self.world > 1:
+            dist.destroy_process_group()
+
+
+def start(device: str) -> Processes:
+    """This process's rank, the number of processes and its device (``auto``: a GPU when
+    there is one); the process group when started by torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    chosen = torch.device(device)
+    if chosen.type == "cuda" and world > 1:
+        chosen = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        torch.cuda.set_device(chosen)
+    if world > 1:
+        dist.init_process_group("nccl" if chosen.type == "cuda" else "gloo")
+    return Processes(rank, world, chosen)

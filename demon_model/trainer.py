@@ -52,14 +52,7 @@ class Trainer:
         self.model.to(self.device)
         self.scaler = gradient_scaler(self.device, config.amp)
         self.step, self.positions, self.used = 0, {}, 0.0
-        resumed = checkpoint.resumable(config)
-        if resumed is None:
-            state = None
-            measure = StepCosts(self.model, config, self.processes, self.clock)
-            self.recipe, self.plan, self.used = budget.plan_run(config, measure, self.clock)
-        else:
-            state, self.recipe = resumed
-            self._restore(state)
+        state = self._resume_or_plan()
         self.trained = sorted(earlier | {part for name, _ in self.plan.stages for part in TRAINED[name]})
         self.enter_stage(state)
         self.log = RunLog(self.out, tensorboard=not config.no_tensorboard,
@@ -75,12 +68,20 @@ class Trainer:
         return {**self.config.options(), "world_size": self.processes.world, "recipe": self.recipe.as_dict(),
                 **self.plan.as_config(), "trained": self.trained, "inference": inference(self.trained)}
 
-    def _restore(self, state: dict) -> None:
-        """The network, loss scaler, step, budget used and plan of a checkpoint."""
+    def _resume_or_plan(self) -> dict | None:
+        """The checkpoint of this run, restored (None when there is none): its recipe, plan,
+        network, loss scaler, step and budget used; else the recipe and plan chosen now."""
+        resumed = checkpoint.resumable(self.config)
+        if resumed is None:
+            measure = StepCosts(self.model, self.config, self.processes, self.clock)
+            self.recipe, self.plan, self.used = budget.plan_run(self.config, measure, self.clock)
+            return None
+        state, self.recipe = resumed
         self.model.load_state_dict(state["model"])
         self.scaler.load_state_dict(state["scaler"])
         self.step, self.used = state["step"], state.get("budget_used_s", 0.0)
         self.plan = Plan.from_config(state["config"])
+        return state
 
     def enter_stage(self, state: dict | None = None) -> None:
         """Set up the current stage's trainable parts, losses and optimiser, restoring the

@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	# The CPU build of torch first, so nothing pulls a multi-GB CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[render,train,ray,view,dev]'
+	$(BIN)/pip install --quiet -e '.[render,train,ray,view,stores,dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)

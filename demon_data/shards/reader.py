@@ -2,10 +2,11 @@
 
 Every command that reads shards takes a *spec*: a directory (resolved through its
 ``manifest.json``), a brace pattern (``out/synth-train-{000000..000009}.tar``) or a glob
-(``out/*.tar``), an ``http(s)://`` URL of a set's folder (its ``manifest.json`` beside the
-shards) or of shards (a brace pattern), a WebDataset ``pipe:`` command, or a list of those.
-Remote shards are fetched whole and checked against their manifest before any sample is
-used (:mod:`.remote`).
+(``out/*.tar``), the URL of a set's folder (its ``manifest.json`` beside the shards) or of
+shards (a brace pattern; on an object store also a glob) over ``http(s)://`` or an object
+store's ``fsspec`` protocol (``s3://``, ``gs://``, ``hf://``, ...), a WebDataset ``pipe:``
+command, or a list of those. Remote shards are fetched whole and checked against their
+manifest before any sample is used (:mod:`.remote`).
 """
 
 from __future__ import annotations
@@ -82,7 +83,10 @@ def resolve_shards(spec) -> list[str]:
         return [path for item in spec for path in resolve_shards(item)]
     text = str(spec)
     if remote.is_remote(text):
-        return _remote_shards(text)
+        files = _remote_shards(text)
+        if not files:
+            raise InputError(f"{text}: names no shards")
+        return files
     path = Path(text)
     if path.is_dir():
         manifest_path = path / MANIFEST
@@ -94,7 +98,7 @@ def resolve_shards(spec) -> list[str]:
         files = [str(path / shard["file"]) for shard in manifest["shards"]]
     elif "{" in text:
         files = list(braceexpand.braceexpand(text))
-    elif any(character in text for character in "*?["):
+    elif _is_glob(text):
         files = sorted(glob.glob(text))
     else:
         if not path.exists():
@@ -105,16 +109,23 @@ def resolve_shards(spec) -> list[str]:
     return files
 
 
+def _is_glob(text: str) -> bool:
+    return any(character in text for character in "*?[")
+
+
 def _is_folder_url(text: str) -> bool:
-    return text.startswith(("http://", "https://")) and "{" not in text and not text.endswith(".tar")
+    return (not text.startswith("pipe:") and "{" not in text and not _is_glob(text)
+            and not text.endswith(".tar"))
 
 
 def _remote_shards(text: str) -> list[str]:
-    """The shard URLs of a remote spec: a folder's from the manifest beside them, else the
-    URL or command with its braces expanded."""
+    """The shard URLs of a remote spec: a folder's from the manifest beside them, an object
+    store's glob from its listing, else the URL or command with its braces expanded."""
     if _is_folder_url(text):
         folder = remote.folder_url(text)
         return [folder + shard["file"] for shard in remote.read_remote_manifest(folder + MANIFEST)["shards"]]
+    if _is_glob(text) and remote.store_protocol(text):
+        return remote.store_glob(text)
     return list(braceexpand.braceexpand(text))
 
 

@@ -1,17 +1,23 @@
-"""Shard sets read where they live: ``http(s)://`` folders and WebDataset ``pipe:`` commands.
+"""Shard sets read where they live: ``http(s)://`` folders, object stores and any other
+``fsspec`` protocol (``s3://``, ``gs://``, ``hf://``, ...), and WebDataset ``pipe:`` commands.
 
 A remote set is the URL of its folder, with ``manifest.json`` beside the shards
-(``https://host/sets/rgbd-train/``), a shard URL or brace pattern
-(``https://host/sets/rgbd-train/rgbd-train-{000000..000009}.tar``), or a ``pipe:`` command
-writing one shard to stdout (``pipe:aws s3 cp s3://bucket/set/rgbd-train-000000.tar -``,
-``pipe:gsutil cat gs://bucket/set/rgbd-train-{000000..000009}.tar``).
+(``https://host/sets/rgbd-train/``, ``s3://bucket/sets/rgbd-train``), a shard URL, brace
+pattern or (on an object store) glob
+(``https://host/sets/rgbd-train/rgbd-train-{000000..000009}.tar``, ``s3://bucket/set/*.tar``),
+or a ``pipe:`` command writing one shard to stdout
+(``pipe:gsutil cat gs://bucket/set/rgbd-train-{000000..000009}.tar``). An object store's
+credentials come from where its ``fsspec`` file system looks for them (for S3: the
+``AWS_*`` variables, ``~/.aws``, an instance role; ``AWS_ENDPOINT_URL`` for another S3
+server); they are never printed and never written into a manifest.
 
 Every shard is fetched whole before any of its samples is used, its sha256 and size checked
 against the manifest beside it while it streams (for a ``pipe:`` command, the manifest is
 what the same command gives for ``manifest.json`` in place of the shard's name); a shard that
 differs or comes short is a one-line error naming its URL, never read. A connection dropped
-mid-shard is resumed where it stopped (an HTTP ``Range`` request; a server without ranges
-sends the shard again and the part already read is skipped), up to :data:`ATTEMPTS` tries.
+mid-shard is resumed where it stopped (an HTTP ``Range`` request, a seek on an object store;
+an HTTP server without ranges sends the shard again and the part already read is skipped),
+up to :data:`ATTEMPTS` tries.
 Importing :mod:`demon_data.shards.reader` installs these openers in WebDataset's URL
 table, so plain ``webdataset.WebDataset`` pipelines over such URLs (the trainer's, the
 recipe of docs/reading.md) are checked the same way.
@@ -23,6 +29,7 @@ import functools
 import hashlib
 import http.client
 import json
+import re
 import shlex
 import subprocess
 import tempfile
@@ -38,6 +45,9 @@ CHUNK = 1 << 20
 #: Shards larger than this are spooled to a temporary file while they are checked.
 IN_MEMORY = 256 << 20
 SCHEMES = ("http://", "https://", "pipe:")
+#: ``fsspec`` protocols that are local files, read as paths rather than fetched.
+LOCAL_PROTOCOLS = ("file", "local")
+_PROTOCOL = re.compile(r"^([a-z][a-z0-9+.-]*)://")
 
 
 class RemoteShardError(InputError):
@@ -52,8 +62,19 @@ class RemoteShardError(InputError):
         return str(self.args[0])
 
 
+def store_protocol(spec) -> str | None:
+    """The ``fsspec`` protocol of an object-store URL (``s3`` of ``s3://bucket/set``); None for
+    paths, ``http(s)``, ``pipe:`` and local ``file://`` URLs."""
+    match = _PROTOCOL.match(spec) if isinstance(spec, str) else None
+    if match is None or match.group(1) in ("http", "https", *LOCAL_PROTOCOLS):
+        return None
+    import fsspec
+
+    return match.group(1) if match.group(1) in fsspec.available_protocols() else None
+
+
 def is_remote(spec) -> bool:
-    return isinstance(spec, str) and spec.startswith(SCHEMES)
+    return isinstance(spec, str) and (spec.startswith(SCHEMES) or store_protocol(spec) is not None)
 
 
 def _http_get(url: str, start: int = 0):
@@ -93,6 +114,49 @@ def _fetch_http(url: str, sink) -> tuple[int, str]:
             time.sleep(0.1 * 2 ** failures)
 
 
+def _fetch_store(url: str, sink) -> tuple[int, str]:
+    """Stream an object-store ``url`` into ``sink`` through ``fsspec``, reopening it where it
+    stopped when a read fails or comes short; its size and sha256."""
+    import fsspec
+
+    digest, done, failures = hashlib.sha256(), 0, 0
+    while True:
+        try:
+            with fsspec.open(url, "rb") as file:
+                total = getattr(file, "size", None)
+                file.seek(done)
+                while block := file.read(CHUNK):
+                    sink.write(block)
+                    digest.update(block)
+                    done += len(block)
+            if total is not None and done < total:
+                raise EOFError(f"{total - done} bytes short")
+            return done, digest.hexdigest()
+        except FileNotFoundError:
+            raise RemoteShardError(f"{url}: no such object", missing=True) from None
+        except ImportError as error:  # fsspec names the package that reads this protocol
+            raise RemoteShardError(f"{url}: {error}") from None
+        except PermissionError as error:
+            raise RemoteShardError(f"{url}: access denied ({error})") from None
+        except Exception as error:  # the store's client errors (connection, throttling, credentials)
+            failures += 1
+            if failures >= ATTEMPTS:
+                raise RemoteShardError(f"{url}: reading failed {ATTEMPTS} times, {done} bytes read "
+                                       f"({type(error).__name__}: {error})") from None
+            time.sleep(0.1 * 2 ** failures)
+
+
+def store_glob(pattern: str) -> list[str]:
+    """The object URLs an object-store glob names (``s3://bucket/set/*.tar``), sorted."""
+    import fsspec
+
+    protocol = store_protocol(pattern)
+    try:
+        return sorted(f"{protocol}://{path}" for path in fsspec.filesystem(protocol).glob(pattern))
+    except ImportError as error:
+        raise RemoteShardError(f"{pattern}: {error}") from None
+
+
 def pipe_command(url: str) -> str:
     return url[len("pipe:"):]
 
@@ -121,13 +185,19 @@ def _fetch_pipe(url: str, sink) -> tuple[int, str]:
     raise AssertionError("unreachable")
 
 
+def _fetcher(url: str):
+    if url.startswith("pipe:"):
+        return _fetch_pipe
+    return _fetch_http if url.startswith(("http://", "https://")) else _fetch_store
+
+
 def fetch(url: str, expected: dict | None = None, check: bool = True):
     """The shard at ``url`` as a file object positioned at its start, fetched whole; with
     ``check`` and a manifest entry (``bytes``, ``sha256``), one that differs is a
     :class:`RemoteShardError` naming the URL. Returns ``(file, size, sha256)``."""
     sink = tempfile.SpooledTemporaryFile(max_size=IN_MEMORY)
     try:
-        size, sha256 = (_fetch_pipe if url.startswith("pipe:") else _fetch_http)(url, sink)
+        size, sha256 = _fetcher(url)(url, sink)
     except BaseException:
         sink.close()
         raise
@@ -218,19 +288,32 @@ _WEBDATASET_OPENERS: dict = {}
 
 def open_checked(url: str, mode: str = "rb", bufsize: int = 8192, **kw):
     """A WebDataset opener (``gopen_schemes``): a shard read is fetched whole and checked;
-    writing (``pipe:`` output) goes to WebDataset's own opener."""
+    writing goes to WebDataset's own opener (``pipe:`` output), or to ``fsspec`` for an
+    object store."""
     if mode != "rb":
-        return _WEBDATASET_OPENERS[url.split(":", 1)[0]](url, mode, bufsize, **kw)
+        scheme = url.split(":", 1)[0]
+        if scheme in _WEBDATASET_OPENERS:
+            return _WEBDATASET_OPENERS[scheme](url, mode, bufsize, **kw)
+        import fsspec
+
+        return fsspec.open(url, mode).open()
     file, _, _ = fetch(url, expected_entry(url))
     return file
 
 
 def install() -> None:
-    """Read ``http``, ``https`` and ``pipe`` URLs in WebDataset through :func:`open_checked`."""
+    """Read ``http``, ``https``, ``pipe`` and object-store URLs in WebDataset through
+    :func:`open_checked` (the object stores: every ``fsspec`` protocol WebDataset has no
+    opener of its own for, so its ``sftp``/``scp`` commands stay as they are)."""
     import importlib
+
+    import fsspec
 
     schemes = importlib.import_module("webdataset.gopen").gopen_schemes  # the package exports gopen() by that name
     for scheme in ("http", "https", "pipe"):
         if schemes[scheme] is not open_checked:
             _WEBDATASET_OPENERS[scheme] = schemes[scheme]
             schemes[scheme] = open_checked
+    for protocol in fsspec.available_protocols():
+        if protocol not in schemes and protocol not in LOCAL_PROTOCOLS:
+            schemes[protocol] = open_checked

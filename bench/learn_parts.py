@@ -18,7 +18,6 @@ Budget: process CPU time, loading included; one torch thread.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 

@@ -2,6 +2,7 @@
 the loopback address), through the same readers, checks and trainer stream as files on disk,
 and compared with the plain ``webdataset`` library reading the local copy."""
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -107,11 +108,7 @@ def test_a_missing_object_or_bucket_is_one_line_naming_it(s3, capsys):
 
 
 def test_a_protocol_whose_package_is_missing_says_which(capsys):
-    try:
-        import gcsfs  # noqa: F401
-    except ImportError:
-        pass
-    else:
+    if importlib.util.find_spec("gcsfs") is not None:
         pytest.skip("gcsfs is installed here")
     assert run_cli("verify", "gs://bucket/set", "--quiet") == 2
     error = capsys.readouterr().err

@@ -46,7 +46,7 @@ def register(subparsers) -> None:
     parser.add_argument("--annotations", type=Path, required=True, help="directory of annotation files (*.json)")
     parser.add_argument("--n", type=common.count, default=None,
                         help="pairs in all, split evenly over the scenes (default: each scene's "
-                             f"overrides.pairs, else --pairs-per-scene)")
+                             "overrides.pairs, else --pairs-per-scene)")
     parser.add_argument("--pairs-per-scene", type=common.count, default=DEFAULT_PAIRS_PER_SCENE,
                         help=f"pairs of a scene without overrides.pairs when --n is not given (default {DEFAULT_PAIRS_PER_SCENE})")
     parser.add_argument("--pairs-per-unit", type=common.count, default=12,

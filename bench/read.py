@@ -7,7 +7,7 @@ taking turns for five passes (the best pass of each counts):
 - ours, one row per codec of ``demon_data.codecs.CODECS`` (``png``: PNG + ZIP float32 EXR,
   the default; ``webp``: lossless WebP + DWAB float32 EXR; ``demon-h5-like``: WebP q90 +
   float16 EXR): ``demon_data.shards.reader.iter_pair_samples`` over the tar shards, yielding
-  PairSample objects;
+  2-view Sample objects;
 - DeMoN h5: one group per pair as DeMoN's files store it (lossless WebP images, LZ4 blocks of
   float16 depth, 17-number cameras), read with ``demon_data.sources.demon_h5.group_pairs``;
 - folder: one directory per pair with image1.png and image2.png (PNG, level 6), depth1.npy
@@ -56,10 +56,12 @@ def write_folder(samples, root: Path) -> None:
     for index, sample in enumerate(samples):
         folder = root / f"{index:06d}"
         folder.mkdir(parents=True)
-        (folder / "image1.png").write_bytes(codecs.encode_png(sample.image1))
-        (folder / "image2.png").write_bytes(codecs.encode_png(sample.image2))
-        np.save(folder / "depth1.npy", sample.depth1)
-        camera = {"K": sample.K.tolist(), "R": sample.R.tolist(), "t": sample.t.tolist()}
+        key, source = sample.views
+        (folder / "image1.png").write_bytes(codecs.encode_png(key.image))
+        (folder / "image2.png").write_bytes(codecs.encode_png(source.image))
+        np.save(folder / "depth1.npy", key.depth)
+        motion = sample.motion()
+        camera = {"K": key.K.tolist(), "R": motion.R.tolist(), "t": motion.t.tolist()}
         (folder / "camera.json").write_text(json.dumps(camera))
 
 
@@ -125,15 +127,16 @@ def _errors(decoded, samples) -> tuple[int, float, float]:
     """Largest and mean image difference (grey levels) and largest relative depth error."""
     image, total, depth = 0, 0.0, 0.0
     for got, want in zip(decoded, samples):
-        for a, b in ((got.image1, want.image1), (got.image2, want.image2)):
-            difference = np.abs(a.astype(np.int16) - b)
+        for a, b in zip(got.views, want.views):
+            difference = np.abs(a.image.astype(np.int16) - b.image)
             image, total = max(image, int(difference.max())), total + float(difference.mean()) / 2 / len(samples)
-        same_kind = (np.isfinite(got.depth1) == np.isfinite(want.depth1)) & ((got.depth1 > 0) == (want.depth1 > 0))
+        got_depth, want_depth = got.key_view.depth, want.key_view.depth
+        same_kind = (np.isfinite(got_depth) == np.isfinite(want_depth)) & ((got_depth > 0) == (want_depth > 0))
         if not same_kind.all():
             return image, total, float("inf")
-        valid = np.isfinite(want.depth1) & (want.depth1 > 0)
+        valid = np.isfinite(want_depth) & (want_depth > 0)
         if valid.any():
-            depth = max(depth, float(np.max(np.abs(got.depth1[valid] - want.depth1[valid]) / want.depth1[valid])))
+            depth = max(depth, float(np.max(np.abs(got_depth[valid] - want_depth[valid]) / want_depth[valid])))
     return image, total, depth
 
 
@@ -147,7 +150,7 @@ def _source_samples(n: int, shards: str | None, base: Path) -> list:
                        "--out", shards, "--quiet"])
         assert status == 0
     samples = [sample for sample, _ in zip(iter_pair_samples(shards), range(n))]
-    samples = [sample for sample in samples if sample.R is not None]  # the h5 and folder layouts need a motion
+    samples = [sample for sample in samples if sample.motion_known]  # the h5 and folder layouts need a motion
     if not samples:
         raise InputError(f"{shards}: no pairs with a known motion to store")
     return samples

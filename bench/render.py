@@ -56,7 +56,7 @@ def gradient_energy(samples, count: int) -> float:
     samples, on 2 x 2 block means (path-tracing noise then adds little)."""
     values = []
     for sample, _ in zip(samples, range(count)):
-        for image in (sample.image1, sample.image2):
+        for image in (view.image for view in sample.views):
             height, width = (n // 2 * 2 for n in image.shape[:2])
             grey = image[:height, :width].astype(np.float64).mean(-1).reshape(height // 2, 2, width // 2, 2).mean((1, 3))
             values.append(np.hypot(np.diff(grey / 255, axis=1)[:-1], np.diff(grey / 255, axis=0)[:, :-1]).mean())
@@ -194,7 +194,7 @@ def run_all(pairs=24, pairs_per_scene=12, workbench_pairs=96, workers=2, referen
     reference_settings = RenderSettings(samples=reference_samples, max_bounces=4, diffuse_bounces=4,
                                         glossy_bounces=4, seed=seed, threads=threads)
     reference, reference_seconds = render_in_process(scene, cameras, reference_settings)
-    ours = [cycles["first"].image1, cycles["first"].image2]
+    ours = [view.image for view in cycles["first"].views]
     quality = [psnr(a, r.image) for a, r in zip(ours, reference)]
     report(f"PSNR of our views vs {reference_samples} samples, 4 bounces "
            f"({reference_seconds / 2:.1f} s/view): " + ", ".join(f"{q:.2f} dB" for q in quality))

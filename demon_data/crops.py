@@ -16,16 +16,24 @@ import dataclasses
 import numpy as np
 
 from .geometry.resample import nearest_to_intrinsics, resample_to_intrinsics
-from .sample import Sample, View
+from .sample import MEMBERS, Sample, View
+
+#: How a member is resampled, by its ``interpolation`` (:class:`demon_data.sample.Member`):
+#: ``(array, K, size, target K) -> array``.
+RESAMPLERS = {
+    "area": lambda image, k, size, target_k: resample_to_intrinsics(image, None, k, size, target_k)[0],
+    "nearest": nearest_to_intrinsics,
+}
 
 
 def resample_view(view: View, size: tuple[int, int], target_k) -> View:
-    """``view`` at ``size = (W, H)`` with intrinsics ``target_k``: the image area-averaged and
+    """``view`` at ``size = (W, H)`` with intrinsics ``target_k``: each member it holds
+    resampled as its declaration says (:data:`RESAMPLERS`): the image area-averaged and
     interpolated (grey outside), depth and normals from the nearest pixel (0 outside: unknown)."""
     target_k = np.asarray(target_k, np.float64)
-    image, depth, _ = resample_to_intrinsics(view.image, view.depth, view.K, size, target_k)
-    normals = None if view.normals is None else nearest_to_intrinsics(view.normals, view.K, size, target_k)
-    return dataclasses.replace(view, image=image, depth=depth, normals=normals, K=target_k)
+    resampled = {member.stem: RESAMPLERS[member.interpolation](getattr(view, member.stem), view.K, size, target_k)
+                 for member in MEMBERS if getattr(view, member.stem) is not None}
+    return dataclasses.replace(view, **resampled, K=target_k)
 
 
 def to_intrinsics(sample: Sample, size: tuple[int, int], target_k=None) -> Sample:

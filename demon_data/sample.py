@@ -7,8 +7,8 @@ the encoders and ``from_decoded`` here, the reader's member decoding and ``verif
 read. Format 1, a pair: ``image1``, ``image2``, ``depth1`` (+ optional ``depth2``,
 ``normals1``) and one ``K``, under a key ``{source}-{scene}-{frame1}-{frame2}`` sanitised to
 ``[A-Za-z0-9_-]``. Format 2, N views each at its own size, with ``views`` and ``keyview`` in
-``meta.json``. One type holds a sample in memory, :class:`Sample`, and chooses the format when
-it is encoded; :class:`PairSample` is a sample read as a pair (format 1's fields). With
+``meta.json``. One type holds a sample in memory, :class:`Sample`, whichever format it was
+read from, and chooses the format when it is encoded; a pair is a sample of two views. With
 ``--codec webp`` or ``demon-h5-like`` the images are ``.webp`` (:mod:`demon_data.codecs`).
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -63,16 +63,25 @@ EVERY_VIEW, KEY_VIEW, WHERE_STORED = "every view", "key view", "where stored"
 
 @dataclasses.dataclass(frozen=True)
 class Member:
-    """An array stored per view as the member ``{stem}{i}.<extension>``, held by the
-    :class:`View` attribute ``stem`` and, for the views ``pair_views`` names (1: the key view,
-    2: the source view), by the :class:`PairSample` attribute ``{stem}{n}`` of format 1.
+    """An array stored per view as the member ``{stem}{i}.<extension>`` and held by the
+    :class:`View` attribute ``stem``; format 1 stores it for the views ``pair_views`` names
+    (1: the key view, 2: the source view).
 
     ``stored``: in every view, always in the key view (optional in the others), or only where
     a writer stores it. ``channels``: the EXR channels of a float map, one (an ``[H, W]`` map)
     or several (``[H, W, C]``); none: an 8-bit RGB image in the codec's image format.
     ``codec_compression``: the EXR takes the codec's float-map compression (DWAB with ``webp``,
     lossless only for channels DWAB does not treat as colour: not R, G, B, Y), else ZIP.
-    ``nonnegative``: a valid map has no negative value."""
+    ``nonnegative``: a valid map has no negative value.
+
+    How it is resampled and trained on (:mod:`demon_data.crops`, :mod:`demon_model.data`):
+    ``interpolation``, how it is resampled to another K or crop: ``area`` (area-averaged,
+    then bilinear; grey outside) or ``nearest`` (the nearest source pixel, never averaged
+    across an edge; 0 outside). ``camera_vector``: its channels are a vector's x, y, z in camera
+    coordinates, whose signs a flip of the camera frame changes (x for a mirror, x and y for
+    a 180-degree rotation). ``trained_views``: the views of a pair (1: the key view, 2: the
+    source view) whose map a training batch holds as ``{stem}{n}``, where every sample of
+    the batch has it."""
 
     stem: str
     stored: str
@@ -80,6 +89,9 @@ class Member:
     channels: tuple[str, ...] = ()
     codec_compression: bool = False
     nonnegative: bool = False
+    interpolation: str = "nearest"
+    camera_vector: bool = False
+    trained_views: tuple[int, ...] = ()
 
     @property
     def is_image(self) -> bool:
@@ -121,9 +133,9 @@ class Member:
 
 #: The members of a view, in the order they are checked (the image first: it gives the size).
 MEMBERS = (
-    Member("image", EVERY_VIEW, (1, 2)),
-    Member("depth", KEY_VIEW, (1, 2), ("Z",), codec_compression=True, nonnegative=True),
-    Member("normals", WHERE_STORED, (1,), codecs.NORMAL_CHANNELS),
+    Member("image", EVERY_VIEW, (1, 2), interpolation="area", trained_views=(1, 2)),
+    Member("depth", KEY_VIEW, (1, 2), ("Z",), codec_compression=True, nonnegative=True, trained_views=(1,)),
+    Member("normals", WHERE_STORED, (1,), codecs.NORMAL_CHANNELS, camera_vector=True, trained_views=(1,)),
 )
 IMAGE_STEMS = tuple(member.stem for member in MEMBERS if member.is_image)
 MEMBER_NAME = re.compile(rf"({'|'.join(member.stem for member in MEMBERS)})(\d+)\.(.*)$")
@@ -267,26 +279,38 @@ class View:
         return {**encode_fields(fields, self), "size": list(self.size)}
 
 
-def _relative(first: View, second: View):
-    """``(R12, t12)`` from view ``first`` to view ``second`` (in float64, as the writers have
+class Motion(NamedTuple):
+    """The motion from one view to another, ``X_cam2 = R X_cam1 + t`` (None, None: unknown)."""
+
+    R: np.ndarray | None
+    t: np.ndarray | None
+
+
+def _relative(first: View, second: View) -> Motion:
+    """The motion from view ``first`` to view ``second`` (in float64, as the writers have
     always computed a pair's motion), or ``(None, None)``."""
     if first.R is None or second.R is None:
-        return None, None
+        return Motion(None, None)
     from .geometry import np as geometry
 
-    return geometry.relative_motion(first.R, first.t, second.R, second.t)
+    return Motion(*geometry.relative_motion(first.R, first.t, second.R, second.t))
 
 
 @dataclasses.dataclass
 class Sample:
     """N >= 2 views of one scene in view order; ``keyview`` (1-based) is the one whose depth is
-    always stored (docs/conventions.md, "A sample"). Every writer builds this type and
-    :meth:`encode` chooses the layout: a pair (:attr:`is_pair`) is written as format 1, any
-    other sample as format 2.
+    always stored (docs/conventions.md, "A sample"). Every writer builds this type and every
+    reader gives it; :meth:`encode` chooses the layout: a pair (:attr:`is_pair`: two views of
+    one size and K, the key view first) is written as format 1, any other sample as format 2.
+    :meth:`pair` gives the key view with one source view as such a pair, its ``scores`` the
+    sample's updated with the source view's.
 
     ``world_poses`` is false where only the motion between two views is known (a format-1
     pair stored without ``pose1``, ``pose2``): view 1 is then the world frame and the pair is
-    written without poses again."""
+    written without poses again. ``stored_motion`` is format 1's ``R``, ``t`` of a pair read
+    from that layout: its :meth:`motion` and what it encodes, so that a record read and written
+    back keeps its bytes (recomputing them from the poses can differ in the last bit, or in
+    the sign of a zero); None for a sample built from views."""
 
     views: list[View]
     source: str
@@ -298,6 +322,7 @@ class Sample:
     generator: dict[str, Any] = dataclasses.field(default_factory=dict)
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
     world_poses: bool = True
+    stored_motion: Motion | None = None
 
     def __post_init__(self):
         if len(self.views) < 2:
@@ -308,6 +333,8 @@ class Sample:
             raise ValueError("the key view has no depth")
         if any((view.R is None) == self.motion_known for view in self.views):
             raise ValueError("every view has a pose exactly when motion_known")
+        if self.stored_motion is not None and not is_pair_count(len(self.views)):
+            raise ValueError("only a pair has a stored motion")
 
     @property
     def key(self) -> str:
@@ -332,8 +359,24 @@ class Sample:
         first, second = self.views[0], self.views[-1]
         return is_pair_count(len(self.views)) and first.size == second.size and np.array_equal(first.K, second.K)
 
-    def meta(self) -> dict[str, Any]:
-        """The content of ``meta.json`` in format 2 (with the format-1 fields when N = 2)."""
+    def motion(self, number: int | None = None) -> Motion:
+        """The motion from the key view to source view ``number`` (None: a pair's one source
+        view): ``stored_motion`` where a pair has one, else from the two views' poses."""
+        if number is None:
+            (number,) = self._pair_source()
+        if self.stored_motion is not None:
+            return self.stored_motion
+        return _relative(self.key_view, self.views[number - 1])
+
+    def _pair_source(self) -> list[int]:
+        if not is_pair_count(len(self.views)):
+            raise ValueError(f"a {len(self.views)}-view sample is not a pair; read it as views or as pairs")
+        return self.source_numbers
+
+    def meta(self, format: int | None = None) -> dict[str, Any]:
+        """The content of ``meta.json`` in ``format`` (None: the one :meth:`encode` chooses)."""
+        if self._format(format) == FORMAT_VERSION:
+            return self._pair_meta()
         meta = {
             "format": MULTIVIEW_FORMAT_VERSION,
             "keyview": self.keyview,
@@ -341,36 +384,55 @@ class Sample:
             "frames": list(self.frames),
             **encode_fields(SAMPLE_FIELDS, self),
         }
-        if len(self.views) == 2:
-            first, second = self.views
-            r12, t12 = _relative(first, second)
-            meta.update(encode_fields(PAIR_FIELDS, self, K=first.K, R=r12, t=t12, pose1=self._pose(first),
-                                      pose2=self._pose(second)))
+        if is_pair_count(len(self.views)):
+            meta.update(self._pair_fields())
         return meta
+
+    def _format(self, format: int | None) -> int:
+        return format or (FORMAT_VERSION if self.is_pair else MULTIVIEW_FORMAT_VERSION)
+
+    def _pair_fields(self, **values) -> dict[str, Any]:
+        """The :data:`PAIR_FIELDS` of a 2-view sample (``values`` given by name instead)."""
+        first, second = self.views
+        motion = self.motion()
+        return encode_fields(PAIR_FIELDS, self, K=first.K, R=motion.R, t=motion.t, pose1=self._pose(first),
+                             pose2=self._pose(second), **values)
+
+    def _pair_meta(self) -> dict[str, Any]:
+        """Format 1's ``meta.json``: one K, the motion, and the scores of the pair as a whole."""
+        _, source = self._pair_views(self._pair_source()[0])
+        scores = {**self.scores, **source.scores}
+        return {"format": FORMAT_VERSION, **self._pair_fields(frames=self.frames),
+                **encode_fields(SAMPLE_FIELDS, self, scores=scores)}
 
     def encode(self, codec: str | None = None, *, format: int | None = None) -> dict[str, bytes | str]:
         """The WebDataset record, images and depth stored with ``codec`` (a name of
         :data:`demon_data.codecs.CODECS`; None: the default). ``format`` None: format 1 for a
-        pair (:attr:`is_pair`, through :meth:`as_pair`), else format 2: ``image{i}``,
-        ``depth{i}`` and ``normals{i}`` where stored, ``meta.json``."""
-        if (format or (FORMAT_VERSION if self.is_pair else MULTIVIEW_FORMAT_VERSION)) == FORMAT_VERSION:
-            return self.as_pair().encode(codec)
-        chosen = codecs.get_codec(codec)
-        record = {"__key__": self.key}
-        for number, view in enumerate(self.views, 1):
-            for member in MEMBERS:
-                value = getattr(view, member.stem)
-                if value is not None or member.required(number, self.keyview):
-                    record[member.name(number, chosen)] = member.encode(value, chosen)
-        record["meta.json"] = codecs.encode_json(self.meta())
-        return record
+        pair (:attr:`is_pair`), else format 2. Format 1 stores the members of the views each
+        member's ``pair_views`` names, format 2 every member where stored; ``meta.json``."""
+        if self._format(format) == FORMAT_VERSION:
+            meta, stored = self._pair_meta(), [(member, number) for member in MEMBERS for number in member.pair_views]
+        else:
+            meta = self.meta(MULTIVIEW_FORMAT_VERSION)
+            stored = [(member, number) for number in range(1, len(self.views) + 1) for member in MEMBERS]
+        members = self._members(stored, codecs.get_codec(codec))
+        return {"__key__": self.key, **members, "meta.json": codecs.encode_json(meta)}
+
+    def _members(self, stored: list[tuple[Member, int]], codec: "codecs.Codec") -> dict[str, bytes]:
+        """The encoded members of ``(member, view number)``: each the view holds or must store."""
+        encoded = {}
+        for member, number in stored:
+            value = getattr(self.views[number - 1], member.stem)
+            if value is not None or member.required(number, self.keyview):
+                encoded[member.name(number, codec)] = member.encode(value, codec)
+        return encoded
 
     @classmethod
     def from_decoded(cls, record: dict[str, Any]) -> "Sample":
         """Build from a decoded record of either format (format 1 reads as 2 views)."""
         meta = record["meta.json"]
         if "views" not in meta:
-            return cls.from_pair(PairSample.from_decoded(record))
+            return cls._from_pair_record(record)
         views = [
             View(**decode_fields(VIEW_FIELDS, view),
                  **{member.stem: member.read(record, number, member.stored == EVERY_VIEW) for member in MEMBERS})
@@ -379,124 +441,49 @@ class Sample:
         return cls(views=views, keyview=meta["keyview"], **decode_fields(SAMPLE_FIELDS, meta))
 
     @classmethod
-    def from_pair(cls, pair: "PairSample") -> "Sample":
-        """A pair as two views, its scores those of view 2; without stored poses view 1 is the
-        world frame (``world_poses`` false)."""
-        poses, world_poses = [None, None], pair.pose1 is not None and pair.pose2 is not None
-        if pair.motion_known:
-            if world_poses:
-                poses = [np.asarray(pair.pose1, np.float64), np.asarray(pair.pose2, np.float64)]
-            else:
-                poses = [pose_matrix(np.eye(3), np.zeros(3)), pose_matrix(pair.R, pair.t)]
-        (r1, t1), (r2, t2) = ((None, None) if pose is None else (pose[:, :3], pose[:, 3]) for pose in poses)
-        views = [View(K=np.asarray(pair.K, np.float64), frame=pair.frames[number - 1], R=r, t=t,
-                      scores=dict(pair.scores) if number == 2 else {},
-                      **{member.stem: getattr(pair, f"{member.stem}{number}") if number in member.pair_views else None
-                         for member in MEMBERS})
-                 for number, (r, t) in enumerate(((r1, t1), (r2, t2)), 1)]
-        return cls(views=views, source=pair.source, scene=pair.scene, metric_scale=pair.metric_scale,
-                   motion_known=pair.motion_known, generator=pair.generator, extra=pair.extra,
-                   world_poses=world_poses)
+    def _from_pair_record(cls, record: dict[str, Any]) -> "Sample":
+        """A format-1 record as two views sharing its K, its scores those of view 2, its ``R``,
+        ``t`` kept as ``stored_motion``; without stored poses view 1 is the world frame
+        (``world_poses`` false)."""
+        pair = decode_fields(PAIR_FIELDS, record["meta.json"])
+        fields = decode_fields(SAMPLE_FIELDS, record["meta.json"])
+        world_poses = pair["pose1"] is not None and pair["pose2"] is not None
+        poses = [None, None]
+        if fields["motion_known"]:
+            poses = [pair["pose1"], pair["pose2"]] if world_poses else [
+                pose_matrix(np.eye(3), np.zeros(3)), pose_matrix(pair["R"], pair["t"])]
+        views = [View(K=pair["K"], frame=pair["frames"][number - 1],
+                      R=None if pose is None else pose[:, :3], t=None if pose is None else pose[:, 3],
+                      scores=fields["scores"] if number == 2 else {},
+                      **{member.stem: member.read(record, number, member.required(number, 1))
+                         if number in member.pair_views else None for member in MEMBERS})
+                 for number, pose in enumerate(poses, 1)]
+        stored_motion = Motion(pair["R"], pair["t"]) if fields["motion_known"] else None
+        return cls(views=views, world_poses=world_poses, stored_motion=stored_motion,
+                   **{**fields, "scores": {}})
 
     def _pose(self, view: View) -> np.ndarray | None:
         return view.pose if self.world_poses else None
 
-    def pair(self, number: int) -> "PairSample":
-        """The key view (as view 1) with source view ``number`` (as view 2); a ValueError where
-        the two differ in size or K (resample them to one first). Format 1 keeps the key
-        view's normals only."""
+    def pair(self, number: int) -> "Sample":
+        """The key view (as view 1) with source view ``number`` (as view 2), its ``scores`` the
+        sample's updated with that view's; a ValueError where the two differ in size or K
+        (resample them to one first)."""
+        key, source = self._pair_views(number)
+        return dataclasses.replace(self, views=[key, source], keyview=1, scores={**self.scores, **source.scores})
+
+    def _pair_views(self, number: int) -> tuple[View, View]:
+        """The key view and source view ``number``, checked to share one size and K."""
         key, source = self.key_view, self.views[number - 1]
         if number == self.keyview:
             raise ValueError(f"view {number} is the key view, not a source view")
         if key.size != source.size or not np.array_equal(key.K, source.K):
             raise ValueError(f"views {self.keyview} and {number} differ in size or K; resample them to one first")
-        r12, t12 = _relative(key, source)
-        return PairSample(
-            K=np.asarray(key.K, np.float64), R=r12, t=t12,
-            source=self.source, scene=self.scene, frames=(key.frame, source.frame), pose1=self._pose(key),
-            pose2=self._pose(source), metric_scale=self.metric_scale, motion_known=self.motion_known,
-            scores={**self.scores, **source.scores}, generator=self.generator, extra=self.extra,
-            **{f"{member.stem}{number}": getattr(view, member.stem)
-               for member in MEMBERS for number, view in ((1, key), (2, source)) if number in member.pair_views},
-        )
+        return key, source
 
-    def pairs(self) -> list["PairSample"]:
+    def pairs(self) -> list["Sample"]:
         """The key view with each source view, in view order (docs/conventions.md, reading as pairs)."""
         return [self.pair(number) for number in self.source_numbers]
-
-    def as_pair(self) -> "PairSample":
-        """This sample as its one pair; a ValueError for more views."""
-        if not is_pair_count(len(self.views)):
-            raise ValueError(f"a {len(self.views)}-view sample is not a pair; read it as views or as pairs")
-        return self.pair(self.source_numbers[0])
-
-
-@dataclasses.dataclass
-class PairSample:
-    """A sample read as a pair under format 1's names: the key view (``image1``, ``depth1``,
-    ``normals1``) and one source view (``image2``, ``depth2``) sharing ``K``, the motion
-    ``R``, ``t`` from view 1 to view 2 and the poses. Depth is camera z, float32: 0 unknown,
-    +inf sky (docs/conventions.md).
-
-    Writers build :class:`Sample`; a pair is what :meth:`Sample.pair` and the pair readers
-    (:func:`demon_data.shards.reader.iter_pair_samples`) give, and what the trainer, the
-    statistics and the previews read. It is kept beside :class:`Sample` rather than as
-    properties on it because a pair's ``scores`` are the source view's merged with the
-    sample's, and because format 1 stores exactly these fields: :meth:`encode` is format 1's
-    one writer (a read pair written back stays byte-identical, its ``R`` and ``t`` as read)."""
-
-    image1: np.ndarray
-    image2: np.ndarray
-    depth1: np.ndarray
-    K: np.ndarray
-    R: np.ndarray | None
-    t: np.ndarray | None
-    source: str
-    scene: str
-    frames: tuple[str, str]
-    pose1: np.ndarray | None = None
-    pose2: np.ndarray | None = None
-    metric_scale: bool = True
-    motion_known: bool = True
-    depth2: np.ndarray | None = None
-    normals1: np.ndarray | None = None
-    scores: dict[str, Any] = dataclasses.field(default_factory=dict)
-    generator: dict[str, Any] = dataclasses.field(default_factory=dict)
-    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    @property
-    def key(self) -> str:
-        return sample_key(self.source, self.scene, self.frames)
-
-    def meta(self) -> dict[str, Any]:
-        """The content of ``meta.json`` (format 1: :data:`PAIR_FIELDS` and :data:`SAMPLE_FIELDS`)."""
-        return {"format": FORMAT_VERSION, **encode_fields(PAIR_FIELDS + SAMPLE_FIELDS, self)}
-
-    def encode(self, codec: str | None = None) -> dict[str, bytes | str]:
-        """The format-1 WebDataset record: ``__key__`` plus one bytes value per member, images
-        and depth stored with ``codec`` (a name of :data:`demon_data.codecs.CODECS`; None: the default)."""
-        chosen = codecs.get_codec(codec)
-        record = {"__key__": self.key, "meta.json": codecs.encode_json(self.meta())}
-        for member in MEMBERS:
-            for number in member.pair_views:
-                value = getattr(self, f"{member.stem}{number}")
-                if value is not None or member.required(number, 1):
-                    record[member.name(number, chosen)] = member.encode(value, chosen)
-        return record
-
-    @classmethod
-    def from_decoded(cls, record: dict[str, Any]) -> "PairSample":
-        """Build from a record whose members were decoded by :func:`demon_data.shards.reader.decode_member`:
-        a format-1 sample or a 2-view format-2 one (their format-1 fields); a sample of more
-        views is a ValueError (read it with :meth:`Sample.from_decoded`)."""
-        meta = record["meta.json"]
-        if len(meta.get("views", ())) > 2:
-            raise ValueError(f"a {len(meta['views'])}-view sample is not a pair; read it as views or as pairs")
-        return cls(
-            **decode_fields(PAIR_FIELDS + SAMPLE_FIELDS, meta),
-            **{f"{member.stem}{number}": member.read(record, number, member.required(number, 1))
-               for member in MEMBERS for number in member.pair_views},
-        )
 
 
 def pose_matrix(r, t) -> np.ndarray:

@@ -74,8 +74,9 @@ def truth(arrays: dict) -> dict:
 
 def mean_translation(spec: str, limit) -> np.ndarray:
     """The mean unit translation direction of a set (the ``constant`` reference's motion)."""
-    directions = [np.asarray(s.t, np.float64) / np.linalg.norm(s.t) for s in scoring.iter_samples(spec, limit)
-                  if s.t is not None and np.linalg.norm(s.t) > 1e-6]
+    translations = [pair.motion().t for pair in scoring.iter_samples(spec, limit)]
+    directions = [np.asarray(t, np.float64) / np.linalg.norm(t) for t in translations
+                  if t is not None and np.linalg.norm(t) > 1e-6]
     if not directions:
         return np.array([0.0, 0.0, 1.0])
     mean = np.mean(directions, axis=0)

@@ -18,10 +18,9 @@ import numpy as np
 import torch
 from webdataset import filters, tariterators
 
-from demon_data import geometry
 from demon_data.crops import to_intrinsics
 from demon_data.errors import InputError
-from demon_data.sample import PairSample
+from demon_data.sample import MEMBERS, Sample
 from demon_data.setting_fields import parse_size
 from demon_data.shards import reader
 
@@ -55,13 +54,13 @@ def shard_sets(specs: list[list[str]]) -> list[ShardSet]:
     return sets
 
 
-def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator) -> PairSample:
+def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator) -> Sample:
     """A decoded record as the pair to train on: a format-1 sample as itself; an N-view sample
     as its key view with one source view drawn by ``rng``, its views first resampled to
     DeMoN's K at ``size`` where the two differ in size or K (docs/conventions.md, "A sample")."""
-    if "views" not in record["meta.json"]:
-        return PairSample.from_decoded(record)
     sample = reader.record_views(record)
+    if "views" not in record["meta.json"]:
+        return sample
     number = int(rng.choice(sample.source_numbers))
     key, source = sample.key_view, sample.views[number - 1]
     if key.size != source.size or not np.array_equal(key.K, source.K):
@@ -69,38 +68,44 @@ def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator)
     return sample.pair(number)
 
 
-def usable(sample: PairSample) -> bool:
+def usable(pair: Sample) -> bool:
     """Training needs known motion with a defined scale (docs/conventions.md, Cameras)."""
-    return bool(sample.motion_known) and sample.t is not None and float(np.linalg.norm(sample.t)) >= 1e-6
+    t = pair.motion().t
+    return bool(pair.motion_known) and t is not None and float(np.linalg.norm(t)) >= 1e-6
 
 
 def _maybe(value):
     return None if value is None else np.asarray(value, np.float64)
 
 
-def to_size(sample: PairSample, size: tuple[int, int]) -> dict:
-    """Arrays of a sample at ``size = (W, H)``; other sizes are resampled to DeMoN's K."""
-    h0, w0 = sample.depth1.shape
-    arrays = {"image1": sample.image1, "image2": sample.image2, "depth1": sample.depth1,
-              "K": np.asarray(sample.K, np.float64), "R": _maybe(sample.R), "t": _maybe(sample.t),
-              "normals1": sample.normals1, "key": sample.key}
-    if (w0, h0) != tuple(size):
-        image1, depth1, K = geometry.resample_to_intrinsics(sample.image1, sample.depth1, sample.K, size)
-        image2, _, _ = geometry.resample_to_intrinsics(sample.image2, None, sample.K, size)
-        arrays.update(image1=image1, image2=image2, depth1=depth1, K=K, normals1=None)
-    return arrays
+def trained_members():
+    """``(member, view number, name)`` of each map a training batch holds: every row of
+    :data:`demon_data.sample.MEMBERS` for each of its ``trained_views``, named ``{stem}{n}``."""
+    return [(member, number, f"{member.stem}{number}") for member in MEMBERS for number in member.trained_views]
+
+
+def to_size(pair: Sample, size: tuple[int, int]) -> dict:
+    """The arrays a pair trains on at ``size = (W, H)`` (:func:`trained_members`, ``K``, the
+    motion ``R``, ``t``, ``key``); a pair of another size is resampled to DeMoN's K first."""
+    if pair.key_view.size != tuple(size):
+        pair = to_intrinsics(pair, size)
+    motion = pair.motion()
+    arrays = {name: getattr(pair.views[number - 1], member.stem) for member, number, name in trained_members()}
+    return {**arrays, "K": np.asarray(pair.key_view.K, np.float64), "R": _maybe(motion.R), "t": _maybe(motion.t),
+            "key": pair.key}
 
 
 def _flip(arrays: dict, S: np.ndarray, flip_rows: bool) -> dict:
-    """Flip both images (and depth, normals) about the principal axis; the camera frames
-    change by S = diag(-1, +-1, 1), so R -> S R S, t -> S t, and the principal point mirrors."""
-    h, w = arrays["depth1"].shape
+    """Flip every trained map about the principal axis (a camera vector's components change
+    sign with the frame); the camera frames change by S = diag(-1, +-1, 1), so R -> S R S,
+    t -> S t, and the principal point mirrors."""
+    h, w = arrays["image1"].shape[:2]
     index = (slice(None, None, -1) if flip_rows else slice(None), slice(None, None, -1))
     out = dict(arrays)
-    for name in ("image1", "image2", "depth1"):
-        out[name] = np.ascontiguousarray(arrays[name][index])
-    if arrays.get("normals1") is not None:
-        out["normals1"] = np.ascontiguousarray(arrays["normals1"][index] * np.diag(S))
+    for member, _, name in trained_members():
+        if arrays.get(name) is not None:
+            flipped = arrays[name][index] * np.diag(S) if member.camera_vector else arrays[name][index]
+            out[name] = np.ascontiguousarray(flipped)
     K = arrays["K"].copy()
     K[0, 2] = w - K[0, 2]
     if flip_rows:
@@ -126,15 +131,22 @@ def augment(arrays: dict, rng: np.random.Generator) -> dict:
     return arrays
 
 
+def _stacked(member, values: list) -> torch.Tensor:
+    """A batch of one member's maps: images (B, 3, H, W) on [0, 1], one-channel maps (B, H, W),
+    maps of C channels (B, C, H, W), float32."""
+    if member.is_image:
+        return torch.from_numpy(np.stack(values)).permute(0, 3, 1, 2).float() / 255
+    stacked = torch.from_numpy(np.stack([np.asarray(value, np.float32) for value in values]))
+    return stacked if len(member.channels) == 1 else stacked.permute(0, 3, 1, 2)
+
+
 def collate(items: list[dict]) -> dict:
-    """Stack arrays into a batch: images (B,3,H,W) in [0, 1], depth (B,H,W), K, R, t (float32)."""
-    images = lambda n: torch.from_numpy(np.stack([i[n] for i in items])).permute(0, 3, 1, 2).float() / 255  # noqa: E731
+    """Stack arrays into a batch: each trained map where every item has it (:func:`_stacked`),
+    K, R, t (float32) and the keys."""
+    batch = {name: _stacked(member, [item[name] for item in items]) for member, _, name in trained_members()
+             if all(item.get(name) is not None for item in items)}
     stack = lambda n: torch.from_numpy(np.stack([np.asarray(i[n], np.float32) for i in items]))  # noqa: E731
-    batch = {"image1": images("image1"), "image2": images("image2"), "depth1": stack("depth1"),
-             "K": stack("K"), "R": stack("R"), "t": stack("t"), "key": [i["key"] for i in items]}
-    if all(i.get("normals1") is not None for i in items):
-        batch["normals1"] = stack("normals1").permute(0, 3, 1, 2)
-    return batch
+    return {**batch, "K": stack("K"), "R": stack("R"), "t": stack("t"), "key": [i["key"] for i in items]}
 
 
 def stream_batch(items: list, stream: int) -> dict:

@@ -53,10 +53,11 @@ def to_gt_frame(pred: dict, K_net: np.ndarray, K_gt: np.ndarray, gt_size: tuple[
     return {**pred, "depth": depth, "flow": flow}
 
 
-def native_arrays(sample) -> dict:
-    """A sample's arrays at their own size and intrinsics (for ``--at-gt-resolution``)."""
-    motion = {n: None if getattr(sample, n) is None else np.asarray(getattr(sample, n), np.float64) for n in "Rt"}
-    return {"depth1": sample.depth1, "K": np.asarray(sample.K, np.float64), **motion}
+def native_arrays(pair) -> dict:
+    """A pair's key depth, K and motion at their own size and intrinsics (for ``--at-gt-resolution``)."""
+    motion = {name: None if value is None else np.asarray(value, np.float64)
+              for name, value in pair.motion()._asdict().items()}
+    return {"depth1": pair.key_view.depth, "K": np.asarray(pair.key_view.K, np.float64), **motion}
 
 
 @torch.no_grad()
@@ -85,7 +86,7 @@ def predict_arrays(model: DeMoN, items: list[dict], device, iterations: int = 3,
 
 
 def iter_samples(spec: str, limit: int | None = None):
-    """The first ``limit`` samples of a shard spec (all without a limit)."""
+    """The first ``limit`` pairs of a shard spec (all without a limit)."""
     for i, sample in enumerate(reader.iter_pair_samples(spec)):
         if limit is not None and i >= limit:
             return

@@ -23,16 +23,16 @@ def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
     assert len(read.read_shards(tmp_path / "s")) == len(read.read_h5(tmp_path / "scenes11_x.h5")) == \
         len(folder_pairs) == 4
     for sample, (images, depth, camera) in zip(samples, folder_pairs):
-        np.testing.assert_array_equal(images[1], sample.image2)
-        np.testing.assert_array_equal(depth, sample.depth1)
-        np.testing.assert_array_equal(camera["K"], sample.K)
+        np.testing.assert_array_equal(images[1], sample.views[1].image)
+        np.testing.assert_array_equal(depth, sample.views[0].depth)
+        np.testing.assert_array_equal(camera["K"], sample.views[0].K)
     with demon_h5.open_file(str(tmp_path / "scenes11_x.h5")) as h5:
         from_h5 = [s for g in demon_h5.list_groups(h5) for s in demon_h5.group_pairs(h5, "scenes11_x.h5", g)]
     for ours, theirs, folder in zip(samples, from_h5, sorted((tmp_path / "folder").iterdir())):
-        np.testing.assert_array_equal(ours.image1, theirs.image1)  # lossless WebP
-        np.testing.assert_allclose(ours.depth1, theirs.depth1, rtol=1e-3)  # float16
-        np.testing.assert_array_equal(ours.depth1, np.load(folder / "depth1.npy"))
-        np.testing.assert_allclose(ours.t, theirs.t, atol=1e-9)
+        np.testing.assert_array_equal(ours.views[0].image, theirs.views[0].image)  # lossless WebP
+        np.testing.assert_allclose(ours.views[0].depth, theirs.views[0].depth, rtol=1e-3)  # float16
+        np.testing.assert_array_equal(ours.views[0].depth, np.load(folder / "depth1.npy"))
+        np.testing.assert_allclose(ours.motion().t, theirs.motion().t, atol=1e-9)
 
 
 def test_table_ratios_favour_the_better_figure(capsys):

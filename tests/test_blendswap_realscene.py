@@ -74,7 +74,7 @@ def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):
     assert len(samples) == 2
     for sample in samples:
         assert sample.generator["exposure"]["from"] == "probes"
-        median = float(np.median(linear_luminance(sample.image1)))
+        median = float(np.median(linear_luminance(sample.views[0].image)))
         assert 0.04 < median < 0.5, median  # exposed to 0.18
         error, tested = warp_errors(sample)
         assert tested > 0.2 and error < 0.08, (error, tested)

@@ -16,7 +16,7 @@ from demon_data.geometry import np as geometry_np
 from demon_data.cli import build_parser, main
 from demon_data.commands.render_blendswap import job_params, plan_scenes
 from demon_data.hashing import sha256_of
-from demon_data.sample import PairSample
+from demon_data.sample import Sample
 from demon_data.scenes import raycast
 from demon_data.scenes.description import Camera
 from demon_data.shards.reader import decode_member, iter_pair_samples
@@ -49,8 +49,8 @@ def _params(scenes, *options):
     return job_params(args, plan_scenes(args))
 
 
-def _decode(record) -> PairSample:
-    return PairSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
+def _decode(record) -> Sample:
+    return Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
 
 
 def test_annotation_matches_the_fresh_file(scenes):
@@ -84,7 +84,7 @@ def test_unit_writes_pairs_with_counts(rendered):
     samples, result = rendered
     assert len(samples) == 2 and result.counters["pairs"] == 2
     assert samples[0].key == "blendswap-kitchen-0000a-0000b" and samples[0].metric_scale
-    assert samples[0].image1.shape == (48, 64, 3) and samples[0].image1.std() > 5
+    assert samples[0].views[0].image.shape == (48, 64, 3) and samples[0].views[0].image.std() > 5
     assert all(s.scores["visible"] >= 0.45 for s in samples)
 
 
@@ -94,8 +94,8 @@ def test_depth_equals_a_ray_cast_of_the_description(rendered):
     caster = raycast.intersector(scene.world_mesh())
     objects = np.append(scene.face_objects(), -1)
     for sample in samples:
-        for pose, depth in ((sample.pose1, sample.depth1), (sample.pose2, sample.depth2)):
-            camera = Camera(pose[:, :3], pose[:, 3], sample.K, 64, 48)
+        for pose, depth in ((view.pose, view.depth) for view in sample.views):
+            camera = Camera(pose[:, :3], pose[:, 3], sample.views[0].K, 64, 48)
             reference = raycast.cast(caster, camera)
             ids = np.pad(objects[reference.triangle], 1, mode="edge")
             interior = np.ones((48, 64), bool)
@@ -110,10 +110,10 @@ def test_depth_equals_a_ray_cast_of_the_description(rendered):
 
 
 def _assert_image2_warps_into_view1(sample):
-    k, r, t = (torch.as_tensor(np.asarray(a, np.float64))[None] for a in (sample.K, sample.R, sample.t))
-    depth1, depth2 = (torch.as_tensor(d.astype(np.float64))[None] for d in (sample.depth1, sample.depth2))
-    image1 = torch.as_tensor(sample.image1 / 255.0).permute(2, 0, 1)[None]
-    image2 = torch.as_tensor(sample.image2 / 255.0).permute(2, 0, 1)[None]
+    k, r, t = (torch.as_tensor(np.asarray(a, np.float64))[None] for a in (sample.views[0].K, *sample.motion()))
+    depth1, depth2 = (torch.as_tensor(view.depth.astype(np.float64))[None] for view in sample.views)
+    image1 = torch.as_tensor(sample.views[0].image / 255.0).permute(2, 0, 1)[None]
+    image2 = torch.as_tensor(sample.views[1].image / 255.0).permute(2, 0, 1)[None]
     flow = geometry.depth_to_flow(depth1, k, r, t)
     mask = geometry.visibility_mask(depth1, k, r, t, (48, 64), margin=1.0, depth2=depth2)  # not occluded
     assert mask.float().mean() > 0.2

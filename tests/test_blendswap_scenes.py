@@ -14,7 +14,7 @@ from demon_data.annotations.format import Box  # noqa: E402
 from demon_data.cli import build_parser  # noqa: E402
 from demon_data.commands.render_blendswap import job_params, plan_scenes  # noqa: E402
 from demon_data.jobs.blendswap import blendswap_unit  # noqa: E402
-from demon_data.sample import PairSample  # noqa: E402
+from demon_data.sample import Sample  # noqa: E402
 from demon_data.scenes import raycast  # noqa: E402
 from demon_data.scenes.description import Camera  # noqa: E402
 from demon_data.shards.reader import decode_member  # noqa: E402
@@ -27,7 +27,7 @@ def _render(directory, *options):
     args = build_parser().parse_args(["render-blendswap", "--scenes", str(directory), "--annotations",
                                       str(directory / "annotations"), "--out", "unused", "--size", "64x48", *options])
     result = blendswap_unit(job_params(args, plan_scenes(args)), 0)
-    samples = [PairSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in r.items()})
+    samples = [Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in r.items()})
                for r in result.records]
     return samples, result
 
@@ -54,13 +54,13 @@ def test_depth_behind_glass_is_what_the_image_shows(glass_scene):
     without = raycast.intersector(trimesh.util.concatenate([room, block]))
     pane_faces = np.arange(len(room.faces), len(room.faces) + len(pane.faces))
     for sample in samples:
-        camera = Camera(sample.pose1[:, :3], sample.pose1[:, 3], sample.K, 64, 48)
+        camera = Camera(sample.views[0].pose[:, :3], sample.views[0].pose[:, 3], sample.views[0].K, 64, 48)
         seen = raycast.cast(with_pane, camera)
         behind = raycast.cast(without, camera)
         through = np.isin(seen.triangle, pane_faces)
         assert through.mean() > 0.9  # the whole view looks through the pane
         hit = through & np.isfinite(behind.depth)
-        relative = np.abs(sample.depth1[hit] - behind.depth[hit]) / behind.depth[hit]
+        relative = np.abs(sample.views[0].depth[hit] - behind.depth[hit]) / behind.depth[hit]
         assert np.median(relative) < 1e-3  # the Z pass gives what lies behind the glass, not the glass
         error, tested = warp_errors(sample)
         assert tested > 0.3 and error < 0.06, (error, tested)
@@ -86,9 +86,9 @@ def test_exposure_brings_a_dark_room_to_mid_grey(dark_scene):
     assert len(exposed) == 1 and len(plain) == 1, result.counters
     exposure = exposed[0].generator["exposure"]
     assert exposure["from"] == "probes" and exposure["stops"] > 1.0
-    median = float(np.median(linear_luminance(exposed[0].image1)))
+    median = float(np.median(linear_luminance(exposed[0].views[0].image)))
     assert 0.05 < median < 0.45, median  # the target is 0.18
-    assert float(np.median(linear_luminance(plain[0].image1))) < 0.5 * median
+    assert float(np.median(linear_luminance(plain[0].views[0].image))) < 0.5 * median
     assert plain[0].generator["exposure"]["from"] == "off"
 
 

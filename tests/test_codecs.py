@@ -14,6 +14,7 @@ from conftest import run_cli
 from demon_data import codecs
 from demon_data.shards.reader import iter_pair_samples, resolve_shards
 from demon_data.shards.writer import write_shard
+from pair_samples import pair_fields
 from realdata import TUM_SEQUENCE, needs_real_tum
 
 LOSSLESS = [name for name, codec in codecs.CODECS.items() if codec.lossless]
@@ -43,10 +44,10 @@ def test_every_codec_is_documented_and_the_default_is_lossless():
 @pytest.mark.parametrize("codec", LOSSLESS)
 def test_lossless_codecs_round_trip_every_member_bit_for_bit(tiny_synth, tmp_path, codec):
     samples = list(iter_pair_samples(str(tiny_synth)))
-    samples[0].depth1 = _special_depth(samples[0].depth1.shape)
+    samples[0].views[0].depth = _special_depth(samples[0].views[0].depth.shape)
     for ours, back in zip(samples, _round_trip(samples, codec, tmp_path / codec)):
         for name in ("image1", "image2", "depth1", "depth2", "normals1"):
-            original, decoded = getattr(ours, name), getattr(back, name)
+            original, decoded = pair_fields(ours)[name], pair_fields(back)[name]
             assert decoded.dtype == original.dtype and decoded.shape == original.shape, name
             assert np.array_equal(decoded, original, equal_nan=True), f"{codec}: {name} changed"
         assert back.meta() == ours.meta()
@@ -54,14 +55,14 @@ def test_lossless_codecs_round_trip_every_member_bit_for_bit(tiny_synth, tmp_pat
 
 def test_demon_h5_like_errors_are_bounded(tiny_synth, tmp_path):
     samples = list(iter_pair_samples(str(tiny_synth)))
-    samples[0].depth1 = _special_depth(samples[0].depth1.shape)
+    samples[0].views[0].depth = _special_depth(samples[0].views[0].depth.shape)
     for ours, back in zip(samples, _round_trip(samples, "demon-h5-like", tmp_path / "lossy")):
         for name in ("image1", "image2"):
-            difference = getattr(back, name).astype(float) - getattr(ours, name)
+            difference = pair_fields(back)[name].astype(float) - pair_fields(ours)[name]
             psnr = 10 * np.log10(255 ** 2 / np.mean(difference ** 2))
             assert psnr > 24, name  # WebP quality 90 on 64 x 48 textures (about 36 dB at 256 x 192: docs/shards.md)
         for name in ("depth1", "depth2"):
-            original, decoded = getattr(ours, name), getattr(back, name)
+            original, decoded = pair_fields(ours)[name], pair_fields(back)[name]
             assert decoded.dtype == np.float32
             assert np.array_equal(np.isinf(decoded), np.isinf(original))  # sky stays sky
             assert np.array_equal(decoded == 0, original == 0)            # unknown stays unknown
@@ -70,7 +71,7 @@ def test_demon_h5_like_errors_are_bounded(tiny_synth, tmp_path):
             assert relative.max() <= 2 ** -11  # float16 rounding: half a unit in the last place
             far = np.isfinite(original) & (original > 65504)
             assert np.all(decoded[far] == 65504)  # clipped to float16's largest value, not turned into sky
-        assert np.abs(back.normals1 - ours.normals1).max() <= 2 ** -11
+        assert np.abs(back.views[0].normals - ours.views[0].normals).max() <= 2 ** -11
         assert back.meta() == ours.meta()  # K, motion, scores: exact in every codec
 
 
@@ -79,16 +80,16 @@ def test_lossless_webp_is_exact_on_real_frames_and_depth(tmp_path):
     """Real images (noise, blur) and real Kinect depth (quantised to 1/5000 m, holes)."""
     from PIL import Image
 
-    from demon_data.sample import PairSample
+    from pair_samples import pair_sample
 
     rgb = sorted((TUM_SEQUENCE / "rgb").glob("*.png"))[:2]
     depth = sorted((TUM_SEQUENCE / "depth").glob("*.png"))[:1]
     images = [np.asarray(Image.open(path).convert("RGB")) for path in rgb]
     metres = np.asarray(Image.open(depth[0])).astype(np.float32) / 5000
-    sample = PairSample(images[0], images[1], metres, np.eye(3), np.eye(3), np.zeros(3), "tum", "rpy", ("0", "1"))
+    sample = pair_sample(images[0], images[1], metres, np.eye(3), np.eye(3), np.zeros(3), "tum", "rpy", ("0", "1"))
     back = _round_trip([sample], "webp", tmp_path / "real")[0]
-    assert np.array_equal(back.image1, images[0]) and np.array_equal(back.image2, images[1])
-    assert np.array_equal(back.depth1, metres) and (metres == 0).any()
+    assert np.array_equal(back.views[0].image, images[0]) and np.array_equal(back.views[1].image, images[1])
+    assert np.array_equal(back.views[0].depth, metres) and (metres == 0).any()
 
 
 def test_plain_webdataset_decodes_webp_members(tiny_synth, tmp_path):
@@ -97,8 +98,8 @@ def test_plain_webdataset_decodes_webp_members(tiny_synth, tmp_path):
     records = list(wds.WebDataset(resolve_shards(str(tmp_path / "webp" / "*.tar")), shardshuffle=False).decode("rgb8"))
     assert [record["__key__"] for record in records] == [sample.key for sample in samples]
     for record, sample in zip(records, samples):
-        assert np.array_equal(record["image1.webp"], sample.image1)
-        assert np.array_equal(record["image2.webp"], sample.image2)
+        assert np.array_equal(record["image1.webp"], sample.views[0].image)
+        assert np.array_equal(record["image2.webp"], sample.views[1].image)
         assert record["meta.json"] == json.loads(json.dumps(sample.meta()))
 
 

@@ -182,12 +182,12 @@ def test_filter_keeps_overlapping_pairs_with_exact_ground_truth(tmp_path, text):
         R1, t1, image1, depth1 = truth[s.frames[0]]
         R2, t2, _, _ = truth[s.frames[1]]
         R12 = R2 @ R1.T
-        np.testing.assert_allclose(s.R, R12, atol=1e-9)
-        np.testing.assert_allclose(s.t, t2 - R12 @ t1, atol=1e-9)
-        np.testing.assert_array_equal(s.depth1, depth1)
-        assert s.depth2 is None  # stored only where a filter checked it (not in the paper preset)
-        np.testing.assert_array_equal(s.image1, image1)
-        np.testing.assert_array_equal(s.K, K)
+        np.testing.assert_allclose(s.motion().R, R12, atol=1e-9)
+        np.testing.assert_allclose(s.motion().t, t2 - R12 @ t1, atol=1e-9)
+        np.testing.assert_array_equal(s.views[0].depth, depth1)
+        assert s.views[1].depth is None  # stored only where a filter checked it (not in the paper preset)
+        np.testing.assert_array_equal(s.views[0].image, image1)
+        np.testing.assert_array_equal(s.views[0].K, K)
         assert s.metric_scale is False and s.motion_known and s.scene == "plane-scene"
         assert s.scores["visibility"] >= 0.5 and s.scores["baseline"] >= 0.02 * PLANE_Z * 0.9
     counters = json.loads((out / "manifest.json").read_text())["counters"]
@@ -203,8 +203,8 @@ def test_resampled_pairs_use_demon_intrinsics(tmp_path):
     out = tmp_path / "out"
     assert _filter(dense, out, "--size", "32x24", "--max-partners", "2", "--split", "test") == 0
     samples = list(iter_pair_samples(str(out)))
-    assert samples and all(s.image1.shape == (24, 32, 3) for s in samples)
-    np.testing.assert_allclose(samples[0].K, gnp.demon_intrinsics(32, 24))
+    assert samples and all(s.views[0].image.shape == (24, 32, 3) for s in samples)
+    np.testing.assert_allclose(samples[0].views[0].K, gnp.demon_intrinsics(32, 24))
     assert samples[0].generator["size"] == [32, 24]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["shards"][0]["file"].startswith("mvs-test-")
@@ -344,9 +344,9 @@ def test_distorted_cameras_are_undistorted_to_their_pinhole_k(tmp_path, model_id
     assert samples
     inner = (slice(8, H - 8), slice(8, W - 8))  # away from the border the distortion leaves empty
     for sample in samples:
-        np.testing.assert_array_equal(sample.K, K)
+        np.testing.assert_array_equal(sample.views[0].K, K)
         _, _, image, depth = truth[sample.frames[0]]
-        error = np.abs(sample.image1[inner].astype(float) - image[inner].astype(float)).mean()
+        error = np.abs(sample.views[0].image[inner].astype(float) - image[inner].astype(float)).mean()
         assert error < 0.8, error  # grey levels (two bilinear resamplings; the distorted image: about 3)
-        both = (sample.depth1[inner] > 0) & (depth[inner] > 0)
-        assert np.median(np.abs(sample.depth1[inner][both] / depth[inner][both] - 1)) < 0.01
+        both = (sample.views[0].depth[inner] > 0) & (depth[inner] > 0)
+        assert np.median(np.abs(sample.views[0].depth[inner][both] / depth[inner][both] - 1)) < 0.01

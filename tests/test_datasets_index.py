@@ -13,6 +13,7 @@ import pytest
 from conftest import run_cli
 from demon_data.shards.reader import iter_pair_samples
 from faults import SMALL, make_inputs
+from pair_samples import pair_fields
 from realdata import TUM_ROOT, needs_real_tum
 
 
@@ -24,7 +25,7 @@ def same_samples(a, b):
     for key, sample in first.items():
         other = second[key]
         for name in ("image1", "image2", "depth1", "K", "R", "t"):
-            np.testing.assert_array_equal(getattr(sample, name), getattr(other, name), err_msg=f"{key} {name}")
+            np.testing.assert_array_equal(pair_fields(sample)[name], pair_fields(other)[name], err_msg=f"{key} {name}")
         assert sample.frames == other.frames and sample.scores == other.scores
     return len(first)
 

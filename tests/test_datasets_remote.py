@@ -22,6 +22,7 @@ from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_data.shards.reader import decode_member, iter_pair_samples, resolve_shards
 from demon_model import runlog, train
+from pair_samples import pair_fields
 
 
 class Files(http.server.SimpleHTTPRequestHandler):
@@ -88,7 +89,7 @@ def assert_same(first, second):
     assert sorted(first) == sorted(second) and first
     for key in first:
         for name in ("image1", "image2", "depth1", "K", "R", "t"):
-            np.testing.assert_array_equal(getattr(first[key], name), getattr(second[key], name))
+            np.testing.assert_array_equal(pair_fields(first[key])[name], pair_fields(second[key])[name])
 
 
 def test_readers_take_a_folder_url_and_give_what_the_folder_gives(synth_set, serve, tmp_path, capsys):

@@ -107,7 +107,7 @@ def _source_pair(sample, number):
     """The key view with source view ``number``, its depth re-rendered from the stored pose."""
     pair = sample.pair(number)
     view = sample.views[number - 1]
-    pair.depth2 = synthetic.render_room(view.K, view.R, view.t, view.size)[1]
+    pair.views[1].depth = synthetic.render_room(view.K, view.R, view.t, view.size)[1]
     return pair
 
 

@@ -54,20 +54,20 @@ def _check_against_renderer(out_dir):
     assert samples
     K = geometry.demon_intrinsics(64, 48).numpy()
     for sample in samples[:: max(1, len(samples) // 6)]:
-        np.testing.assert_allclose(sample.K, K, atol=1e-9)
-        _, depth = synthetic.render_room(sample.K, sample.pose1[:, :3], sample.pose1[:, 3], (64, 48))
-        relative = np.abs(sample.depth1 - depth) / depth
+        np.testing.assert_allclose(sample.views[0].K, K, atol=1e-9)
+        key, source = sample.views
+        _, depth = synthetic.render_room(key.K, key.R, key.t, (64, 48))
+        relative = np.abs(sample.views[0].depth - depth) / depth
         assert np.median(relative) < 0.01 and np.mean(relative < 0.03) > 0.85
         # The stored motion warps image 2 onto image 1 (the pair is photo-consistent).
         error = gnp.photo_consistency_error(
-            sample.image1.transpose(2, 0, 1) / 255.0, sample.image2.transpose(2, 0, 1) / 255.0,
-            sample.depth1.astype(np.float64), sample.K, sample.R, sample.t)
+            sample.views[0].image.transpose(2, 0, 1) / 255.0, sample.views[1].image.transpose(2, 0, 1) / 255.0,
+            sample.views[0].depth.astype(np.float64), sample.views[0].K, sample.motion().R, sample.motion().t)
         assert error < 0.06
-        assert sample.metric_scale and sample.motion_known and sample.depth2 is None
+        assert sample.metric_scale and sample.motion_known and sample.views[1].depth is None
         assert sample.scores["baseline"] >= 0.05
-        R12, t12 = gnp.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3],
-                                               sample.pose2[:, :3], sample.pose2[:, 3])
-        np.testing.assert_allclose(sample.R, R12, atol=1e-9)
+        R12, t12 = gnp.relative_motion(key.pose[:, :3], key.pose[:, 3], source.pose[:, :3], source.pose[:, 3])
+        np.testing.assert_allclose(sample.motion().R, R12, atol=1e-9)
     return samples
 
 
@@ -148,7 +148,7 @@ def test_released_code_preset_writes_groups(roots, tmp_path, capsys):
                              "--sharpness-window", "3")
     assert status == 0 and "rejected: depth consistency" in stdout
     samples = list(iter_pair_samples(str(out)))
-    assert samples and all(s.depth2 is not None and s.image1.shape == (60, 80, 3) for s in samples)
+    assert samples and all(s.views[1].depth is not None and s.views[0].image.shape == (60, 80, 3) for s in samples)
     assert {s.scores["tested"] for s in samples} >= {"reference-partner", "partner-reference"}
     assert cli.main(["verify", str(out), "--quiet"]) == 0
 

@@ -46,10 +46,10 @@ def test_the_old_shard_reads_as_two_views_equal_to_its_members():
             assert np.array_equal(view.image, image)
             assert np.allclose(view.K, meta["K"])
         pair = sample.pairs()[0]
-        assert np.allclose(pair.R, meta["R"], atol=1e-9) and np.allclose(pair.t, meta["t"], atol=1e-9)
+        assert np.allclose(pair.motion().R, meta["R"], atol=1e-9) and np.allclose(pair.motion().t, meta["t"], atol=1e-9)
     pairs = {pair.key: pair for pair in iter_pair_samples(str(OLD_SET))}
     for sample in samples:
-        assert np.array_equal(pairs[sample.key].depth1, sample.key_view.depth)
+        assert np.array_equal(pairs[sample.key].views[0].depth, sample.key_view.depth)
 
 
 def test_the_old_shard_verifies_previews_and_has_statistics(tmp_path):

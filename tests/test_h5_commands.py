@@ -12,6 +12,7 @@ from test_h5_format import make_view, ray_length, relative, write_demon_file
 from demon_data.cli import main
 from demon_data.jobs import h5_import as import_h5
 from demon_data.shards.reader import iter_pair_samples
+from pair_samples import pair_fields
 
 
 @pytest.fixture
@@ -40,17 +41,17 @@ def test_import_writes_exact_ground_truth(files):
     assert len(samples) == 3 + 2 + 1
     s = samples["sun3d_test-mit_32_d463_d463_1-0000123-v1-v2"]
     a, b = files["views"][1], files["views"][2]
-    np.testing.assert_array_equal(s.depth1, a["z"].astype(np.float16).astype(np.float32))
-    np.testing.assert_array_equal(s.depth2, b["z"].astype(np.float16).astype(np.float32))
-    np.testing.assert_array_equal(s.image1, a["image"])
-    np.testing.assert_array_equal(s.K, a["K"])
+    np.testing.assert_array_equal(s.views[0].depth, a["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.views[1].depth, b["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.views[0].image, a["image"])
+    np.testing.assert_array_equal(s.views[0].K, a["K"])
     R12, t12 = relative(a, b)
-    np.testing.assert_allclose(s.R, R12, atol=1e-12)
-    np.testing.assert_allclose(s.t, t12, atol=1e-12)
+    np.testing.assert_allclose(s.motion().R, R12, atol=1e-12)
+    np.testing.assert_allclose(s.motion().t, t12, atol=1e-12)
     assert s.scene == "mit_32_d463.d463_1-0000123" and s.frames == ("v1", "v2")
     assert s.metric_scale and s.motion_known
     nyu = samples["nyu2_test-0001-v0-v1"]
-    assert not nyu.motion_known and nyu.R is None and nyu.t is None
+    assert not nyu.motion_known and nyu.motion().R is None and nyu.motion().t is None
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["counters"]["samples"] == 6 and manifest["counters"]["samples without motion"] == 1
     assert all(shard["file"].startswith("demon_h5-test-") for shard in manifest["shards"])
@@ -64,9 +65,9 @@ def test_ray_length_file_imports_as_camera_z(files):
     s = samples["sun3d_test-hotel_umd_maryland_hotel3-0000042-v0-v1"]
     with h5py.File(files["sun3d"]) as h5:
         assert h5["hotel_umd.maryland_hotel3-0000042/frames/t0/v0/depth"].attrs["depth_metric"] == b"ray_length"
-    finite = np.isfinite(s.depth1) & (s.depth1 > 0)
+    finite = np.isfinite(s.views[0].depth) & (s.views[0].depth > 0)
     # Back to ray length with the test's own formula: the stored float16 values come back.
-    stored = ray_length(s.depth1, s.K)
+    stored = ray_length(s.views[0].depth, s.views[0].K)
     with h5py.File(files["sun3d"]) as h5:
         import lz4.block
 
@@ -94,18 +95,18 @@ def test_export_import_round_trip_is_lossless_apart_from_float16(files):
     for key, a in before.items():
         b = after[key]
         for name in ("image1", "image2", "K"):
-            np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=f"{key} {name}")
+            np.testing.assert_array_equal(pair_fields(b)[name], pair_fields(a)[name], err_msg=f"{key} {name}")
         # Depth is stored as float16: camera-z files come back bit for bit, depth converted
         # from ray length comes back rounded to float16.
         for name in ("depth1", "depth2"):
-            want = getattr(a, name).astype(np.float16).astype(np.float32)
-            np.testing.assert_array_equal(getattr(b, name), want, err_msg=f"{key} {name}")
+            want = pair_fields(a)[name].astype(np.float16).astype(np.float32)
+            np.testing.assert_array_equal(pair_fields(b)[name], want, err_msg=f"{key} {name}")
             if "hotel" not in key:
-                np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+                np.testing.assert_array_equal(pair_fields(b)[name], pair_fields(a)[name])
         if a.motion_known:
-            np.testing.assert_allclose(b.R, a.R, atol=1e-12)
-            np.testing.assert_allclose(b.t, a.t, atol=1e-12)
-            np.testing.assert_allclose(b.pose1, a.pose1, atol=0)
+            np.testing.assert_allclose(b.motion().R, a.motion().R, atol=1e-12)
+            np.testing.assert_allclose(b.motion().t, a.motion().t, atol=1e-12)
+            np.testing.assert_allclose(b.views[0].pose, a.views[0].pose, atol=0)
         meta_a, meta_b = a.meta(), b.meta()
         for name in ("R", "t", "pose1", "pose2"):
             meta_a.pop(name), meta_b.pop(name)
@@ -120,7 +121,7 @@ def test_lossy_export_changes_only_images(files):
     second = files["tmp"] / "second"
     assert _import([str(exported)], second, "--size", "native") == 0
     (a,), (b,) = list(iter_pair_samples(str(first))), list(iter_pair_samples(str(second)))
-    np.testing.assert_array_equal(b.depth1, a.depth1)
+    np.testing.assert_array_equal(b.views[0].depth, a.views[0].depth)
     assert b.key == a.key and not b.motion_known
     # The images are exactly what Pillow's lossy WebP at that quality makes of the originals.
     import io
@@ -128,9 +129,9 @@ def test_lossy_export_changes_only_images(files):
     from PIL import Image
 
     buffer = io.BytesIO()
-    Image.fromarray(a.image1).save(buffer, "WEBP", quality=80)
-    np.testing.assert_array_equal(b.image1, np.asarray(Image.open(buffer).convert("RGB")))
-    assert not np.array_equal(b.image1, a.image1)
+    Image.fromarray(a.views[0].image).save(buffer, "WEBP", quality=80)
+    np.testing.assert_array_equal(b.views[0].image, np.asarray(Image.open(buffer).convert("RGB")))
+    assert not np.array_equal(b.views[0].image, a.views[0].image)
 
 
 def test_bad_groups_are_counted_or_stop_the_run(files, capsys):

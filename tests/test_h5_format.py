@@ -120,18 +120,18 @@ def test_samples_carry_exact_depth_camera_and_motion(demon_file):
     assert [s.frames for s in samples] == [("v0", "v1"), ("v2", "v0"), ("v1", "v2")]
     s = samples[1]
     a, b = views[2], views[0]
-    np.testing.assert_array_equal(s.depth1, a["z"].astype(np.float16).astype(np.float32))
-    np.testing.assert_array_equal(s.depth2, b["z"].astype(np.float16).astype(np.float32))
-    np.testing.assert_array_equal(s.image2, b["image"])
+    np.testing.assert_array_equal(s.views[0].depth, a["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.views[1].depth, b["z"].astype(np.float16).astype(np.float32))
+    np.testing.assert_array_equal(s.views[1].image, b["image"])
     R12, t12 = relative(a, b)
-    np.testing.assert_allclose(s.R, R12, atol=1e-12)
-    np.testing.assert_allclose(s.t, t12, atol=1e-12)
-    np.testing.assert_allclose(s.pose1, np.c_[a["R"], a["t"]], atol=0)
+    np.testing.assert_allclose(s.motion().R, R12, atol=1e-12)
+    np.testing.assert_allclose(s.motion().t, t12, atol=1e-12)
+    np.testing.assert_allclose(s.views[0].pose, np.c_[a["R"], a["t"]], atol=0)
     assert s.metric_scale and s.motion_known and s.source == "sun3d_test"
     assert s.key == "sun3d_test-mit_32_d463_d463_1-0000123-v2-v0"
     assert "." not in s.key
     # ray_length comes back as camera z, to float16 precision of the stored ray length.
-    got, want = ray_samples[0].depth1, ray_views[0]["z"]
+    got, want = ray_samples[0].views[0].depth, ray_views[0]["z"]
     finite = np.isfinite(want) & (want > 0)
     np.testing.assert_allclose(got[finite], want[finite], rtol=1.5e-3)
     assert np.all(got[~finite] == want[~finite])
@@ -143,11 +143,11 @@ def test_resampled_samples_keep_demon_intrinsics(demon_file):
         (sample,) = demon_h5.group_pairs(h5, path, "mit_32_d463.d463_1-0000123", "first", size=(32, 24))
     from demon_data.geometry import np as gnp
 
-    np.testing.assert_allclose(sample.K, gnp.demon_intrinsics(32, 24))
-    assert sample.image1.shape == (24, 32, 3) and sample.depth1.shape == (24, 32)
+    np.testing.assert_allclose(sample.views[0].K, gnp.demon_intrinsics(32, 24))
+    assert sample.views[0].image.shape == (24, 32, 3) and sample.views[0].depth.shape == (24, 32)
     # Nearest-neighbour depth: every output value is one of the stored values.
     stored = set(views[0]["z"].astype(np.float16).astype(np.float32).ravel().tolist()) | {0.0}
-    assert set(sample.depth1.ravel().tolist()) <= stored
+    assert set(sample.views[0].depth.ravel().tolist()) <= stored
 
 
 def test_nyu2_test_pairs_have_no_motion(tmp_path):
@@ -156,8 +156,8 @@ def test_nyu2_test_pairs_have_no_motion(tmp_path):
     write_demon_file(str(path), {"0000": ([make_view(rng), make_view(rng)], [0, 1], "camera_z")})
     with demon_h5.open_file(str(path)) as h5:
         (sample,) = demon_h5.group_pairs(h5, str(path), "0000")
-    assert sample.motion_known is False and sample.R is None and sample.t is None
-    assert sample.pose1 is None and sample.metric_scale is True
+    assert sample.motion_known is False and sample.motion().R is None and sample.motion().t is None
+    assert sample.views[0].pose is None and sample.metric_scale is True
     assert sample.meta()["R"] is None
 
 
@@ -226,6 +226,6 @@ def test_second_view_may_lack_depth(tmp_path):
         t0.attrs["viewpoint_pairs"] = np.array([0, 1, 1, 0], np.int32)
     with demon_h5.open_file(str(path)) as h5:
         (sample,) = demon_h5.group_pairs(h5, str(path), "0002", "first", size=(32, 24))
-        assert sample.depth2 is None and sample.depth1.shape == (24, 32)
+        assert sample.views[1].depth is None and sample.views[0].depth.shape == (24, 32)
         with pytest.raises(demon_h5.GroupError, match="0002/frames/t0/v1: no depth"):
             demon_h5.group_pairs(h5, str(path), "0002", "all")

@@ -38,7 +38,7 @@ def test_stats_reports_the_table1_angles(tiny_synth, tmp_path):
     rotation = stats["statistics"]["rotation_deg"]
     samples = list(iter_pair_samples(str(tiny_synth)))
     from demon_data.geometry import np as gn
-    angles = [np.degrees(gn.rotation_angle(s.R)) for s in samples]
+    angles = [np.degrees(gn.rotation_angle(s.motion().R)) for s in samples]
     assert rotation["mean"] == pytest.approx(np.mean(angles))
     assert 0 < stats["statistics"]["triangulation_deg"]["mean"] < 30
     assert out.with_suffix(".png").stat().st_size > 1000
@@ -56,9 +56,9 @@ def test_export_ply_writes_view1_points(tiny_synth, tmp_path):
     out = tmp_path / "cloud.ply"
     assert run_cli("export-ply", tiny_synth, sample.key, "--out", out) == 0
     cloud = trimesh.load(out)
-    finite = np.isfinite(sample.depth1) & (sample.depth1 > 0)
+    finite = np.isfinite(sample.views[0].depth) & (sample.views[0].depth > 0)
     assert len(cloud.vertices) == finite.sum()
-    assert np.allclose(cloud.vertices[:, 2], sample.depth1[finite], rtol=1e-6)
+    assert np.allclose(cloud.vertices[:, 2], sample.views[0].depth[finite], rtol=1e-6)
     assert run_cli("export-ply", tiny_synth, "no-such-key", "--out", out) == 2
 
 

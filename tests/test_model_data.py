@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from demon_data.geometry import np as gnp
-from demon_data.sample import PairSample
 from demon_data.shards.writer import write_shard
 from demon_model import data
+from pair_samples import pair_sample
 
 
 def _arrays(w=64, h=48, seed=0):
@@ -59,8 +59,8 @@ def _write_shards(tmp_path, shards=2, per_shard=5, w=64, h=48, source="test"):
         records = []
         for i in range(per_shard):
             a = _arrays(w, h, seed=s * 100 + i)
-            sample = PairSample(image1=a["image1"], image2=a["image2"], depth1=a["depth1"], K=a["K"], R=a["R"],
-                                t=a["t"], source=source, scene=f"s{s}", frames=(str(i), str(i + 1)))
+            sample = pair_sample(image1=a["image1"], image2=a["image2"], depth1=a["depth1"], K=a["K"], R=a["R"],
+                                 t=a["t"], source=source, scene=f"s{s}", frames=(str(i), str(i + 1)))
             records.append(sample.encode())
         write_shard(tmp_path / f"test-train-{s:06d}.tar", records)
     return str(tmp_path / "test-train-*.tar")
@@ -145,8 +145,8 @@ def test_a_member_that_cannot_be_decoded_names_its_shard_and_key(tmp_path):
     from demon_data.errors import InputError
 
     a = _arrays()
-    record = PairSample(image1=a["image1"], image2=a["image2"], depth1=a["depth1"], K=a["K"], R=a["R"], t=a["t"],
-                        source="test", scene="s", frames=("0", "1")).encode()
+    record = pair_sample(image1=a["image1"], image2=a["image2"], depth1=a["depth1"], K=a["K"], R=a["R"], t=a["t"],
+                         source="test", scene="s", frames=("0", "1")).encode()
     record["depth1.exr"] = b"not an exr"
     write_shard(tmp_path / "test-train-000000.tar", [record])
     stream = data.TrainStream(data.shard_sets([[str(tmp_path / "test-train-*.tar")]]), 1, (64, 48))

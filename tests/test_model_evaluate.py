@@ -31,9 +31,9 @@ def _write_scaled(shards, folder, factor, method_json=True):
         (folder / "method.json").write_text(json.dumps({"method": "scaled", "kind": "depth", "depth_unit": "gt"}))
     keys = []
     for sample in reader.iter_pair_samples(shards):
-        np.save(folder / f"{sample.key}.npy", (sample.depth1 * factor).astype(np.float32))
-        (folder / f"{sample.key}.json").write_text(json.dumps({"R": np.asarray(sample.R).tolist(),
-                                                               "t": np.asarray(sample.t).tolist()}))
+        np.save(folder / f"{sample.key}.npy", (sample.views[0].depth * factor).astype(np.float32))
+        (folder / f"{sample.key}.json").write_text(json.dumps({"R": np.asarray(sample.motion().R).tolist(),
+                                                               "t": np.asarray(sample.motion().t).tolist()}))
         keys.append(sample.key)
     return keys
 

@@ -27,8 +27,8 @@ def test_the_oracle_recovers_rendered_depth_from_the_true_motion(tmp_path):
     subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", "2", "--size", "128x96", "--out", str(out),
                     "--workers", "0", "--quiet", "--seed", "3"], check=True)
     for sample in reader.iter_pair_samples(str(out)):
-        depth = oracle.depth(sample.image1, sample.image2, sample.K, sample.R, sample.t)
-        truth = sample.depth1 / np.linalg.norm(sample.t)
+        depth = oracle.depth(sample.views[0].image, sample.views[1].image, sample.views[0].K, *sample.motion())
+        truth = sample.views[0].depth / np.linalg.norm(sample.motion().t)
         ok = (depth > 0) & np.isfinite(truth) & (truth > 0)
         ratio = depth[ok] / truth[ok]
         assert ok.mean() > 0.5 and np.median(ratio) == pytest.approx(1.0, abs=0.03)

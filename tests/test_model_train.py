@@ -4,6 +4,7 @@ that resumes from a checkpoint runs as a command of its own, so that all it cont
 from the checkpoint."""
 
 import csv
+import dataclasses
 import json
 import math
 import re
@@ -62,7 +63,8 @@ def test_ground_truth_scores_perfectly_and_noise_scores_worse(shards):
 
 def test_pairs_without_motion_get_sc_inv_only(shards):
     sample = next(reader.iter_pair_samples(shards))
-    sample.R, sample.t, sample.motion_known = None, None, False
+    sample = dataclasses.replace(sample, views=[dataclasses.replace(view, R=None, t=None) for view in sample.views],
+                                 motion_known=False, stored_motion=None)
     gt = scoring.ground_truth(data.to_size(sample, (128, 96)))
     row = evaluate.score(gt["depth"] * 3.0, None, None, None, gt)
     assert list(row) == ["sc_inv"] and row["sc_inv"] == pytest.approx(0, abs=1e-6)
@@ -184,9 +186,9 @@ def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
     sample = next(reader.iter_pair_samples(shards))
     from PIL import Image
 
-    Image.fromarray(sample.image1).save(tmp_path / "a.png")
-    Image.fromarray(sample.image2).save(tmp_path / "b.png")
-    k = sample.K
+    Image.fromarray(sample.views[0].image).save(tmp_path / "a.png")
+    Image.fromarray(sample.views[1].image).save(tmp_path / "b.png")
+    k = sample.views[0].K
     subprocess.run([PY, "-m", "demon_model.predict", "--checkpoint", str(ckpt), str(tmp_path / "a.png"),
                     str(tmp_path / "b.png"), "--out", str(tmp_path / "P"),
                     "--K", f"{k[0, 0]},{k[1, 1]},{k[0, 2]},{k[1, 2]}"], check=True, capture_output=True)

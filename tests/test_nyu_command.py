@@ -36,15 +36,15 @@ def test_pairs_pick_the_expected_frames(nyu_files, tmp_path, capsys):
     assert first.scores["difference"] > nyu.DEFAULT_THRESHOLD
     assert first.extra["raw_files"] == [f"bedroom_0001a/{f['names'][1]}", f"bedroom_0001a/{f['names'][5]}"]
     assert first.extra["labeled_index"] == 1 and first.extra["depth"] == "rawDepths"
-    assert not first.motion_known and first.R is None and first.t is None and first.metric_scale
+    assert not first.motion_known and first.motion().R is None and first.motion().t is None and first.metric_scale
     assert first.scene == "bedroom_0001" and "." not in first.key
-    np.testing.assert_array_equal(first.image1, f["images"][0])
-    np.testing.assert_array_equal(first.depth1, f["raw_depths"][0])
-    np.testing.assert_allclose(first.K, nyu.rgb_intrinsics())
+    np.testing.assert_array_equal(first.views[0].image, f["images"][0])
+    np.testing.assert_array_equal(first.views[0].depth, f["raw_depths"][0])
+    np.testing.assert_allclose(first.views[0].K, nyu.rgb_intrinsics())
     # Image 2 is the chosen raw frame, undistorted with the RGB calibration.
     raw = nyu.read_raw_rgb(os.path.join(f["raw"], "bedroom_0001a", f["names"][5]))
-    np.testing.assert_array_equal(first.image2, nyu.undistort(raw))
-    assert not np.array_equal(first.image2, raw)
+    np.testing.assert_array_equal(first.views[1].image, nyu.undistort(raw))
+    assert not np.array_equal(first.views[1].image, raw)
     manifest = json.loads((out / "manifest.json").read_text())
     counters = manifest["counters"]
     assert counters["pairs"] == 2 and counters["offset 004"] == 1 and counters["offset 001"] == 1
@@ -60,12 +60,12 @@ def test_resampled_pairs_and_split_file(nyu_files, tmp_path):
     assert _select(nyu_files, out, "--split", str(split), "--depth", "inpainted") == 0
     (sample,) = list(iter_pair_samples(str(out)))
     assert sample.extra["labeled_index"] == 2 and sample.extra["depth"] == "depths"
-    assert sample.image1.shape == (192, 256, 3) and sample.image2.shape == (192, 256, 3)
-    np.testing.assert_allclose(sample.K, gnp.demon_intrinsics(256, 192))
+    assert sample.views[0].image.shape == (192, 256, 3) and sample.views[1].image.shape == (192, 256, 3)
+    np.testing.assert_allclose(sample.views[0].K, gnp.demon_intrinsics(256, 192))
     assert sample.generator["size"] == [256, 192] and sample.generator["threshold"] == nyu.DEFAULT_THRESHOLD
     # In-painted depth is dense; resampling only picks stored values (nearest neighbour).
     stored = set(nyu_files["depths"][1].ravel().tolist())
-    assert set(sample.depth1.ravel().tolist()) - {0.0} <= stored
+    assert set(sample.views[0].depth.ravel().tolist()) - {0.0} <= stored
 
 
 def test_no_usable_labeled_frame_is_an_error_naming_the_raw_root(nyu_files, tmp_path, capsys):

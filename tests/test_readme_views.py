@@ -32,7 +32,7 @@ def three_views(tmp_path_factory):
 
 def _relative(sample, number):
     pair = sample.pair(number)
-    return pair.R, pair.t
+    return pair.motion().R, pair.motion().t
 
 
 def test_the_robustmvd_style_dataset_gives_poses_relative_to_the_key_view(recipes, three_views):

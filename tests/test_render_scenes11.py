@@ -38,14 +38,15 @@ def test_tiny_run_writes_samples_and_resumes(tmp_path):
     samples = list(iter_pair_samples(str(out)))
     assert [s.key for s in samples] == ["scenes11-000000-00a-00b", "scenes11-000000-01a-01b", "scenes11-000001-00a-00b"]
     for sample in samples:
-        assert sample.image1.shape == (48, 64, 3) and sample.depth1.shape == (48, 64)
-        np.testing.assert_allclose(sample.K, geometry.demon_intrinsics(64, 48))
-        r12, t12 = geometry.relative_motion(sample.pose1[:, :3], sample.pose1[:, 3], sample.pose2[:, :3], sample.pose2[:, 3])
-        np.testing.assert_allclose(sample.R, r12, atol=1e-12)
-        np.testing.assert_allclose(sample.t, t12, atol=1e-12)
-        finite = np.isfinite(sample.depth1)
-        assert finite.mean() > 0.5 and (sample.depth1[finite] > 0).all()
-        assert sample.depth2 is not None and sample.generator["seed"] == 2
+        assert sample.views[0].image.shape == (48, 64, 3) and sample.views[0].depth.shape == (48, 64)
+        np.testing.assert_allclose(sample.views[0].K, geometry.demon_intrinsics(64, 48))
+        (r1, t1), (r2, t2) = ((view.pose[:, :3], view.pose[:, 3]) for view in sample.views)
+        r12, t12 = geometry.relative_motion(r1, t1, r2, t2)
+        np.testing.assert_allclose(sample.motion().R, r12, atol=1e-12)
+        np.testing.assert_allclose(sample.motion().t, t12, atol=1e-12)
+        finite = np.isfinite(sample.views[0].depth)
+        assert finite.mean() > 0.5 and (sample.views[0].depth[finite] > 0).all()
+        assert sample.views[1].depth is not None and sample.generator["seed"] == 2
         assert sample.scores["visible"] >= 0.5  # occlusion tested, at the output size
     # Remove one shard: a rerun writes exactly it again, byte for byte.
     (out / "scenes11-train-000001.tar").unlink()
@@ -89,14 +90,14 @@ def test_assets_and_image_textures_render(tmp_path):
     assert _run(out, "--n", "2", "--assets", str(tmp_path / "shapenet"), "--textures", str(textures),
                 "--asset-fraction", "1", "--image-fraction", "1", "--workers", "0", *TINY) == 0
     samples = list(iter_pair_samples(str(out)))
-    assert len(samples) == 2 and all(s.image1.std() > 5 for s in samples)
+    assert len(samples) == 2 and all(s.views[0].image.std() > 5 for s in samples)
     scene = samples[0].generator["scene"]
     assert all(name.endswith("02691156-plane1") for name in scene["objects"][1:])
 
 
 def _hue_shares(samples):
     """Shares of magenta and of green pixels over both images of all samples."""
-    pixels = np.concatenate([np.stack([s.image1, s.image2]).reshape(-1, 3) for s in samples]).astype(float) + 1
+    pixels = np.concatenate([np.stack([view.image for view in s.views]).reshape(-1, 3) for s in samples]).astype(float) + 1
     r, g, b = pixels.T
     return float(((r > 1.6 * g) & (b > 1.6 * g)).mean()), float(((g > 1.6 * r) & (g > 1.6 * b)).mean())
 
@@ -164,10 +165,10 @@ def test_end_to_end_256x192(tmp_path):
     samples = list(iter_pair_samples(str(out)))
     assert len(samples) == 4
     for sample in samples:
-        assert sample.image1.shape == (192, 256, 3) and sample.normals1.shape == (192, 256, 3)
-        assert 20 < sample.image1.mean() < 235 and sample.image1.std() > 10
-        norms = np.linalg.norm(sample.normals1, axis=-1)
-        np.testing.assert_allclose(norms[np.isfinite(sample.depth1)], 1, atol=1e-3)
+        assert sample.views[0].image.shape == (192, 256, 3) and sample.views[0].normals.shape == (192, 256, 3)
+        assert 20 < sample.views[0].image.mean() < 235 and sample.views[0].image.std() > 10
+        norms = np.linalg.norm(sample.views[0].normals, axis=-1)
+        np.testing.assert_allclose(norms[np.isfinite(sample.views[0].depth)], 1, atol=1e-3)
     if any(m.name == "verify" for m in pkgutil.iter_modules(commands.__path__)):
         assert main(["verify", str(out)]) == 0
 
@@ -177,7 +178,7 @@ def _gradient_energy(samples):
     2 x 2 block means (so that path-tracing noise adds little)."""
     values = []
     for sample in samples:
-        for image in (sample.image1, sample.image2):
+        for image in (sample.views[0].image, sample.views[1].image):
             height, width = (n // 2 * 2 for n in image.shape[:2])
             grey = image[:height, :width].astype(np.float64).mean(-1).reshape(height // 2, 2, width // 2, 2).mean((1, 3))
             values.append(np.hypot(np.diff(grey / 255, axis=1)[:-1], np.diff(grey / 255, axis=0)[:, :-1]).mean())

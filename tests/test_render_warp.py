@@ -7,7 +7,7 @@ import torch
 from demon_data import geometry
 from demon_data.cli import build_parser
 from demon_data.commands.render_scenes11 import job_params
-from demon_data.sample import PairSample
+from demon_data.sample import Sample
 from demon_data.shards.reader import decode_member
 
 pytest.importorskip("bpy")
@@ -19,8 +19,8 @@ def _params(*options):
     return job_params(args)
 
 
-def _decode(record) -> PairSample:
-    return PairSample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
+def _decode(record) -> Sample:
+    return Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
 
 
 def _torch(array):
@@ -45,13 +45,13 @@ CLEAN = ("--size", "64x48", "--samples", "64", "--depth2", "--specular-max", "0"
          "--texture-scale-max", "1.5", "--seed", "5")
 
 
-def _warp_error(sample: PairSample) -> tuple[float, float]:
+def _warp_error(sample: Sample) -> tuple[float, float]:
     """Mean |image 1 - image 2 warped| over the pixels seen in view 2 (inside image 2, not
     occluded there: view 2's depth) away from depth edges in both views, and their share."""
-    k, r, t = _torch(sample.K), _torch(sample.R), _torch(sample.t)
-    depth1, depth2 = _torch(sample.depth1), _torch(sample.depth2)
-    image1 = _torch(sample.image1).permute(0, 3, 1, 2) / 255
-    image2 = _torch(sample.image2).permute(0, 3, 1, 2) / 255
+    k, r, t = _torch(sample.views[0].K), _torch(sample.motion().R), _torch(sample.motion().t)
+    depth1, depth2 = _torch(sample.views[0].depth), _torch(sample.views[1].depth)
+    image1 = _torch(sample.views[0].image).permute(0, 3, 1, 2) / 255
+    image2 = _torch(sample.views[1].image).permute(0, 3, 1, 2) / 255
     flow = geometry.depth_to_flow(depth1, k, r, t)
     visible = geometry.visibility_mask(depth1, k, r, t, depth2.shape[-2:], margin=1.0, depth2=depth2)
     warped_smooth = geometry.warp(_smooth(depth2).to(torch.float64)[:, None], flow)[:, 0] > 0.999

@@ -7,7 +7,7 @@ import pytest
 from demon_data import codecs
 from demon_data.inspection import validate
 from demon_data.inspection.validate import sample_problems
-from demon_data.sample import MEMBERS, PairSample, Sample, View, member_of
+from demon_data.sample import MEMBERS, Sample, View, member_of
 from demon_data.shards.reader import decode_member
 
 
@@ -51,8 +51,9 @@ def test_a_pair_stores_the_members_format_1_declares_for_its_views():
     record = pair.encode()
     assert sorted(record) == ["__key__", "depth1.exr", "depth2.exr", "image1.png", "image2.png", "meta.json",
                               "normals1.exr"]  # format 1 keeps the key view's normals only
-    read = PairSample.from_decoded(_decoded(record))
-    assert np.array_equal(read.normals1, pair.views[0].normals) and np.array_equal(read.depth2, pair.views[1].depth)
+    read = Sample.from_decoded(_decoded(record))
+    assert np.array_equal(read.views[0].normals, pair.views[0].normals)
+    assert np.array_equal(read.views[1].depth, pair.views[1].depth)
 
 
 def test_members_the_format_does_not_declare_decode_by_extension():

@@ -8,16 +8,17 @@ import numpy as np
 import webdataset as wds
 from PIL import Image
 
-from demon_data.sample import PairSample, sanitize_key
+from demon_data.sample import sanitize_key
 from demon_data.shards.reader import iter_pair_samples, pair_dataset, resolve_shards
 from demon_data.shards.writer import write_shard
+from pair_samples import pair_fields, pair_sample
 
 
 def _sample(rng, scene="loc/seq.1", frames=("0001-123.45", "0002-124.5")):
     depth = rng.uniform(0.5, 9, (12, 16)).astype(np.float32)
     depth[0, :3] = np.inf
     depth[1, :2] = 0
-    return PairSample(
+    return pair_sample(
         image1=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
         image2=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
         depth1=depth,
@@ -48,7 +49,7 @@ def test_shard_round_trip_is_bit_exact(tmp_path):
     for original, decoded in zip(samples, back, strict=True):
         assert decoded.key == original.key
         for name in ("image1", "image2", "depth1", "normals1", "K", "R", "t"):
-            a, b = getattr(original, name), getattr(decoded, name)
+            a, b = pair_fields(original)[name], pair_fields(decoded)[name]
             assert np.array_equal(a, b) and np.asarray(b).dtype == np.asarray(a).dtype, name
         assert decoded.scores == original.scores and decoded.frames == original.frames
 
@@ -62,10 +63,10 @@ def test_the_plain_webdataset_library_reads_our_shards(tmp_path):
     record = records[0]
     assert record["__key__"] == sample.key
     assert set(record) >= {"image1.png", "image2.png", "depth1.exr", "normals1.exr", "meta.json"}
-    assert np.array_equal(np.asarray(Image.open(io.BytesIO(record["image1.png"]))), sample.image1)
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(record["image1.png"]))), sample.views[0].image)
     assert json.loads(record["meta.json"])["t"] == [0.1, -0.2, 0.3]
     decoded = next(iter(pair_dataset(str(tmp_path / "x-train-000000.tar"))))
-    assert decoded["depth1.exr"].dtype == np.float32 and np.array_equal(decoded["depth1.exr"], sample.depth1)
+    assert decoded["depth1.exr"].dtype == np.float32 and np.array_equal(decoded["depth1.exr"], sample.views[0].depth)
 
 
 def test_same_records_give_identical_bytes_with_fixed_tar_metadata(tmp_path):

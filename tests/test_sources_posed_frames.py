@@ -21,6 +21,7 @@ from demon_data.sources import assumptions, nerfstudio, posed_frames
 from demon_data.sources.frames import SequenceError
 from demon_data.synth import video as synthetic
 from faults import SMALL
+from pair_samples import pair_fields
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 SIZE = (96, 72)
@@ -245,7 +246,7 @@ def test_filter_frames_views_split_index_rebuild_and_card(recordings, tmp_path, 
     assert sorted(first) == sorted(again)
     for key, sample in first.items():
         for name in ("image1", "image2", "depth1", "K", "R", "t"):
-            np.testing.assert_array_equal(getattr(sample, name), getattr(again[key], name))
+            np.testing.assert_array_equal(pair_fields(sample)[name], pair_fields(again[key])[name])
     assert run_cli("card", tmp_path / "train", "--out", tmp_path / "card" / "DATASET.md", "--quiet") == 0
     card = (tmp_path / "card" / "DATASET.md").read_text()
     assert "your posed RGB-D recordings" in card

@@ -67,10 +67,10 @@ def test_exact_normals_agree_with_normals_derived_from_depth():
 
 def test_rendered_image2_warped_into_view1_reproduces_image1(tiny_synth):
     for sample in iter_pair_samples(str(tiny_synth)):
-        depth = torch.from_numpy(sample.depth1.astype(np.float64))[None]
-        k, r, t = (torch.from_numpy(np.asarray(v, np.float64))[None] for v in (sample.K, sample.R, sample.t))
-        image1 = torch.from_numpy(sample.image1 / 255.0).permute(2, 0, 1)[None]
-        image2 = torch.from_numpy(sample.image2 / 255.0).permute(2, 0, 1)[None]
+        depth = torch.from_numpy(sample.views[0].depth.astype(np.float64))[None]
+        k, r, t = (torch.from_numpy(np.asarray(v, np.float64))[None] for v in (sample.views[0].K, *sample.motion()))
+        image1 = torch.from_numpy(sample.views[0].image / 255.0).permute(2, 0, 1)[None]
+        image2 = torch.from_numpy(sample.views[1].image / 255.0).permute(2, 0, 1)[None]
         warped = g.warp(image2, g.depth_to_flow(depth, k, r, t))
         visible = g.visibility_mask(depth, k, r, t, (48, 64), margin=1.0)
         # Not at depth edges (occlusions, anti-aliased silhouettes): depth varies < 5 % around the pixel.
@@ -89,19 +89,20 @@ def test_pairs_have_valid_motion_and_camera_frames(tiny_synth):
     samples = list(iter_pair_samples(str(tiny_synth)))
     assert len(samples) == 8
     for sample in samples:
-        r1, t1 = sample.pose1[:, :3], sample.pose1[:, 3]
-        r2, t2 = sample.pose2[:, :3], sample.pose2[:, 3]
+        r1, t1 = sample.views[0].pose[:, :3], sample.views[0].pose[:, 3]
+        r2, t2 = sample.views[1].pose[:, :3], sample.views[1].pose[:, 3]
         r12, t12 = gn.relative_motion(r1, t1, r2, t2)
-        assert np.allclose(r12, sample.R) and np.allclose(t12, sample.t)
-        assert sample.depth2 is not None and sample.normals1 is not None
-        assert np.allclose(sample.K, gn.demon_intrinsics(64, 48))
-        assert gn.visible_fraction(sample.depth1.astype(np.float64), sample.K, sample.R, sample.t, (48, 64)) >= 0.5
+        assert np.allclose(r12, sample.motion().R) and np.allclose(t12, sample.motion().t)
+        assert sample.views[1].depth is not None and sample.views[0].normals is not None
+        assert np.allclose(sample.views[0].K, gn.demon_intrinsics(64, 48))
+        key_depth = sample.views[0].depth.astype(np.float64)
+        assert gn.visible_fraction(key_depth, sample.views[0].K, *sample.motion(), (48, 64)) >= 0.5
 
 
 def test_depth2_is_consistent_with_depth1_and_the_motion(tiny_synth):
     for sample in iter_pair_samples(str(tiny_synth)):
-        consistent, finite = gn.depth_consistency(sample.depth1.astype(np.float64), sample.depth2.astype(np.float64),
-                                                  sample.K, sample.R, sample.t)
+        depth1, depth2 = (view.depth.astype(np.float64) for view in sample.views)
+        consistent, finite = gn.depth_consistency(depth1, depth2, sample.views[0].K, *sample.motion())
         assert consistent > 0.8 and finite > 0.2, sample.key
 
 

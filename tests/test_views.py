@@ -1,5 +1,7 @@
 """Sample format 2: N views at their own sizes, read as views and as pairs, old shards unchanged."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -7,9 +9,10 @@ from demon_data.codecs import decode_json
 from demon_data.errors import InputError
 from demon_data.geometry import np as gn
 from demon_data.inspection.validate import sample_problems
-from demon_data.sample import PairSample, Sample, View, pose_matrix
+from demon_data.sample import Sample, View, pose_matrix
 from demon_data.shards.reader import decode_member, iter_pair_samples, iter_samples
 from demon_data.shards.writer import write_shard
+from pair_samples import pair_sample
 
 
 def _pose(rng):
@@ -42,12 +45,12 @@ def _pair(rng):
     r1, t1 = _pose(rng)
     r2, t2 = _pose(rng)
     r12, t12 = gn.relative_motion(r1, t1, r2, t2)
-    return PairSample(image1=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
-                      image2=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
-                      depth1=rng.uniform(1, 5, (12, 16)).astype(np.float32),
-                      K=np.array([[14.0, 0, 8], [0, 14.0, 6], [0, 0, 1]]), R=r12, t=t12, source="tum", scene="a",
-                      frames=("1.5", "2.5"), pose1=pose_matrix(r1, t1), pose2=pose_matrix(r2, t2),
-                      depth2=rng.uniform(1, 5, (12, 16)).astype(np.float32), scores={"baseline": 0.2})
+    return pair_sample(image1=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
+                       image2=rng.integers(0, 256, (12, 16, 3), dtype=np.uint8),
+                       depth1=rng.uniform(1, 5, (12, 16)).astype(np.float32),
+                       K=np.array([[14.0, 0, 8], [0, 14.0, 6], [0, 0, 1]]), R=r12, t=t12, source="tum", scene="a",
+                       frames=("1.5", "2.5"), pose1=pose_matrix(r1, t1), pose2=pose_matrix(r2, t2),
+                       depth2=rng.uniform(1, 5, (12, 16)).astype(np.float32), scores={"baseline": 0.2})
 
 
 @pytest.mark.parametrize("codec", ["png", "webp"])
@@ -81,13 +84,15 @@ def test_an_n_view_sample_reads_as_the_key_view_with_each_source():
     for pair, number in zip(pairs, (1, 3)):
         source = sample.views[number - 1]
         r12, t12 = gn.relative_motion(key.R, key.t, source.R, source.t)
-        assert np.allclose(pair.R, r12, atol=1e-12) and np.allclose(pair.t, t12, atol=1e-12)
+        motion = pair.motion()
+        assert np.allclose(motion.R, r12, atol=1e-12) and np.allclose(motion.t, t12, atol=1e-12)
         # the motion maps key-camera points to source-camera points
         point = rng.normal(size=3)
-        assert np.allclose(pair.R @ (key.R @ point + key.t) + pair.t, source.R @ point + source.t)
-        assert pair.image1 is key.image and pair.image2 is source.image and pair.depth1 is key.depth
+        assert np.allclose(motion.R @ (key.R @ point + key.t) + motion.t, source.R @ point + source.t)
+        assert pair.views[0].image is key.image and pair.views[1].image is source.image
+        assert pair.views[0].depth is key.depth
         assert pair.scores == {"sky": 0.1, "visible": 0.75}
-    assert pairs[0].depth2 is None and pairs[1].depth2 is sample.views[2].depth
+    assert pairs[0].views[1].depth is None and pairs[1].views[1].depth is sample.views[2].depth
 
 
 def test_views_of_another_size_or_k_are_no_pair():
@@ -101,30 +106,36 @@ def test_a_format_1_sample_reads_as_two_views_and_back_as_itself():
     record = _decoded(pair.encode())
     views = Sample.from_decoded(record)
     assert views.keyview == 1 and views.frames == ("1.5", "2.5") and views.key == pair.key
-    assert np.array_equal(views.views[1].R, pair.pose2[:, :3]) and np.array_equal(views.views[0].t, pair.pose1[:, 3])
+    assert np.array_equal(views.views[1].R, pair.views[1].pose[:, :3])
+    assert np.array_equal(views.views[0].t, pair.views[0].pose[:, 3])
     assert views.views[1].depth is not None and views.views[1].scores == {"baseline": 0.2}
     again = views.pairs()[0]
     assert again.key == pair.key and again.scores == pair.scores
-    assert np.allclose(again.R, pair.R, atol=1e-12) and np.allclose(again.t, pair.t, atol=1e-12)
+    assert np.allclose(again.motion().R, pair.motion().R, atol=1e-12)
+    assert np.allclose(again.motion().t, pair.motion().t, atol=1e-12)
 
 
 def test_a_format_1_pair_without_poses_puts_view_1_at_the_origin():
     pair = _pair(np.random.default_rng(4))
-    pair.pose1 = pair.pose2 = None
+    pair = dataclasses.replace(pair, world_poses=False)
     views = Sample.from_decoded(_decoded(pair.encode()))
     assert np.array_equal(views.views[0].R, np.eye(3)) and np.array_equal(views.views[0].t, np.zeros(3))
-    assert np.array_equal(views.views[1].R, pair.R) and np.array_equal(views.views[1].t, pair.t)
+    assert np.array_equal(views.views[1].R, pair.motion().R)
+    assert np.array_equal(views.views[1].t, pair.motion().t)
 
 
 def test_two_views_in_format_2_keep_every_format_1_field():
     pair = _pair(np.random.default_rng(5))
-    record = _decoded(Sample.from_pair(pair).encode(format=2))
+    record = _decoded(pair.encode(format=2))
     meta = record["meta.json"]
     assert meta["format"] == 2 and len(meta["views"]) == 2
-    as_pair = PairSample.from_decoded(record)  # what a format-1 reader does
+    format_1 = {key: value for key, value in meta.items() if key not in ("views", "keyview")}
+    as_pair = Sample.from_decoded({**record, "meta.json": format_1})  # what a format-1 reader does
     assert as_pair.key == pair.key and as_pair.frames == pair.frames
-    assert np.allclose(as_pair.R, pair.R, atol=1e-12) and np.allclose(as_pair.t, pair.t, atol=1e-12)
-    assert np.array_equal(as_pair.pose2, pair.pose2) and np.array_equal(as_pair.depth2, pair.depth2)
+    assert np.allclose(as_pair.motion().R, pair.motion().R, atol=1e-12)
+    assert np.allclose(as_pair.motion().t, pair.motion().t, atol=1e-12)
+    assert np.array_equal(as_pair.views[1].pose, pair.views[1].pose)
+    assert np.array_equal(as_pair.views[1].depth, pair.views[1].depth)
     assert sample_problems(record) == []
 
 
@@ -139,7 +150,7 @@ def test_reading_a_mixed_shard_as_views_and_as_pairs(tmp_path):
     assert [len(s.views) for s in iter_samples(str(shard))] == [2, 3]
     assert [p.key for p in iter_pair_samples(str(shard))] == [pair.key, "synth-s_1-f_1-f_2", "synth-s_1-f_1-f_3"]
     with pytest.raises(ValueError, match="3-view sample is not a pair"):
-        PairSample.from_decoded(_decoded(sample.encode()))
+        Sample.from_decoded(_decoded(sample.encode())).encode(format=1)
 
 
 def test_pairs_of_unequal_views_name_the_shard_and_key(tmp_path):
@@ -205,7 +216,7 @@ def test_verify_stats_preview_and_export_h5_read_n_view_shards(tmp_path, capsys)
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["samples"] == 3 and stats["pairs"] == 5 and sorted(stats["per_source_view"]) == ["1", "2", "3"]
     view2 = [samples[0].pair(2), samples[1].pair(2), list(iter_pair_samples(str(shard)))[-1]]
-    expected = np.mean([np.degrees(gn.rotation_angle(p.R)) for p in view2])
+    expected = np.mean([np.degrees(gn.rotation_angle(p.motion().R)) for p in view2])
     assert stats["per_source_view"]["2"]["rotation_deg"]["mean"] == pytest.approx(expected)
     assert stats["per_source_view"]["2"]["rotation_deg"]["count"] == 3
     assert "per source view" in capsys.readouterr().out

@@ -16,7 +16,7 @@ from demon_data.jobs.scenes11 import Scenes11Params
 from demon_data.jobs.synth import SynthParams
 from demon_data.jobs.video import VideoParams
 from demon_data.pairs.presets import settings_for
-from demon_data.sample import PairSample, Sample, View, pose_matrix
+from demon_data.sample import Sample, View, pose_matrix
 
 EXAMPLES = [
     SynthParams(n=3, views=4, depth_all=True, codec="webp"),
@@ -74,9 +74,9 @@ def test_two_views_of_one_size_and_k_encode_as_the_pair_they_read_as():
                   rng.uniform(1, 5, (12, 16)).astype(np.float32), scores={"baseline": 0.2} if i else {})
              for i in range(2)]
     sample = Sample(views=views, source="synth", scene="s", generator={"seed": 1})
-    pair = sample.as_pair()
-    assert sample.is_pair and isinstance(pair, PairSample)
+    pair = sample.pair(2)
+    assert sample.is_pair and isinstance(pair, Sample)
     assert sample.encode() == pair.encode() and json.loads(sample.encode()["meta.json"])["format"] == 1
-    assert np.array_equal(pair.pose2, pose_matrix(views[1].R, views[1].t)) and pair.scores == {"baseline": 0.2}
+    assert np.array_equal(pair.views[1].pose, pose_matrix(views[1].R, views[1].t)) and pair.scores == {"baseline": 0.2}
     other_k = Sample(views=[views[0], dataclasses.replace(views[1], K=2 * k)], source="synth", scene="s")
     assert not other_k.is_pair and json.loads(other_k.encode()["meta.json"])["format"] == 2

@@ -10,11 +10,12 @@ def warp_errors(sample, tolerance: float = 0.01, motion_scale: float = 1.0):
     """``(median error, share of tested pixels)``: mean absolute RGB difference on [0, 1] between
     image 1 and image 2 warped through depth 1 and the motion (translation times ``motion_scale``),
     over pixels seen in view 2 whose depth 2 agrees with the warped depth within ``tolerance``."""
-    height, width = sample.depth1.shape
-    k, r, t = (torch.as_tensor(np.asarray(a, np.float64))[None] for a in (sample.K, sample.R, sample.t))
-    depth1, depth2 = (torch.as_tensor(d.astype(np.float64))[None] for d in (sample.depth1, sample.depth2))
-    image1 = torch.as_tensor(sample.image1 / 255.0).permute(2, 0, 1)[None]
-    image2 = torch.as_tensor(sample.image2 / 255.0).permute(2, 0, 1)[None]
+    key, source = sample.views
+    height, width = key.depth.shape
+    k, r, t = (torch.as_tensor(np.asarray(a, np.float64))[None] for a in (key.K, *sample.motion()))
+    depth1, depth2 = (torch.as_tensor(view.depth.astype(np.float64))[None] for view in sample.views)
+    image1 = torch.as_tensor(key.image / 255.0).permute(2, 0, 1)[None]
+    image2 = torch.as_tensor(source.image / 255.0).permute(2, 0, 1)[None]
     flow = geometry.depth_to_flow(depth1, k, r, t)
     visible = geometry.visibility_mask(depth1, k, r, t, (height, width), margin=1.0)
     z2 = geometry.transform_points(geometry.backproject(depth1, k), r, t)[..., 2]

@@ -71,7 +71,7 @@ def run(args) -> int:
                 views, meta = demon_h5.sample_views(sample)
                 demon_h5.write_group(h5, sample.key, views, [0, 1], meta, args.webp_quality)
                 samples += 1
-                without_depth2 += sample.depth2 is None
+                without_depth2 += sample.views[1].depth is None
                 without_motion += not sample.motion_known
                 bar.update(1)
     except BaseException as error:

@@ -12,7 +12,7 @@ import torch
 from matplotlib import colormaps
 
 from .. import geometry as g
-from ..sample import PairSample
+from ..sample import Sample
 
 COLUMNS = ("image 1", "image 2", "depth 1", "flow", "image 2 warped", "|difference|")
 
@@ -39,27 +39,29 @@ def colour_flow(flow: np.ndarray) -> np.ndarray:
     return rgb
 
 
-def preview_row(sample: PairSample) -> list[np.ndarray]:
-    height, width = sample.image1.shape[:2]
-    tiles = [sample.image1, sample.image2, colour_depth(sample.depth1)]
-    if not sample.motion_known:
-        blank = np.zeros_like(sample.image1)
+def preview_row(pair: Sample) -> list[np.ndarray]:
+    """The tiles of a pair (the key view and one source view)."""
+    key, source = pair.views
+    height, width = key.image.shape[:2]
+    tiles = [key.image, source.image, colour_depth(key.depth)]
+    if not pair.motion_known:
+        blank = np.zeros_like(key.image)
         return tiles + [blank, blank, blank]
-    depth = torch.from_numpy(sample.depth1.astype(np.float64))[None]
-    k, r, t = (torch.from_numpy(np.asarray(value, np.float64))[None] for value in (sample.K, sample.R, sample.t))
+    depth = torch.from_numpy(key.depth.astype(np.float64))[None]
+    k, r, t = (torch.from_numpy(np.asarray(value, np.float64))[None] for value in (key.K, *pair.motion()))
     flow = g.depth_to_flow(depth, k, r, t)
-    image2 = torch.from_numpy(sample.image2.astype(np.float64) / 255).permute(2, 0, 1)[None]
+    image2 = torch.from_numpy(source.image.astype(np.float64) / 255).permute(2, 0, 1)[None]
     warped = g.warp(image2, flow)[0].permute(1, 2, 0).numpy()
-    depth2 = None if sample.depth2 is None else torch.from_numpy(sample.depth2.astype(np.float64))[None]
+    depth2 = None if source.depth is None else torch.from_numpy(source.depth.astype(np.float64))[None]
     visible = g.visibility_mask(depth, k, r, t, (height, width), depth2=depth2)[0].numpy()
-    difference = np.abs(warped - sample.image1 / 255.0) * visible[..., None]
+    difference = np.abs(warped - key.image / 255.0) * visible[..., None]
     return tiles + [colour_flow(flow[0].numpy()), (warped * 255).astype(np.uint8),
                     (np.clip(difference * 4, 0, 1) * 255).astype(np.uint8)]
 
 
-def contact_sheet(samples: list[PairSample], gap: int = 4) -> np.ndarray:
-    """Rows of tiles, all resized to the first sample's size."""
-    height, width = samples[0].image1.shape[:2]
+def contact_sheet(samples: list[Sample], gap: int = 4) -> np.ndarray:
+    """Rows of tiles, one per pair, all resized to the first pair's size."""
+    height, width = samples[0].views[0].image.shape[:2]
     rows = []
     for sample in samples:
         tiles = [cv2.resize(tile, (width, height), interpolation=cv2.INTER_AREA) for tile in preview_row(sample)]

@@ -9,16 +9,18 @@ import numpy as np
 import torch
 
 from .. import geometry as g
-from ..sample import PairSample
+from ..sample import Sample
 from ..shards.atomic import atomic_file
 
 PER_SAMPLE = ("baseline", "rotation_deg", "triangulation_deg", "visible_fraction", "sky_fraction",
               "valid_depth_fraction", "depth_min", "depth_median", "depth_max")
 
 
-def sample_statistics(sample: PairSample) -> dict[str, float]:
-    """The per-pair numbers; motion-dependent ones are NaN where the motion is unknown."""
-    depth = torch.from_numpy(sample.depth1.astype(np.float64))[None]
+def sample_statistics(pair: Sample) -> dict[str, float]:
+    """The numbers of a pair (the key view and one source view); motion-dependent ones are NaN
+    where the motion is unknown."""
+    key, source = pair.views
+    depth = torch.from_numpy(key.depth.astype(np.float64))[None]
     finite = depth[g.valid_depth(depth)]
     numbers = {
         "sky_fraction": float(torch.isinf(depth).double().mean()),
@@ -27,25 +29,24 @@ def sample_statistics(sample: PairSample) -> dict[str, float]:
         "depth_median": float(finite.median()) if len(finite) else math.nan,
         "depth_max": float(finite.max()) if len(finite) else math.nan,
     }
-    if not sample.motion_known:
+    if not pair.motion_known:
         return {**numbers, "baseline": math.nan, "rotation_deg": math.nan, "triangulation_deg": math.nan,
                 "visible_fraction": math.nan}
-    k = torch.from_numpy(sample.K)[None]
-    r = torch.from_numpy(sample.R)[None]
-    t = torch.from_numpy(sample.t)[None]
-    height, width = sample.image2.shape[:2]
+    k = torch.from_numpy(key.K)[None]
+    r, t = (torch.from_numpy(value)[None] for value in pair.motion())
+    height, width = source.image.shape[:2]
     return {
         **numbers,
         "baseline": float(g.baseline(t)),
         "rotation_deg": math.degrees(float(g.rotation_angle(r))),
         "triangulation_deg": math.degrees(float(g.median_triangulation_angle(depth, k, r, t))),
-        "visible_fraction": float(g.visible_fraction(depth, k, r, t, (height, width), depth2=_depth2(sample))),
+        "visible_fraction": float(g.visible_fraction(depth, k, r, t, (height, width), depth2=_depth(source))),
     }
 
 
-def _depth2(sample: PairSample):
-    """View 2's depth as a batched tensor (occlusion is then tested), or None."""
-    return None if sample.depth2 is None else torch.from_numpy(sample.depth2.astype(np.float64))[None]
+def _depth(view):
+    """A view's depth as a batched tensor (occlusion is then tested), or None."""
+    return None if view.depth is None else torch.from_numpy(view.depth.astype(np.float64))[None]
 
 
 def summarise(rows: list[dict[str, float]]) -> dict[str, dict[str, float]]:

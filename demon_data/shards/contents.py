@@ -11,7 +11,7 @@ SCENES = "scenes"
 
 
 def scene_counts(records: list[dict]) -> dict[str, dict[str, int]]:
-    """``{source: {scene: samples}}`` of encoded records (``PairSample.encode()`` dicts;
+    """``{source: {scene: samples}}`` of encoded records (``Sample.encode()`` dicts;
     records without ``meta.json`` are not pair samples and have no scene)."""
     counts: dict[str, dict[str, int]] = {}
     for record in records:

@@ -18,7 +18,7 @@ import webdataset as wds
 
 from .. import codecs
 from ..errors import InputError
-from ..sample import IMAGE_EXTENSIONS, PairSample, Sample, member_of
+from ..sample import IMAGE_EXTENSIONS, Sample, member_of
 from . import remote
 from .manifest import MANIFEST, read_manifest
 
@@ -164,13 +164,13 @@ def record_views(record: dict) -> Sample:
         raise _named(record, f"not a valid sample ({type(error).__name__}: {error})") from None
 
 
-def record_pairs(record: dict) -> list[PairSample]:
-    """A decoded record as pairs: a format-1 sample as itself, an N-view sample as its key view
-    with each source view (docs/conventions.md, "A sample", reading as pairs)."""
-    if "views" not in record["meta.json"]:
-        return [PairSample.from_decoded(record)]
+def record_pairs(record: dict) -> list[Sample]:
+    """A decoded record as pairs, each a 2-view :class:`Sample`: a format-1 sample as itself, an
+    N-view sample as its key view with each source view (docs/conventions.md, "A sample",
+    reading as pairs)."""
+    sample = record_views(record)
     try:
-        return record_views(record).pairs()
+        return sample.pairs()
     except ValueError as error:
         raise _named(record, error) from None
 
@@ -182,7 +182,7 @@ def iter_samples(spec):
 
 
 def iter_pair_samples(spec):
-    """Every pair of the spec as a :class:`PairSample`, in shard order: each format-1 sample,
-    and each N-view sample's key view with each of its source views."""
+    """Every pair of the spec as a 2-view :class:`Sample` (:meth:`Sample.pair`), in shard
+    order: each format-1 sample, and each N-view sample's key view with each of its source views."""
     for record in pair_dataset(spec):
         yield from record_pairs(record)

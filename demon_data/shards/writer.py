@@ -24,7 +24,7 @@ def shard_name(name: str, split: str, index: int) -> str:
 
 
 def write_shard(path: Path, records: list[dict]) -> dict:
-    """Write ``records`` (``PairSample.encode()`` dicts) to ``path``; return its size and hash.
+    """Write ``records`` (``Sample.encode()`` dicts) to ``path``; return its size and hash.
 
     The data is flushed to disk under the ``.part`` name before the rename, so a shard that
     exists under its final name is always complete.

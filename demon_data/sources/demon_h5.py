@@ -340,28 +340,31 @@ def group_samples(h5: h5py.File, path: str, group: str, pairs: str = "all", size
 
 
 def group_pairs(h5: h5py.File, path: str, group: str, pairs: str = "all", size=None) -> list:
-    """The samples of one group read as pairs (:class:`~demon_data.sample.PairSample`)."""
-    return [sample.as_pair() for sample in group_samples(h5, path, group, pairs, size)]
+    """The samples of one group read as pairs (:meth:`~demon_data.sample.Sample.pair`)."""
+    return [pair for sample in group_samples(h5, path, group, pairs, size) for pair in sample.pairs()]
 
 
-def sample_views(sample) -> tuple[list[View], str]:
-    """The two views of a sample for :func:`write_group`, and the metadata that restores it.
+def sample_views(pair) -> tuple[list[View], str]:
+    """The two views of a pair (a 2-view :class:`~demon_data.sample.Sample`) for
+    :func:`write_group`, and the metadata that restores it (its format-1 ``meta.json``).
 
-    Cameras: the sample's poses where known, else view 1 at the origin and view 2 at
+    Cameras: the pair's world poses where stored, else view 1 at the origin and view 2 at
     ``(R12, t12)``; without known motion, view 2's R and t are NaN. A missing depth 2 is
     written as zeros (unknown) and dropped again on import.
     """
+    from demon_data.sample import FORMAT_VERSION
+
     eye, zero = np.eye(3), np.zeros(3)
-    if sample.pose1 is not None and sample.pose2 is not None:
-        cameras = [(sample.pose1[:, :3], sample.pose1[:, 3]), (sample.pose2[:, :3], sample.pose2[:, 3])]
-    elif sample.motion_known:
-        cameras = [(eye, zero), (sample.R, sample.t)]
+    key, source = pair.views
+    if pair.motion_known and pair.world_poses:
+        cameras = [(key.R, key.t), (source.R, source.t)]
+    elif pair.motion_known:
+        cameras = [(eye, zero), tuple(pair.motion())]
     else:
         cameras = [(eye, zero), (np.full((3, 3), np.nan), np.full(3, np.nan))]
-    depth2 = sample.depth2 if sample.depth2 is not None else np.zeros_like(sample.depth1)
-    views = [View(name, image, depth, sample.K, R, t)
-             for name, image, depth, (R, t) in zip(sample.frames, (sample.image1, sample.image2),
-                                                   (sample.depth1, depth2), cameras)]
-    meta = sample.meta()
-    meta["has_depth2"] = sample.depth2 is not None
+    depth2 = source.depth if source.depth is not None else np.zeros_like(key.depth)
+    views = [View(view.frame, view.image, depth, key.K, R, t)
+             for view, depth, (R, t) in zip(pair.views, (key.depth, depth2), cameras)]
+    meta = pair.meta(FORMAT_VERSION)
+    meta["has_depth2"] = source.depth is not None
     return views, json.dumps(meta, sort_keys=True)

@@ -28,6 +28,10 @@ from .stream import batched, each, mixed, positioned, resampled_shards, shuffled
 
 _MIRROR = np.diag([-1.0, 1.0, 1.0])
 _ROTATE = np.diag([-1.0, -1.0, 1.0])
+#: ``(member, view number, name)`` of each map a training batch holds: every row of
+#: :data:`demon_data.sample.MEMBERS` for each of its ``trained_views``, named ``{stem}{n}``.
+TRAINED_MAPS = tuple((member, number, f"{member.stem}{number}") for member in MEMBERS
+                     for number in member.trained_views)
 
 
 @dataclass
@@ -78,19 +82,13 @@ def _maybe(value):
     return None if value is None else np.asarray(value, np.float64)
 
 
-def trained_members():
-    """``(member, view number, name)`` of each map a training batch holds: every row of
-    :data:`demon_data.sample.MEMBERS` for each of its ``trained_views``, named ``{stem}{n}``."""
-    return [(member, number, f"{member.stem}{number}") for member in MEMBERS for number in member.trained_views]
-
-
 def to_size(pair: Sample, size: tuple[int, int]) -> dict:
-    """The arrays a pair trains on at ``size = (W, H)`` (:func:`trained_members`, ``K``, the
+    """The arrays a pair trains on at ``size = (W, H)`` (:data:`TRAINED_MAPS`, ``K``, the
     motion ``R``, ``t``, ``key``); a pair of another size is resampled to DeMoN's K first."""
     if pair.key_view.size != tuple(size):
         pair = to_intrinsics(pair, size)
     motion = pair.motion()
-    arrays = {name: getattr(pair.views[number - 1], member.stem) for member, number, name in trained_members()}
+    arrays = {name: getattr(pair.views[number - 1], member.stem) for member, number, name in TRAINED_MAPS}
     return {**arrays, "K": np.asarray(pair.key_view.K, np.float64), "R": _maybe(motion.R), "t": _maybe(motion.t),
             "key": pair.key}
 
@@ -102,7 +100,7 @@ def _flip(arrays: dict, S: np.ndarray, flip_rows: bool) -> dict:
     h, w = arrays["image1"].shape[:2]
     index = (slice(None, None, -1) if flip_rows else slice(None), slice(None, None, -1))
     out = dict(arrays)
-    for member, _, name in trained_members():
+    for member, _, name in TRAINED_MAPS:
         if arrays.get(name) is not None:
             flipped = arrays[name][index] * np.diag(S) if member.camera_vector else arrays[name][index]
             out[name] = np.ascontiguousarray(flipped)
@@ -143,7 +141,7 @@ def _stacked(member, values: list) -> torch.Tensor:
 def collate(items: list[dict]) -> dict:
     """Stack arrays into a batch: each trained map where every item has it (:func:`_stacked`),
     K, R, t (float32) and the keys."""
-    batch = {name: _stacked(member, [item[name] for item in items]) for member, _, name in trained_members()
+    batch = {name: _stacked(member, [item[name] for item in items]) for member, _, name in TRAINED_MAPS
              if all(item.get(name) is not None for item in items)}
     stack = lambda n: torch.from_numpy(np.stack([np.asarray(i[n], np.float32) for i in items]))  # noqa: E731
     return {**batch, "K": stack("K"), "R": stack("R"), "t": stack("t"), "key": [i["key"] for i in items]}

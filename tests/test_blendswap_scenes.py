@@ -27,7 +27,7 @@ def _render(directory, *options):
     args = build_parser().parse_args(["render-blendswap", "--scenes", str(directory), "--annotations",
                                       str(directory / "annotations"), "--out", "unused", "--size", "64x48", *options])
     result = blendswap_unit(job_params(args, plan_scenes(args)), 0)
-    samples = [Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in r.items()})
+    samples = [Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in r.items()}).pair(2)
                for r in result.records]
     return samples, result
 

@@ -20,7 +20,8 @@ def _params(*options):
 
 
 def _decode(record) -> Sample:
-    return Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()})
+    """A record written as format 1, read as its pair."""
+    return Sample.from_decoded({k: (v if k == "__key__" else decode_member(k, v)) for k, v in record.items()}).pair(2)
 
 
 def _torch(array):

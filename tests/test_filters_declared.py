@@ -3,6 +3,7 @@ function gives an option with its --help text, a preset value, a rejection count
 summary table and a score stored with every pair, and nothing else is edited."""
 
 import argparse
+import dataclasses
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from demon_data.commands.generated_options import add_settings_options
 from demon_data.pairs import alignment
 from demon_data.pairs.declaration import IMAGES, Criterion, Setting
 from demon_data.pairs.engine import SequenceFilter
-from demon_data.pairs.presets import OFF, presets, settings_class
+from demon_data.pairs.presets import OFF, FilterSettings, presets
 from demon_data.pairs.registry import CRITERIA
 from demon_data.pairs.summary import rejection_table
 from demon_data.sources import sun3d
@@ -30,7 +31,12 @@ def key_brightness(candidates, settings):
 DARK = Criterion("dark key image", IMAGES, key_brightness, settings=(
     Setting("min_key_brightness", float | None, None, "mean grey value of the key image on [0,1] (default off)",
             presets={"released-code": 0.1}),))
-DarkSettings = settings_class(CRITERIA + (DARK,), "DarkSettings")
+
+
+@dataclasses.dataclass(frozen=True)
+class DarkSettings(FilterSettings):
+    CRITERIA = CRITERIA + (DARK,)
+    min_key_brightness: float | None = DARK.settings[0].dataclass_field()
 
 
 @pytest.fixture(scope="module")

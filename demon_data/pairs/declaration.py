@@ -1,10 +1,11 @@
 """How a pair criterion is declared: once, with the stage it runs in, the settings it reads, its
 function and the rejection it counts.
 
-:mod:`demon_data.pairs.registry` lists the filters' criteria. From that list the settings class
-gets a field per declared setting (:func:`demon_data.pairs.presets.settings_class`), and with
-it the presets and the command-line options; the engine (:mod:`demon_data.pairs.engine`) runs
-the criteria stage by stage, counts each rejection as ``rejected: <name>`` (the rows of the
+:mod:`demon_data.pairs.registry` lists the filters' criteria. The settings class
+(:class:`demon_data.pairs.presets.FilterSettings`) has a field per declared setting, checked
+against that list by ``tests/test_filters_settings.py``; from the declarations come the
+fields' defaults, the presets and the command-line options; the engine
+(:mod:`demon_data.pairs.engine`) runs the criteria stage by stage, counts each rejection as ``rejected: <name>`` (the rows of the
 rejection table) and stores the scores each function returns with the pair.
 
 A criterion's function, by the kind of its stage:

@@ -96,8 +96,8 @@ def _values(values) -> list:
 
 class SequenceFilter:
     """The pair filter of one :class:`Sequence` under one settings object (a
-    :class:`~demon_data.pairs.presets.FilterSettings`, or any class of
-    :func:`~demon_data.pairs.presets.settings_class`, whose criteria it runs)."""
+    :class:`~demon_data.pairs.presets.FilterSettings`, or a class derived from it for more
+    criteria, whose ``CRITERIA`` it runs)."""
 
     def __init__(self, sequence: Sequence, settings: FilterSettings, seed_sequence=None,
                  strict: bool = False, device="cpu", batch: int = 8, cache_frames: int | None = None,

@@ -1,6 +1,11 @@
 """Filter settings: one dataclass with the candidate settings and every declared criterion's
 settings (:mod:`demon_data.pairs.registry`), and the two presets.
 
+:class:`FilterSettings` writes each field out; its default, help text, limits and preset values
+are the field's declaration (:data:`CANDIDATE_SETTINGS` or a criterion's ``settings``), and
+``tests/test_filters_settings.py`` checks that the fields are exactly the declared settings.
+A threshold that is None turns its criterion off.
+
 ``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2, a
 photo-consistency criterion; candidates within a frame window of each reference frame. The
 paper's criterion is "a high photo-consistency error"; here it is the photometric pose check
@@ -44,9 +49,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
-from demon_data.pairs.declaration import Setting
+from demon_data.pairs.declaration import Criterion, Setting
 from demon_data.pairs.registry import CRITERIA, RELEASED
 
 #: Marks a threshold given as "off" on the command line (None there means "the preset's").
@@ -100,10 +106,65 @@ CANDIDATE_SETTINGS = (
 )
 
 
-class _Settings:
-    """What every settings class of :func:`settings_class` can do; ``CRITERIA`` is its list."""
+def declared_settings(criteria) -> tuple[Setting, ...]:
+    """:data:`CANDIDATE_SETTINGS`, then the settings of each criterion of ``criteria``, in order:
+    the fields of a settings class of those criteria."""
+    settings = CANDIDATE_SETTINGS + tuple(s for criterion in criteria for s in criterion.settings)
+    names = [s.name for s in settings]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"settings declared twice: {', '.join(repeated)}")
+    return settings
 
-    CRITERIA: tuple = ()
+
+_DECLARED = {s.name: s for s in declared_settings(CRITERIA)}
+
+
+def _declared(name: str):
+    """The dataclass field of the declared setting ``name``: its default, help text and limits."""
+    return _DECLARED[name].dataclass_field()
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterSettings:
+    """Candidate generation and thresholds; a criterion whose thresholds are None is off.
+
+    A settings class for more criteria derives from this one, sets ``CRITERIA`` and adds their
+    settings as fields (``tests/test_filters_declared.py``)."""
+
+    #: The criteria the engine runs under these settings, in order.
+    CRITERIA: ClassVar[tuple[Criterion, ...]] = CRITERIA
+
+    # How candidates are generated (CANDIDATE_SETTINGS)
+    preset: str = _declared("preset")
+    window: int | None = _declared("window")
+    min_offset: int = _declared("min_offset")
+    stride: int = _declared("stride")
+    max_partners: int = _declared("max_partners")
+    partner_choice: str = _declared("partner_choice")
+    groups: bool = _declared("groups")
+    sharpness_window: int | None = _declared("sharpness_window")
+    check_stride: int = _declared("check_stride")
+    baseline_bins: tuple[tuple[float, float], ...] | None = _declared("baseline_bins")
+    # The criteria's settings (registry.CRITERIA), in the registry's order
+    min_baseline: float | None = _declared("min_baseline")
+    max_baseline: float | None = _declared("max_baseline")
+    max_axis_angle: float | None = _declared("max_axis_angle")
+    max_rotation: float | None = _declared("max_rotation")
+    max_angular_speed: float | None = _declared("max_angular_speed")
+    max_shutter_skew: float | None = _declared("max_shutter_skew")
+    shutter_readout: float | None = _declared("shutter_readout")
+    min_valid_depth: float | None = _declared("min_valid_depth")
+    valid_depth_both: bool = _declared("valid_depth_both")
+    min_visibility: float | None = _declared("min_visibility")
+    depth_ratio: float | None = _declared("depth_ratio")
+    min_depth_finite: float = _declared("min_depth_finite")
+    min_depth_consistent: float = _declared("min_depth_consistent")
+    max_photo_error: float | None = _declared("max_photo_error")
+    gain_correction: bool = _declared("gain_correction")
+    max_rotation_sd: float | None = _declared("max_rotation_sd")
+    min_spread: float | None = _declared("min_spread")
+    max_pose_correction: float | None = _declared("max_pose_correction")
 
     def __post_init__(self):
         if self.check_stride < 1 or self.check_stride % 2 == 0:
@@ -139,30 +200,14 @@ class _Settings:
         return any(c.checks_depth2 and c.on(self) for c in self.CRITERIA)
 
 
-def settings_class(criteria, name: str = "FilterSettings") -> type:
-    """The frozen settings dataclass of ``criteria``: :data:`CANDIDATE_SETTINGS`, then each
-    criterion's settings; fields with help text are the filters' options."""
-    settings = CANDIDATE_SETTINGS + tuple(s for criterion in criteria for s in criterion.settings)
-    names = [s.name for s in settings]
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"settings declared twice: {', '.join(repeated)}")
-    cls = dataclasses.make_dataclass(name, [(s.name, s.kind, s.dataclass_field()) for s in settings],
-                                     bases=(_Settings,), frozen=True, namespace={"CRITERIA": tuple(criteria)})
-    cls.__module__ = __name__  # FilterSettings pickles (to worker processes) as this module's
-    cls.__doc__ = "Candidate generation and thresholds; a criterion whose thresholds are None is off."
-    return cls
-
-
 def presets(cls) -> dict:
     """``paper`` (every setting's default) and each preset a setting of ``cls`` names."""
-    declared = CANDIDATE_SETTINGS + tuple(s for criterion in cls.CRITERIA for s in criterion.settings)
+    declared = declared_settings(cls.CRITERIA)
     names = ["paper"] + sorted({preset for s in declared for preset in s.presets})
     return {preset: cls(**{s.name: s.presets[preset] for s in declared if preset in s.presets},
                         **({} if preset == "paper" else {"preset": preset})) for preset in names}
 
 
-FilterSettings = settings_class(CRITERIA)
 PRESETS = presets(FilterSettings)
 
 

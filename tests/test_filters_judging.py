@@ -136,7 +136,7 @@ def test_shutter_skew_from_frame_poses_matches_the_rows_own_poses():
 
 def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
     from demon_data.pairs.engine import SequenceFilter
-    from demon_data.pairs.presets import settings_for
+    from demon_data.pairs.presets import OFF, settings_for
     from demon_data.pairs.summary import rejection_table
     from demon_data.sources import sun3d
 
@@ -160,7 +160,7 @@ def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
     table = rejection_table(counters)
     assert "rejected: pose check cannot judge: shutter skew" in table and "by rotation:" in table
     # Without the readout the skew is not measured: those pairs reach the pose check.
-    unknown = SequenceFilter(sequence, settings.replace(shutter_readout="off"), np.random.SeedSequence(0), record=True)
+    unknown = SequenceFilter(sequence, settings.replace(shutter_readout=OFF), np.random.SeedSequence(0), record=True)
     unknown.run()
     assert not any("shutter skew" in reason for _, _, reason in unknown.decisions)
 

@@ -89,7 +89,8 @@ def run(args) -> int:
     from demon_data.commands.common import check_something_usable, run_with_executor
     from demon_data.errors import InputError
     from demon_data.jobs import colmap as colmap_job
-    from demon_data.pairs.presets import OFF, settings_for
+    from demon_data.commands.generated_options import given_settings
+    from demon_data.pairs.presets import OFF, FilterSettings, settings_for
     from demon_data.pairs.registry import PHOTO_ERROR_DEFAULT
     from demon_data.pairs.summary import SKIPPED_UNITS, rejection_table
     from demon_data.sample import is_pair_count
@@ -105,21 +106,17 @@ def run(args) -> int:
     groups = [sorted(model.images)] if args.size is not None else colmap.camera_groups(model, where)
     for camera in model.cameras.values():
         camera.K(where)  # pinhole cameras, or models this reader undistorts
-    min_baseline = args.min_baseline
-    if min_baseline is None:
+    given = given_settings(args, FilterSettings)
+    if "min_baseline" not in given:
         depth = colmap.median_point_depth(model)
         if depth is None:
             raise InputError(f"{args.model}: no 3-D points seen in front of a camera; give --min-baseline")
-        min_baseline = BASELINE_FRACTION * depth
-    window = args.window if args.window is not None else "off"
-    valid = MIN_VALID_DEPTH if args.min_valid_depth is None else args.min_valid_depth
-    settings = settings_for("paper", window=window, stride=1 if args.stride is None else args.stride,
-                            max_partners=args.max_partners, min_baseline=min_baseline, min_valid_depth=valid,
-                            min_visibility=args.min_visibility, max_pose_correction=OFF,
-                            max_rotation=OFF,  # the video filters' limit (Table 1's video rows); MVS turns more
-                            max_photo_error=PHOTO_ERROR_DEFAULT if args.max_photo_error is None else args.max_photo_error)
+        given["min_baseline"] = BASELINE_FRACTION * depth
+    defaults = {"window": OFF, "stride": 1, "min_valid_depth": MIN_VALID_DEPTH, "max_photo_error": PHOTO_ERROR_DEFAULT}
+    settings = settings_for("paper", **{**defaults, **given}, max_pose_correction=OFF,
+                            max_rotation=OFF)  # the video filters' limit (Table 1's video rows); MVS turns more
     if not is_pair_count(args.views):
-        if args.max_partners is not None:
+        if "max_partners" in given:
             raise InputError(f"--max-partners: with --views {args.views} the source views are the "
                              f"{args.views - 1} best-scoring partners")
         settings = settings.replace(max_partners=args.views - 1, partner_choice="first")

@@ -17,7 +17,7 @@ from ..pairs.presets import PRESETS, FilterSettings, settings_for
 from ..sample import is_pair_count
 from ..sources.registry import video_sources
 from . import common
-from .generated_options import add_settings_options, settings_from_args
+from .generated_options import add_settings_options, given_settings, settings_from_args
 
 
 def register(subparsers) -> None:
@@ -64,15 +64,14 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
 def filter_settings(args, preset: str) -> FilterSettings:
     """The preset with every criterion option that was given (the generated ones); with
     ``--views N`` at least 2(N-1) partners per key frame unless ``--max-partners`` says."""
-    overrides = {field.name: getattr(args, field.name) for field in dataclasses.fields(FilterSettings)
-                 if "help" in field.metadata and hasattr(args, field.name)}
+    given = given_settings(args, FilterSettings)
     views = getattr(args, "views", 2)
     groups = not is_pair_count(views)
-    if groups and overrides.get("max_partners") is not None and overrides["max_partners"] < views - 1:
-        raise InputError(f"--max-partners {overrides['max_partners']}: --views {views} needs at least {views - 1}")
+    if groups and "max_partners" in given and given["max_partners"] < views - 1:
+        raise InputError(f"--max-partners {given['max_partners']}: --views {views} needs at least {views - 1}")
     try:
-        settings = settings_for(preset, **overrides)
-        if groups and overrides.get("max_partners") is None:
+        settings = settings_for(preset, **given)
+        if groups and "max_partners" not in given:
             settings = dataclasses.replace(settings, max_partners=max(settings.max_partners, 2 * (views - 1)))
         return settings
     except (TypeError, ValueError) as error:

@@ -7,18 +7,31 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import enum
 import typing
 
 from ..pairs.presets import count_or_off, number_or_off
 from .common import bounded
 
 
+class _Unset(enum.Enum):
+    """The value of a preset's option left off the command line: the preset's value stays.
+    Distinct from None, which turns a threshold off (an enum member: one object in every
+    process that unpickles it)."""
+
+    KEEP_PRESET = "the preset's"
+
+
+KEEP_PRESET = _Unset.KEEP_PRESET
+
+
 def add_settings_options(group, settings_class, *, preset: bool = False, names=None, help=None, defaults=None,
                          reasons=None) -> None:
     """Add ``--field-name`` for the fields of ``settings_class``.
 
-    ``preset``: only fields with help text become options; they default to None, which keeps
-    the preset's value (``X | None`` fields also accept ``off``). Otherwise every field is an
+    ``preset``: only fields with help text become options; they default to :data:`KEEP_PRESET`
+    (``X | None`` fields also accept ``off``, parsed to None: off), and :func:`given_settings`
+    reads the ones given. Otherwise every field is an
     option defaulting to the field's default (or to that of ``defaults``, an instance), shown
     in the help with its reason from ``reasons`` (by field name). ``names`` limits the options
     to those fields, ``help`` replaces texts by field name. The metadata may also give
@@ -33,7 +46,7 @@ def add_settings_options(group, settings_class, *, preset: bool = False, names=N
             continue
         flag = f"--{field.metadata.get('option', field.name).replace('_', '-')}"
         kind = hints[field.name]
-        default = None if preset else getattr(defaults, field.name) if defaults is not None else field.default
+        default = KEEP_PRESET if preset else getattr(defaults, field.name) if defaults is not None else field.default
         if not preset:
             shown = {True: "on", False: "off"}.get(default, default) if isinstance(default, bool) else default
             shown = f"{shown}: {reasons[field.name]}" if field.name in (reasons or {}) else shown
@@ -63,6 +76,13 @@ def settings_from_args(args, settings_class) -> dict:
     """The values of ``settings_class``'s options in the parsed ``args`` (for its constructor)."""
     return {field.name: getattr(args, field.name) for field in dataclasses.fields(settings_class)
             if hasattr(args, field.name)}
+
+
+def given_settings(args, settings_class) -> dict:
+    """The preset options (``add_settings_options(..., preset=True)``) given in the parsed
+    ``args``, by field name: the changes to make to the preset; one left out is absent."""
+    return {field.name: getattr(args, field.name) for field in dataclasses.fields(settings_class)
+            if "help" in field.metadata and getattr(args, field.name, KEEP_PRESET) is not KEEP_PRESET}
 
 
 #: The value's name in --help for the thresholds that can be turned off.

@@ -4,7 +4,7 @@ settings (:mod:`demon_data.pairs.registry`), and the two presets.
 :class:`FilterSettings` writes each field out; its default, help text, limits and preset values
 are the field's declaration (:data:`CANDIDATE_SETTINGS` or a criterion's ``settings``), and
 ``tests/test_filters_settings.py`` checks that the fields are exactly the declared settings.
-A threshold that is None turns its criterion off.
+A threshold that is None (:data:`OFF`) turns its criterion off.
 
 ``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2, a
 photo-consistency criterion; candidates within a frame window of each reference frame. The
@@ -55,15 +55,15 @@ from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
 from demon_data.pairs.declaration import Criterion, Setting
 from demon_data.pairs.registry import CRITERIA, RELEASED
 
-#: Marks a threshold given as "off" on the command line (None there means "the preset's").
-OFF = "off"
+#: The value of a threshold that is off (``off`` on the command line).
+OFF = None
 
 
 def number_or_off(text: str):
-    """Command-line type of a threshold: a number, or :data:`OFF` to disable the criterion."""
+    """Command-line type of a threshold: a number, or ``off`` (:data:`OFF`) to disable the criterion."""
     import argparse
 
-    if text.lower() == OFF:
+    if text.lower() == "off":
         return OFF
     try:
         value = float(text)
@@ -75,11 +75,11 @@ def number_or_off(text: str):
 
 
 def count_or_off(text: str):
-    """Command-line type of a count that may be turned off: a whole number >= 1, or :data:`OFF`."""
+    """Command-line type of a count that may be turned off: a whole number >= 1, or ``off`` (:data:`OFF`)."""
     import argparse
 
     value = number_or_off(text)
-    if value == OFF:
+    if value is OFF:
         return OFF
     if value < 1 or not value.is_integer():
         raise argparse.ArgumentTypeError(f"expected a whole number >= 1 or 'off', not {text!r}")
@@ -174,10 +174,13 @@ class FilterSettings:
         for name in ("stride", "max_partners", "min_offset"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, not {getattr(self, name)}")
+        for setting in declared_settings(self.CRITERIA):
+            value = getattr(self, setting.name)
+            if setting.kind == float | None and not (value is OFF or isinstance(value, (int, float))):
+                raise ValueError(f"{setting.name} must be a number or OFF (None), not {value!r}")
 
     def replace(self, **changes):
-        """A copy with ``changes`` applied: None keeps a value, :data:`OFF` turns a criterion off."""
-        changes = {k: (None if v == OFF else v) for k, v in changes.items() if v is not None}
+        """A copy with ``changes`` applied (a threshold set to :data:`OFF` turns its criterion off)."""
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
@@ -211,8 +214,8 @@ def presets(cls) -> dict:
 PRESETS = presets(FilterSettings)
 
 
-def settings_for(preset: str, **overrides):
-    """The named preset with the given thresholds overridden (None leaves the preset's)."""
+def settings_for(preset: str, **changes):
+    """The named preset with ``changes`` applied (a threshold set to :data:`OFF` turns its criterion off)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
-    return PRESETS[preset].replace(**overrides)
+    return PRESETS[preset].replace(**changes)

@@ -42,7 +42,7 @@ from demon_data.commands.render_scenes11 import job_params  # noqa: E402
 from demon_data.jobs.scenes11 import job  # noqa: E402
 from demon_data.executors import run_job, unit_rng  # noqa: E402
 from render.render_settings import RenderSettings  # noqa: E402
-from demon_data.scenes.cameras import CameraSampler  # noqa: E402
+from demon_data.scenes.cameras import Scenes11CameraSampler  # noqa: E402
 from demon_data.scenes.scenes11 import Scenes11SceneOptions, sample_scene  # noqa: E402
 from demon_data.shards.reader import iter_pair_samples  # noqa: E402
 
@@ -149,7 +149,7 @@ def memory_over_scenes(count: int) -> list[tuple[int, float]]:
     for index in range(count):
         rng = unit_rng(1, index)
         scene = sample_scene(rng, Scenes11SceneOptions(), f"m{index}")
-        pairs = CameraSampler(scene, 64, 48).sample_pairs(rng, 1)
+        pairs = Scenes11CameraSampler(scene, 64, 48).sample_pairs(rng, 1)
         render_scene(scene, [pairs[0].camera1, pairs[0].camera2], settings, {})
         if index % 50 == 0 or index == count - 1:
             rss = int(Path("/proc/self/statm").read_text().split()[1]) * resource.getpagesize() / 2**20

@@ -1,7 +1,7 @@
 """One candidate's decision line (``--decisions FILE.jsonl``): what was judged, ``decision``
 (``kept`` or ``rejected``) and ``reason`` (null where kept, else the criterion).
 
-A leaf: the samplers and filters that judge candidates (``demon_data/scenes/cameras.py``,
+A leaf: the samplers and filters that judge candidates (``demon_data/scenes/camera_sampler.py``,
 ``demon_data/pairs/engine.py``, the jobs) make their lines here, and the executors' decision
 record (:mod:`demon_data.executors.decisions`: the lines' files beside the shards, the joined
 file) reads them, so neither imports the other for it. ``docs/conventions.md`` (Decisions)

@@ -329,7 +329,7 @@ def test_blendswap_records_each_camera_proposal_and_rendered_sample(tmp_path):
 
 
 def test_a_later_check_overrules_a_kept_sample():
-    from demon_data.scenes.cameras import Rejections
+    from demon_data.scenes.camera_sampler import Rejections
 
     rejections = Rejections(lines=[])
     rejections.reject("too_close", "camera", [(np.eye(3), np.zeros(3))], {"clearance": 0.1})

@@ -6,7 +6,8 @@ import trimesh
 
 from demon_data.geometry import np as geometry
 from demon_data.scenes import Camera, MeshObject, SceneDescription, raycast
-from demon_data.scenes.cameras import Scenes11CameraOptions, CameraSampler, relative_visibility
+from demon_data.scenes.camera_sampler import relative_visibility
+from demon_data.scenes.cameras import Scenes11CameraOptions, Scenes11CameraSampler
 from demon_data.scenes.scenes11 import Scenes11SceneOptions, sample_scene
 
 
@@ -40,7 +41,7 @@ def test_default_pairs_reproduce_table_1_for_scenes11():
     k = geometry.demon_intrinsics(128, 96)
     for index in range(25):
         rng = np.random.default_rng(np.random.SeedSequence([7, index]))
-        sampler = CameraSampler(sample_scene(rng, Scenes11SceneOptions(), f"scene{index}"), 256, 192)
+        sampler = Scenes11CameraSampler(sample_scene(rng, Scenes11SceneOptions(), f"scene{index}"), 256, 192)
         for pair in sampler.sample_pairs(rng, 12):
             c1, c2 = pair.camera1, pair.camera2
             r12, t12 = geometry.relative_motion(c1.R, c1.t, c2.R, c2.t)
@@ -70,7 +71,7 @@ def _camera(sampler, eye, target):
 
 
 def test_rejection_reasons_are_counted():
-    sampler = CameraSampler(_box_scene(), 64, 48)
+    sampler = Scenes11CameraSampler(_box_scene(), 64, 48)
     assert sampler._check_view(_camera(sampler, [0.1, 0.2, 1.3], [3, 0, 1])) is None
     assert sampler.rejections["inside_geometry"] == 1
     assert sampler._check_view(_camera(sampler, [1.1, 0, 1], [5, 0, 1])) is None
@@ -84,7 +85,7 @@ def test_rejection_reasons_are_counted():
 
 def test_low_visibility_is_rejected():
     options = Scenes11CameraOptions(rotation_mean=40.0, rotation_sd=1.0)  # turning 40 deg loses most of view 1
-    sampler = CameraSampler(_box_scene(), 64, 48, options)
+    sampler = Scenes11CameraSampler(_box_scene(), 64, 48, options)
     pairs = sampler.sample_pairs(np.random.default_rng(0), 3)
     assert sampler.rejections["low_visibility"] > 0
     for pair in pairs:
@@ -94,7 +95,7 @@ def test_low_visibility_is_rejected():
 def test_pairs_are_deterministic_in_the_seed():
     def draw():
         rng = np.random.default_rng(np.random.SeedSequence([3, 1]))
-        sampler = CameraSampler(sample_scene(rng, Scenes11SceneOptions(), "s"), 64, 48)
+        sampler = Scenes11CameraSampler(sample_scene(rng, Scenes11SceneOptions(), "s"), 64, 48)
         return sampler.sample_pairs(rng, 2)
 
     for a, b in zip(draw(), draw()):
@@ -114,7 +115,7 @@ def test_an_object_only_camera_2_sees_makes_the_pair_rejected():
     scene = _box_scene()
     scene.objects[1:] = [MeshObject("wall", wall.vertices, wall.faces, wall_pose),
                          MeshObject("blocker", blocker.vertices, blocker.faces, blocker_pose)]
-    sampler = CameraSampler(scene, 64, 48)
+    sampler = Scenes11CameraSampler(scene, 64, 48)
     camera1 = _camera(sampler, [0, 0, 2], [0, 20, 2])
     camera2 = _camera(sampler, [0.05, -1.5, 2], [0, 20, 2])
     view1, view2 = sampler._check_view(camera1), sampler._check_view(camera2)
@@ -124,3 +125,17 @@ def test_an_object_only_camera_2_sees_makes_the_pair_rejected():
     in_image = geometry.visible_fraction(view1.depth, sampler.check_K, r12, t12, view2.depth.shape)
     assert in_image > 0.95
     assert visible < 0.3 < Scenes11CameraOptions().min_visible
+
+
+def test_both_camera_samplers_implement_one_interface():
+    """Scenes11's and Blendswap's samplers are one CameraSampler: each draws one pair and one
+    N-view sample; drawing many, and recording them, is the interface's."""
+    import inspect
+
+    from demon_data.blendswap.sampling import PairSampler
+    from demon_data.scenes.camera_sampler import CameraSampler
+
+    assert CameraSampler.__abstractmethods__ == {"sample_pair", "sample_sources"}
+    for sampler in (Scenes11CameraSampler, PairSampler):
+        assert issubclass(sampler, CameraSampler) and not inspect.isabstract(sampler)
+        assert sampler.sample_pairs is CameraSampler.sample_pairs and sampler.sample_views is CameraSampler.sample_views

@@ -14,7 +14,7 @@ straight up or down, or seeing mostly sky, and, where the annotation names scene
 of view 1 is visible in view 2. A rejected camera is drawn again with the same target; after
 ``retries_per_target`` rejections the target is drawn again too.
 
-For N views (:meth:`PairSampler.sample_views`) a pair is drawn as above, its camera 1 the key
+For N views (:meth:`PairSampler.sample_sources`) a pair is drawn as above, its camera 1 the key
 camera; each further source camera is drawn the same way for the same target (position
 uniform in the camera volumes, its own target noise) and checked as camera 2 against the key
 camera (baseline ratio, visibility), within ``max_attempts`` proposals for all further sources,
@@ -38,7 +38,8 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
-from ..scenes.cameras import CameraChecks, Rejections, draw_pairs, pair_sources, relative_visibility, view_measures
+from ..scenes.camera_sampler import (CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility,
+                                     view_measures)
 from ..scenes.description import Camera
 from ..setting_fields import FRACTION, NON_NEGATIVE, limited
 from .framing import SceneFraming
@@ -84,9 +85,8 @@ class SampledPair:
 
 
 @dataclass
-class PairSampler:
-    """Draws checked camera pairs for one annotated scene; ``rejections`` counts reasons (and
-    records each decision where it has ``lines``)."""
+class PairSampler(CameraSampler):
+    """Draws checked camera pairs for one annotated Blendswap scene (:class:`CameraSampler`)."""
 
     space: SceneSpace
     annotation: Annotation
@@ -106,10 +106,6 @@ class PairSampler:
             self.noise_factor = self.annotation.overrides.noise_factor
         else:
             self.noise_factor = self.options.noise_factor
-
-    def sample_pairs(self, rng, count: int) -> list[SampledPair]:
-        """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
-        return draw_pairs(self.sample_pair, rng, count, self.rejections)
 
     def sample_pair(self, rng) -> SampledPair | None:
         attempts = 0
@@ -133,13 +129,8 @@ class PairSampler:
                     return pair
         return None
 
-    def sample_views(self, rng, count: int, views: int, separation: float) -> list[list[SampledPair]]:
-        """Up to ``count`` N-view samples (``views`` = N): each a list of N - 1 pairs sharing
-        camera 1, the key camera, and the target (fewer only when one exhausts ``max_attempts``)."""
-        return draw_pairs(lambda generator: self._sample_views(generator, views, separation), rng, count,
-                          self.rejections)
-
-    def _sample_views(self, rng, views: int, separation: float) -> list[SampledPair] | None:
+    def sample_sources(self, rng, views: int, separation: float) -> list[SampledPair] | None:
+        """One N-view sample: its pairs share camera 1, the key camera, and the target."""
         first = self.sample_pair(rng)
         if first is None:
             return None

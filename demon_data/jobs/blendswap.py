@@ -33,7 +33,7 @@ from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
-from ..scenes.cameras import Rejections
+from ..scenes.camera_sampler import Rejections
 from .params import RendererParams
 from .renderers import renderer_for
 

@@ -22,7 +22,8 @@ from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..sample import Sample, View, pair_scores
 from ..scenes.assets import find_assets
-from ..scenes.cameras import CameraSampler, Rejections, Scenes11CameraOptions
+from ..scenes.camera_sampler import Rejections
+from ..scenes.cameras import Scenes11CameraOptions, Scenes11CameraSampler
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from .params import RendererParams
 from .renderers import renderer_for
@@ -77,7 +78,7 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     assets = find_assets(params.assets) if params.assets else ()
     textures = find_textures(params.textures) if params.textures else ()
     scene = sample_scene(rng, params.scene, f"{unit:06d}", assets, params.assets, textures, skipped=skipped)
-    sampler = CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
+    sampler = Scenes11CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
     groups = sampler.sample_views(rng, pairs_in_unit(params, unit), params.views, params.source_separation)
     return scene, sampler, groups
 

@@ -10,7 +10,7 @@ import time
 from ..executors import Job, UnitResult, rejection_counters, unit_rng
 from ..geometry import np as gn
 from ..sample import Sample, View
-from ..scenes.cameras import Rejections
+from ..scenes.camera_sampler import Rejections
 from ..scenes.description import Camera
 from ..scenes.source_views import SourceViews
 from ..synth.cameras import (SynthCameraOptions, propose_pair_and_key, propose_source, rejection_reason,

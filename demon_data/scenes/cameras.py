@@ -8,9 +8,9 @@ whose means and standard deviations default to the paper's Table 1 for Scenes11
 (rotation 3.3 / 2.1 deg, triangulation 5.3 / 4.4 deg). The drawn angles are kept when a
 proposal is rejected, so rejections do not bias the distributions.
 
-For N views (:meth:`CameraSampler.sample_views`) the key camera and the first source camera
-are drawn as a pair is; each further source camera is drawn like camera 2 relative to the
-key camera (its own rotation and triangulation angles and its own ``max_attempts``, the same
+For N views (:meth:`Scenes11CameraSampler.sample_sources`) the key camera and the first
+source camera are drawn as a pair is; each further source camera is drawn like camera 2
+relative to the key camera (its own rotation and triangulation angles and its own ``max_attempts``, the same
 checks against the key view), and kept apart from the other sources by
 :mod:`demon_data.scenes.source_views`.
 
@@ -20,26 +20,26 @@ the triangulation angle, or when view 2 sees less than ``min_visible`` of view 1
 is tested against view 2's ray-cast depth (:func:`demon_data.geometry.unoccluded`), at the
 check resolution, and again at the output size for proposals near the threshold. Where the
 unit records its decisions (:class:`Rejections` with ``lines``), each rejected proposal is a
-line with its cameras and what its checks measured, and each sample a kept line.
+line with its cameras and what its checks measured, and each sample a kept line. What both
+camera samplers share (their interface, checks and rejections) is
+:mod:`demon_data.scenes.camera_sampler`.
 """
 
 from __future__ import annotations
 
-from collections import Counter
-from dataclasses import dataclass, field
-
 import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize
 
-from demon_data import decision_lines as record
 from demon_data.geometry import np as geometry
-from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
+from demon_data.setting_fields import NON_NEGATIVE, POSITIVE, limited
 
 from . import raycast
+from .camera_sampler import CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility, view_measures
 from .description import Camera, SceneDescription
-from .source_views import SourceViews, gamma
+from .source_views import gamma
 
 
 #: Proposals whose check-resolution visibility lies this close above ``min_visible`` are
@@ -47,94 +47,6 @@ from .source_views import SourceViews, gamma
 RECHECK_BAND = 0.1
 #: Degrees above the horizon.
 ELEVATION = {"minimum": -90, "maximum": 90}
-
-
-class Rejections(Counter):
-    """A camera sampler's rejections by reason; with ``lines`` (a list: the unit records its
-    decisions) also each decision's line (:mod:`demon_data.decision_lines`): a rejected
-    proposal with its cameras and measurements, a sample given up, a sample kept. ``draw``
-    numbers the unit's sample draws; ``last_kept`` holds the kept lines of the last
-    :func:`draw_pairs`, in the order of the samples it returned (a later check may reject one:
-    :meth:`overrule`)."""
-
-    def __init__(self, *args, lines: list | None = None, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.lines = lines
-        self.draw = 0
-        self.last_kept: list[dict] = []
-
-    @property
-    def recording(self) -> bool:
-        return self.lines is not None
-
-    def reject(self, reason: str, proposal: str, cameras=(), measured: dict | None = None) -> None:
-        """Count ``reason`` (a snake_case name) and record the ``proposal`` (``camera``, ``pair``,
-        ``source``, ``sample``) of ``cameras`` (:func:`camera_pose`) with what was ``measured`` of it."""
-        self[reason] += 1
-        if self.recording:
-            self.lines.append(record.rejected(reason.replace("_", " "), **self._fields(proposal, cameras, measured)))
-
-    def keep(self, cameras, measured: dict, sources: list[dict] | None = None) -> None:
-        """Record a kept sample of ``cameras`` (key first), its pair's and its further sources' measurements."""
-        if self.recording:
-            extra = {} if sources is None else {"source_measurements": sources}
-            line = record.kept(**self._fields("sample", cameras, measured), **extra)
-            self.lines.append(line)
-            self.last_kept.append(line)
-
-    def overrule(self, line: dict | None, reason: str) -> None:
-        """Count a kept sample as rejected by a later check's ``reason`` (its line, where recording, too)."""
-        self[reason] += 1
-        if line is not None:
-            line.update(decision=record.REJECTED, reason=reason.replace("_", " "))
-
-    def _fields(self, proposal, cameras, measured) -> dict:
-        return dict(sample=self.draw, proposal=proposal, cameras=[camera_pose(camera) for camera in cameras],
-                    measurements=measured or {})
-
-
-def camera_pose(camera) -> dict:
-    """A camera's world-to-camera pose (a :class:`Camera`, or ``(R, t)``) as a decision line holds it."""
-    R, t = (camera.R, camera.t) if hasattr(camera, "R") else camera
-    return {"R": np.asarray(R, float).tolist(), "t": np.asarray(t, float).tolist()}
-
-
-def view_measures(cast) -> dict:
-    """What :func:`raycast.view_rejection` judges a check view by: its shares of sky and back-face hits."""
-    hit = np.isfinite(cast.depth)
-    return {"sky": float(1 - hit.mean()), "back_facing": float(cast.back_facing[hit].mean()) if hit.any() else None}
-
-
-def pair_measures(pair) -> dict:
-    """A checked pair's measures (a :class:`CameraPair` or Blendswap's sampled pair)."""
-    return {"rotation": pair.rotation_deg, "triangulation": pair.triangulation_deg, "visibility": pair.visible,
-            "sky1": pair.sky1, "sky2": pair.sky2}
-
-
-def pair_sources(key: Camera, separation: float, rejections: Rejections) -> SourceViews:
-    """The source views of a Scenes11 or Blendswap N-view sample: checked pairs with the key
-    camera ``key`` as camera 1, each pair's camera 2 a source camera."""
-    return SourceViews(key, key.centre, separation, rejections, centre=lambda pair: pair.camera2.centre,
-                       line=lambda pair: (pair.camera2, pair_measures(pair)))
-
-
-@dataclass
-class CameraChecks:
-    """The checks that both camera samplers (Scenes11 here, Blendswap in
-    :mod:`demon_data.blendswap.sampling`) run on a proposed view and pair, at a coarse ray-cast
-    resolution; lengths in scene units. Each sampler keeps its own default ``clearance`` and
-    ``max_attempts`` (see its options class)."""
-
-    clearance: float = limited(0.3, NON_NEGATIVE)  # minimum distance of a camera centre to any surface
-    max_sky: float = limited(0.5, FRACTION)  # reject views with a larger share of sky (rays that escape)
-    max_back_facing: float = limited(0.2, FRACTION)  # a larger share of back-face hits means "inside geometry"
-    min_visible: float = limited(0.5, FRACTION)  # share of view 1 visible in view 2
-    check_width: int = limited(64, {"minimum": 4})  # ray-cast resolution of the checks
-    check_height: int = limited(48, {"minimum": 3})
-    max_attempts: int = limited(200, {"minimum": 1})  # proposals per pair before the pair is given up
-
-    def __post_init__(self):
-        check_min_max(self)
 
 
 @dataclass
@@ -172,9 +84,8 @@ class CameraPair:
 
 
 @dataclass
-class CameraSampler:
-    """Samples checked camera pairs in one scene; ``rejections`` counts reasons (and records
-    each decision where it has ``lines``)."""
+class Scenes11CameraSampler(CameraSampler):
+    """Samples checked camera pairs in one Scenes11 scene (:class:`CameraSampler`)."""
 
     scene: SceneDescription
     width: int
@@ -192,10 +103,6 @@ class CameraSampler:
         self._object_faces = [np.flatnonzero(objects == i) for i in range(1, len(self.scene.objects))]
         if not self._object_faces:
             raise ValueError(f"scene {self.scene.name} has no objects to look at")
-
-    def sample_pairs(self, rng, count: int) -> list[CameraPair]:
-        """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
-        return draw_pairs(self.sample_pair, rng, count, self.rejections)
 
     def sample_pair(self, rng) -> CameraPair | None:
         o = self.options
@@ -215,13 +122,7 @@ class CameraSampler:
                 camera1 = None
         return None
 
-    def sample_views(self, rng, count: int, views: int, separation: float) -> list[list[CameraPair]]:
-        """Up to ``count`` N-view samples (``views`` = N): each a list of N - 1 pairs sharing
-        camera 1, the key camera (fewer samples only when one exhausts ``max_attempts``)."""
-        return draw_pairs(lambda generator: self._sample_views(generator, views, separation), rng, count,
-                          self.rejections)
-
-    def _sample_views(self, rng, views: int, separation: float) -> list[CameraPair] | None:
+    def sample_sources(self, rng, views: int, separation: float) -> list[CameraPair] | None:
         first = self.sample_pair(rng)
         if first is None:
             return None
@@ -336,34 +237,6 @@ class CameraSampler:
         if excess(high) < 0:
             return None
         return scipy.optimize.brentq(excess, 0.0, high, xtol=1e-6 * high)
-
-
-def draw_pairs(sample_pair, rng, count: int, rejections: Rejections) -> list:
-    """Up to ``count`` results of ``sample_pair(rng)`` (a pair, or the pairs of an N-view
-    sample sharing camera 1); each None counts as ``pair_given_up``, each result is a kept sample."""
-    pairs = []
-    rejections.last_kept = []
-    for _ in range(count):
-        pair = sample_pair(rng)
-        if pair is None:
-            rejections.reject("pair_given_up", "sample")
-        else:
-            pairs.append(pair)
-            group = pair if isinstance(pair, list) else [pair]
-            rejections.keep([group[0].camera1, *(p.camera2 for p in group)], pair_measures(group[0]),
-                            [pair_measures(p) for p in group[1:]] or None)
-        rejections.draw += 1
-    return pairs
-
-
-def relative_visibility(camera1: Camera, camera2: Camera, view1: raycast.RayCast, view2: raycast.RayCast,
-                        check_K: np.ndarray):
-    """``(R12, t12, visible)``: the motion from camera 1 to camera 2 and the share of view 1
-    that view 2 sees: inside image 2 and not hidden behind nearer geometry in view 2's depth
-    (both views cast at the check resolution, whose intrinsics are ``check_K``)."""
-    r12, t12 = geometry.relative_motion(camera1.R, camera1.t, camera2.R, camera2.t)
-    visible = geometry.visible_fraction(view1.depth, check_K, r12, t12, view2.depth.shape, depth2=view2.depth)
-    return r12, t12, float(visible)
 
 
 def _unit(rng):

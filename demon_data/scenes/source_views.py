@@ -35,7 +35,7 @@ class SourceViews:
     :class:`~demon_data.scenes.description.Camera` or ``(R, t)``, as its decision lines name
     it) centred at ``key_centre``. ``centre(candidate)`` is a candidate's camera centre;
     ``line(candidate)`` its source camera and measurements as its rejection's line holds them;
-    ``rejections`` the sampler's :class:`~demon_data.scenes.cameras.Rejections`."""
+    ``rejections`` the sampler's :class:`~demon_data.scenes.camera_sampler.Rejections`."""
 
     key: Any
     key_centre: np.ndarray

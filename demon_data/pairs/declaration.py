@@ -5,8 +5,9 @@ function and the rejection it counts.
 (:class:`demon_data.pairs.presets.FilterSettings`) has a field per declared setting, checked
 against that list by ``tests/test_filters_settings.py``; from the declarations come the
 fields' defaults, the presets and the command-line options; the engine
-(:mod:`demon_data.pairs.engine`) runs the criteria stage by stage, counts each rejection as ``rejected: <name>`` (the rows of the
-rejection table) and stores the scores each function returns with the pair.
+(:mod:`demon_data.pairs.engine`) runs the criteria stage by stage, counts each rejection as
+``rejected: <name>`` (the rows of the rejection table) and stores the scores each function
+returns with the pair.
 
 A criterion's function, by the kind of its stage:
 

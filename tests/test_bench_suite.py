@@ -105,6 +105,37 @@ def test_bench_scripts_report_a_bad_option_value_in_one_line():
                                           "(see 'learn.py --help')"]
 
 
+def test_the_filter_benchmark_and_its_studies_explain_themselves_with_help(capsys, monkeypatch):
+    import sys
+
+    import pytest
+
+    for name, option in (("filter", "--baseline-candidates"), ("studies/photo", "--videos"), ("studies/pose", "--real"),
+                         ("studies/judge", "--real-report"), ("studies/generality", "--keyframes")):
+        script = f"{Path(name).name}.py"
+        monkeypatch.setattr(sys, "argv", [script, "--help"])
+        with pytest.raises(SystemExit) as exit:
+            load_bench(name).main()
+        out = capsys.readouterr().out
+        assert exit.value.code == 0 and out.startswith(f"usage: {script}") and option in out
+
+
+def test_the_studies_report_a_missing_folder_or_a_bad_value_in_one_line(tmp_path, capsys, monkeypatch):
+    import sys
+
+    import pytest
+
+    missing = tmp_path / "no-such-recording"
+    result = _run_bench("studies/judge", "--real-report", missing)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [f"judge.py: error: {missing}: no such folder (--real-report)"]
+    options = load_bench("studies/options")
+    monkeypatch.setattr(sys, "argv", ["photo.py"])
+    with pytest.raises(SystemExit) as exit:
+        options.parse(options.study_parser("A study."), ["--videos", "0"])
+    assert exit.value.code == 2 and capsys.readouterr().err.startswith("photo.py: error: argument --videos: ")
+
+
 def test_learn_writes_the_real_test_split_into_a_work_folder_it_creates(tmp_path, monkeypatch):
     from demon_data.errors import InputError
 

@@ -165,10 +165,10 @@ def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
     assert not any("shutter skew" in reason for _, _, reason in unknown.decisions)
 
 
-def _bench_filter():
+def _generality_study():
     from conftest import load_bench
 
-    return load_bench("filter")
+    return load_bench("studies/generality")
 
 
 def _row(error, rotation=15.0, speed=50.0, sd=0.05, spread=0.75, correction=0.5):
@@ -177,7 +177,7 @@ def _row(error, rotation=15.0, speed=50.0, sd=0.05, spread=0.75, correction=0.5)
 
 
 def test_generality_counts_a_pair_the_check_cannot_judge_as_not_kept():
-    bench = _bench_filter()
+    bench = _generality_study()
     rows = [_row("correct"), _row("correct", speed=200.0), _row("correct", correction=2.0),
             _row("correct", rotation=40.0), _row("correct", sd=float("nan")),
             _row("2 deg", correction=2.5), _row("2 deg", correction=1.0)]
@@ -196,7 +196,7 @@ def test_generality_counts_a_pair_the_check_cannot_judge_as_not_kept():
 def test_a_recording_without_times_reads_the_same_frames_and_no_speeds(tmp_path):
     from demon_data.sources import tum
 
-    bench = _bench_filter()
+    bench = _generality_study()
     K = tum.camera_matrix("fr3", (64, 48))
     _, images, depths, R, t, times = synthetic.sensor_video(6, (64, 48), synthetic.SensorModel(), seed=3, K=K)
     tum.write_sequence(str(tmp_path / "tum"), "rgbd_dataset_freiburg3_room", images, depths, R, t)

@@ -22,7 +22,7 @@ points that depth 2 shows to be hidden in view 2 are left out when depth 2 is gi
 The correction is reported as its rotation angle (the score of the ``paper`` preset) and as
 the mean image displacement it causes, converted to degrees at the focal length
 (``displacement_deg``), which counts a rotation and the translation that mimics it alike
-when all six parameters are aligned. ``bench/filter.py --pose-study`` compares them.
+when all six parameters are aligned. ``bench/studies/pose.py`` compares them.
 """
 
 from __future__ import annotations

@@ -87,8 +87,8 @@ class JudgeLimits:
     min_spread: float | None = None  # share of a 4 x 4 grid over image 1 holding aligned points
 
 
-#: The filters' defaults, measured by ``bench/filter.py --judge-study``: the speed, uncertainty
-#: and spread limits chosen on 200 real TUM fr1/rpy frames (the --judge-study table of docs/writers.md; the
+#: The filters' defaults, measured by ``bench/studies/judge.py``: the speed, uncertainty
+#: and spread limits chosen on 200 real TUM fr1/rpy frames (the judge study's table in docs/writers.md; the
 #: fastest frame they hold; the correct pairs' 99th percentile of the uncertainty and 1st of
 #: the spread), the skew on synthetic sensor video (which knows its readout); reported on the
 #: faster part of the recording (``tum-fast``) and on other synthetic videos (docs/writers.md).

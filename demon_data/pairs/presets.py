@@ -41,8 +41,8 @@ emitted, including partner-to-partner pairs that were never tested against each 
 
 The thresholds were chosen from measured distributions of correct pairs and of pairs whose
 pose was perturbed by a few degrees: ``registry.POSE_CORRECTION_DEFAULT`` on the real TUM
-frames (``bench/filter.py --pose-study``), ``registry.PHOTO_ERROR_DEFAULT`` on synthetic video
-(``bench/filter.py --photo-study``).
+frames (``bench/studies/pose.py``), ``registry.PHOTO_ERROR_DEFAULT`` on synthetic video
+(``bench/studies/photo.py``).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ from demon_data.pairs.declaration import DEPTH, IMAGES, POSE, POSE_CHECK, VIEWS,
 RELEASED = "released-code"
 
 #: Photo-consistency error threshold (mean |I1 - gain * warp(I2)| on [0, 1], gain-corrected).
-#: Measured (``bench/filter.py --photo-study``: three 320 x 240 synthetic videos with sensor
+#: Measured (``bench/studies/photo.py``: three 320 x 240 synthetic videos with sensor
 #: noise, exposure changes, JPEG, Kinect-like depth noise and 0.2 degree pose noise, about 170
 #: pairs per group): clean pairs p50 0.026, p98 0.046; view 2 rotated by 2 degrees p2 0.034,
 #: p50 0.064; by 3 degrees p2 0.045, p50 0.078. At 0.045, 97.6 % of clean pairs are kept and
@@ -26,7 +26,7 @@ RELEASED = "released-code"
 PHOTO_ERROR_DEFAULT = 0.045
 
 #: Photometric pose check: largest rotation, degrees, by which direct alignment may correct a
-#: pair's stored relative pose. Measured (``bench/filter.py --pose-study``, the 227 candidates
+#: pair's stored relative pose. Measured (``bench/studies/pose.py``, the 227 candidates
 #: of the real TUM fr1/rpy frames that pass baseline and visibility, view 2 turned by 1, 2, 4
 #: degrees): the halves of the sequence choose 1.5 and 1.2 (halfway between the correct
 #: pairs' p95 and the 2-degree pairs' p5); at 1.3, 94.7 % of correct pairs are kept and 47.6,

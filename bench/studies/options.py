@@ -11,7 +11,8 @@ from demon_data.cli import OneLineErrorParser
 from demon_data.commands.common import count
 from demon_data.errors import InputError
 
-REALDATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "shared", "realdata")
+REALDATA = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "shared",
+                                         "realdata"))
 #: Each real recording's option: its default folder under :data:`REALDATA` and its help text.
 RECORDINGS = {
     "real": ("tum", "folder holding rgbd_dataset_freiburg1_rpy (default ../shared/realdata/tum)"),

@@ -32,7 +32,7 @@ from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
-from ..scenes.cameras import Rejections
+from ..scenes.camera_sampler import Rejections
 from ..scenes.renderer import SceneLoadError
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer

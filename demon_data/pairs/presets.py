@@ -1,6 +1,11 @@
 """Filter settings: one dataclass with the candidate settings and every declared criterion's
 settings (:mod:`demon_data.pairs.registry`), and the two presets.
 
+:class:`FilterSettings` writes each field out; its default, help text, limits and preset values
+are the field's declaration (:data:`CANDIDATE_SETTINGS` or a criterion's ``settings``), and
+``tests/test_filters_settings.py`` checks that the fields are exactly the declared settings.
+A threshold that is None (:data:`OFF`) turns its criterion off.
+
 ``paper`` (supplementary C): baseline >= 5 cm, at least 50 % of view 1 visible in view 2, a
 photo-consistency criterion; candidates within a frame window of each reference frame. The
 paper's criterion is "a high photo-consistency error"; here it is the photometric pose check
@@ -36,28 +41,29 @@ emitted, including partner-to-partner pairs that were never tested against each 
 
 The thresholds were chosen from measured distributions of correct pairs and of pairs whose
 pose was perturbed by a few degrees: ``registry.POSE_CORRECTION_DEFAULT`` on the real TUM
-frames (``bench/filter.py --pose-study``), ``registry.PHOTO_ERROR_DEFAULT`` on synthetic video
-(``bench/filter.py --photo-study``).
+frames (``bench/studies/pose.py``), ``registry.PHOTO_ERROR_DEFAULT`` on synthetic video
+(``bench/studies/photo.py``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 from demon_data.pairs.criteria import RELEASED_BASELINE_BINS
-from demon_data.pairs.declaration import Setting
+from demon_data.pairs.declaration import Criterion, Setting
 from demon_data.pairs.registry import CRITERIA, RELEASED
 
-#: Marks a threshold given as "off" on the command line (None there means "the preset's").
-OFF = "off"
+#: The value of a threshold that is off (``off`` on the command line).
+OFF = None
 
 
 def number_or_off(text: str):
-    """Command-line type of a threshold: a number, or :data:`OFF` to disable the criterion."""
+    """Command-line type of a threshold: a number, or ``off`` (:data:`OFF`) to disable the criterion."""
     import argparse
 
-    if text.lower() == OFF:
+    if text.lower() == "off":
         return OFF
     try:
         value = float(text)
@@ -69,11 +75,11 @@ def number_or_off(text: str):
 
 
 def count_or_off(text: str):
-    """Command-line type of a count that may be turned off: a whole number >= 1, or :data:`OFF`."""
+    """Command-line type of a count that may be turned off: a whole number >= 1, or ``off`` (:data:`OFF`)."""
     import argparse
 
     value = number_or_off(text)
-    if value == OFF:
+    if value is OFF:
         return OFF
     if value < 1 or not value.is_integer():
         raise argparse.ArgumentTypeError(f"expected a whole number >= 1 or 'off', not {text!r}")
@@ -100,10 +106,65 @@ CANDIDATE_SETTINGS = (
 )
 
 
-class _Settings:
-    """What every settings class of :func:`settings_class` can do; ``CRITERIA`` is its list."""
+def declared_settings(criteria) -> tuple[Setting, ...]:
+    """:data:`CANDIDATE_SETTINGS`, then the settings of each criterion of ``criteria``, in order:
+    the fields of a settings class of those criteria."""
+    settings = CANDIDATE_SETTINGS + tuple(s for criterion in criteria for s in criterion.settings)
+    names = [s.name for s in settings]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"settings declared twice: {', '.join(repeated)}")
+    return settings
 
-    CRITERIA: tuple = ()
+
+_DECLARED = {s.name: s for s in declared_settings(CRITERIA)}
+
+
+def _declared(name: str):
+    """The dataclass field of the declared setting ``name``: its default, help text and limits."""
+    return _DECLARED[name].dataclass_field()
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterSettings:
+    """Candidate generation and thresholds; a criterion whose thresholds are None is off.
+
+    A settings class for more criteria derives from this one, sets ``CRITERIA`` and adds their
+    settings as fields (``tests/test_filters_declared.py``)."""
+
+    #: The criteria the engine runs under these settings, in order.
+    CRITERIA: ClassVar[tuple[Criterion, ...]] = CRITERIA
+
+    # How candidates are generated (CANDIDATE_SETTINGS)
+    preset: str = _declared("preset")
+    window: int | None = _declared("window")
+    min_offset: int = _declared("min_offset")
+    stride: int = _declared("stride")
+    max_partners: int = _declared("max_partners")
+    partner_choice: str = _declared("partner_choice")
+    groups: bool = _declared("groups")
+    sharpness_window: int | None = _declared("sharpness_window")
+    check_stride: int = _declared("check_stride")
+    baseline_bins: tuple[tuple[float, float], ...] | None = _declared("baseline_bins")
+    # The criteria's settings (registry.CRITERIA), in the registry's order
+    min_baseline: float | None = _declared("min_baseline")
+    max_baseline: float | None = _declared("max_baseline")
+    max_axis_angle: float | None = _declared("max_axis_angle")
+    max_rotation: float | None = _declared("max_rotation")
+    max_angular_speed: float | None = _declared("max_angular_speed")
+    max_shutter_skew: float | None = _declared("max_shutter_skew")
+    shutter_readout: float | None = _declared("shutter_readout")
+    min_valid_depth: float | None = _declared("min_valid_depth")
+    valid_depth_both: bool = _declared("valid_depth_both")
+    min_visibility: float | None = _declared("min_visibility")
+    depth_ratio: float | None = _declared("depth_ratio")
+    min_depth_finite: float = _declared("min_depth_finite")
+    min_depth_consistent: float = _declared("min_depth_consistent")
+    max_photo_error: float | None = _declared("max_photo_error")
+    gain_correction: bool = _declared("gain_correction")
+    max_rotation_sd: float | None = _declared("max_rotation_sd")
+    min_spread: float | None = _declared("min_spread")
+    max_pose_correction: float | None = _declared("max_pose_correction")
 
     def __post_init__(self):
         if self.check_stride < 1 or self.check_stride % 2 == 0:
@@ -113,10 +174,13 @@ class _Settings:
         for name in ("stride", "max_partners", "min_offset"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, not {getattr(self, name)}")
+        for setting in declared_settings(self.CRITERIA):
+            value = getattr(self, setting.name)
+            if setting.kind == float | None and not (value is OFF or isinstance(value, (int, float))):
+                raise ValueError(f"{setting.name} must be a number or OFF (None), not {value!r}")
 
     def replace(self, **changes):
-        """A copy with ``changes`` applied: None keeps a value, :data:`OFF` turns a criterion off."""
-        changes = {k: (None if v == OFF else v) for k, v in changes.items() if v is not None}
+        """A copy with ``changes`` applied (a threshold set to :data:`OFF` turns its criterion off)."""
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
@@ -139,35 +203,19 @@ class _Settings:
         return any(c.checks_depth2 and c.on(self) for c in self.CRITERIA)
 
 
-def settings_class(criteria, name: str = "FilterSettings") -> type:
-    """The frozen settings dataclass of ``criteria``: :data:`CANDIDATE_SETTINGS`, then each
-    criterion's settings; fields with help text are the filters' options."""
-    settings = CANDIDATE_SETTINGS + tuple(s for criterion in criteria for s in criterion.settings)
-    names = [s.name for s in settings]
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise ValueError(f"settings declared twice: {', '.join(repeated)}")
-    cls = dataclasses.make_dataclass(name, [(s.name, s.kind, s.dataclass_field()) for s in settings],
-                                     bases=(_Settings,), frozen=True, namespace={"CRITERIA": tuple(criteria)})
-    cls.__module__ = __name__  # FilterSettings pickles (to worker processes) as this module's
-    cls.__doc__ = "Candidate generation and thresholds; a criterion whose thresholds are None is off."
-    return cls
-
-
 def presets(cls) -> dict:
     """``paper`` (every setting's default) and each preset a setting of ``cls`` names."""
-    declared = CANDIDATE_SETTINGS + tuple(s for criterion in cls.CRITERIA for s in criterion.settings)
+    declared = declared_settings(cls.CRITERIA)
     names = ["paper"] + sorted({preset for s in declared for preset in s.presets})
     return {preset: cls(**{s.name: s.presets[preset] for s in declared if preset in s.presets},
                         **({} if preset == "paper" else {"preset": preset})) for preset in names}
 
 
-FilterSettings = settings_class(CRITERIA)
 PRESETS = presets(FilterSettings)
 
 
-def settings_for(preset: str, **overrides):
-    """The named preset with the given thresholds overridden (None leaves the preset's)."""
+def settings_for(preset: str, **changes):
+    """The named preset with ``changes`` applied (a threshold set to :data:`OFF` turns its criterion off)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
-    return PRESETS[preset].replace(**overrides)
+    return PRESETS[preset].replace(**changes)

@@ -32,7 +32,7 @@ def test_indexed_job_runs_one_task_per_index_and_covers_every_shard():
     args = build_parser().parse_args(command[1:])
     assert args.num_tasks == spec["completions"] and args.task_index is None
     assert any(str(args.out).startswith(mount["mountPath"]) for mount in container["volumeMounts"])
-    pairs_per_scene = job_params(args).pairs_per_scene
+    pairs_per_scene = job_params(args).samples_per_scene
     scenes = math.ceil(args.n / pairs_per_scene)
     num_shards = math.ceil(scenes / units_per_shard(args.samples_per_shard, pairs_per_scene))
     shards = []

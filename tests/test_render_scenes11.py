@@ -63,7 +63,7 @@ def test_test_split_draws_other_scenes_one_pair_each(tmp_path):
         return job_params(build_parser().parse_args(["render-scenes11", "--n", "2", "--out", "x", "--size", "64x48", *split]))
 
     train, test = params(), params("--split", "test")
-    assert train.pairs_per_scene == 12 and test.pairs_per_scene == 1
+    assert train.samples_per_scene == 12 and test.samples_per_scene == 1
     for unit in range(2):
         train_scene, test_scene = sample_unit(train, unit)[0], sample_unit(test, unit)[0]
         assert not np.allclose(train_scene.sun.direction, test_scene.sun.direction)

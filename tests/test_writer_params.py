@@ -20,7 +20,7 @@ from demon_data.sample import Sample, View, pose_matrix
 
 EXAMPLES = [
     SynthParams(n=3, views=4, depth_all=True, codec="webp"),
-    Scenes11Params(pairs=4, pairs_per_scene=2, seed_stream=(1,), split="test"),
+    Scenes11Params(samples=4, samples_per_scene=2, seed_stream=(1,), split="test"),
     BlendswapParams(scenes=(BlendScene("a.blend", "a.json", {"name": "a"}),), blocks=(Block(0, 0, 2),), views=3),
     VideoParams.planned(5, source="tum", root="/r", sequences=("a", "b"), reader={}, settings=settings_for("paper"),
                         size=(64, 48), split="test", views=3),
@@ -51,6 +51,13 @@ def test_a_renderer_manifest_naming_depth_all_depth2_reads_back():
     old = {**SynthParams(n=3).to_dict(), "depth2": True, "views": {"count": 3, "source_separation": 0.5}}
     params = SynthParams.from_dict(old)
     assert params.depth_all and params.views == 3 and params.source_separation == 0.5
+
+
+def test_a_scenes11_manifest_counting_pairs_reads_back_as_samples():
+    params = Scenes11Params(samples=4, samples_per_scene=2)
+    old = {("pairs" if name == "samples" else "pairs_per_scene" if name == "samples_per_scene" else name): value
+           for name, value in json.loads(json.dumps(params.to_dict())).items()}
+    assert "pairs" in old and Scenes11Params.from_dict(old) == params
 
 
 def test_an_output_written_when_depth_all_was_depth2_resumes(tmp_path):

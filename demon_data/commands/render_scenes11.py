@@ -86,7 +86,7 @@ def job_params(args):
         except (TypeError, ValueError) as error:
             raise InputError(f"bad {key} option: {error}") from error
     return Scenes11Params(
-        seed=args.seed, size=args.size, pairs=args.n, pairs_per_scene=pairs_per_scene, split=args.split,
+        seed=args.seed, size=args.size, samples=args.n, samples_per_scene=pairs_per_scene, split=args.split,
         seed_stream=SPLIT_STREAMS[args.split],
         assets=pybullet_folder() if args.assets == "pybullet" else _directory(args.assets),
         textures=_directory(args.textures), depth_all=args.depth_all, views=args.views, render=render,
@@ -114,6 +114,6 @@ def run(args) -> int:
         textures = find_textures(params.textures)
         check_textures(textures)
         print(f"textures: {len(textures)} images under {params.textures}")
-    job = scenes11.job(params, common.units_per_shard(args.samples_per_shard, params.pairs_per_scene))
+    job = scenes11.job(params, common.units_per_shard(args.samples_per_shard, params.samples_per_scene))
     report = common.run_with_executor(job, args, units_per_worker=SCENES_PER_WORKER)
     return 1 if report.failed_units else 0

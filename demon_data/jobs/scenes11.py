@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
+from typing import ClassVar
 
 import numpy as np
 
@@ -34,12 +35,16 @@ SOURCE = "scenes11"
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Scenes11Params(RendererParams):
-    """``pairs`` samples (pairs, or N views), ``pairs_per_scene`` of them per scene (a unit),
-    drawn from the ``split``'s random stream (``seed_stream``), with ``assets`` and ``textures``
-    (folders, or None) mixed in, rendered with ``render``."""
+    """``samples`` samples (pairs, or N views), ``samples_per_scene`` of them per scene (a
+    unit), drawn from the ``split``'s random stream (``seed_stream``), with ``assets`` and
+    ``textures`` (folders, or None) mixed in, rendered with ``render``. Releases before N views
+    named the counts ``pairs`` and ``pairs_per_scene``."""
 
-    pairs: int
-    pairs_per_scene: int
+    FORMER: ClassVar[dict[str, str]] = {**RendererParams.FORMER, "pairs": "samples",
+                                        "pairs_per_scene": "samples_per_scene"}
+
+    samples: int
+    samples_per_scene: int
     size: tuple[int, int] = (256, 192)
     split: str = "train"
     seed_stream: tuple[int, ...] = ()
@@ -51,12 +56,12 @@ class Scenes11Params(RendererParams):
 
 
 def job(params: Scenes11Params, units_per_shard: int) -> Job:
-    return WRITER.job("scenes11", params.split, num_units=math.ceil(params.pairs / params.pairs_per_scene),
+    return WRITER.job("scenes11", params.split, num_units=math.ceil(params.samples / params.samples_per_scene),
                       units_per_shard=units_per_shard, params=params)
 
 
-def pairs_in_unit(params: Scenes11Params, unit: int) -> int:
-    return min(params.pairs_per_scene, params.pairs - unit * params.pairs_per_scene)
+def samples_in_unit(params: Scenes11Params, unit: int) -> int:
+    return min(params.samples_per_scene, params.samples - unit * params.samples_per_scene)
 
 
 def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = None, record: bool = False):
@@ -72,7 +77,7 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     textures = find_textures(params.textures) if params.textures else ()
     scene = sample_scene(rng, params.scene, f"{unit:06d}", assets, params.assets, textures, skipped=skipped)
     sampler = Scenes11CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
-    groups = sampler.sample_views(rng, pairs_in_unit(params, unit), params.views, params.source_separation)
+    groups = sampler.sample_views(rng, samples_in_unit(params, unit), params.views, params.source_separation)
     return scene, sampler, groups
 
 

@@ -136,7 +136,7 @@ def _check_files(root: str, line: dict) -> None:
 
 
 def _video_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[str, dict]:
-    from ..pairs.frames import Frames
+    from ..pairs.decoded_frames import Frames
     from ..pairs.presets import FilterSettings
     from ..pairs.samples import filter_generator, make_sample, stores_source_depth
     from ..sources.frames import SequenceError

@@ -14,7 +14,7 @@ from typing import Callable
 import torch
 
 from demon_data.pairs import alignment, criteria
-from demon_data.pairs.frames import DecodedFrame
+from demon_data.pairs.decoded_frames import DecodedFrame
 
 
 class Candidates:
@@ -23,7 +23,7 @@ class Candidates:
     ``pose``: the pose-stage measures of these candidates (``R12``, ``t12`` float64 on the CPU,
     ``baseline``, ``axis_angle``, ``rotation``); ``bin_range``: the baseline bin the released
     script's groups are built in, None otherwise. In the batched stages ``reference`` and
-    ``others`` are the decoded views 1 and 2 (:class:`~demon_data.pairs.frames.DecodedFrame`),
+    ``others`` are the decoded views 1 and 2 (:class:`~demon_data.pairs.decoded_frames.DecodedFrame`),
     ``K`` the sequence's intrinsics on the filter's device and ``aligned`` maps a reference
     index and its decoded frame to its :class:`~demon_data.pairs.alignment.Reference` (kept
     by the engine for all the reference's batches).

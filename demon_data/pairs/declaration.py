@@ -19,7 +19,7 @@ A criterion's function, by the kind of its stage:
   measured ``always`` is called then too).
 - the ``view`` stage: ``function(frames, index, role, settings) -> (scores, passed)`` on one
   view, ``role`` being ``"reference"`` or ``"candidate"``; ``frames`` is the engine's
-  :class:`demon_data.pairs.frames.Frames`, ``scores`` maps names to one value, ``passed``
+  :class:`demon_data.pairs.decoded_frames.Frames`, ``scores`` maps names to one value, ``passed``
   is a bool (True where the criterion is off).
 """
 

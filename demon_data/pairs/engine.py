@@ -9,7 +9,7 @@ frame (valid depth), then depth (visibility, two-way depth consistency), then th
 :mod:`demon_data.pairs.registry` lists for each stage. A candidate is counted under the first
 criterion it fails (``rejected: <criterion>``); with ``record``, every candidate's decision is
 kept with what was measured of it up to then (:class:`Decision`). Frames are decoded through a bounded cache
-(:class:`demon_data.pairs.frames.Frames`), so each is read once however many candidates use
+(:class:`demon_data.pairs.decoded_frames.Frames`), so each is read once however many candidates use
 it, and the batched stages measure ``batch`` candidates at a time.
 """
 
@@ -26,7 +26,7 @@ from demon_data.errors import InputError, count_skip
 from demon_data.pairs import alignment, criteria, judging
 from demon_data.pairs.candidates import Candidates
 from demon_data.pairs.declaration import STAGES
-from demon_data.pairs.frames import Frames
+from demon_data.pairs.decoded_frames import Frames
 from demon_data.pairs.presets import FilterSettings
 from demon_data.sources.frames import Sequence
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from demon_data import geometry
-from demon_data.pairs.frames import Frames
+from demon_data.pairs.decoded_frames import Frames
 from demon_data.pairs.presets import FilterSettings
 from demon_data.pairs.views import ViewGroup
 from demon_data.sample import Sample, View, is_pair_count

@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from demon_data import decision_lines as record
+from demon_data import decision_lines
 from demon_data.geometry import np as geometry
 from demon_data.setting_fields import FRACTION, NON_NEGATIVE, check_min_max, limited
 
@@ -92,13 +92,14 @@ class Rejections(Counter):
         ``source``, ``sample``) of ``cameras`` (:func:`camera_pose`) with what was ``measured`` of it."""
         self[reason] += 1
         if self.recording:
-            self.lines.append(record.rejected(reason.replace("_", " "), **self._fields(proposal, cameras, measured)))
+            fields = self._fields(proposal, cameras, measured)
+            self.lines.append(decision_lines.rejected(reason.replace("_", " "), **fields))
 
     def keep(self, cameras, measured: dict, sources: list[dict] | None = None) -> None:
         """Record a kept sample of ``cameras`` (key first), its pair's and its further sources' measurements."""
         if self.recording:
             extra = {} if sources is None else {"source_measurements": sources}
-            line = record.kept(**self._fields("sample", cameras, measured), **extra)
+            line = decision_lines.kept(**self._fields("sample", cameras, measured), **extra)
             self.lines.append(line)
             self.last_kept.append(line)
 
@@ -106,7 +107,7 @@ class Rejections(Counter):
         """Count a kept sample as rejected by a later check's ``reason`` (its line, where recording, too)."""
         self[reason] += 1
         if line is not None:
-            line.update(decision=record.REJECTED, reason=reason.replace("_", " "))
+            line.update(decision=decision_lines.REJECTED, reason=reason.replace("_", " "))
 
     def _fields(self, proposal, cameras, measured) -> dict:
         return dict(sample=self.draw, proposal=proposal, cameras=[camera_pose(camera) for camera in cameras],

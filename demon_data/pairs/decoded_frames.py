@@ -1,4 +1,5 @@
-"""The decoded frames of one sequence as the pair filter and the sample writers read them.
+"""The decoded frames of one sequence as the pair filter and the sample writers read them
+(a reader's frames, their poses and the cache they decode through are :mod:`demon_data.sources.frames`).
 
 A :class:`Frames` decodes each frame once through a bounded cache
 (:class:`demon_data.sources.frames.FrameCache`) and hands it out as a :class:`DecodedFrame`;

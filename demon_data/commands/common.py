@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -180,3 +182,17 @@ def print_summary(job, report, counts: bool = True) -> None:
     if report.decisions is not None:
         lines.append(decisions_line(report.decisions, report.decision_counts))
     print("\n".join(lines))
+
+
+def listed_samples(shards: list[str]) -> int | None:
+    """Samples listed in the shards' manifest, when the shards come from one directory."""
+    folders = {os.path.dirname(os.path.abspath(s)) for s in shards}
+    if len(folders) != 1:
+        return None
+    manifest = os.path.join(folders.pop(), "manifest.json")
+    if not os.path.isfile(manifest):
+        return None
+    with open(manifest) as f:
+        listed = {s["file"]: s.get("samples") for s in json.load(f).get("shards", [])}
+    counts = [listed.get(os.path.basename(s)) for s in shards]
+    return None if None in counts else sum(counts)

@@ -30,28 +30,13 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _sample_count(shards: list[str]) -> int | None:
-    """Samples listed in the shards' manifest, when the shards come from one directory."""
-    import json
-
-    folders = {os.path.dirname(os.path.abspath(s)) for s in shards}
-    if len(folders) != 1:
-        return None
-    manifest = os.path.join(folders.pop(), "manifest.json")
-    if not os.path.isfile(manifest):
-        return None
-    with open(manifest) as f:
-        listed = {s["file"]: s.get("samples") for s in json.load(f).get("shards", [])}
-    counts = [listed.get(os.path.basename(s)) for s in shards]
-    return None if None in counts else sum(counts)
-
-
 def run(args) -> int:
     import time
 
     import h5py
     from tqdm import tqdm
 
+    from demon_data.commands.common import listed_samples
     from demon_data.errors import InputError
     from demon_data.shards.atomic import temporary_path
     from demon_data.shards.reader import iter_pair_samples, resolve_shards
@@ -63,7 +48,7 @@ def run(args) -> int:
     samples = without_depth2 = without_motion = 0
     try:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with h5py.File(partial, "w") as h5, tqdm(total=_sample_count(shards), unit="sample", desc="export-h5",
+        with h5py.File(partial, "w") as h5, tqdm(total=listed_samples(shards), unit="sample", desc="export-h5",
                                                  disable=args.quiet, dynamic_ncols=True) as bar:
             for sample in iter_pair_samples(shards):
                 if sample.key in h5:

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
+from realdata import TUM_ROOT, needs_real_tum
+from warping import warp_errors
 from demon_data.geometry import np as geometry
 from demon_data.sample import Sample, sanitize_key
 from demon_data.shards.reader import iter_samples
@@ -257,3 +259,26 @@ def test_a_rerun_removes_what_a_killed_run_left(sets):
     (leftover / "synth-000000" / "images").mkdir(parents=True)
     assert _export(sets["pairs"], root) == 0
     assert not leftover.exists() and (root / "all_metadata.npz").is_file()
+
+
+@pytest.mark.slow
+@needs_real_tum
+def test_a_real_recordings_pairs_share_their_frames_and_warp(tmp_path):
+    """TUM fr1/rpy's kept pairs: frames shared by several pairs written once, the stored
+    visibility as each pair's covisibility, and view 2's colours warped onto view 1 through the
+    export as through the samples themselves (``tests/warping.py``; a fast-turning recording's
+    errors, up to 40 of 255, are the recording's)."""
+    shards = tmp_path / "tum"
+    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--depth-all", "--workers", 0, "--quiet") == 0
+    root = tmp_path / "tum-root"
+    assert _export(shards, root) == 0
+    samples = list(iter_samples(shards))
+    views, pairs = read_layout(root)
+    assert len(views) == len({(s.scene, view.frame) for s in samples for view in s.views}) < 2 * len(samples)
+    _check_views(samples, views)
+    assert [tuple(row) for row in pairs[:, :2].astype(int)] == _expected_pairs(samples, views)
+    assert pairs[:, 2].tolist() == [pair.scores["visibility"] for sample in samples for pair in sample.pairs()]
+    for sample, (first, second, _) in zip(samples, pairs.astype(int)):
+        errors, share = _colour_errors(views, first, second)
+        error_of_sample, share_of_sample = warp_errors(sample)
+        assert abs(np.median(errors) - 255 * error_of_sample) < 1.5 and abs(share - share_of_sample) < 0.02

@@ -282,3 +282,27 @@ def test_a_real_recordings_pairs_share_their_frames_and_warp(tmp_path):
         errors, share = _colour_errors(views, first, second)
         error_of_sample, share_of_sample = warp_errors(sample)
         assert abs(np.median(errors) - 255 * error_of_sample) < 1.5 and abs(share - share_of_sample) < 0.02
+
+
+def test_sets_naming_other_frames_alike_name_the_frame(sets, capsys):
+    root = sets["tmp"] / "mixed-root"
+    message = _error(capsys, "export-dust3r", sets["pairs"], sets["views3"], "--out", root, "--quiet")
+    assert "frame 2 of scene synth-000000 differs" in message and "separate ROOTs" in message
+    assert not list(root.parent.glob(f"{root.name}*"))
+
+
+def test_a_pair_without_world_poses_is_a_scene_of_its_own(sets):
+    pair, *_ = iter_samples(sets["pairs"])
+    motion = pair.motion()
+    relative = dataclasses.replace(pair, world_poses=False, views=[
+        dataclasses.replace(pair.views[0], R=np.eye(3), t=np.zeros(3)),
+        dataclasses.replace(pair.views[1], R=motion.R, t=motion.t)])
+    shard = sets["tmp"] / "relative-train-000000.tar"
+    write_shard(shard, [relative.encode()])
+    (read,) = iter_samples(shard)
+    assert not read.world_poses
+    root = sets["tmp"] / "relative-root"
+    assert _export(shard, root) == 0
+    views, pairs = read_layout(root)
+    assert [view["scene"] for view in views] == [read.key, read.key]
+    np.testing.assert_allclose(views[0]["pose"], np.eye(4), atol=1e-7)

@@ -121,7 +121,8 @@ class Dust3rExport:
         if known is not None:
             if known[1] != fingerprint:
                 raise InputError(f"{where}: frame {view.frame} of scene {scene} differs (image, depth, K or pose) "
-                                 "from the same frame in an earlier sample; export sets of one --size separately")
+                                 "from the same frame in an earlier sample; export sets that name other frames "
+                                 "alike (another --size, another synth run) to separate ROOTs")
             return known[0]
         basename = self._basename(scene, view.frame, where)
         self._write_files(scene, basename, view)

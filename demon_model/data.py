@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 import torch
@@ -178,7 +179,7 @@ class TrainStream(torch.utils.data.IterableDataset):
         sources = [tariterators.tarfile_samples(resampled_shards(s.urls, rng)) for s in self.sets]
         records = shuffled(mixed(sources, [s.weight for s in self.sets], rng), self.shuffle_buffer, rng)
         augmentation = [each(augment)] if self.augmentation else []
-        return filters.pipeline(
+        batches = filters.pipeline(
             positioned(records, self.positions.get(sid, 0), seed=(self.seed, sid)),
             each(lambda record, _: reader.decode_record(record)),
             each(lambda record, rng: training_pair(record, self.size, rng)),  # the record's generator draws
@@ -188,11 +189,42 @@ class TrainStream(torch.utils.data.IterableDataset):
             lambda items: batched(items, self.batch_size),
             filters.map(lambda items: stream_batch(items, sid)),
         )
+        return batches if torch.utils.data.get_worker_info() is None else reported(batches)
 
 
-def train_loader(stream: TrainStream, workers: int) -> torch.utils.data.DataLoader:
-    return torch.utils.data.DataLoader(stream, batch_size=None, num_workers=workers,
-                                       persistent_workers=False, prefetch_factor=2 if workers else None)
+@dataclass(frozen=True)
+class StreamFailure:
+    """A DataLoader worker's :class:`InputError`, sent to the main process as a batch: torch
+    re-raises a worker's exception with the worker's traceback as its message, which the
+    trainer would print in place of the error's one line (the shard's URL and what is wrong)."""
+
+    message: str
+
+
+def reported(batches: Iterator[dict]) -> Iterator:
+    """A worker's batches, then the :class:`InputError` that ended them as a :class:`StreamFailure`."""
+    try:
+        yield from batches
+    except InputError as error:
+        yield StreamFailure(str(error))
+
+
+class TrainLoader(torch.utils.data.DataLoader):
+    """The DataLoader of a :class:`TrainStream`: a worker's :class:`StreamFailure` is raised as
+    the :class:`InputError` it was, once, and ends every worker of the loader."""
+
+    def __iter__(self):
+        batches = super().__iter__()
+        for batch in batches:
+            if isinstance(batch, StreamFailure):
+                del batches  # its workers end now, not with the traceback that holds this frame
+                raise InputError(batch.message)
+            yield batch
+
+
+def train_loader(stream: TrainStream, workers: int) -> TrainLoader:
+    return TrainLoader(stream, batch_size=None, num_workers=workers,
+                       persistent_workers=False, prefetch_factor=2 if workers else None)
 
 
 def network_size(text: str) -> tuple[int, int]:

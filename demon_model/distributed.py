@@ -1,16 +1,24 @@
 """The training processes as one of them sees them: one process, or several started by
 torchrun (``WORLD_SIZE``, ``RANK``, ``LOCAL_RANK``), joined in a process group (NCCL on
 GPUs, gloo on CPUs); and the collective steps the trainer takes so that every process
-decides alike (all of them must call these at the same points)."""
+decides alike (all of them must call these at the same points), a loader's bad input
+included (:func:`agreed`)."""
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Iterable, Iterator
 
 import torch
 import torch.distributed as dist
 from torch import nn
+
+from demon_data.errors import InputError
+
+
+class StoppedElsewhere(Exception):
+    """This process stops because bad input stopped the run; the first process names it."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,15 @@ class Processes:
             dist.all_reduce(values, op=dist.ReduceOp.MAX)
         return values
 
+    def problems(self, problem: str | None) -> list[str]:
+        """Every process's ``problem`` (None: it has none), each distinct one once, in rank
+        order; one all-reduce of a flag when no process has any."""
+        if self.world == 1:
+            return [problem] if problem else []
+        if not self.most(torch.tensor(float(problem is not None), device=self.device)):
+            return []
+        return list(dict.fromkeys(p for p in self.gather(problem) if p))
+
     def wrap(self, module: nn.Module) -> nn.Module:
         """``module`` as it trains: wrapped by DistributedDataParallel when there are several
         processes, so that their gradients are averaged."""
@@ -60,6 +77,25 @@ class Processes:
     def close(self) -> None:
         if self.world > 1:
             dist.destroy_process_group()
+
+
+def agreed(batches: Iterable, processes: Processes) -> Iterator:
+    """``batches`` of each process, step by step in agreement: where the loader of one process
+    fails with an :class:`InputError` (a shard named by its URL), every process stops at that
+    step instead of waiting in the next collective for it, the first raising the distinct
+    errors as one :class:`InputError` and the others :class:`StoppedElsewhere`."""
+    batches = iter(batches)
+    while True:
+        try:
+            batch, problem = next(batches), None
+        except InputError as error:
+            batch, problem = None, str(error)
+        problems = processes.problems(problem)
+        if problems and processes.first:
+            raise InputError("; ".join(problems))
+        if problems:
+            raise StoppedElsewhere
+        yield batch
 
 
 def start(device: str) -> Processes:

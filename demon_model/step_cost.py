@@ -11,7 +11,7 @@ from typing import Callable
 import torch
 
 from demon_model import checkpoint, recipes
-from demon_model.distributed import Processes
+from demon_model.distributed import Processes, agreed
 from demon_model.networks import DeMoN
 from demon_model.stage_training import StageTraining, gradient_scaler
 from demon_model.train_config import TrainConfig
@@ -42,7 +42,8 @@ class StepCosts:
         device, amp = self.processes.device, self.config.amp
         training = StageTraining(copy.deepcopy(self.model), stage, recipe, recipe.stages[stage].lr, device=device,
                                  amp=amp, scaler=gradient_scaler(device, amp))
-        batches = iter(self.config.train_loader(training.batch_size, self.processes.rank))
+        batches = agreed(self.config.train_loader(training.batch_size, self.processes.rank),
+                         self.processes)
         warm, timed = CALIBRATION_STEPS
         for i in range(warm + timed):
             if i == warm:

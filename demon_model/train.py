@@ -24,7 +24,7 @@ import argparse
 import sys
 
 from demon_data.errors import InputError
-from demon_model import budget, data, recipes
+from demon_model import budget, data, distributed, recipes
 from demon_model.losses import LossWeights
 from demon_model.stages import STAGES
 from demon_model.train_config import TrainConfig
@@ -112,6 +112,8 @@ def main(argv: list[str] | None = None) -> None:
             trainer.processes.close()
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+    except distributed.StoppedElsewhere:
         sys.exit(2)
 
 

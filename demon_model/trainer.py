@@ -148,7 +148,8 @@ class Trainer:
         """Train until the current stage ends (or the budget), then set up the next one."""
         stage, window = self.stage, LossWindow()
         start = self.clock()  # loading counts: with --workers 0 it runs in this process
-        for batch in self.config.train_loader(self.training.batch_size, self.processes.rank, self.positions):
+        loader = self.config.train_loader(self.training.batch_size, self.processes.rank, self.positions)
+        for batch in distributed.agreed(loader, self.processes):
             sid, consumed = batch.pop("stream")
             self.positions[sid] = consumed
             self.last_losses = self.train_step(batch)

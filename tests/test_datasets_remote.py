@@ -3,15 +3,10 @@ webdataset recipe read a set from an http:// folder (a real server on 127.0.0.1)
 pipe: commands as from the folder; a connection dropped mid-shard is resumed; a corrupted or
 truncated shard is named by its URL and never used."""
 
-import functools
-import http.server
 import json
 import shutil
 import subprocess
 import sys
-import threading
-import types
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,62 +18,7 @@ from demon_data.shards import remote
 from demon_data.shards.reader import decode_member, iter_pair_samples, resolve_shards
 from demon_model import runlog, train
 from pair_samples import pair_fields
-
-
-class Files(http.server.SimpleHTTPRequestHandler):
-    """Serves a folder; ``drops[name]`` counts the requests of ``name`` still to be cut off
-    halfway (the full length announced, half of it sent)."""
-
-    drops: dict = {}
-
-    def log_message(self, *args):
-        pass
-
-    def copyfile(self, source, outputfile):
-        name = Path(self.path).name
-        if self.drops.get(name, 0) > 0:
-            self.drops[name] -= 1
-            data = source.read()
-            outputfile.write(data[: len(data) // 2])
-            outputfile.flush()
-            self.close_connection = True
-            self.connection.shutdown(2)
-            return
-        super().copyfile(source, outputfile)
-
-
-@pytest.fixture
-def serve():
-    """``serve(folder, drops={})`` -> the URL of ``folder`` on a server started for the test."""
-    servers = []
-
-    def start(folder, drops=None):
-        handler = type("Handler", (Files,), {"drops": dict(drops or {})})
-        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(handler, directory=str(folder)))
-        # shutdown() waits for the loop's next poll (every 0.5 s by default)
-        threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True).start()
-        servers.append(server)
-        return f"http://127.0.0.1:{server.server_address[1]}/"
-
-    yield start
-    for server in servers:
-        server.shutdown()
-        server.server_close()
-
-
-@pytest.fixture(autouse=True)
-def no_backoff(monkeypatch):
-    """Tries follow one another at once: how often a fetch is tried and what a failure names do
-    not depend on the pause between tries (0.2 s, doubling)."""
-    monkeypatch.setattr(remote, "time", types.SimpleNamespace(sleep=lambda seconds: None))
-
-
-@pytest.fixture(scope="module")
-def synth_set(tmp_path_factory):
-    out = tmp_path_factory.mktemp("remote") / "set"
-    assert run_cli("synth", "--n", 8, "--size", "64x48", "--samples-per-shard", 4, "--out", out,
-                   "--workers", 0, "--quiet") == 0
-    return out
+from remote_server import no_backoff, serve, synth_set  # noqa: F401  (fixtures)
 
 
 def samples(spec):

@@ -1,0 +1,210 @@
+"""Remote shards under the loaders a trainer runs: DataLoaders of two workers and two ranks read
+a set served by a real HTTP server on 127.0.0.1 (tests/remote_server.py) with faults injected.
+
+The training stream is endless and resampled (demon_model/data.py): each (rank, worker)
+stream draws shards with replacement in an order fixed by (seed, rank, worker). So "no sample
+repeated or lost" means: the first items of each rank's loader, with their streams and
+positions, are those the same loader gives on the set's local folder. Where the data is
+intact after the fault (a transfer cut off once and resumed, a slow server within the
+timeout) they are; where it is not (connections reset every time, a server too slow, a
+truncated or corrupt shard, a missing one), the loader raises the one-line error naming the
+shard's URL once, whichever worker met it, and the trainer (one process or two under
+torchrun) exits with it, status 2, by itself."""
+
+import itertools
+import json
+import multiprocessing
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from demon_data.errors import InputError
+from demon_data.shards import remote
+from demon_model import data, distributed, runlog
+from remote_server import no_backoff, serve, synth_set  # noqa: F401  (fixtures)
+from test_deploy_torchrun import _free_port
+
+ITEMS = 16  # per rank: two passes' worth of the 8-sample set
+WORKERS = 2
+PAUSE_S, TIMEOUT_S = 0.02, 0.25  # a slow server: every 4 KiB within the timeout, a shard well beyond it
+
+
+def drawn(spec: str, rank: int, items: int = ITEMS) -> list[tuple]:
+    """The first ``items`` of rank ``rank``'s loader of two workers, one record a batch: each
+    record's key with its stream and position."""
+    stream = data.TrainStream(data.shard_sets([[spec]]), 1, (64, 64), rank=rank, shuffle_buffer=4,
+                              augmentation=False)
+    return [(batch["key"][0], *batch["stream"]) for batch in
+            itertools.islice(data.train_loader(stream, WORKERS), items)]
+
+
+@pytest.fixture
+def short_timeout(monkeypatch):
+    monkeypatch.setattr(remote, "TIMEOUT_S", TIMEOUT_S)
+
+
+def names(folder) -> list[str]:
+    return [path.name for path in sorted(folder.glob("*.tar"))]
+
+
+@pytest.fixture(params=["cut off once", "slow"])
+def intact(request, synth_set, serve, short_timeout):
+    """The set's URL on a server with a fault the reader recovers from."""
+    if request.param == "cut off once":
+        return serve(synth_set.parent, drops={name: 1 for name in names(synth_set)}) + "set/"
+    slow = {name: PAUSE_S for name in [*names(synth_set), "manifest.json"]}
+    return serve(synth_set.parent, pauses=slow) + "set/"
+
+
+def test_two_workers_of_each_rank_draw_from_a_recovered_fault_what_they_draw_from_the_folder(synth_set, intact):
+    for rank in (0, 1):
+        local = drawn(str(synth_set), rank)
+        assert drawn(intact, rank) == local
+        assert {stream for _, stream, _ in local} == {rank * 1000, rank * 1000 + 1}  # both workers drew
+
+
+DAMAGE = {
+    "truncated": (lambda data: data[: len(data) // 3], "truncated: "),
+    "corrupt": (lambda data: data[:3000] + bytes([data[3000] ^ 0xFF]) + data[3001:],
+                "sha256 differs from the manifest (corrupted); not used"),
+    "missing": (None, "HTTP 404 File not found"),
+}
+FAULTS = ["reset", "too slow", *DAMAGE]
+
+
+def faulty(fault: str, synth_set, serve, tmp_path) -> tuple[str, str, str]:
+    """The URL of a copy of the set with ``fault`` in its first shard; that shard's URL and
+    the problem its error line gives."""
+    copy = tmp_path / "served" / "set"
+    shutil.copytree(synth_set, copy)
+    bad = sorted(copy.glob("*.tar"))[0]
+    if fault in DAMAGE:
+        damage, problem = DAMAGE[fault]
+        if damage is None:
+            bad.unlink()
+        else:
+            bad.write_bytes(damage(bad.read_bytes()))
+        url = serve(copy.parent) + "set/"
+    elif fault == "reset":
+        url, problem = serve(copy.parent, resets={bad.name: 10 ** 6}) + "set/", "connection failed 4 times"
+    else:
+        url, problem = serve(copy.parent, pauses={bad.name: 4 * TIMEOUT_S}) + "set/", "timed out"
+    return url, url + bad.name, problem
+
+
+def one_line_naming(message: str, shard: str, problem: str) -> bool:
+    return "\n" not in message and message.startswith(f"{shard}: ") and problem in message \
+        and message.count(shard) == 1
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_a_fault_met_by_a_worker_is_raised_once_as_its_line_naming_the_url(fault, synth_set, serve, tmp_path,
+                                                                            short_timeout):
+    url, shard, problem = faulty(fault, synth_set, serve, tmp_path)
+    for rank in (0, 1):
+        start = time.monotonic()
+        with pytest.raises(InputError) as raised:
+            drawn(url, rank, items=10 ** 6)
+        assert one_line_naming(str(raised.value), shard, problem), str(raised.value)
+        assert time.monotonic() - start < 60
+        assert multiprocessing.active_children() == []  # the loader's workers have ended
+
+
+def _rank(rank: int, port: int, fails_at: int | None, out: str) -> None:
+    """One of two gloo processes taking items through :func:`distributed.agreed`; rank 1's
+    loader fails at ``fails_at``; what it took and how it stopped go to ``out``."""
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE="2")
+    processes = distributed.start("cpu")
+
+    def loader():
+        for item in itertools.count():
+            if rank == 1 and item == fails_at:
+                raise InputError("http://127.0.0.1/set/a.tar: truncated")
+            yield item
+
+    taken, stopped = [], None
+    try:
+        for item in distributed.agreed(loader(), processes):
+            taken.append(item)
+            if len(taken) == 5:
+                break
+    except (InputError, distributed.StoppedElsewhere) as error:
+        stopped = f"{type(error).__name__}: {error}"
+    processes.close()
+    with open(out, "w") as file:
+        json.dump({"taken": taken, "stopped": stopped}, file)
+
+
+@pytest.mark.parametrize("fails_at", [None, 3])
+def test_a_loader_failing_on_one_rank_stops_both_at_that_step_named_by_the_first(tmp_path, fails_at):
+    port, context = _free_port(), multiprocessing.get_context("fork")
+    ranks = [context.Process(target=_rank, args=(rank, port, fails_at, str(tmp_path / f"{rank}.json")))
+             for rank in (0, 1)]
+    for process in ranks:
+        process.start()
+    for process in ranks:
+        process.join(timeout=60)
+    assert [process.exitcode for process in ranks] == [0, 0]  # both ended by themselves
+    outcome = [json.loads((tmp_path / f"{rank}.json").read_text()) for rank in (0, 1)]
+    if fails_at is None:
+        assert outcome == [{"taken": [0, 1, 2, 3, 4], "stopped": None}] * 2
+    else:
+        assert outcome == [{"taken": [0, 1, 2], "stopped": "InputError: http://127.0.0.1/set/a.tar: truncated"},
+                           {"taken": [0, 1, 2], "stopped": "StoppedElsewhere: "}]
+
+
+TRAIN = ["--size", "64x64", "--batch-size", "2", "--width", "0.125", "--workers", str(WORKERS), "--no-tensorboard",
+         "--stage", "joint", "--device", "cpu", "--threads", "1", "--shuffle-buffer", "4", "--log-every", "1"]
+
+
+def train(shards: str, out, steps: int, ranks: int = 1) -> subprocess.CompletedProcess:
+    """The trainer command on ``shards`` (two ranks: under torchrun, gloo), to its end by itself."""
+    launcher = ([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(ranks),
+                 "--master-port", str(_free_port())] if ranks > 1 else [sys.executable])
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
+    return subprocess.run([*launcher, "-m", "demon_model.train", "--shards", shards, "--out", str(out),
+                           "--steps", str(steps), *TRAIN], capture_output=True, text=True, env=env, timeout=300)
+
+
+def assert_stopped_by(result: subprocess.CompletedProcess, shard: str, problem: str) -> None:
+    """The run ended with one line naming ``shard``, printed once, and no trainer traceback."""
+    lines = [line for line in result.stderr.splitlines() if shard in line]
+    assert len(lines) == 1 and re.search(rf"error: {re.escape(shard)}: .*{re.escape(problem)}", lines[0]), \
+        result.stderr[-3000:]
+    assert "demon_model" not in "".join(re.findall(r'File ".*"', result.stderr))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["reset", "corrupt"])  # every fault's line: the loader tests above
+def test_the_trainer_with_two_workers_stops_at_a_fault_with_its_line(fault, synth_set, serve, tmp_path):
+    url, shard, problem = faulty(fault, synth_set, serve, tmp_path)
+    result = train(url, tmp_path / "run", steps=50)
+    assert result.returncode == 2
+    assert_stopped_by(result, shard, problem)
+    assert "Traceback" not in result.stderr
+
+
+@pytest.mark.slow
+def test_two_ranks_of_two_workers_train_from_a_recovered_fault_as_from_the_folder(synth_set, serve, tmp_path):
+    url = serve(synth_set.parent, drops={name: 1 for name in names(synth_set)}) + "set/"
+    losses = []
+    for name, shards in (("folder", str(synth_set)), ("url", url)):
+        result = train(shards, tmp_path / name, steps=3, ranks=2)
+        assert result.returncode == 0, result.stderr[-3000:]
+        losses.append([row["joint/loss"] for row in runlog.read(tmp_path / name / "train.csv")[1]])
+    assert len(losses[0]) == 3 and losses[0] == losses[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["missing"])
+def test_two_ranks_stop_at_a_fault_either_meets_with_its_line_once(fault, synth_set, serve, tmp_path):
+    url, shard, problem = faulty(fault, synth_set, serve, tmp_path)
+    result = train(url, tmp_path / "run", steps=50, ranks=2)
+    assert result.returncode != 0  # torchrun's own status (1) once a rank has failed
+    assert "2" in re.findall(r"exitcode\s*:\s*(-?\d+)", result.stderr)  # torchrun's report of the ranks
+    assert_stopped_by(result, shard, problem)

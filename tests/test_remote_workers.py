@@ -31,7 +31,7 @@ from test_deploy_torchrun import _free_port
 
 ITEMS = 16  # per rank: two passes' worth of the 8-sample set
 WORKERS = 2
-PAUSE_S, TIMEOUT_S = 0.02, 0.25  # a slow server: every 4 KiB within the timeout, a shard well beyond it
+PAUSE_S, TIMEOUT_S = 0.03, 0.4  # a slow server: every 4 KiB within the timeout, a whole shard beyond it
 
 
 def drawn(spec: str, rank: int, items: int = ITEMS) -> list[tuple]:
@@ -54,17 +54,17 @@ def names(folder) -> list[str]:
 
 @pytest.fixture(params=["cut off once", "slow"])
 def intact(request, synth_set, serve, short_timeout):
-    """The set's URL on a server with a fault the reader recovers from."""
+    """``intact()`` -> the set's URL on a new server with a fault the reader recovers from."""
     if request.param == "cut off once":
-        return serve(synth_set.parent, drops={name: 1 for name in names(synth_set)}) + "set/"
+        return lambda: serve(synth_set.parent, drops={name: 1 for name in names(synth_set)}) + "set/"
     slow = {name: PAUSE_S for name in [*names(synth_set), "manifest.json"]}
-    return serve(synth_set.parent, pauses=slow) + "set/"
+    return lambda: serve(synth_set.parent, pauses=slow) + "set/"
 
 
 def test_two_workers_of_each_rank_draw_from_a_recovered_fault_what_they_draw_from_the_folder(synth_set, intact):
     for rank in (0, 1):
         local = drawn(str(synth_set), rank)
-        assert drawn(intact, rank) == local
+        assert drawn(intact(), rank) == local
         assert {stream for _, stream, _ in local} == {rank * 1000, rank * 1000 + 1}  # both workers drew
 
 

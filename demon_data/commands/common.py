@@ -70,8 +70,28 @@ def add_codec_argument(parser):
                         help=f"how images and depth are stored ({choices}); readers decode every codec")
 
 
+def output_location(text: str):
+    """An argparse type: a writer's ``--out``, a folder (a Path) or an object-store URL (kept
+    as text: a Path would fold its ``//``); a URL that names no store one can write is an
+    error when the command line is parsed."""
+    from ..shards.remote import is_remote, store_protocol
+
+    if text.startswith("file://"):
+        return Path(text[len("file://"):])
+    if store_protocol(text) is not None:
+        return text.rstrip("/")
+    if is_remote(text) or "://" in text:
+        raise argparse.ArgumentTypeError(f"cannot write shards to {text!r}: give a folder or an object store's URL "
+                                         "(s3://, gs://, hf://, or another fsspec protocol)")
+    return Path(text)
+
+
+OUT_HELP = ("output folder for shards and manifest.json, or an object store's URL (s3://bucket/set, gs://, hf://, any "
+            "fsspec protocol; files are staged on disk and each is uploaded whole once complete)")
+
+
 def add_output_arguments(parser, samples_per_shard=256):
-    parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--out", type=output_location, required=True, help=OUT_HELP)
     add_codec_argument(parser)
     parser.add_argument("--samples-per-shard", type=count, default=samples_per_shard, metavar="N",
                         help=f"about this many samples per shard (a shard holds a fixed block of work units; default {samples_per_shard})")
@@ -102,6 +122,9 @@ def add_executor_arguments(parser, decisions: bool = True):
     group.add_argument("--unit-timeout", type=bounded(float, above=0), default=None, metavar="S",
                        help="give up on a work unit after it has run S seconds on a worker (it is retried once, then reported)")
     group.add_argument("--quiet", action="store_true", help="no progress bar")
+    group.add_argument("--staging", type=Path, default=None, metavar="DIR",
+                       help="with --out on an object store: the local folder where files are made before each is "
+                       "uploaded (default: under ~/.cache/demon-data/staging, one folder per URL)")
 
 
 def executor_options(args) -> ExecutorOptions:
@@ -110,7 +133,7 @@ def executor_options(args) -> ExecutorOptions:
     task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
     return ExecutorOptions(workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
                            ray_address=args.ray_address, unit_timeout=args.unit_timeout, progress=not args.quiet,
-                           decisions=args.decisions)
+                           decisions=args.decisions, staging=args.staging)
 
 
 def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True):

@@ -37,8 +37,8 @@ COLMAP_OPTIONS = ("window", "stride", "max_partners", "min_baseline", "min_valid
 
 
 def register(subparsers) -> None:
-    from demon_data.commands.common import (add_codec_argument, add_executor_arguments, add_size_argument,
-                                            add_depth_all_arguments, add_views_argument, non_negative)
+    from demon_data.commands.common import (OUT_HELP, add_codec_argument, add_executor_arguments, add_size_argument,
+                                            add_depth_all_arguments, add_views_argument, non_negative, output_location)
     from demon_data.commands.generated_options import add_settings_options
     from demon_data.pairs.presets import FilterSettings
     from demon_data.pairs.registry import PHOTO_ERROR_DEFAULT
@@ -50,7 +50,7 @@ def register(subparsers) -> None:
     parser.add_argument("--depth", required=True, help="folder of COLMAP depth maps (stereo/depth_maps)")
     parser.add_argument("--depth-type", choices=("geometric", "photometric"), default="geometric",
                         help="which depth maps to read (default geometric: filtered for consistency)")
-    parser.add_argument("--out", required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--out", type=output_location, required=True, help=OUT_HELP)
     add_codec_argument(parser)
     parser.add_argument("--scene", default=None, help="scene name in keys and meta (default: from the model path)")
     parser.add_argument("--split", choices=("train", "test"), default="train", help="split in the shard names")

@@ -34,7 +34,7 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sequences", default=None, metavar="LIST",
                         help="sequences to use: a text file with one name per line (such as DeMoN's "
                              "sun3d_train_sequences.txt) or a comma-separated list (default: all found)")
-    parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--out", type=common.output_location, required=True, help=common.OUT_HELP)
     common.add_codec_argument(parser)
     common.add_size_argument(parser, allow_native=True)
     common.add_views_argument(parser, "a key frame (every --stride-th) and N-1 of the partners kept with it, each "

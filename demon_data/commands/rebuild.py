@@ -24,7 +24,7 @@ def register(subparsers):
                         help="the folder holding your copy of the source (the --root the set was filtered from); for a "
                              "rendered set whose options name files (render-blendswap's scenes), the folder holding "
                              "them as the index names them; not needed for synth")
-    parser.add_argument("--out", type=Path, required=True, help="output directory for shards and manifest.json")
+    parser.add_argument("--out", type=common.output_location, required=True, help=common.OUT_HELP)
     parser.add_argument("--strict", action="store_true", help="stop at the first missing or different source file")
     common.add_executor_arguments(parser, decisions=False)
     parser.set_defaults(func=run)

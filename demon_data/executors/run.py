@@ -7,7 +7,9 @@ written beside it first (:mod:`.decisions`), and joined into the record at the e
 earlier run completed without them have their units run again for their lines alone (the
 shard is not rewritten). A unit that fails is retried once; if it fails again the shard is
 written without it and the hole is recorded, so no later sample moves. A unit that raises
-:class:`InputError` stops the run at once (shards already written stay valid).
+:class:`InputError` stops the run at once (shards already written stay valid). The output is a
+folder, or an object store whose files are staged on disk and published one by one
+(:mod:`demon_data.shards.output`, :mod:`demon_data.shards.store_output`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from ..errors import InputError
 from ..shards import manifest as manifests
 from ..shards.contents import SCENES, scene_counts
 from ..shards.lock import output_lock
+from ..shards.output import open_output
+from ..shards.store_output import redact
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
 from . import decisions as record
 from .backends import InlineBackend, LocalPoolBackend, default_workers
@@ -45,7 +49,7 @@ class RunReport:
     timings: dict = dataclasses.field(default_factory=dict)
     examples: dict = dataclasses.field(default_factory=dict)  # first skipped files per skip counter
     seconds: float = 0.0
-    manifest: Path | None = None
+    manifest: Path | str | None = None  # a file, or an object's URL
     entries: list = dataclasses.field(default_factory=list)  # the manifest entries of the task's shards
     decisions: Path | None = None  # the decision record written
     #: Its lines per counter they stand for (``kept``, ``rejected: <reason>``).
@@ -85,17 +89,6 @@ class _ShardBuffer:
                 for line in record.unit_lines(unit, self.results[unit].decisions)]
 
 
-def _output_directory(out) -> Path:
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise InputError(f"{out}: not a directory") from None
-    except OSError as error:
-        raise InputError(f"{out}: cannot create the output directory ({error.strerror or error})") from None
-    return out
-
-
 def _describe(error: BaseException) -> str:
     if isinstance(error, TimeoutError) and error.args[:1] == ("Task timeout",):  # pebble's wording
         return f"TimeoutError: ran past --unit-timeout {error.args[1]:g} s"
@@ -103,23 +96,25 @@ def _describe(error: BaseException) -> str:
     return text.splitlines()[0][:500] if text else type(error).__name__
 
 
-def run_job(job: Job, out: Path, options: ExecutorOptions = ExecutorOptions(), *, units_per_worker: int = 0,
+def run_job(job: Job, out: Path | str, options: ExecutorOptions = ExecutorOptions(), *, units_per_worker: int = 0,
             command: list[str] | None = None, retries: int = 1) -> RunReport:
-    """Write this task's shards of ``job`` into ``out`` and its (partial) manifest, holding
-    the task's lock on ``out`` (:mod:`demon_data.shards.lock`) meanwhile; with
+    """Write this task's shards of ``job`` into ``out`` (a folder, or an object-store URL
+    staged in ``options.staging``) and its (partial) manifest, holding the task's lock on the
+    folder (:mod:`demon_data.shards.lock`) meanwhile; with
     ``options.decisions``, the decision lines of the task's shards into that file (a job
     array's task: into its part, :func:`.decisions.task_part`). ``units_per_worker``: units a
     worker process runs before it is replaced (0: no limit); ``command``: the command line the
     manifest records (default ``sys.argv``)."""
     task_index, num_tasks = options.task_index, options.num_tasks
     start = time.monotonic()
-    out = _output_directory(out)
-    manifest_path = out / (manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks))
+    output = open_output(out, options.staging)
+    manifest_name = manifests.MANIFEST if num_tasks == 1 else manifests.partial_manifest_name(task_index, num_tasks)
+    manifest_path = output.directory / manifest_name
     mine = task_shards(job.num_shards, task_index, num_tasks)
     header = {
         "format": manifests.FORMAT_VERSION,
         "job": job.signature(),
-        "command": list(sys.argv if command is None else command),
+        "command": [redact(word) for word in (sys.argv if command is None else command)],
         "seed": job.recorded_params.get("seed"),
         "codec": job.recorded_params.get("codec", DEFAULT_CODEC),
         "versions": manifests.package_versions(),
@@ -132,25 +127,32 @@ def run_job(job: Job, out: Path, options: ExecutorOptions = ExecutorOptions(), *
                             options.ray_address, (job.unit_fn.__module__,))
 
     target = None if options.decisions is None else record.task_part(options.decisions, task_index, num_tasks)
-    with output_lock(out, manifest_path.name, mine, (task_index, num_tasks)):
-        report = _run_task(job, out, manifest_path, mine, header, new_backend, options.progress, retries, start,
+    with output_lock(output.directory, manifest_path.name, mine, (task_index, num_tasks)):
+        report = _run_task(job, output, manifest_path, mine, header, new_backend, options.progress, retries, start,
                            target is not None)
         if target is not None:
             report.decisions = target
-            report.decision_counts = dict(record.assemble(out, report.entries, target))
+            report.decision_counts = dict(record.assemble(output.directory, report.entries, target))
+        output.finish([entry[record.ENTRY]["file"] for entry in report.entries if record.ENTRY in entry])
         return report
 
 
-def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dict, new_backend, progress: bool,
+def _run_task(job: Job, output, manifest_path: Path, mine: range, header: dict, new_backend, progress: bool,
               retries: int, start: float, recording: bool) -> RunReport:
-    finished = _finished_shards(manifest_path, out, job)
-    report = RunReport(manifest=manifest_path)
+    out = output.directory
+    names = [shard_name(job.name, job.split, shard) for shard in mine]
+    output.prepare([manifest_path.name, *names, *map(record.sidecar_name, names)])
+    finished = _finished_shards(manifest_path.name, output, job)
+    if recording:
+        for entry in finished.values():
+            if entry.get(record.ENTRY):
+                output.restore(entry[record.ENTRY]["file"], entry[record.ENTRY]["bytes"])
+    report = RunReport(manifest=output.label(manifest_path.name))
     report.shards_skipped = sum(1 for shard in mine if shard in finished)
     todo = [shard for shard in mine if shard not in finished]
     # Shards complete without decision lines: their units run again for the lines alone.
     unrecorded = [shard for shard in mine if recording and shard in finished
                   and not record.has_sidecar(out, finished[shard])]
-    names = [shard_name(job.name, job.split, shard) for shard in mine]
     remove_partial_shards(out, names)
     record.remove_partial_sidecars(out, names)
     manifests.remove_partial_manifests(manifest_path)
@@ -160,6 +162,10 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
         entries = [shards[index] for index in sorted(shards)]
         body = dict(header, shards=entries, complete=complete, **_totals(entries))
         manifests.write_json_atomically(manifest_path, body)
+        output.publish(manifest_path)
+
+    if output.remote:
+        save(complete=False)  # published before any work: a store that refuses writes stops the run here
 
     running_shards = sorted(todo + unrecorded)
     units = [unit for shard in running_shards for unit in job.shard_units(shard)]
@@ -189,10 +195,10 @@ def _run_task(job: Job, out: Path, manifest_path: Path, mine: range, header: dic
             bar.set_postfix(running, samples=report.samples, per_min=f"{rate:.1f}")
             if buffer.done():
                 if shard in todo:
-                    shards[shard] = _write(out, job, shard, buffer, recording)
+                    shards[shard] = _write(output, job, shard, buffer, recording)
                     report.shards_written += 1
                 else:
-                    shards[shard] = dict(shards[shard], **{record.ENTRY: _write_decisions(out, shards[shard]["file"],
+                    shards[shard] = dict(shards[shard], **{record.ENTRY: _write_decisions(output, shards[shard]["file"],
                                                                                           buffer)})
                 del buffers[shard]
                 save(complete=False)
@@ -247,16 +253,21 @@ def _run_units(backend, unit_fn, params: dict, units: list[int], retries: int):
                     yield unit, None, _describe(error)
 
 
-def _write_decisions(out: Path, shard_file: str, buffer: _ShardBuffer) -> dict:
-    return record.write_sidecar(out, shard_file, buffer.decisions())
+def _write_decisions(output, shard_file: str, buffer: _ShardBuffer) -> dict:
+    """Write and publish a shard's decision lines (kept on disk: the record is joined from them)."""
+    entry = record.write_sidecar(output.directory, shard_file, buffer.decisions())
+    output.publish(output.directory / entry["file"], keep=True)
+    return entry
 
 
-def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer, recording: bool) -> dict:
-    """Write a shard (and before it, with ``recording``, its decision lines); return its manifest entry."""
+def _write(output, job: Job, shard: int, buffer: _ShardBuffer, recording: bool) -> dict:
+    """Write and publish a shard (and before it, with ``recording``, its decision lines);
+    return its manifest entry."""
     name = shard_name(job.name, job.split, shard)
     records = buffer.records()
-    recorded = {record.ENTRY: _write_decisions(out, name, buffer)} if recording else {}
-    info = write_shard(out / name, records)
+    recorded = {record.ENTRY: _write_decisions(output, name, buffer)} if recording else {}
+    info = write_shard(output.directory / name, records)
+    output.publish(output.directory / name)
     counters = manifests.sum_counters(result.counters for result in buffer.results.values())
     timings = manifests.sum_counters(result.timings for result in buffer.results.values())
     entry = {
@@ -277,22 +288,22 @@ def _write(out: Path, job: Job, shard: int, buffer: _ShardBuffer, recording: boo
     return entry
 
 
-def _finished_shards(manifest_path: Path, out: Path, job: Job) -> dict[int, dict]:
+def _finished_shards(manifest_name: str, output, job: Job) -> dict[int, dict]:
     """Shards a previous run of the same job completed (file present with the listed size)."""
-    candidates = [manifest_path]
-    if manifest_path.name != manifests.MANIFEST:
-        candidates.append(out / manifests.MANIFEST)
+    candidates = [manifest_name]
+    if manifest_name != manifests.MANIFEST:
+        candidates.append(manifests.MANIFEST)
     finished = {}
-    for path in candidates:
-        if not path.exists():
+    for name in candidates:
+        previous = output.previous_manifest(name)
+        if previous is None:
             continue
-        previous = manifests.read_manifest(path)
         if not job.same_output(manifests.job_signature(previous)):
             raise InputError(
-                f"{path}: written by a different job (other options or inputs); use another --out or remove it"
+                f"{output.label(name)}: written by a different job (other options or inputs); use another --out or "
+                "remove it"
             )
         for shard in previous["shards"]:
-            file = out / shard["file"]
-            if file.is_file() and file.stat().st_size == shard["bytes"]:
+            if output.size_of(shard["file"]) == shard["bytes"]:
                 finished[shard["index"]] = shard
     return finished

@@ -100,45 +100,59 @@ def job_signature(manifest: dict) -> dict:
 
 
 def merge(directory: Path) -> dict:
-    """Join the partial manifests of a job array into ``manifest.json``.
-
-    Refuses, naming them, partial manifests of different jobs, missing tasks, shards written
-    by two tasks, incomplete tasks, shards that are missing, missing shard files, and a task
-    that is running (a rerun rewrites its partial manifest).
-    """
+    """Join the partial manifests of a job array into ``manifest.json`` (:func:`merge_parts`),
+    then delete them; refuses while a task that writes into ``directory`` is running (a rerun
+    rewrites its partial manifest)."""
     from .lock import refuse_if_running
 
     directory = Path(directory)
     refuse_if_running(directory, "merge")
     parts = sorted(directory.glob("manifest.task-*-of-*.json"))
+    merged = merge_parts(directory, {path.name: read_manifest(path) for path in parts}, directory.joinpath,
+                         lambda name: (directory / name).is_file(), (directory / MANIFEST).is_file())
+    write_json_atomically(directory / MANIFEST, merged)
+    for path in parts:
+        path.unlink()
+    return merged
+
+
+def merge_parts(where, parts: dict[str, dict], locate, exists, merged_there: bool) -> dict:
+    """The manifest joining a job array's partial manifests ``parts`` (by file name, sorted)
+    of the set at ``where``; ``locate(name)`` names a file of the set in messages,
+    ``exists(name)`` tells whether it is there, ``merged_there`` whether ``manifest.json`` is.
+
+    Refuses, naming them, partial manifests of different jobs, missing tasks, shards written
+    by two tasks, incomplete tasks, shards that are missing and missing shard files.
+    """
     if not parts:
-        done = " (manifest.json is there already: nothing to merge)" if (directory / MANIFEST).is_file() else ""
-        raise InputError(f"{directory}: no partial manifests (manifest.task-*-of-*.json) to merge{done}")
-    manifests = [read_manifest(path) for path in parts]
+        done = " (manifest.json is there already: nothing to merge)" if merged_there else ""
+        raise InputError(f"{where}: no partial manifests (manifest.task-*-of-*.json) to merge{done}")
+    names = list(parts)
+    manifests = list(parts.values())
     first = manifests[0]
-    for path, manifest in zip(parts, manifests):
+    for name, manifest in parts.items():
         if job_signature(manifest) != job_signature(first):
-            raise InputError(f"{path}: belongs to a different job than {parts[0].name}")
+            raise InputError(f"{locate(name)}: belongs to a different job than {names[0]}")
         if not manifest.get("complete"):
-            raise InputError(f"{path}: task {manifest['task']['index']} has not finished")
+            raise InputError(f"{locate(name)}: task {manifest['task']['index']} has not finished")
     num_tasks = first["task"]["count"]
     present = {manifest["task"]["index"] for manifest in manifests}
     missing_tasks = sorted(set(range(num_tasks)) - present)
     if missing_tasks or any(manifest["task"]["count"] != num_tasks for manifest in manifests):
-        raise InputError(f"{directory}: partial manifests for tasks {missing_tasks} of {num_tasks} are missing")
+        raise InputError(f"{where}: partial manifests for tasks {missing_tasks} of {num_tasks} are missing")
     shards, owner = {}, {}
-    for path, manifest in zip(parts, manifests):
+    for name, manifest in parts.items():
         for shard in manifest["shards"]:
             if shard["index"] in shards:
-                raise InputError(f"{path}: shard {shard['file']} was also written by {owner[shard['index']]}")
-            shards[shard["index"]], owner[shard["index"]] = shard, path.name
+                raise InputError(f"{locate(name)}: shard {shard['file']} was also written by {owner[shard['index']]}")
+            shards[shard["index"]], owner[shard["index"]] = shard, name
     expected = set(range(first["job"]["num_shards"]))
     gaps = sorted(expected - set(shards))
     if gaps:
-        raise InputError(f"{directory}: shards {gaps} are in no partial manifest")
+        raise InputError(f"{where}: shards {gaps} are in no partial manifest")
     for shard in shards.values():
-        if not (directory / shard["file"]).is_file():
-            raise InputError(f"{directory / shard['file']}: listed in {owner[shard['index']]} but missing")
+        if not exists(shard["file"]):
+            raise InputError(f"{locate(shard['file'])}: listed in {owner[shard['index']]} but missing")
     merged = {key: value for key, value in first.items()
               if key not in ("task", "shards", "counters", "timings", SKIP_EXAMPLES)}
     merged["shards"] = [shards[index] for index in sorted(shards)]
@@ -148,9 +162,6 @@ def merge(directory: Path) -> dict:
     if examples:
         merged[SKIP_EXAMPLES] = examples
     merged["complete"] = True
-    write_json_atomically(directory / MANIFEST, merged)
-    for path in parts:
-        path.unlink()
     return merged
 
 

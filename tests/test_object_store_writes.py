@@ -168,6 +168,36 @@ def test_decisions_of_a_run_to_s3_are_the_folders_and_a_resume_joins_them_again(
     assert "(4 already complete)" in capsys.readouterr().out and path.read_bytes() == whole
 
 
+def test_shards_on_s3_made_without_decisions_get_them_on_a_rerun_with_decisions(s3, reference, tmp_path):
+    path = tmp_path / "decisions.jsonl"
+    assert run_cli(*SYNTH, "--out", "s3://writes/late") == 0
+    before = tars(objects(s3, "writes/late"))
+    assert run_cli(*SYNTH, "--out", "s3://writes/late", "--decisions", path) == 0
+    stored = objects(s3, "writes/late")
+    assert tars(stored) == before and path.read_bytes() == (reference.parent / "decisions.jsonl").read_bytes()
+    assert shard_entries(stored["manifest.json"]) == shard_entries(local_files(reference)["manifest.json"])
+
+
+def test_an_upload_that_fails_once_is_made_again(s3, reference):
+    failures = []
+    put_file = s3fs.S3FileSystem._put_file
+
+    async def flaky_put_file(self, lpath, rpath, *args, **kwargs):
+        if rpath.endswith("000001.tar") and not failures:
+            failures.append(rpath)
+            raise ConnectionResetError("connection reset by peer")
+        return await put_file(self, lpath, rpath, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(s3fs.S3FileSystem, "_put_file", flaky_put_file)
+        s3fs.S3FileSystem.clear_instance_cache()  # clients bind their methods when made
+        try:
+            assert run_cli(*SYNTH, "--out", "s3://writes/flaky") == 0
+        finally:
+            s3fs.S3FileSystem.clear_instance_cache()
+    assert failures and tars(objects(s3, "writes/flaky")) == tars(local_files(reference))
+
+
 def test_a_job_array_on_s3_merged_in_the_bucket_is_the_single_run(s3, reference, tmp_path, capsys):
     path = tmp_path / "decisions.jsonl"
     for task in (0, 1):
@@ -197,6 +227,9 @@ def test_an_unwritable_target_is_one_line_naming_it(s3, capsys):
     with pytest.raises(SystemExit):
         run_cli(*SYNTH, "--out", "https://example.com/set")
     assert "cannot write shards to 'https://example.com/set'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # the record is a local file, never a folder named 's3:'
+        run_cli(*SYNTH, "--out", "s3://writes/record", "--decisions", "s3://writes/record.jsonl")
+    assert "give a file on this machine" in capsys.readouterr().err
 
 
 def test_a_protocol_whose_package_is_missing_says_which(tmp_path, capsys):

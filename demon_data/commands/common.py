@@ -86,6 +86,15 @@ def output_location(text: str):
     return Path(text)
 
 
+def local_file(text: str) -> Path:
+    """An argparse type: a file on this machine; a URL is refused rather than read as a path
+    (``s3://b/x`` would be the folder ``s3:``)."""
+    if "://" in text:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a file on this machine (the decision record of a "
+                                         "run to an object store is written locally)")
+    return Path(text)
+
+
 OUT_HELP = ("output folder for shards and manifest.json, or an object store's URL (s3://bucket/set, gs://, hf://, any "
             "fsspec protocol; files are staged on disk and each is uploaded whole once complete)")
 
@@ -103,7 +112,7 @@ def add_executor_arguments(parser, decisions: bool = True):
     if not decisions:
         parser.set_defaults(decisions=None)
     else:
-        parser.add_argument("--decisions", type=Path, default=None, metavar="FILE.jsonl",
+        parser.add_argument("--decisions", type=local_file, default=None, metavar="FILE.jsonl",
                             help="also write a JSON line per candidate judged: its frames or cameras, every "
                             "measurement made and the decision with its reason (docs/decisions.md); the shards "
                             "stay the same. A job-array task writes FILE.task-I-of-N.jsonl; 'demon-data merge "

@@ -6,6 +6,8 @@ from pathlib import Path
 
 
 def register(subparsers):
+    from .common import local_file
+
     parser = subparsers.add_parser(
         "merge",
         help="join the partial manifests of job-array tasks into manifest.json",
@@ -15,7 +17,7 @@ def register(subparsers):
     )
     parser.add_argument("directory", help="the shared output directory, or the object store's URL of the set "
                         "(s3://bucket/set)")
-    parser.add_argument("--decisions", type=Path, default=None, metavar="FILE.jsonl",
+    parser.add_argument("--decisions", type=local_file, default=None, metavar="FILE.jsonl",
                         help="also join the decision lines of every shard (the tasks ran with --decisions) "
                         "into FILE.jsonl, in shard order")
     parser.set_defaults(func=run)

@@ -19,7 +19,8 @@ s3fs = pytest.importorskip("s3fs", reason="S3 through fsspec: pip install s3fs")
 import fsspec  # noqa: E402
 
 from demon_data.shards import remote  # noqa: E402
-from demon_data.shards.store_output import redact, staging_folder  # noqa: E402
+from demon_data.shards.output import redact  # noqa: E402
+from demon_data.shards.store_output import staging_folder  # noqa: E402
 
 SECRET = "not-a-real-secret-91c4"
 SYNTH = ["synth", "--n", 8, "--seed", 3, "--size", "64x48", "--pairs-per-scene", 2, "--samples-per-shard", 2,

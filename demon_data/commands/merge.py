@@ -51,9 +51,10 @@ def _merge_store(url: str, decisions: Path | None) -> int:
 
     from ..executors.decisions import ENTRY, assemble
     from ..shards import store_output
+    from ..shards.output import redact
 
     merged = store_output.merge(url)
-    _print_merged(merged, f"{store_output.redact(url)}/manifest.json")
+    _print_merged(merged, f"{redact(url)}/manifest.json")
     if decisions is not None:
         with tempfile.TemporaryDirectory(prefix="demon-data-merge-") as folder:
             names = [shard[ENTRY]["file"] for shard in merged["shards"] if shard.get(ENTRY)]

@@ -28,8 +28,7 @@ from ..errors import InputError
 from ..shards import manifest as manifests
 from ..shards.contents import SCENES, scene_counts
 from ..shards.lock import output_lock
-from ..shards.output import open_output
-from ..shards.store_output import redact
+from ..shards.output import open_output, redact
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
 from . import decisions as record
 from .backends import InlineBackend, LocalPoolBackend, default_workers

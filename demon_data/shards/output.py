@@ -8,10 +8,19 @@ which files it already holds (:meth:`size_of`) and which manifests an earlier ru
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ..errors import InputError
 from . import manifest as manifests
+
+_PASSWORD = re.compile(r"(://[^/:@]*):[^/@]*@")
+
+
+def redact(text: str) -> str:
+    """``text`` with the password of any URL in it (``ftp://user:secret@host``) replaced by
+    ``***``: what is shown and recorded of a command line or an output's URL."""
+    return _PASSWORD.sub(r"\1:***@", text)
 
 
 class FolderOutput:
@@ -58,7 +67,7 @@ def open_output(out, staging: Path | None = None):
     ``staging`` (default: :func:`.store_output.staging_folder`), or a folder."""
     from .remote import store_protocol
 
-    if store_protocol(str(out)) is not None and not isinstance(out, Path):
+    if store_protocol(out) is not None:  # a URL is text: a Path is always a folder
         from .store_output import StoreOutput
 
         return StoreOutput(out, staging)

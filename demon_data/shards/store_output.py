@@ -43,17 +43,12 @@ from pathlib import Path
 from ..errors import InputError
 from . import manifest as manifests
 from . import remote
+from .output import redact
 
 #: Protocols whose uploads are atomic: an object appears only once its upload completed.
 ATOMIC_PROTOCOLS = frozenset({"s3", "s3a", "gs", "gcs", "az", "abfs", "abfss", "adl", "oss", "hf"})
 PART_SUFFIX = ".part"
 PARTIAL_MANIFESTS = "manifest.task-*-of-*.json"
-_PASSWORD = re.compile(r"(://[^/:@]*):[^/@]*@")
-
-
-def redact(text: str) -> str:
-    """``text`` with the password of any URL in it replaced by ``***``."""
-    return _PASSWORD.sub(r"\1:***@", text)
 
 
 def staging_folder(url: str, staging: Path | None = None) -> Path:

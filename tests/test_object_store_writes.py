@@ -57,8 +57,10 @@ def reference(tmp_path_factory):
 
 
 def objects(fs, prefix: str) -> dict[str, bytes]:
+    """The objects under ``prefix`` by name (none: an empty dict)."""
     fs.invalidate_cache()
-    return {path.rsplit("/", 1)[-1]: fs.cat_file(path) for path in fs.ls(prefix)}
+    paths = fs.ls(prefix) if fs.exists(prefix) else []
+    return {path.rsplit("/", 1)[-1]: fs.cat_file(path) for path in paths}
 
 
 def tars(files: dict[str, bytes]) -> dict[str, bytes]:
@@ -151,6 +153,42 @@ def test_a_killed_run_leaves_only_complete_objects_and_its_rerun_completes_the_s
         {key: value for key, value in entry.items() if key != "decisions"}
         for entry in shard_entries(local["manifest.json"])]
     assert not [name for name in stored if name.endswith((".part", ".tmp"))]
+
+
+# Publishes one file in 5 MiB parts (an S3 multipart upload) and SIGKILLs itself at the second part.
+_KILLED_MID_UPLOAD = r"""
+import os, signal, sys
+from pathlib import Path
+from s3fs import core
+from demon_data.shards.store_output import StoreOutput
+
+call_s3, parts = core.S3FileSystem._call_s3, []
+
+async def killing_call_s3(self, method, *args, **kwargs):
+    if method == "upload_part":
+        parts.append(method)
+        if len(parts) == 2:
+            os.killpg(0, signal.SIGKILL)
+    return await call_s3(self, method, *args, **kwargs)
+
+core.S3FileSystem._call_s3 = killing_call_s3
+core.calculate_chunksize = lambda size, chunksize=None, **kwargs: 5 << 20
+StoreOutput(sys.argv[1], Path(sys.argv[2])).publish(Path(sys.argv[2]) / sys.argv[3], keep=True)
+"""
+
+
+def test_a_multipart_upload_killed_midway_leaves_no_object_under_the_name(s3, tmp_path):
+    shard = tmp_path / "big-train-000000.tar"
+    shard.write_bytes(os.urandom(11 << 20))
+    process = subprocess.run([sys.executable, "-c", _KILLED_MID_UPLOAD, "s3://writes/big", str(tmp_path), shard.name],
+                             capture_output=True, start_new_session=True, timeout=120)
+    assert process.returncode == -signal.SIGKILL, process.stderr.decode()[-2000:]
+    assert not objects(s3, "writes/big")  # the parts sent are invisible: no object until it completes
+    assert s3.list_multipart_uploads("writes")  # kept until aborted (a lifecycle rule's work)
+    from demon_data.shards.store_output import StoreOutput
+
+    StoreOutput("s3://writes/big", tmp_path).publish(shard, keep=True)
+    assert objects(s3, "writes/big") == {shard.name: shard.read_bytes()}
 
 
 def test_decisions_of_a_run_to_s3_are_the_folders_and_a_resume_joins_them_again(s3, reference, tmp_path, capsys):

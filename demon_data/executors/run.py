@@ -30,7 +30,7 @@ from ..shards.contents import SCENES, scene_counts
 from ..shards.lock import output_lock
 from ..shards.output import open_output, redact
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
-from . import decisions as record
+from . import decisions
 from .backends import InlineBackend, LocalPoolBackend, default_workers
 from .job import Job, UnitResult, task_shards
 from .options import ExecutorOptions
@@ -85,7 +85,7 @@ class _ShardBuffer:
     def decisions(self) -> list[dict]:
         """The units' decision lines, in unit order."""
         return [line for unit in self.units if unit in self.results
-                for line in record.unit_lines(unit, self.results[unit].decisions)]
+                for line in decisions.unit_lines(unit, self.results[unit].decisions)]
 
 
 def _describe(error: BaseException) -> str:
@@ -125,14 +125,14 @@ def run_job(job: Job, out: Path | str, options: ExecutorOptions = ExecutorOption
         return make_backend(options.executor, options.workers, options.unit_timeout, units_per_worker,
                             options.ray_address, (job.unit_fn.__module__,))
 
-    target = None if options.decisions is None else record.task_part(options.decisions, task_index, num_tasks)
+    target = None if options.decisions is None else decisions.task_part(options.decisions, task_index, num_tasks)
     with output_lock(output.directory, manifest_path.name, mine, (task_index, num_tasks)):
         report = _run_task(job, output, manifest_path, mine, header, new_backend, options.progress, retries, start,
                            target is not None)
         if target is not None:
             report.decisions = target
-            report.decision_counts = dict(record.assemble(output.directory, report.entries, target))
-        output.finish([entry[record.ENTRY]["file"] for entry in report.entries if record.ENTRY in entry])
+            report.decision_counts = dict(decisions.assemble(output.directory, report.entries, target))
+        output.finish([entry[decisions.ENTRY]["file"] for entry in report.entries if decisions.ENTRY in entry])
         return report
 
 
@@ -140,20 +140,20 @@ def _run_task(job: Job, output, manifest_path: Path, mine: range, header: dict, 
               retries: int, start: float, recording: bool) -> RunReport:
     out = output.directory
     names = [shard_name(job.name, job.split, shard) for shard in mine]
-    output.prepare([manifest_path.name, *names, *map(record.sidecar_name, names)])
+    output.prepare([manifest_path.name, *names, *map(decisions.sidecar_name, names)])
     finished = _finished_shards(manifest_path.name, output, job)
     if recording:
         for entry in finished.values():
-            if entry.get(record.ENTRY):
-                output.restore(entry[record.ENTRY]["file"], entry[record.ENTRY]["bytes"])
+            if entry.get(decisions.ENTRY):
+                output.restore(entry[decisions.ENTRY]["file"], entry[decisions.ENTRY]["bytes"])
     report = RunReport(manifest=output.label(manifest_path.name))
     report.shards_skipped = sum(1 for shard in mine if shard in finished)
     todo = [shard for shard in mine if shard not in finished]
     # Shards complete without decision lines: their units run again for the lines alone.
     unrecorded = [shard for shard in mine if recording and shard in finished
-                  and not record.has_sidecar(out, finished[shard])]
+                  and not decisions.has_sidecar(out, finished[shard])]
     remove_partial_shards(out, names)
-    record.remove_partial_sidecars(out, names)
+    decisions.remove_partial_sidecars(out, names)
     manifests.remove_partial_manifests(manifest_path)
     shards = {shard: finished[shard] for shard in mine if shard in finished}
 
@@ -197,8 +197,8 @@ def _run_task(job: Job, output, manifest_path: Path, mine: range, header: dict, 
                     shards[shard] = _write(output, job, shard, buffer, recording)
                     report.shards_written += 1
                 else:
-                    shards[shard] = dict(shards[shard], **{record.ENTRY: _write_decisions(output, shards[shard]["file"],
-                                                                                          buffer)})
+                    sidecar = _write_decisions(output, shards[shard]["file"], buffer)
+                    shards[shard] = dict(shards[shard], **{decisions.ENTRY: sidecar})
                 del buffers[shard]
                 save(complete=False)
     except BaseException:
@@ -254,7 +254,7 @@ def _run_units(backend, unit_fn, params: dict, units: list[int], retries: int):
 
 def _write_decisions(output, shard_file: str, buffer: _ShardBuffer) -> dict:
     """Write and publish a shard's decision lines (kept on disk: the record is joined from them)."""
-    entry = record.write_sidecar(output.directory, shard_file, buffer.decisions())
+    entry = decisions.write_sidecar(output.directory, shard_file, buffer.decisions())
     output.publish(output.directory / entry["file"], keep=True)
     return entry
 
@@ -264,7 +264,7 @@ def _write(output, job: Job, shard: int, buffer: _ShardBuffer, recording: bool) 
     return its manifest entry."""
     name = shard_name(job.name, job.split, shard)
     records = buffer.records()
-    recorded = {record.ENTRY: _write_decisions(output, name, buffer)} if recording else {}
+    recorded = {decisions.ENTRY: _write_decisions(output, name, buffer)} if recording else {}
     info = write_shard(output.directory / name, records)
     output.publish(output.directory / name)
     counters = manifests.sum_counters(result.counters for result in buffer.results.values())

@@ -35,15 +35,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
-from scipy import ndimage
 
 from ..annotations.format import Annotation, Box
 from .rooms import Grid, Room, RoomOptions, cover_with_rectangles, find_rooms, shrink_to_free
 from .space import SceneSpace
 from .stage import StageOptions, StageSet, find_stage_set, level
+
+if TYPE_CHECKING:
+    import trimesh
 
 
 @dataclass
@@ -142,6 +144,8 @@ def propose(mesh: trimesh.Trimesh, scene_file: str, sha256: str | None, metres_p
 
 def _ceiling_and_yaw(mesh, floor: float, o: ProposalOptions) -> tuple[float | None, float]:
     """Steps 1 and 2 of the module docstring above ``floor``: the ceiling (None: open sky) and the room's yaw."""
+    import trimesh  # trimesh and scipy where used: every command's parser imports this module's options
+
     normals, areas, centres = mesh.face_normals, mesh.area_faces, mesh.triangles_center
     up, down = normals[:, 2] > 0.9, normals[:, 2] < -0.9
     above = down & (centres[:, 2] > floor + 1.5)
@@ -281,6 +285,8 @@ def _room_look_at(mesh, room: Room, camera_cells, floor: float, yaw: float, o: P
     """The box over the furnished part of ``room``: triangles above its cells (and one cell beyond,
     where furniture meets the walls), off the floor and the ceiling, no further out than the
     walls (the camera boxes' extent grown by ``clearance``, which cameras keep from them)."""
+    from scipy import ndimage
+
     grid = room.grid
     around = ndimage.binary_dilation(ndimage.binary_fill_holes(room.cells), iterations=1)
     centres = mesh.triangles_center

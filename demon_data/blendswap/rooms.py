@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from ..scenes.raycast import hit_distances
 
@@ -121,6 +120,8 @@ def enclosed_cells(space, grid: Grid, floor: float, clearance: float, options: R
 
 def split_rooms(enclosed: np.ndarray, step: float, door_width: float, min_area: float) -> list[np.ndarray]:
     """Masks of the rooms in ``enclosed``, largest first (see the module docstring)."""
+    from scipy import ndimage  # where used: every command's parser imports this module's options
+
     radius = max(1, int(round(door_width / 2 / step)))
     structure = ndimage.generate_binary_structure(2, 1)
     cores = ndimage.binary_erosion(enclosed, structure, iterations=radius)
@@ -144,6 +145,8 @@ def split_rooms(enclosed: np.ndarray, step: float, door_width: float, min_area: 
 def find_rooms(space, floor: float, rotation: np.ndarray, clearance: float,
                options: RoomOptions | None = None) -> list[Room]:
     """The scene's rooms at the level of ``floor``, largest first (empty: an outdoor scene)."""
+    from scipy import ndimage
+
     o = options or RoomOptions()
     grid = grid_over(space.mesh, floor, rotation, o)
     if grid is None:

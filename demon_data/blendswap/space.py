@@ -8,10 +8,14 @@ winding numbers does not.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import trimesh
 
 from ..scenes import raycast
+
+if TYPE_CHECKING:
+    import trimesh
 
 
 def _directions() -> np.ndarray:
@@ -24,6 +28,8 @@ class SceneSpace:
     """Queries on one scene mesh (world coordinates, +z up)."""
 
     def __init__(self, mesh: trimesh.Trimesh):
+        import trimesh  # where used: every command's parser imports this module (the writers' options)
+
         self.mesh = mesh
         self.caster = raycast.intersector(mesh)
         self._proximity = trimesh.proximity.ProximityQuery(mesh)

@@ -1,4 +1,8 @@
-"""Options and output shared by the commands: sizes, executor options, the run summary."""
+"""Options and output shared by the commands: sizes, executor options, the run summary.
+
+Every command's parser is built from these at each start of ``demon-data``, so this module
+imports no executor (and through it torch and webdataset) until a command runs a job.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +13,13 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import InputError, nothing_usable, skip_lines
-from ..executors import ExecutorOptions, resolve_task, run_job
 from ..setting_fields import parse_size
+
+if TYPE_CHECKING:
+    from ..executors import ExecutorOptions
 
 DEFAULT_SIZE = (256, 192)
 
@@ -141,6 +148,8 @@ def add_executor_arguments(parser, decisions: bool = True):
 def executor_options(args) -> ExecutorOptions:
     """The options :func:`add_executor_arguments` added, from the parsed ``args``: the job
     array's task resolved (:func:`demon_data.executors.resolve_task`)."""
+    from ..executors import ExecutorOptions, resolve_task
+
     task_index, num_tasks = resolve_task(args.task_index, args.num_tasks)
     return ExecutorOptions(workers=args.workers, task_index=task_index, num_tasks=num_tasks, executor=args.executor,
                            ray_address=args.ray_address, unit_timeout=args.unit_timeout, progress=not args.quiet,
@@ -151,6 +160,8 @@ def run_with_executor(job, args, units_per_worker: int = 0, counts: bool = True)
     """Run ``job`` with the command's execution options and print the summary (without the
     counters' line where ``counts`` is false: the command prints its own table). The job's
     params already hold the ``--codec`` (:class:`demon_data.jobs.params.WriterParams`)."""
+    from ..executors import run_job
+
     report = run_job(job, args.out, executor_options(args), units_per_worker=units_per_worker,
                      command=["demon-data", *sys.argv[1:]])
     print_summary(job, report, counts)

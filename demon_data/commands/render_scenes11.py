@@ -17,7 +17,6 @@ from render import require_bpy
 from render.render_settings import PRESETS
 
 from ..errors import InputError
-from ..scenes.assets import pybullet_folder
 from ..scenes.cameras import Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions
 from ..jobs.params import SOURCE_SEPARATION
@@ -71,6 +70,7 @@ def job_params(args):
     """The :class:`demon_data.jobs.scenes11.Scenes11Params` of the command line (what decides
     every sample: recorded in the manifest and in each sample)."""
     from ..jobs.scenes11 import Scenes11Params
+    from ..scenes.assets import pybullet_folder
 
     pairs_per_scene = PAIRS_PER_SCENE[args.split] if args.pairs_per_scene is None else args.pairs_per_scene
     if args.n < 1 or pairs_per_scene < 1:

@@ -31,7 +31,6 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 
 from demon_data.geometry import np as geometry
 from demon_data.setting_fields import NON_NEGATIVE, POSITIVE, limited
@@ -232,6 +231,8 @@ class Scenes11CameraSampler(CameraSampler):
             t2 = -r2 @ (centre1 + baseline * direction)
             r12, t12 = geometry.relative_motion(camera1.R, camera1.t, r2, t2)
             return float(geometry.median_triangulation_angle(depth1, self.check_K, r12, t12)) - angle
+
+        import scipy.optimize  # where used: synth and every command's parser import this module
 
         high = 2.0 * float(np.median(depth1[np.isfinite(depth1)]))
         if excess(high) < 0:

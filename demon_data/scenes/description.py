@@ -8,9 +8,12 @@ calibrated). Poses follow docs/conventions.md (Cameras): cameras are OpenCV worl
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 #: Texture patterns the backend knows how to build (Blender texture nodes), plus a flat
 #: colour ("plain"), an image file ("image", box-projected) and an asset's own texture
@@ -121,6 +124,8 @@ class SceneDescription:
 
     def world_mesh(self) -> trimesh.Trimesh:
         """All triangles in world coordinates as one mesh (the ray caster's view of the scene)."""
+        import trimesh  # where used: the synth writer and every command's parser import this module and need no mesh
+
         vertices, faces, offset = [], [], 0
         for obj in self.objects:
             vertices.append(obj.world_vertices())

@@ -7,14 +7,17 @@ one ray per pixel centre, planar depth, +inf where the ray escapes to the sky.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-import trimesh
 
 from demon_data.geometry import camera_center, pixel_rays
 
 from .description import Camera
+
+if TYPE_CHECKING:
+    import trimesh
 
 
 @dataclass
@@ -27,6 +30,8 @@ class RayCast:
 
 def intersector(mesh: trimesh.Trimesh):
     """A reusable ray intersector (embree if available, else trimesh's own)."""
+    import trimesh  # where used: the synth writer and every command's parser import this module and need no mesh
+
     try:
         from trimesh.ray.ray_pyembree import RayMeshIntersector
 

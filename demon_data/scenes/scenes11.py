@@ -13,16 +13,17 @@ import sys
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from demon_data.errors import InputError
 from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, check_min_max, limited
 
-from .assets import asset_name, load_asset
 from .description import Material, MeshObject, SceneDescription, Sun, World
-from .shapes import SHAPES
+
+if TYPE_CHECKING:
+    import trimesh
 
 #: Degrees above the horizon.
 SUN_ELEVATION = {"minimum": 0, "maximum": 90}
@@ -115,6 +116,8 @@ def sample_material(rng, options: Scenes11SceneOptions, textures=(), scale_max=N
 
 def _rotation(rng, floating: bool) -> np.ndarray:
     """A random 4x4 rotation: any orientation when floating, a turn about z when resting."""
+    import trimesh  # trimesh, the shapes and assets where used: every command's parser imports this module
+
     if floating:
         return trimesh.transformations.random_rotation_matrix(rng.uniform(size=3))
     return trimesh.transformations.rotation_matrix(rng.uniform(0, 2 * np.pi), [0, 0, 1])
@@ -144,6 +147,9 @@ def sample_scene(rng, options: Scenes11SceneOptions, name: str, assets=(), asset
     An asset that cannot be loaded is replaced by a random primitive and counted in
     ``skipped`` (``assets_skipped``); without ``skipped`` its error is raised.
     """
+    from .assets import asset_name
+    from .shapes import SHAPES
+
     materials = [sample_material(rng, options, textures, options.ground_texture_scale_max)]
     objects = [_ground(options)]
     count = int(rng.integers(options.objects_min, options.objects_max + 1))
@@ -179,6 +185,8 @@ _BROKEN_ASSETS: dict[str, InputError] = {}
 
 
 def _load_or_skip(path, skipped: Counter | None):
+    from .assets import load_asset
+
     path = str(path)
     if path not in _BROKEN_ASSETS:
         try:

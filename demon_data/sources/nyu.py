@@ -29,13 +29,16 @@ import functools
 import os
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
-import h5py
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from demon_data.errors import InputError, Skip
+
+if TYPE_CHECKING:
+    import h5py
 
 #: RGB camera of NYU's Kinect: fx, fy, cx, cy (OpenCV pixel centres) and k1, k2, p1, p2, k3.
 RGB_INTRINSICS = (5.1885790117450188e02, 5.1946961112127485e02, 3.2558244941119034e02, 2.5373616633400465e02)
@@ -87,6 +90,8 @@ class LabeledFile:
     """Lazy access to ``nyu_depth_v2_labeled.mat``: one frame is read at a time."""
 
     def __init__(self, path: str, depth: str = "raw"):
+        import h5py  # where used: every command's parser imports this module (select-nyu's defaults)
+
         self.path = path
         try:
             self.h5 = h5py.File(path, "r")
@@ -126,6 +131,7 @@ class LabeledFile:
 def read_split(path: str, key: str = "testNdxs") -> list[int]:
     """0-based frame indices from a split file such as Eigen's ``splits.mat`` (1-based
     ``testNdxs``), MATLAB v5 or v7.3; at least one."""
+    import h5py
     import scipy.io
     from scipy.io.matlab import MatReadError
 

@@ -16,6 +16,7 @@ import collections
 import dataclasses
 
 import numpy as np
+import trimesh  # noqa: F401  (the units' scene meshes: the pool's forkserver loads it once for all workers)
 
 from render.render_settings import RenderSettings
 

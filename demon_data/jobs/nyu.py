@@ -7,6 +7,8 @@ import dataclasses
 import sys
 import time
 
+import h5py  # noqa: F401  (the units read the labeled file: the pool's forkserver loads it once for all workers)
+
 from .. import decision_lines as record_lines
 from ..errors import count_skip
 from ..executors import Job, UnitResult

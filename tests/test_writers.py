@@ -9,8 +9,7 @@ import inspect
 import pytest
 
 from conftest import run_cli
-from demon_data import cli
-from demon_data.commands import common
+from demon_data import cli, executors
 from demon_data.shards.manifest import LEGACY_UNITS, job_signature, unit_id_of_legacy
 from demon_data.sources.registry import video_sources
 from demon_data.writers import VIDEO_FILTER, all_writers, find_writer
@@ -40,7 +39,7 @@ def job_of(argv, monkeypatch, tmp_path):
         made.append(job)
         raise Made
 
-    monkeypatch.setattr(common, "run_job", capture)
+    monkeypatch.setattr(executors, "run_job", capture)  # the commands import it when they run a job
     with pytest.raises(Made):
         cli.main([str(arg) for arg in [*argv, "--out", tmp_path / "set", "--quiet"]])
     return made[0]

@@ -17,12 +17,14 @@ docs/adding-a-renderer.md says how to add one. This module imports neither bpy n
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
-import trimesh
 
 from .description import Camera
+
+if TYPE_CHECKING:  # the annotations only: the synth writer imports this module and builds no mesh
+    import trimesh
 
 
 @dataclass

@@ -41,7 +41,7 @@ for name in sys.argv[2:split]:
     importlib.import_module(name)
 from demon_data.cli import main
 try:
-    main(sys.argv[split + 1:])
+    sys.exit(main(sys.argv[split + 1:]))
 finally:
     print("LIBRARIES " + json.dumps([name for name in sys.argv[1].split(",") if name in sys.modules]))
 """
@@ -71,7 +71,7 @@ def _synth_run(out: Path) -> list[str]:
 
 def measure(quick: bool = True, rounds: int | None = None) -> list[dict]:
     """Rows (stage, ours, baseline) for bench/run.py, CPU seconds: lower is better."""
-    rounds = rounds or (3 if quick else 7)
+    rounds = rounds or (5 if quick else 9)
     rows = []
     with tempfile.TemporaryDirectory() as work:
         for label, argv in (("demon-data synth --help", lambda k: ["synth", "--help"]),
@@ -93,5 +93,5 @@ if __name__ == "__main__":
     from demon_data.commands.common import count
 
     parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rounds", type=count, default=7, help="interleaved rounds per row, the median kept (default 7)")
+    parser.add_argument("--rounds", type=count, default=9, help="interleaved rounds per row, the median kept (default 9)")
     print_table(measure(quick=False, rounds=parser.parse_args().rounds))

@@ -19,7 +19,7 @@ s3fs = pytest.importorskip("s3fs", reason="S3 through fsspec: pip install s3fs")
 import fsspec  # noqa: E402
 
 from demon_data.shards import remote  # noqa: E402
-from demon_data.shards.output import redact  # noqa: E402
+from demon_data.shards.remote import redact  # noqa: E402
 from demon_data.shards.store_output import staging_folder  # noqa: E402
 
 SECRET = "not-a-real-secret-91c4"

@@ -51,7 +51,7 @@ def _merge_store(url: str, decisions: Path | None) -> int:
 
     from ..executors.decisions import ENTRY, assemble
     from ..shards import store_output
-    from ..shards.output import redact
+    from ..shards.remote import redact
 
     merged = store_output.merge(url)
     _print_merged(merged, f"{redact(url)}/manifest.json")

@@ -28,7 +28,8 @@ from ..errors import InputError
 from ..shards import manifest as manifests
 from ..shards.contents import SCENES, scene_counts
 from ..shards.lock import output_lock
-from ..shards.output import open_output, redact
+from ..shards.output import open_output
+from ..shards.remote import redact
 from ..shards.writer import remove_partial_shards, shard_name, write_shard
 from . import decisions
 from .backends import InlineBackend, LocalPoolBackend, default_workers

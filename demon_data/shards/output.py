@@ -8,19 +8,10 @@ which files it already holds (:meth:`size_of`) and which manifests an earlier ru
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from ..errors import InputError
 from . import manifest as manifests
-
-_PASSWORD = re.compile(r"(://[^/:@]*):[^/@]*@")
-
-
-def redact(text: str) -> str:
-    """``text`` with the password of any URL in it (``ftp://user:secret@host``) replaced by
-    ``***``: what is shown and recorded of a command line or an output's URL."""
-    return _PASSWORD.sub(r"\1:***@", text)
 
 
 class FolderOutput:

@@ -48,6 +48,7 @@ SCHEMES = ("http://", "https://", "pipe:")
 #: ``fsspec`` protocols that are local files, read as paths rather than fetched.
 LOCAL_PROTOCOLS = ("file", "local")
 _PROTOCOL = re.compile(r"^([a-z][a-z0-9+.-]*)://")
+_PASSWORD = re.compile(r"(://[^/:@]*):[^/@]*@")
 
 
 class RemoteShardError(InputError):
@@ -60,6 +61,12 @@ class RemoteShardError(InputError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+def redact(text: str) -> str:
+    """``text`` with the password of any URL in it (``ftp://user:secret@host``) replaced by
+    ``***``: what is shown and recorded of a command line or an output's URL."""
+    return _PASSWORD.sub(r"\1:***@", text)
 
 
 def store_protocol(spec) -> str | None:

@@ -43,7 +43,6 @@ from pathlib import Path
 from ..errors import InputError
 from . import manifest as manifests
 from . import remote
-from .output import redact
 
 #: Protocols whose uploads are atomic: an object appears only once its upload completed.
 ATOMIC_PROTOCOLS = frozenset({"s3", "s3a", "gs", "gcs", "az", "abfs", "abfss", "adl", "oss", "hf"})
@@ -57,7 +56,7 @@ def staging_folder(url: str, staging: Path | None = None) -> Path:
     if staging is not None:
         return Path(staging)
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    readable = re.sub(r"[^A-Za-z0-9._-]+", "_", redact(url))[:80]
+    readable = re.sub(r"[^A-Za-z0-9._-]+", "_", remote.redact(url))[:80]
     return cache / "demon-data" / "staging" / f"{readable}-{hashlib.sha256(url.encode()).hexdigest()[:12]}"
 
 
@@ -74,7 +73,7 @@ class StoreOutput:
         import fsspec
 
         self.url = str(url).rstrip("/")
-        self.shown = redact(self.url)
+        self.shown = remote.redact(self.url)
         self.protocol = remote.store_protocol(self.url)
         try:
             self.fs, self.root = fsspec.core.url_to_fs(self.url)

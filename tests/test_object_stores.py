@@ -3,6 +3,7 @@ the loopback address), through the same readers, checks and trainer stream as fi
 and compared with the plain ``webdataset`` library reading the local copy."""
 
 import importlib.util
+import json
 import os
 from pathlib import Path
 
@@ -74,11 +75,19 @@ def test_a_glob_and_a_brace_pattern_on_s3_name_the_manifests_shards(s3):
         reader.resolve_shards(s3["url"] + "/*.png")
 
 
-def test_stats_preview_and_the_trainer_stream_read_s3(s3, tmp_path, capsys):
+def test_stats_preview_card_index_and_the_trainer_stream_read_s3(s3, tmp_path, capsys):
     from demon_model.data import TrainStream, shard_sets
 
     assert run_cli("stats", s3["url"], "--out", tmp_path / "stats") == 0
     assert run_cli("preview", s3["url"], "--out", tmp_path / "sheet.png", "--n", 2) == 0
+    assert run_cli("card", s3["url"], "--out", tmp_path / "card.md", "--quiet") == 0
+    assert run_cli("card", s3["local"], "--out", tmp_path / "local-card.md", "--quiet") == 0
+    assert run_cli("index", s3["url"], "--out", tmp_path / "pairs.jsonl", "--quiet") == 0
+    assert run_cli("index", s3["local"], "--out", tmp_path / "local-pairs.jsonl", "--quiet") == 0
+    lines = [json.loads(line) for line in (tmp_path / "pairs.jsonl").read_text().splitlines()]
+    local = [json.loads(line) for line in (tmp_path / "local-pairs.jsonl").read_text().splitlines()]
+    assert [(line["key"], line["content_sha256"]) for line in lines] == \
+        [(line["key"], line["content_sha256"]) for line in local] and len(lines) == 8
     assert (tmp_path / "sheet.png").stat().st_size > 0
     batch = next(iter(TrainStream(shard_sets([[s3["url"]]]), batch_size=2, size=(64, 64), augmentation=False)))
     assert batch["image1"].shape[0] == 2

@@ -49,11 +49,13 @@ def run(args) -> int:
     from ..errors import InputError
     from ..inspection.rerun_view import SetRecording, decision_lines, import_rerun, scene_selected
     from ..shards.atomic import temporary_path
-    from ..shards.reader import iter_samples, manifest_of
+    from ..shards.reader import iter_samples, manifest_of, resolve_shards
 
     if args.out.suffix.lower() != ".rrd":
         raise InputError(f"{args.out}: a Rerun recording is an .rrd file; give --out an .rrd name")
     rr = import_rerun()
+    for spec in args.sets:
+        resolve_shards(spec)  # a set that names no shards is its one-line error before any output
     total = _listed_samples(args.sets, manifest_of)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     temporary = temporary_path(args.out, ".part")

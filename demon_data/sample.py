@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from . import codecs
+from .scene_record import SceneRecord
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_-]")
 FORMAT_VERSION = 1
@@ -160,7 +161,8 @@ class MetaField:
     (``str``, ``bool``, ``int``, ``dict``; ``list``: of names), or for a float64 array its
     shape (stored as nested lists). ``nullable``: null where unknown. ``default``: a factory
     of the value a record without the key reads as (records written before it existed);
-    ``source_views``: stored for source views only; ``omit_empty``: left out where empty."""
+    ``source_views``: stored for source views only; ``omit_empty``: left out where empty
+    (None, or an empty object)."""
 
     name: str
     type: type | tuple[int, ...]
@@ -202,6 +204,7 @@ VIEW_FIELDS = (
     MetaField("R", (3, 3), nullable=True),
     MetaField("t", (3,), nullable=True),
     MetaField("scores", dict, default=dict, source_views=True),
+    MetaField("time", float, nullable=True, default=lambda: None, omit_empty=True),
 )
 #: What describes a sample as a whole, in both formats (besides ``format``, and format 2's
 #: ``keyview``, ``views`` and ``frames``, which :meth:`Sample.meta` derives from the views).
@@ -232,7 +235,7 @@ def encode_fields(fields, holder, **values) -> dict[str, Any]:
     entries = {}
     for field in fields:
         value = values[field.name] if field.name in values else getattr(holder, field.name)
-        if not (field.omit_empty and not value):
+        if not (field.omit_empty and (value is None or value == {})):
             entries[field.name] = field.encode(value)
     return entries
 
@@ -252,7 +255,8 @@ def is_pair_count(views: int) -> bool:
 class View:
     """One view of a sample: its image at its own size with its K, its world-to-camera pose
     (``X_cam = R X_world + t``; None where the motion is unknown), its depth and normals where
-    stored, and for a source view its ``scores`` against the key view."""
+    stored, for a source view its ``scores`` against the key view, and the frame's ``time``
+    (seconds, where the source states one; written only where known)."""
 
     image: np.ndarray
     K: np.ndarray
@@ -262,6 +266,7 @@ class View:
     depth: np.ndarray | None = None
     normals: np.ndarray | None = None
     scores: dict[str, Any] = dataclasses.field(default_factory=dict)
+    time: float | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -310,7 +315,9 @@ class Sample:
     written without poses again. ``stored_motion`` is format 1's ``R``, ``t`` of a pair read
     from that layout: its :meth:`motion` and what it encodes, so that a record read and written
     back keeps its bytes (recomputing them from the poses can differ in the last bit, or in
-    the sign of a zero); None for a sample built from views."""
+    the sign of a zero); None for a sample built from views. ``scene_record``: a scene's
+    measurements of every ordered pair of its views (:mod:`demon_data.scene_record`), None
+    for any other sample."""
 
     views: list[View]
     source: str
@@ -323,6 +330,7 @@ class Sample:
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
     world_poses: bool = True
     stored_motion: Motion | None = None
+    scene_record: SceneRecord | None = None
 
     def __post_init__(self):
         if len(self.views) < 2:
@@ -386,10 +394,12 @@ class Sample:
         }
         if is_pair_count(len(self.views)):
             meta.update(self._pair_fields())
+        if self.scene_record is not None:
+            meta.update(self.scene_record.meta())
         return meta
 
     def _format(self, format: int | None) -> int:
-        return format or (FORMAT_VERSION if self.is_pair else MULTIVIEW_FORMAT_VERSION)
+        return format or (FORMAT_VERSION if self.is_pair and self.scene_record is None else MULTIVIEW_FORMAT_VERSION)
 
     def _pair_fields(self, **values) -> dict[str, Any]:
         """The :data:`PAIR_FIELDS` of a 2-view sample (``values`` given by name instead)."""
@@ -438,7 +448,8 @@ class Sample:
                  **{member.stem: member.read(record, number, member.stored == EVERY_VIEW) for member in MEMBERS})
             for number, view in enumerate(meta["views"], 1)
         ]
-        return cls(views=views, keyview=meta["keyview"], **decode_fields(SAMPLE_FIELDS, meta))
+        return cls(views=views, keyview=meta["keyview"], scene_record=SceneRecord.from_meta(meta),
+                   **decode_fields(SAMPLE_FIELDS, meta))
 
     @classmethod
     def _from_pair_record(cls, record: dict[str, Any]) -> "Sample":
@@ -482,8 +493,19 @@ class Sample:
         return key, source
 
     def pairs(self) -> list["Sample"]:
-        """The key view with each source view, in view order (docs/conventions.md, reading as pairs)."""
+        """The key view with each source view, in view order; a scene's admitted pairs
+        (docs/conventions.md, reading as pairs)."""
+        if self.scene_record is not None:
+            return [self._scene_pair(i, j, scores) for i, j, scores in self.scene_record.admitted()]
         return [self.pair(number) for number in self.source_numbers]
+
+    def _scene_pair(self, i: int, j: int, scores: dict[str, Any]) -> "Sample":
+        """Views ``i`` and ``j`` (0-based) of a scene as a pair, its scores the pair's measurements."""
+        first, second = self.views[i], self.views[j]
+        if first.size != second.size or not np.array_equal(first.K, second.K):
+            raise ValueError(f"views {i + 1} and {j + 1} differ in size or K; resample them to one first")
+        return dataclasses.replace(self, views=[dataclasses.replace(first, scores={}), dataclasses.replace(
+            second, scores=scores)], keyview=1, scores={**self.scores, **scores}, scene_record=None)
 
 
 def pose_matrix(r, t) -> np.ndarray:

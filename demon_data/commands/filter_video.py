@@ -42,6 +42,7 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
                               "(spreading the baseline); the partners come from up to max(--max-partners, 2(N-1)) "
                               "kept per key frame")
     common.add_depth_all_arguments(parser)
+    add_scene_arguments(parser)
     parser.add_argument("--split", choices=("train", "test"), default="train",
                         help="train: every sequence not in the split file; test: a diverse set of "
                              "--test-pairs pairs from the split file's sequences only")
@@ -59,6 +60,29 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     add_settings_options(parser.add_argument_group(
         "criteria and candidates (default: the preset's; 'off' disables a threshold)"), FilterSettings, preset=True)
     common.add_executor_arguments(parser)
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--scene-views K`` and the thinning of a scene's frames (docs/scenes.md)."""
+    from ..scene_record import MAX_VIEWS, MIN_ROTATION, MIN_VIEWS
+
+    parser.add_argument("--scene-views", type=common.bounded(int, MIN_VIEWS, MAX_VIEWS), default=None, metavar="K",
+                        help=f"write scene records instead of pairs: the sequence cut into stretches of at most K "
+                             f"frames ({MIN_VIEWS}-{MAX_VIEWS}), each frame at least --min-baseline or "
+                             f"--scene-min-rotation from the last one kept, every ordered pair measured")
+    parser.add_argument("--scene-min-rotation", type=common.bounded(float, 0), default=MIN_ROTATION, metavar="DEG",
+                        help=f"with --scene-views: a frame that turned this many degrees from the last one kept is "
+                             "kept too, however little it moved (default {MIN_ROTATION:g})")
+
+
+def check_scene_options(args) -> None:
+    """Scenes replace pairs and N-view samples, and make a training set."""
+    if args.scene_views is None:
+        return
+    if not is_pair_count(args.views):
+        raise InputError(f"--scene-views {args.scene_views}: a scene holds every view; leave out --views")
+    if args.split != "train":
+        raise InputError(f"--scene-views {args.scene_views}: scenes are written for --split train only")
 
 
 def filter_settings(args, preset: str) -> FilterSettings:
@@ -85,6 +109,7 @@ def run(args) -> int:
     from ..sources.registry import get_source
 
     source = get_source(args.source)
+    check_scene_options(args)
     names = choose_sequences(source.name, args.root, args.sequences, args.split, args.split_file)
     reader = settings_from_args(args, source.options)
     if args.strict:
@@ -92,7 +117,8 @@ def run(args) -> int:
     params = video.VideoParams.planned(
         args.test_pairs, source=source.name, root=str(args.root.resolve()), sequences=tuple(names), reader=reader,
         settings=filter_settings(args, args.preset), size=args.size, split=args.split, seed=args.seed,
-        strict=args.strict, device=args.device, views=args.views, depth_all=args.depth_all, codec=args.codec)
+        strict=args.strict, device=args.device, views=args.views, depth_all=args.depth_all, codec=args.codec,
+        scene_views=args.scene_views, scene_min_rotation=args.scene_min_rotation)
     report = common.run_with_executor(video.job(params), args, counts=False)
     print(rejection_table(report.counters, report.examples))
     if report.failed_units:

@@ -78,9 +78,13 @@ def dataset_statistics(spec, bar=None) -> tuple[dict, list[dict[str, float]]]:
     for record in pair_dataset(spec):
         sample = record_views(record)
         samples += 1
-        for number, pair in zip(sample.source_numbers, record_pairs(record), strict=True):
+        pairs = record_pairs(record)
+        # a scene's pairs are of every two of its views, not of one key view and its sources
+        numbers = sample.source_numbers if sample.scene_record is None else [None] * len(pairs)
+        for number, pair in zip(numbers, pairs, strict=True):
             rows.append(sample_statistics(pair))
-            per_view.setdefault(str(number), []).append(rows[-1])
+            if number is not None:
+                per_view.setdefault(str(number), []).append(rows[-1])
         sources[sample.source] = sources.get(sample.source, 0) + 1
         size = "x".join(map(str, sample.key_view.size))
         sizes[size] = sizes.get(size, 0) + 1

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import codecs
+from .. import codecs, scene_record
 from ..sample import (IMAGE_EXTENSIONS, MEMBER_NAME, MEMBERS, PAIR_FIELDS, SAMPLE_FIELDS, VIEW_FIELDS, MetaField,
                       image_member, sanitize_key)
 
@@ -21,7 +21,8 @@ REQUIRED = (*(member.name(number, codecs.get_codec(None)) for member in MEMBERS 
               if member.required(number, 1)), "meta.json")
 ORTHONORMAL_TOLERANCE = 1e-5
 _CAMERA_FIELDS = {"K", "R", "t"}  # _check_intrinsics and _check_motion
-_TYPE_NAMES = {str: "a string", bool: "true or false", int: "an integer", dict: "an object", list: "a list of names"}
+_TYPE_NAMES = {str: "a string", bool: "true or false", int: "an integer", float: "a number", dict: "an object",
+               list: "a list of names"}
 
 
 def _check_map(member, name, value, shape, image, problems, size_described=None):
@@ -162,7 +163,8 @@ def _key_problems(record: dict) -> list[str]:
 
 def multiview_problems(record: dict, meta: dict) -> list[str]:
     """A format-2 sample: the view list and key view, then every view's image (at its
-    ``size``), K, pose, other members and fields, and for 2 views the format-1 fields."""
+    ``size``), K, pose, other members and fields, a scene's measurements
+    (:func:`demon_data.scene_record.problems`), and for 2 views the format-1 fields."""
     views, keyview = meta["views"], meta.get("keyview")
     if not isinstance(views, list) or len(views) < 2 or not all(isinstance(view, dict) for view in views):
         return ["views must be a list of at least 2 objects"]
@@ -181,6 +183,7 @@ def multiview_problems(record: dict, meta: dict) -> list[str]:
     for number, view in enumerate(views, 1):
         _check_view(record, number, view, number == keyview, meta.get("motion_known"), problems)
     _check_fields(SAMPLE_FIELDS, meta, problems)
+    problems += scene_record.problems(meta, {name.split(".")[0] for name in record if not name.startswith("__")})
     if count == 2:
         _check_intrinsics(meta.get("K"), problems)
         _check_motion(meta.get("R"), meta.get("t"), meta.get("motion_known"), problems)

@@ -21,13 +21,14 @@ from ..executors import Job, UnitResult
 from ..pairs.engine import decision_lines, filter_sequence
 from ..pairs.presets import FilterSettings
 from ..pairs.samples import filter_generator, make_sample, stores_source_depth
+from ..scene_record import MIN_ROTATION
 from ..pairs.testset import diverse_pairs, quotas
 from ..pairs.views import count_source_views, sample_groups
 from ..sources import assumptions
 from ..sources.frames import SequenceError
 from ..sources.registry import get_source
 from ..writers import FROM_SOURCES, VIDEO_FILTER, Example, Writer, register_writer
-from .params import ViewsParams
+from .params import ViewsParams, added
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -35,7 +36,9 @@ class VideoParams(ViewsParams):
     """The ``sequences`` of video ``source`` under ``root`` (read with the source's ``reader``
     options) through the filter's ``settings``, resampled to ``size`` (None: native); a test
     split keeps ``test_quota[unit]`` diverse samples of sequence ``unit``; ``strict`` stops at
-    the first bad file; the criteria run on ``device``."""
+    the first bad file; the criteria run on ``device``. ``scene_views`` K: scene records of at
+    most K views instead of pairs, thinned by the baseline criterion or ``scene_min_rotation``
+    degrees (:mod:`demon_data.jobs.video_scenes`)."""
 
     source: str
     root: str
@@ -48,6 +51,8 @@ class VideoParams(ViewsParams):
     strict: bool = False
     device: str = "cpu"
     test_quota: tuple[int, ...] | None = None
+    scene_views: int | None = added(None)
+    scene_min_rotation: float = added(MIN_ROTATION)
 
     @classmethod
     def planned(cls, test_pairs: int, **fields) -> "VideoParams":
@@ -81,6 +86,8 @@ def filter_unit(params: dict, unit: int, *, record: bool = False):
         return UnitResult([], dict(counters), {"read": time.perf_counter() - start}, examples)
     read_done = time.perf_counter()
     counters.update(assumptions.counted(sequence.assumptions))
+    if params.scene_views:
+        return _scene_unit(sequence, params, unit, counters, examples, record, (start, read_done))
     result = filter_sequence(sequence, params.settings, np.random.SeedSequence([params.seed, unit]),
                              strict=params.strict, device=params.device, record=record)
     counters.update(result.counters)
@@ -107,6 +114,17 @@ def filter_unit(params: dict, unit: int, *, record: bool = False):
     return UnitResult(records, dict(counters), {
         "read": read_done - start, "filter": filtered - read_done, "encode": time.perf_counter() - filtered},
         result.examples, decision_lines(sequence, result.decisions, result.pairs, result.sharpness) if record else [])
+
+
+def _scene_unit(sequence, params: VideoParams, unit: int, counters, examples, record: bool, times) -> UnitResult:
+    """Work unit of ``--scene-views``: the sequence's scene records."""
+    from .video_scenes import scene_records
+
+    records, skipped, lines = scene_records(sequence, params, np.random.SeedSequence([params.seed, unit]), counters,
+                                            examples, record)
+    start, read_done = times
+    return UnitResult(records, dict(counters), {"read": read_done - start, "scenes": time.perf_counter() - read_done},
+                      {**examples, **skipped}, lines)
 
 
 _SMALL = ("--size", "64x48", "--stride", "3", "--window", "8", "--seed", "1")

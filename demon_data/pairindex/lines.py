@@ -10,7 +10,8 @@ lossless codec stored them). Then, by writer:
   ``size``, ``seed``, ``scores`` and ``source_files`` (relative path -> sha256 of every file
   the sample was made from), and for an N-view sample ``view_scores`` (each source view's
   scores against the key frame, in view order) and ``depth_all`` where the set stores every
-  view's depth; never the writer's root;
+  view's depth, and for a scene (``--scene-views``) ``scene_views``, ``scene_min_rotation``
+  and ``untrusted`` (the scene's own, as its ``meta.json`` holds them); never the writer's root;
 - a generated set (synth, Scenes11, Blendswap): ``command``, ``params`` (the job's options
   and seed) and ``unit`` (the work unit that made the sample), so ``rebuild`` re-renders
   exactly the units of the lines it is given. Paths in the options (Blendswap's scenes,
@@ -125,6 +126,10 @@ def index_line(record: dict, shard: dict, manifest: dict) -> dict:
             line["view_scores"] = [view.get("scores", {}) for view in meta["views"][1:]]
         if params.get("depth_all"):
             line["depth_all"] = True
+        if params.get("scene_views"):
+            line.update(scene_views=params["scene_views"],
+                        scene_min_rotation=meta["generator"]["scene_min_rotation"],
+                        untrusted=meta.get("untrusted", []))
     elif how == FROM_OPTIONS:
         line.update(command=portable(manifest.get("command", [])), params=portable_params(params),
                     unit=_unit_of(writer, meta, shard, job))

@@ -180,6 +180,11 @@ def _video_samples(params: dict, lines: list[dict], result: UnitResult) -> dict[
         indices = [frames[frame] for frame in line["frames"]]
         if any(decoded.get(index) is None for index in indices):
             continue  # counted as "frames skipped: <reason>", naming the file
+        if line.get("scene_views"):
+            from ..jobs.video_scenes import rebuilt_scene
+
+            made[line["key"]] = rebuilt_scene(sequence, indices, line, params["root"]).encode(line.get("codec"))
+            continue
         generator = filter_generator(settings, first["size"], first["split"], first["seed"], len(indices))
         made[line["key"]] = make_sample(sequence, _view_group(indices, line), decoded, first["size"], source_depth,
                                         generator, params["root"]).encode(line.get("codec"))

@@ -1,0 +1,107 @@
+"""The video filters' scenes (``--scene-views K``): a sequence's stretches
+(:mod:`demon_data.pairs.stretches`), each written as one scene record with every ordered pair
+of its views measured (:mod:`demon_data.pairs.scene_measures`, docs/scenes.md).
+
+Called by :func:`demon_data.jobs.video.filter_unit` once the sequence is read; a sequence too
+short for one scene (fewer than two frames kept) is a skipped sequence naming its folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+
+import numpy as np
+
+from ..errors import InputError, count_skip
+from ..pairs.engine import Pair, SequenceFilter, decision_lines
+from ..pairs.samples import filter_generator, make_sample
+from ..pairs.scene_measures import measure
+from ..pairs.stretches import Stretch, cut
+from ..pairs.views import ViewGroup
+from ..sample import Sample
+from ..scene_record import KEPT, MIN_VIEWS, SceneRecord
+from ..sources.frames import Sequence
+
+TOO_SHORT = "too short for one scene"
+
+
+def scene_engine(sequence: Sequence, settings, views: int, seed_sequence, *, strict: bool, device: str):
+    """The pair filter of a scene writer: every decision recorded (the verdicts), K - 1
+    partners admitted, and the frames of one scene held decoded while it is measured."""
+    settings = dataclasses.replace(settings, max_partners=max(settings.max_partners, views - 1))
+    return SequenceFilter(sequence, settings, seed_sequence, strict=strict, device=device, record=True,
+                          cache_frames=2 * (settings.window or 32) + views + 8)
+
+
+def scene_sample(engine: SequenceFilter, stretch: Stretch, size, generator: dict, root: str | None) -> Sample:
+    """The scene record of one stretch: its frames at ``size`` (None: native), each with its
+    depth and time, every ordered pair measured, its untrusted frames named."""
+    sequence = engine.sequence
+    group = ViewGroup(stretch.frames[0], [Pair(stretch.frames[0], j, {}) for j in stretch.frames[1:]])
+    sample = make_sample(sequence, group, engine.frames, size, True, generator, root)
+    views = [dataclasses.replace(view, time=_time(sequence.frames[index].timestamp))
+             for view, index in zip(sample.views, stretch.frames)]
+    matrices, verdict = measure(engine, stretch.frames, views)
+    untrusted = [{"frame": sequence.frames[index].name, "reason": reason} for index, reason in stretch.untrusted]
+    return dataclasses.replace(sample, views=views, scene_record=SceneRecord(matrices, verdict, untrusted))
+
+
+def rebuilt_scene(sequence: Sequence, frames: list[int], line: dict, root: str) -> Sample:
+    """The scene of an index line (``frames``: its views' indices into ``sequence``) made again."""
+    from ..pairs.presets import FilterSettings
+
+    settings = FilterSettings.from_dict(line["settings"])
+    engine = scene_engine(sequence, settings, len(frames), None, strict=False, device="cpu")
+    names = {frame.name: index for index, frame in enumerate(sequence.frames)}
+    stretch = Stretch(frames, [(names[entry["frame"]], entry["reason"]) for entry in line["untrusted"]])
+    generator = filter_generator(settings, line["size"], line["split"], line["seed"], 2,
+                                 scene_views=line["scene_views"], scene_min_rotation=line["scene_min_rotation"])
+    return scene_sample(engine, stretch, line["size"], generator, root)
+
+
+def _time(timestamp: float) -> float | None:
+    return float(timestamp) if math.isfinite(timestamp) else None
+
+
+def scene_records(sequence: Sequence, params, seed_sequence, counters, examples, record: bool):
+    """The encoded scenes of one sequence (``params``: the video job's), counting what they
+    hold into ``counters``, and the decision lines where ``record``."""
+    engine = scene_engine(sequence, params.settings, params.scene_views, seed_sequence, strict=params.strict,
+                          device=params.device)
+    stretches = cut(engine, params.scene_views, params.scene_min_rotation)
+    if not stretches:
+        message = (f"{os.path.join(params.root, sequence.name)}: {TOO_SHORT} (fewer than {MIN_VIEWS} frames "
+                   f"{_spacing(params)} apart)")
+        if params.strict:
+            raise InputError(message)
+        count_skip(counters, examples, f"sequences skipped: {TOO_SHORT}", message)
+    generator = filter_generator(params.settings, params.size, params.split, params.seed, 2,
+                                 scene_views=params.scene_views, scene_min_rotation=params.scene_min_rotation)
+    records = []
+    for stretch in stretches:
+        sample = scene_sample(engine, stretch, params.size, generator, params.root)
+        records.append(sample.encode(params.codec))
+        _count(counters, sample)
+    counters.update(engine.counters)
+    counters["frames decoded"] = engine.frames.decodes
+    counters["samples"] += len(records)
+    lines = decision_lines(sequence, engine.decisions) if record else []
+    return records, dict(engine.examples), lines
+
+
+def _spacing(params) -> str:
+    baseline = params.settings.min_baseline or 0.0
+    return f"{baseline:g} m or {params.scene_min_rotation:g} deg"
+
+
+def _count(counters, sample: Sample) -> None:
+    scene = sample.scene_record
+    counters["scenes"] += 1
+    counters["scene views"] += len(sample.views)
+    counters["largest scene views"] = max(counters["largest scene views"], len(sample.views))
+    counters["scene pairs measured"] += len(sample.views) * (len(sample.views) - 1)
+    counters["pairs kept"] += sum(row.count(KEPT) for row in scene.verdict)
+    counters["scene pairs pose-checked"] += int(np.isfinite(scene.matrices["pose_correction"]).sum())
+    counters["untrusted frames in scenes"] += len(scene.untrusted)

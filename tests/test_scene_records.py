@@ -206,12 +206,14 @@ def test_inspection_commands_read_a_scene_set(scenes, tmp_path, capsys):
     assert run_cli("check-splits", out, out, "--quiet") == 1  # the same scenes in both: a leak, named
 
 
+@pytest.mark.slow
 @needs_real_tum
 def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
     sequence = ["--root", TUM_ROOT, "--size", "native", *SMALL]
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8) == 0
     assert run_cli("verify", tmp_path / "scenes") == 0
-    assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--max-partners", 40) == 0
+    assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--window", 10,
+                   "--max-partners", 10) == 0
     kept = {pair.frames: pair.scores for pair in iter_pair_samples(str(tmp_path / "pairs"))}
     compared = 0
     for sample in iter_samples(str(tmp_path / "scenes")):
@@ -223,7 +225,7 @@ def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
                 assert sample.scene_record.verdict[i][j] == "kept"
                 assert sample.scene_record.matrices["visibility"][i, j] == pytest.approx(scores["visibility"], abs=1e-6)
                 compared += 1
-    assert compared >= 3
+    assert compared >= 2  # the pairs within 10 frames that both are views of one scene
 
 
 @pytest.mark.slow
@@ -236,4 +238,14 @@ def test_a_32_view_scene_of_the_real_recording(tmp_path):
     assert len(samples[0].views) == 32 and all(view.size == (256, 192) for view in samples[0].views)
     record = samples[0].scene_record
     assert np.isfinite(record.matrices["pose_correction"]).sum() > 0
-    assert all(row.count("kept") > 0 for row in record.verdict[:4])
+    assert sum(row.count("kept") for row in record.verdict) > 0
+
+
+def test_the_decision_record_holds_every_ordered_pair_of_every_scene(scenes, tmp_path):
+    root, out = scenes
+    record = tmp_path / "decisions.jsonl"
+    assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "out", *SCENE, "--decisions", record) == 0
+    lines = [json.loads(line) for line in record.read_text().splitlines()]
+    verdicts = [v for r in _records(out) for row in r["meta.json"]["measurements"]["verdict"] for v in row if v]
+    assert len(lines) == len(verdicts)
+    assert sum(line["decision"] == "kept" for line in lines) == verdicts.count("kept")

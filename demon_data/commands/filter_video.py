@@ -71,8 +71,8 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
                              f"frames ({MIN_VIEWS}-{MAX_VIEWS}), each frame at least --min-baseline or "
                              f"--scene-min-rotation from the last one kept, every ordered pair measured")
     parser.add_argument("--scene-min-rotation", type=common.bounded(float, 0), default=MIN_ROTATION, metavar="DEG",
-                        help=f"with --scene-views: a frame that turned this many degrees from the last one kept is "
-                             "kept too, however little it moved (default {MIN_ROTATION:g})")
+                        help="with --scene-views: a frame that turned this many degrees from the last one kept is "
+                             f"kept too, however little it moved (default {MIN_ROTATION:g})")
 
 
 def check_scene_options(args) -> None:

@@ -79,15 +79,17 @@ def scene_records(sequence: Sequence, params, seed_sequence, counters, examples,
         count_skip(counters, examples, f"sequences skipped: {TOO_SHORT}", message)
     generator = filter_generator(params.settings, params.size, params.split, params.seed, 2,
                                  scene_views=params.scene_views, scene_min_rotation=params.scene_min_rotation)
-    records = []
+    records, lines = [], []
     for stretch in stretches:
         sample = scene_sample(engine, stretch, params.size, generator, params.root)
         records.append(sample.encode(params.codec))
         _count(counters, sample)
+        if record:
+            lines += decision_lines(sequence, engine.decisions)
+        engine.decisions.clear()  # the verdicts are in the record: a long recording holds one scene's
     counters.update(engine.counters)
     counters["frames decoded"] = engine.frames.decodes
     counters["samples"] += len(records)
-    lines = decision_lines(sequence, engine.decisions) if record else []
     return records, dict(engine.examples), lines
 
 

@@ -168,6 +168,8 @@ def test_bad_scene_options_and_a_too_short_recording_are_one_line(tmp_path, caps
         assert "--scene-views" in capsys.readouterr().err
     assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "o", "--scene-views", 4, "--views", 3) == 2
     assert "--scene-views 4" in capsys.readouterr().err
+    assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "o", "--scene-min-rotation", 10) == 2
+    assert "--scene-min-rotation 10" in capsys.readouterr().err
     assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "short", *SCENE) == 2
     error = capsys.readouterr().err.strip().splitlines()[-1]
     assert "too short for one scene" in error and str(root) in error

@@ -77,7 +77,11 @@ def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_scene_options(args) -> None:
     """Scenes replace pairs and N-view samples, and make a training set."""
+    from ..scene_record import MIN_ROTATION
+
     if args.scene_views is None:
+        if args.scene_min_rotation != MIN_ROTATION:
+            raise InputError(f"--scene-min-rotation {args.scene_min_rotation:g}: it thins scenes; give --scene-views")
         return
     if not is_pair_count(args.views):
         raise InputError(f"--scene-views {args.scene_views}: a scene holds every view; leave out --views")

@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import InputError, count_skip
 from ..pairs.engine import Pair, SequenceFilter, decision_lines
 from ..pairs.samples import filter_generator, make_sample
+from ..pairs import scene_measures as measured
 from ..pairs.scene_measures import measure
 from ..pairs.stretches import Stretch, cut
 from ..pairs.views import ViewGroup
@@ -100,10 +101,11 @@ def _spacing(params) -> str:
 
 def _count(counters, sample: Sample) -> None:
     scene = sample.scene_record
-    counters["scenes"] += 1
-    counters["scene views"] += len(sample.views)
-    counters["largest scene views"] = max(counters["largest scene views"], len(sample.views))
-    counters["scene pairs measured"] += len(sample.views) * (len(sample.views) - 1)
+    views = len(sample.views)
+    counters[measured.SCENES] += 1
+    counters[measured.VIEWS] += views
+    counters[measured.LARGEST] = max(counters[measured.LARGEST], views)
+    counters[measured.MEASURED] += views * (views - 1)
     counters["pairs kept"] += sum(row.count(KEPT) for row in scene.verdict)
-    counters["scene pairs pose-checked"] += int(np.isfinite(scene.matrices["pose_correction"]).sum())
-    counters["untrusted frames in scenes"] += len(scene.untrusted)
+    counters[measured.POSE_CHECKED] += int(np.isfinite(scene.matrices["pose_correction"]).sum())
+    counters[measured.UNTRUSTED] += len(scene.untrusted)

@@ -29,6 +29,10 @@ from demon_data.scene_record import NAMES
 
 #: Pairs measured at once.
 BATCH = 8
+#: What a scene writer counts of its scenes, in the order the summary prints them.
+SCENES, VIEWS, LARGEST, MEASURED, POSE_CHECKED, UNTRUSTED = COUNTERS = (
+    "scenes", "scene views", "largest scene views", "scene pairs measured", "scene pairs pose-checked",
+    "untrusted frames in scenes")
 
 
 def _chunks(items: list[int]):

@@ -9,6 +9,7 @@ from __future__ import annotations
 from demon_data.errors import skip_lines
 from demon_data.pairs.declaration import STAGES
 from demon_data.pairs.engine import LARGEST_CORRECTION, ROTATION_BINS, rotation_bin
+from demon_data.pairs.scene_measures import COUNTERS as SCENE_COUNTERS
 from demon_data.pairs.views import LEFT_OUT, SOURCE_VIEWS
 from demon_data.sources.assumptions import COUNTER
 
@@ -34,7 +35,7 @@ def rejection_table(counters: dict, examples: dict | None = None) -> str:
     rows += [("pairs kept", counters.get("pairs kept", 0))]
     rows += sorted((k, v) for k, v in counters.items() if k.startswith(LEFT_OUT))
     rows += [("samples written", counters.get("samples", 0))]
-    rows += [(k, counters[k]) for k in (SOURCE_VIEWS,) if k in counters]
+    rows += [(k, counters[k]) for k in (SOURCE_VIEWS, *SCENE_COUNTERS) if k in counters]
     width = max(len(k) for k, _ in rows)
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
     lines += rotation_lines(counters)

@@ -343,6 +343,9 @@ class Sample:
             raise ValueError("every view has a pose exactly when motion_known")
         if self.stored_motion is not None and not is_pair_count(len(self.views)):
             raise ValueError("only a pair has a stored motion")
+        if self.scene_record is not None and self.scene_record.count != len(self.views):
+            raise ValueError(f"a scene of {len(self.views)} views with {self.scene_record.count} x "
+                             f"{self.scene_record.count} measurements")
 
     @property
     def key(self) -> str:

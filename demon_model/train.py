@@ -24,6 +24,8 @@ import argparse
 import sys
 
 from demon_data.errors import InputError
+from demon_data.pairs.presets import PRESETS
+from demon_data.view_limits import ViewLimits
 from demon_model import budget, data, distributed, recipes
 from demon_model.losses import LossWeights
 from demon_model.stages import STAGES
@@ -81,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="loader processes per training process")
     p.add_argument("--shuffle-buffer", type=int, default=64)
     p.add_argument("--no-augment", action="store_true", help="no 180-degree rotation / mirroring")
+    p.add_argument("--view-preset", choices=sorted(PRESETS),
+                   help="scene shards: pairs drawn must satisfy this filter preset's baseline, rotation, visibility "
+                   "and pose-correction limits on the stored measurements (default: only the writer's verdict)")
+    p.add_argument("--view-limit", action="append", default=[], metavar="NAME=VALUE",
+                   help="scene shards: one more limit on the pairs drawn, e.g. min_covisibility=0.3 (a number or "
+                   "'off'; verdict=off also admits pairs the writer rejected); repeatable")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log-every", type=int, default=10, help="log the mean losses of every N steps")
     p.add_argument("--checkpoint-every", type=int, default=500)
@@ -99,8 +107,10 @@ def parse_config(argv: list[str] | None = None) -> TrainConfig:
     is an error before any process starts."""
     args = build_parser().parse_args(argv)
     data.network_size(args.size)
+    ViewLimits.parse(args.view_preset, args.view_limit)
     return TrainConfig(**{**vars(args), "shards": tuple(tuple(spec) for spec in args.shards),
-                          "val_shards": tuple(args.val_shards), "weight": tuple(args.weight)})
+                          "val_shards": tuple(args.val_shards), "weight": tuple(args.weight),
+                          "view_limit": tuple(args.view_limit)})
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -14,7 +14,8 @@ import dataclasses
 from dataclasses import dataclass
 
 from demon_data.errors import InputError
-from demon_model import data, recipes
+from demon_data.view_limits import ViewLimits
+from demon_model import data, recipes, scene_stream
 from demon_model.losses import LossWeights
 
 
@@ -48,6 +49,8 @@ class TrainConfig:
     workers: int
     shuffle_buffer: int
     no_augment: bool
+    view_preset: str | None  # a filter preset whose limits scene pairs must satisfy
+    view_limit: tuple[str, ...]  # each: NAME=VALUE (demon_data.view_limits)
     seed: int
     log_every: int
     checkpoint_every: int
@@ -81,10 +84,20 @@ class TrainConfig:
     def train_loader(self, batch_size: int, rank: int, positions: dict[int, int] | None = None):
         """The loader of the training shards for the process ``rank``, its streams
         continuing from ``positions`` (records consumed per stream; none: from the start)."""
-        stream = data.TrainStream(data.shard_sets(self.shards), batch_size, self.network_size, seed=self.seed,
-                                  rank=rank, shuffle_buffer=self.shuffle_buffer, augmentation=not self.no_augment,
-                                  positions=positions)
+        sets = data.shard_sets(self.shards)
+        if scene_stream.holds_scenes(sets):
+            stream = scene_stream.pair_stream(sets, self.view_limits, batch_size, self.network_size, self.seed, rank,
+                                              not self.no_augment, positions)
+        else:
+            stream = data.TrainStream(sets, batch_size, self.network_size, seed=self.seed, rank=rank,
+                                      shuffle_buffer=self.shuffle_buffer, augmentation=not self.no_augment,
+                                      positions=positions)
         return data.train_loader(stream, self.workers)
+
+    @property
+    def view_limits(self) -> ViewLimits:
+        """The limits a pair drawn from scene shards satisfies (``--view-preset``, ``--view-limit``)."""
+        return ViewLimits.parse(self.view_preset, self.view_limit)
 
     @property
     def budget_seconds(self) -> float | None:

@@ -59,13 +59,17 @@ def shard_sets(specs: list[list[str]]) -> list[ShardSet]:
     return sets
 
 
-def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator) -> Sample:
-    """A decoded record as the pair to train on: a format-1 sample as itself; an N-view sample
+def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator) -> Sample | None:
+    """A decoded record as the pair to train on: a format-1 sample as itself; a scene as one of
+    the pairs its verdicts keep, drawn by ``rng`` (None where it keeps none); an N-view sample
     as its key view with one source view drawn by ``rng``, its views first resampled to
     DeMoN's K at ``size`` where the two differ in size or K (docs/conventions.md, "A sample")."""
     sample = reader.record_views(record)
     if "views" not in record["meta.json"]:
         return sample
+    if sample.scene_record is not None:
+        pairs = sample.pairs()
+        return pairs[int(rng.integers(len(pairs)))] if pairs else None
     number = int(rng.choice(sample.source_numbers))
     key, source = sample.key_view, sample.views[number - 1]
     if key.size != source.size or not np.array_equal(key.K, source.K):
@@ -73,8 +77,11 @@ def training_pair(record: dict, size: tuple[int, int], rng: np.random.Generator)
     return sample.pair(number)
 
 
-def usable(pair: Sample) -> bool:
-    """Training needs known motion with a defined scale (docs/conventions.md, Cameras)."""
+def usable(pair: Sample | None) -> bool:
+    """Training needs a pair (a scene may keep none) with known motion of a defined scale
+    (docs/conventions.md, Cameras)."""
+    if pair is None:
+        return False
     t = pair.motion().t
     return bool(pair.motion_known) and t is not None and float(np.linalg.norm(t)) >= 1e-6
 

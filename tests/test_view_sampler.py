@@ -145,3 +145,58 @@ def test_scene_and_pair_sets_do_not_mix_in_the_trainer(scenes, tiny_synth, tmp_p
     config = train.parse_config(["--shards", str(out), "--shards", str(tiny_synth), "--out", str(tmp_path)])
     with pytest.raises(InputError, match="scene sets and pair sets do not mix"):
         config.train_loader(2, rank=0)
+
+
+def _decisions(path):
+    return {tuple(line["frames"]): (line["reason"] or "kept", line["index"])
+            for line in map(json.loads, path.read_text().splitlines())}
+
+
+@pytest.mark.slow
+@needs_real_tum
+def test_the_paper_limits_on_the_real_recordings_scenes_admit_what_the_pair_filter_keeps(tmp_path):
+    """On TUM fr1/rpy, every ordered pair that both the pair filter (every frame a reference,
+    10 frames ahead, 10 partners: the partner limit never binds) and a scene judged: the
+    paper preset's limits on the stored measurements admit it exactly when the pair filter
+    keeps it. The pair filter's other kept pairs have a frame the scenes thinned out or their
+    frames in two scenes; the scenes' other admitted pairs lie behind view 1 or beyond the window."""
+    sequence = ["--root", TUM_ROOT, "--size", "128x96", *SMALL]
+    assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8,
+                   "--decisions", tmp_path / "scenes.jsonl") == 0
+    assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--window", 10,
+                   "--max-partners", 10, "--decisions", tmp_path / "pairs.jsonl") == 0
+    filtered = _decisions(tmp_path / "pairs.jsonl")
+    limits, judged, scene_only, scene_of = ViewLimits.from_preset("paper", verdict=False), 0, set(), {}
+    for k, sample in enumerate(iter_samples(str(tmp_path / "scenes"))):
+        admits = limits.admitted(sample.scene_record)
+        for i, a in enumerate(sample.frames):
+            scene_of[a] = k
+            for j, b in enumerate(sample.frames):
+                if i == j:
+                    continue
+                assert admits[i, j] == (sample.scene_record.verdict[i][j] == "kept")
+                if (a, b) in filtered:
+                    assert (filtered[a, b][0] == "kept") == admits[i, j], (a, b)
+                    assert filtered[a, b][0] == sample.scene_record.verdict[i][j]
+                    judged += 1
+                elif admits[i, j]:
+                    scene_only.add((a, b))
+    assert judged >= 50
+    kept_elsewhere = [pair for pair, (reason, _) in filtered.items() if reason == "kept"
+                      and not (pair[0] in scene_of and scene_of[pair[0]] == scene_of.get(pair[1]))]
+    assert kept_elsewhere and all(a not in scene_of or b not in scene_of or scene_of[a] != scene_of[b]
+                                  for a, b in kept_elsewhere)
+    offsets = [index[1] - index[0] for pair, (_, index) in _decisions(tmp_path / "scenes.jsonl").items()
+               if pair in scene_only]
+    assert len(offsets) == len(scene_only) > 0 and all(offset < 0 or offset > 10 for offset in offsets)
+
+
+def test_the_pair_stream_reads_a_scene_as_one_of_the_pairs_it_keeps(scenes):
+    from demon_model import data
+
+    out, _ = scenes
+    kept = {f"sun3d-{sample.scene.replace('/', '_')}-{sample.frames[i]}-{sample.frames[j]}"
+            for sample in iter_samples(str(out)) for i, j, _ in sample.scene_record.admitted()}
+    stream = data.TrainStream(data.shard_sets([[str(out)]]), 4, (64, 64), shuffle_buffer=2)
+    batches = _first(stream, 3)
+    assert all(key in kept for batch in batches for key in batch["key"])

@@ -84,8 +84,8 @@ class ViewSampler:
         short = [n for n, keys in self.keys.items() if not keys]
         if short:
             most = max(count for _, _, count in partners)
-            raise InputError(f"views {short[0]}: no key view has {short[0] - 1} admitted partners under the view limits "
-                             f"(the most: {most})")
+            raise InputError(f"views {short[0]}: no key view has {short[0] - 1} admitted partners under the view "
+                             f"limits (the most: {most})")
 
     def draw(self, rng: np.random.Generator) -> tuple[int, list[int]]:
         """A scene (its index) and the 0-based views of one item, key view first."""

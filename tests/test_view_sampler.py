@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import run_cli
+from conftest import load_bench, run_cli
 from demon_data.errors import InputError
 from demon_data.shards.reader import iter_samples, resolve_shards
 from demon_data.sources import sun3d
@@ -200,3 +200,9 @@ def test_the_pair_stream_reads_a_scene_as_one_of_the_pairs_it_keeps(scenes):
     stream = data.TrainStream(data.shard_sets([[str(out)]]), 4, (64, 64), shuffle_buffer=2)
     batches = _first(stream, 3)
     assert all(key in kept for batch in batches for key in batch["key"])
+
+
+def test_the_benchmark_measures_the_sampler_and_the_scene_stream(scenes):
+    out, _ = scenes
+    rates = load_bench("view_sampler").sampler_rates(str(out), (64, 64), batch=2, views=3, items=4)
+    assert rates["scenes"] == 3 and rates["plain"] > 0 and rates["stream"] > 0

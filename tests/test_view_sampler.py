@@ -66,6 +66,16 @@ def test_every_drawn_view_satisfies_the_limits_with_the_key_view(scenes):
     assert counts == {2, 3, 4}
 
 
+def test_without_the_verdict_the_measurements_alone_admit_a_pair(scenes):
+    _, read = scenes
+    raw, meta = read[0]
+    rejected = json.loads(json.dumps(meta))
+    rejected["measurements"]["verdict"][0][1] = "depth consistency"  # a criterion no matrix holds
+    with_verdict = ViewSampler([(raw, rejected)], ViewLimits(), 2).scenes[0].admits
+    alone = ViewSampler([(raw, rejected)], ViewLimits(verdict=False), 2).scenes[0].admits
+    assert not with_verdict[0, 1] and alone[0, 1] and alone.sum() == with_verdict.sum() + 1
+
+
 def test_an_item_is_its_views_key_view_first_with_their_arrays(scenes):
     out, read = scenes
     sampler = ViewSampler(read, ViewLimits(), 3)

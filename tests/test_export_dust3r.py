@@ -19,6 +19,8 @@ from demon_data.geometry import np as geometry
 from demon_data.sample import Sample, sanitize_key
 from demon_data.shards.reader import iter_samples
 from demon_data.shards.writer import write_shard
+from demon_data.sources import sun3d
+from demon_data.synth import video as synthetic
 
 
 def _synth(out, *extra):
@@ -306,3 +308,59 @@ def test_a_pair_without_world_poses_is_a_scene_of_its_own(sets):
     views, pairs = read_layout(root)
     assert [view["scene"] for view in views] == [read.key, read.key]
     np.testing.assert_allclose(views[0]["pose"], np.eye(4), atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def scene_set(tmp_path_factory, one_torch_thread):
+    """A synthetic SUN3D video of 24 frames as scenes of at most 6 views."""
+    base = tmp_path_factory.mktemp("dust3r-scenes")
+    K, images, depths, R, t = synthetic.video_with_faults(24, (64, 48), step=0.02, seed=0)
+    sun3d.write_sequence(str(base / "sun3d"), "room/take", images, depths, K, R, t)
+    assert run_cli("filter-sun3d", "--root", base / "sun3d", "--out", base / "scenes", "--size", "64x48",
+                   "--scene-views", 6, "--min-visibility", 0.7, "--workers", 0, "--quiet") == 0
+    return base
+
+
+def _scene_rows(samples, views):
+    """Per admitted pair of each scene: its two image indices and its stored covisibility."""
+    rows = []
+    for sample in samples:
+        for i, j, scores in sample.scene_record.admitted():
+            rows.append((_index(views, sample, sample.views[i]), _index(views, sample, sample.views[j]),
+                         scores["covisibility"]))
+    return rows
+
+
+def test_scenes_export_each_view_once_and_their_admitted_pairs_by_covisibility(scene_set):
+    shards, root = scene_set / "scenes", scene_set / "scenes-root"
+    assert _export(shards, root) == 0
+    samples = list(iter_samples(shards))
+    assert len(samples) >= 2 and all(s.scene_record is not None for s in samples)
+    views, pairs = read_layout(root)
+    assert len(views) == sum(len(s.views) for s in samples) == len(list(root.glob("*/images/*.jpg")))
+    _check_views(samples, views)
+    rows = _scene_rows(samples, views)
+    assert 0 < len(rows) < sum(len(s.views) * (len(s.views) - 1) for s in samples)  # the verdicts reject some
+    assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
+    assert pairs[:, 2].tolist() == [row[2] for row in rows]
+    visibility = [s.scene_record.matrices["visibility"][i, j] for s in samples for i, j, _ in s.scene_record.admitted()]
+    assert not np.allclose(pairs[:, 2], visibility)  # the third column is not the pair filter's visibility
+
+
+def test_a_scenes_covisibility_measured_on_the_export_agrees_with_the_stored(scene_set):
+    root = scene_set / "scenes-measured-root"
+    assert _export(scene_set / "scenes", root, "--covisibility", "measured") == 0
+    samples = list(iter_samples(scene_set / "scenes"))
+    views, pairs = read_layout(root)
+    rows = _scene_rows(samples, views)
+    assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
+    np.testing.assert_allclose(pairs[:, 2], [row[2] for row in rows], atol=2e-6)  # stored with 6 digits
+
+
+def test_a_scenes_exported_pairs_warp(scene_set):
+    root = scene_set / "scenes-warp-root"
+    assert _export(scene_set / "scenes", root, "--jpeg-quality", "100") == 0
+    views, pairs = read_layout(root)
+    for first, second, _ in pairs.astype(int):
+        errors, share = _colour_errors(views, first, second)
+        assert share > 0.2 and np.median(errors) < 6

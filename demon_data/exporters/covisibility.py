@@ -1,5 +1,6 @@
 """The pairs of a sample's views that a pair list holds, each with its covisibility: the score
-its writer stored, else measured from the two views' depth and poses."""
+its writer stored, else measured from the two views' depth and poses. A scene gives the pairs
+its record admits, scored by its ``covisibility`` matrix (docs/export-dust3r.md)."""
 
 from __future__ import annotations
 
@@ -27,8 +28,23 @@ class Pair(NamedTuple):
 def sample_pairs(sample: Sample, measure: bool = False) -> list[Pair]:
     """The key view with each source view, in view order (docs/conventions.md, reading as
     pairs), each with its stored covisibility, else (or with ``measure``) the measured one; a
-    sample kind that measures more of its pairs gives them here."""
+    scene's admitted pairs instead (:func:`scene_pairs`)."""
+    if sample.scene_record is not None:
+        return scene_pairs(sample, measure)
     return [_pair(sample, sample.keyview, number, measure) for number in sample.source_numbers]
+
+
+def scene_pairs(sample: Sample, measure: bool = False) -> list[Pair]:
+    """The ordered pairs a scene admits (verdict ``kept``, row by row:
+    :meth:`demon_data.scene_record.SceneRecord.admitted`), each with its ``covisibility`` entry, else (or with ``measure``) measured. Not its
+    ``visibility``: that is the pair filter's score on the source frames, without the occlusion
+    test; ``covisibility`` is the one measured on the stored views, occlusion-tested."""
+    pairs = []
+    for i, j, scores in sample.scene_record.admitted():
+        stored = None if measure else scores.get("covisibility")
+        covisibility = measured_covisibility(sample.views[i], sample.views[j]) if stored is None else stored
+        pairs.append(Pair(i + 1, j + 1, covisibility, stored is not None))
+    return pairs
 
 
 def _pair(sample: Sample, first: int, second: int, measure: bool) -> Pair:

@@ -364,3 +364,22 @@ def test_a_scenes_exported_pairs_warp(scene_set):
     for first, second, _ in pairs.astype(int):
         errors, share = _colour_errors(views, first, second)
         assert share > 0.2 and np.median(errors) < 6
+
+
+@pytest.mark.slow
+@needs_real_tum
+def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
+    """TUM fr1/rpy as scenes of 32 views: 48 images, one per view, and the admitted pairs with
+    the stored covisibility, which the export's own measuring gives again."""
+    shards = tmp_path / "tum-scenes"
+    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--scene-views", 32, "--workers", 0,
+                   "--quiet") == 0
+    samples = list(iter_samples(shards))
+    root, measured = tmp_path / "tum-root", tmp_path / "tum-measured-root"
+    assert _export(shards, root) == 0 and _export(shards, measured, "--covisibility", "measured") == 0
+    views, pairs = read_layout(root)
+    assert len(views) == sum(len(s.views) for s in samples) == 48
+    rows = _scene_rows(samples, views)
+    assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
+    assert pairs[:, 2].tolist() == [row[2] for row in rows]
+    np.testing.assert_allclose(read_layout(measured)[1][:, 2], pairs[:, 2], atol=2e-6)

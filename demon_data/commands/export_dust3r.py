@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 DESCRIPTION = """\
-Write pair or N-view shards in the layout DUSt3R's ScanNet++ dataset class reads
+Write pair, N-view or scene shards in the layout DUSt3R's ScanNet++ dataset class reads
 (docs/export-dust3r.md): ROOT/all_metadata.npz (scenes, sceneids, images, intrinsics,
 camera-to-world trajectories, pairs with their covisibility) and ROOT/<scene>/images/<frame>.jpg,
 ROOT/<scene>/depth/<frame>.png (uint16 millimetres, 0 invalid). Each distinct frame of a scene
 is written once; each sample gives the pairs of its key view with each source view, their
 covisibility the stored visibility score, else (or with --covisibility measured) measured
-on the stored views from both views' depth and poses.
+on the stored views from both views' depth and poses; a scene gives the ordered pairs its
+verdicts keep, their covisibility its stored covisibility matrix.
 K is shifted to integer pixel centres (cx, cy - 0.5), poses inverted to camera-to-world, depth
 rounded to millimetres (sky, unknown and beyond 65.535 m: 0). Every view needs its depth (write
 the set with --depth-all) and a pose. ROOT is written under a temporary name
@@ -21,7 +22,7 @@ the set with --depth-all) and a pose. ROOT is written under a temporary name
 def register(subparsers) -> None:
     from demon_data.commands.common import bounded
 
-    parser = subparsers.add_parser("export-dust3r", help="pair or N-view shards -> DUSt3R's ScanNet++ layout",
+    parser = subparsers.add_parser("export-dust3r", help="pair, N-view or scene shards -> DUSt3R's ScanNet++ layout",
                                    description=DESCRIPTION)
     parser.add_argument("shards", nargs="+", metavar="SHARDS",
                         help="shard directory (through its manifest.json), brace pattern or glob")

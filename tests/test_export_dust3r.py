@@ -383,3 +383,16 @@ def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
     assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
     assert pairs[:, 2].tolist() == [row[2] for row in rows]
     np.testing.assert_allclose(read_layout(measured)[1][:, 2], pairs[:, 2], atol=2e-6)
+
+
+def test_a_recordings_scenes_and_pairs_export_together_sharing_their_frames(scene_set):
+    pairs = scene_set / "pairs"
+    assert run_cli("filter-sun3d", "--root", scene_set / "sun3d", "--out", pairs, "--size", "64x48", "--depth-all",
+                   "--workers", 0, "--quiet") == 0
+    root = scene_set / "together-root"
+    assert run_cli("export-dust3r", pairs, scene_set / "scenes", "--out", root, "--quiet") == 0
+    samples = list(iter_samples(pairs)) + list(iter_samples(scene_set / "scenes"))
+    frames = {view.frame for sample in samples for view in sample.views}
+    views, rows = read_layout(root)
+    assert len(views) == len(frames) < sum(len(s.views) for s in samples)  # frames of both sets written once
+    assert len(rows) == sum(len(s.pairs()) for s in samples)

@@ -96,8 +96,8 @@ def run(root: Path = ROOT, views: int = 3) -> dict:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as directory:
         base = Path(directory)
+        scene_seconds, measures = timed_measures(root, base / "scenes")  # first: it pays the warm-up
         pair_seconds = write(root, base / "pairs")
-        scene_seconds, measures = timed_measures(root, base / "scenes")
         write(root, base / "wider", "--scene-views", str(SCENE_VIEWS), "--scene-min-rotation", str(WIDER_ROTATION))
         write(root, base / "views", "--views", str(views))
         sets = {name: stored(base / name) for name in ("scenes", "wider", "pairs", "views")}

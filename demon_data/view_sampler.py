@@ -57,8 +57,13 @@ def read_scenes(urls: list[str]) -> list[tuple[dict, dict]]:
 
 
 def is_scene_set(urls: list[str]) -> bool:
-    """Whether the first record of the shards ``urls`` is a scene record."""
-    first = next(iter(reader.raw_dataset(urls[:1])), None)
+    """Whether the first record of the shards ``urls`` is a scene record; False where that
+    shard cannot be read, so the stream that reads it names the fault (once, in a distributed
+    run: the trainer's ranks agree on a failing loader, where every rank would fail here)."""
+    try:
+        first = next(iter(reader.raw_dataset(urls[:1])), None)
+    except InputError:
+        return False
     return first is not None and "measurements" in json.loads(first["meta.json"])
 
 

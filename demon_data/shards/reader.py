@@ -149,10 +149,12 @@ def raw_dataset(spec, **webdataset_options) -> wds.WebDataset:
     """A plain ``webdataset.WebDataset`` over the spec's shards, its members left as bytes.
 
     Options go to ``WebDataset`` (e.g. ``shardshuffle``, ``nodesplitter``, ``resampled``);
-    by default shards are read in order, once, and shards without samples (every unit of a
-    block skipped) are allowed.
+    by default shards are read in order, once, every one of them in every process (no split
+    among the ranks of a distributed run: a rank reading a whole set, as the trainer's set-up
+    does, reads it all), and shards without samples (every unit of a block skipped) are allowed.
     """
     webdataset_options.setdefault("shardshuffle", False)
+    webdataset_options.setdefault("nodesplitter", None)
     webdataset_options.setdefault("empty_check", False)
     webdataset_options.setdefault("handler", _corrupt_shard)
     return wds.WebDataset(resolve_shards(spec), **webdataset_options)

@@ -211,7 +211,7 @@ def test_inspection_commands_read_a_scene_set(scenes, tmp_path, capsys):
 @pytest.mark.slow
 @needs_real_tum
 def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
-    sequence = ["--root", TUM_ROOT, "--size", "native", *SMALL]
+    sequence = ["--root", TUM_ROOT, "--size", "128x96", *SMALL]  # the filter measures the source frames at any size
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8) == 0
     assert run_cli("verify", tmp_path / "scenes") == 0
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--window", 10,

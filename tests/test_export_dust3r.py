@@ -369,10 +369,11 @@ def test_a_scenes_exported_pairs_warp(scene_set):
 @pytest.mark.slow
 @needs_real_tum
 def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
-    """TUM fr1/rpy as scenes of 32 views: 48 images, one per view, and the admitted pairs with
-    the stored covisibility, which the export's own measuring gives again."""
+    """TUM fr1/rpy as scenes of 8 views (its 48 thinned frames in 6 scenes; 32-view scenes are
+    tests/test_scene_records.py's): 48 images, one per view, and the admitted pairs with the
+    stored covisibility, which the export's own measuring gives again."""
     shards = tmp_path / "tum-scenes"
-    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--scene-views", 32, "--workers", 0,
+    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--scene-views", 8, "--workers", 0,
                    "--quiet") == 0
     samples = list(iter_samples(shards))
     root, measured = tmp_path / "tum-root", tmp_path / "tum-measured-root"

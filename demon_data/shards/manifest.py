@@ -53,13 +53,23 @@ def read_manifest(path: Path) -> dict:
     """Load a manifest, naming the file on any problem."""
     try:
         with open(path) as file:
-            manifest = json.load(file)
+            text = file.read()
     except FileNotFoundError:
         raise InputError(f"{path}: no such manifest") from None
-    except (OSError, ValueError) as error:
+    except OSError as error:
         raise InputError(f"{path}: unreadable manifest ({error})") from None
+    return parsed_manifest(text, path)
+
+
+def parsed_manifest(text, where, error=InputError) -> dict:
+    """The manifest in ``text`` (read from ``where``: a path or URL, named in the ``error``
+    raised when it is not JSON or not a demon-data manifest)."""
+    try:
+        manifest = json.loads(text)
+    except ValueError as problem:
+        raise error(f"{where}: unreadable manifest ({problem})") from None
     if not isinstance(manifest, dict) or "shards" not in manifest or "job" not in manifest:
-        raise InputError(f"{path}: not a demon-data manifest (no 'job' or 'shards')")
+        raise error(f"{where}: not a demon-data manifest (no 'job' or 'shards')")
     return manifest
 
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import http.client
-import json
 import re
 import shlex
 import subprocess
@@ -38,6 +37,7 @@ import urllib.error
 import urllib.request
 
 from ..errors import InputError
+from .manifest import parsed_manifest
 
 ATTEMPTS = 4
 TIMEOUT_S = 60
@@ -268,13 +268,7 @@ def read_remote_manifest(url: str, required: bool = True) -> dict | None:
             raise
         return None
     with file:
-        try:
-            manifest = json.loads(file.read())
-        except ValueError as error:
-            raise RemoteShardError(f"{url}: unreadable manifest ({error})") from None
-    if not isinstance(manifest, dict) or "shards" not in manifest or "job" not in manifest:
-        raise RemoteShardError(f"{url}: not a demon-data manifest (no 'job' or 'shards')")
-    return manifest
+        return parsed_manifest(file.read(), url, RemoteShardError)
 
 
 def expected_entry(shard_url: str) -> dict | None:

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
-import json
 import os
 import re
 import secrets
@@ -132,13 +131,7 @@ class StoreOutput:
         if name not in self.sizes:
             return None
         data = self._call(name, "read", lambda: self.fs.cat_file(self._path(name)))
-        try:
-            manifest = json.loads(data)
-        except ValueError as error:
-            raise InputError(f"{self.label(name)}: unreadable manifest ({error})") from None
-        if not isinstance(manifest, dict) or "shards" not in manifest or "job" not in manifest:
-            raise InputError(f"{self.label(name)}: not a demon-data manifest (no 'job' or 'shards')")
-        return manifest
+        return manifests.parsed_manifest(data, self.label(name))
 
     def restore(self, name: str, size: int) -> None:
         """Make the staged copy of ``name`` the store's: fetched where the store holds it with

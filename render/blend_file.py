@@ -66,19 +66,20 @@ def open_scene(path):
     return scene
 
 
-def scene_triangles(scene, skip_materials=frozenset()):
+def scene_triangles(scene, skip_materials=frozenset(), one_sided=frozenset()):
     """Render-visible triangles of ``scene`` in world coordinates, after modifiers and instancing.
 
     Returns ``(mesh, face_objects, names)``: one trimesh, the index into ``names`` of each
     triangle's object. Triangles whose material's full name is in ``skip_materials`` (those
-    camera rays pass through) are left out.
+    camera rays pass through) are left out; ``mesh.metadata["one_sided"]`` marks (a bool per
+    triangle) those of the materials ``one_sided`` (camera rays pass their back faces).
     """
     import bpy
     import trimesh
 
     hidden_from_render = _show_render_visible(bpy.context.view_layer)
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    vertices, faces, face_objects, names, offset = [], [], [], [], 0
+    vertices, faces, face_objects, names, flags, offset = [], [], [], [], [], 0
     for instance in depsgraph.object_instances:
         obj = instance.object
         if obj.type not in _GEOMETRY_TYPES or obj.original.name in hidden_from_render:
@@ -94,13 +95,12 @@ def scene_triangles(scene, skip_materials=frozenset()):
             triangles = np.empty(count * 3, np.int64)
             mesh.loop_triangles.foreach_get("vertices", triangles)
             triangles = triangles.reshape(-1, 3)
-            if skip_materials:
-                slots = np.empty(count, np.int64)
-                mesh.loop_triangles.foreach_get("material_index", slots)
-                skipped = [i for i, slot in enumerate(obj.material_slots)
-                           if slot.material is not None and slot.material.original.name_full in skip_materials]
-                triangles = triangles[~np.isin(slots, skipped)]
-                count = len(triangles)
+            slots = np.empty(count, np.int64)
+            mesh.loop_triangles.foreach_get("material_index", slots)
+            skipped, sided = (_slots_of(obj, materials) for materials in (skip_materials, one_sided))
+            kept = ~np.isin(slots, skipped)
+            triangles, sides = triangles[kept], np.isin(slots[kept], sided)
+            count = len(triangles)
         finally:
             obj.to_mesh_clear()
         if count == 0:
@@ -111,11 +111,19 @@ def scene_triangles(scene, skip_materials=frozenset()):
         faces.append(triangles + offset)
         offset += len(local)
         face_objects.append(np.full(count, len(names)))
+        flags.append(sides)
         names.append(obj.original.name)
     if not faces:
         return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)), np.zeros(0, int), names
     mesh = trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=False)
+    mesh.metadata["one_sided"] = np.concatenate(flags)
     return mesh, np.concatenate(face_objects), names
+
+
+def _slots_of(obj, materials) -> list[int]:
+    """The material slots of ``obj`` holding one of ``materials`` (full names)."""
+    return [i for i, slot in enumerate(obj.material_slots)
+            if slot.material is not None and slot.material.original.name_full in materials]
 
 
 def glass_materials(names) -> set[str]:
@@ -128,26 +136,46 @@ def glass_materials(names) -> set[str]:
     return {m.name_full for m in bpy.data.materials if m.name_full in names and is_see_through(m)}
 
 
+#: Where Blender's startup file puts its camera (2.79 and earlier, 2.80 and later), all looking the same
+#: way: a camera still there is one nobody placed, no evidence of where the scene is meant to be seen from.
+STARTUP_CAMERA_POSITIONS = ((7.48113, -6.50764, 5.34367), (7.35889, -6.92579, 4.95831))
+STARTUP_CAMERA_FORWARD = (-0.6515582, 0.6141704, -0.4452454)
+
+
 def scene_cameras(scene) -> list[tuple]:
-    """The perspective cameras of ``scene``, the active one first, then by name: where the author
-    meant the scene to be seen from. Each is ``(name, position, rotation, tan_half_fov)``, the
-    fields of :class:`demon_data.blendswap.stage.SceneCamera` (Blender's convention: ``rotation``
-    is camera-to-world, looking along its -z with +y up). Other cameras are in :func:`other_cameras`."""
+    """The perspective and panoramic cameras of ``scene`` that someone placed, the active one first,
+    then by name: where the author meant the scene to be seen from. Each is ``(name, position,
+    rotation, tan_half_fov, kind)``, the fields of :class:`demon_data.blendswap.scene_cameras.SceneCamera`
+    (Blender's convention: ``rotation`` is camera-to-world, looking along its -z with +y up; ``kind``
+    "perspective" or "panoramic", whose ``tan_half_fov`` is unused). Other cameras are in
+    :func:`other_cameras`."""
     render = scene.render
     aspect = (render.resolution_x * render.pixel_aspect_x) / max(render.resolution_y * render.pixel_aspect_y, 1e-9)
     cameras = []
     for name, obj, matrix in _camera_objects(scene):
-        if obj.data.type == "PERSP":
+        kind = _kind(obj, matrix)
+        if kind in ("perspective", "panoramic"):
             rotation = matrix[:3, :3] / np.linalg.norm(matrix[:3, :3], axis=0)
-            cameras.append((name, tuple(matrix[:3, 3]), rotation, _tan_half_fov(obj.data, aspect)))
+            fov = _tan_half_fov(obj.data, aspect) if kind == "perspective" else (np.pi, np.pi / 2)
+            cameras.append((name, tuple(matrix[:3, 3]), rotation, fov, kind))
     return cameras
 
 
 def other_cameras(scene) -> list[str]:
-    """``"NAME (orthographic)"`` or ``"NAME (panoramic)"`` for each camera :func:`scene_cameras` leaves out."""
-    kinds = {"ORTHO": "orthographic", "PANO": "panoramic"}
-    return [f"{name} ({kinds.get(obj.data.type, obj.data.type.lower())})"
-            for name, obj, _ in _camera_objects(scene) if obj.data.type != "PERSP"]
+    """``"NAME (why)"`` for each camera :func:`scene_cameras` leaves out: orthographic ones, and Blender's
+    startup camera where the startup file puts it."""
+    return [f"{name} ({kind})" for name, obj, matrix in _camera_objects(scene)
+            if (kind := _kind(obj, matrix)) not in ("perspective", "panoramic")]
+
+
+def _kind(obj, matrix) -> str:
+    """What a camera is: "perspective", "panoramic", "orthographic", or the startup camera nobody moved."""
+    forward = -matrix[:3, 2] / np.linalg.norm(matrix[:3, 2])
+    if (any(np.allclose(matrix[:3, 3], position, atol=1e-3) for position in STARTUP_CAMERA_POSITIONS)
+            and np.allclose(forward, STARTUP_CAMERA_FORWARD, atol=1e-3)):
+        return "Blender's startup camera, where the startup file puts it"
+    return {"PERSP": "perspective", "PANO": "panoramic", "ORTHO": "orthographic"}.get(obj.data.type,
+                                                                                      obj.data.type.lower())
 
 
 def _camera_objects(scene) -> list[tuple]:

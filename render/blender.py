@@ -55,15 +55,17 @@ class BlenderRenderer:
 
         state = open_scene(path)
         fixes = prepare_for_cycles(state)
+        units = state.unit_settings
         return OpenedFile(state, fixes.summary, frozenset(fixes.see_through),
-                          frozenset(glass_materials(fixes.see_through)))
+                          frozenset(glass_materials(fixes.see_through)),
+                          None if units.system == "NONE" else float(units.scale_length))
 
-    def triangles(self, state, leave_out=frozenset()):
-        """The render-visible triangles of the opened ``state`` but those of the materials ``leave_out``
-        (:func:`render.blend_file.scene_triangles`)."""
+    def triangles(self, state, leave_out=frozenset(), one_sided=frozenset()):
+        """The render-visible triangles of the opened ``state`` but those of the materials ``leave_out``,
+        those of ``one_sided`` marked (:func:`render.blend_file.scene_triangles`)."""
         from .blend_file import scene_triangles
 
-        return scene_triangles(state, leave_out)[0]
+        return scene_triangles(state, leave_out, one_sided)[0]
 
     def cameras(self, state) -> list[tuple]:
         """The scene's perspective cameras, the active one first (:func:`render.blend_file.scene_cameras`)."""

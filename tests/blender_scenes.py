@@ -81,7 +81,7 @@ def linear_luminance(image: np.ndarray) -> np.ndarray:
 
 
 def add_camera(camera, active=False, collection=None):
-    """A Blender camera object for a :class:`~demon_data.blendswap.stage.SceneCamera` (36 mm sensor fitted
+    """A Blender camera object for a :class:`~demon_data.blendswap.scene_cameras.SceneCamera` (36 mm sensor fitted
     horizontally), linked to ``collection`` (default: the scene's); ``active`` makes it the scene's camera."""
     data = bpy.data.cameras.new(camera.name)
     data.sensor_fit, data.sensor_width = "HORIZONTAL", 36.0

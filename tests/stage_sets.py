@@ -6,7 +6,7 @@ import math
 import numpy as np
 import trimesh
 
-from demon_data.blendswap.stage import SceneCamera
+from demon_data.blendswap.scene_cameras import SceneCamera
 
 LENGTH, WIDTH, HEIGHT = 5.0, 4.0, 2.6  # the set's floor: x in [-2.5, 2.5], y in [-2, 2]
 INSIDE = (0.0, 0.3, 0.6)  # the set's middle, where the artist's camera looks

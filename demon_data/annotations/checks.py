@@ -10,9 +10,10 @@ import numpy as np
 from ..hashing import sha256_of
 from .format import Annotation
 
-#: Volumes may reach this share of the scene's diagonal beyond its bounding box.
-BOUNDS_TOLERANCE = 0.02
-#: Points drawn per camera volume to estimate its free share.
+#: Volumes may reach this many of the scene's diagonals beyond its bounding box: a camera may frame a
+#: set from outside it, a box thousands of units off is a mistake (a unit, a sign).
+BOUNDS_TOLERANCE = 1.0
+#: Points drawn per camera volume to find its free space.
 FREE_PROBES = 64
 
 
@@ -45,14 +46,15 @@ def looks_like_blend(path) -> bool:
     return head.startswith((b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd"))
 
 
-def scene_problems(annotation: Annotation, space, bounds, origin: str = "", clearance: float = 0.0) -> list[Problem]:
-    """Volumes inside the scene's bounds; every camera volume partly free of geometry.
+def scene_problems(annotation: Annotation, free_space, bounds, origin: str = "") -> list[Problem]:
+    """Volumes near the scene's bounds; every camera volume partly in clear space.
 
-    ``space`` is a :class:`demon_data.blendswap.space.SceneSpace` (None for a scene without
-    triangles), ``bounds`` its mesh's ``[2, 3]`` bounding box.
+    ``free_space`` is the scene's :class:`demon_data.blendswap.free_space.FreeSpace` over the
+    annotation's volumes (None for a scene without triangles), ``bounds`` its mesh's ``[2, 3]``
+    bounding box.
     """
     prefix = f"{origin}: " if origin else ""
-    if space is None:
+    if free_space is None:
         return [Problem("empty_scene", f"{prefix}the scene has no render-visible geometry")]
     bounds = np.asarray(bounds, float)
     slack = BOUNDS_TOLERANCE * float(np.linalg.norm(bounds[1] - bounds[0]))
@@ -62,13 +64,10 @@ def scene_problems(annotation: Annotation, space, bounds, origin: str = "", clea
         for index, box in enumerate(getattr(annotation, key)):
             corners = box.corners()
             if np.any(corners < bounds[0] - slack) or np.any(corners > bounds[1] + slack):
-                problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches outside the scene's bounds "
+                problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches far outside the scene's bounds "
                                                 f"{np.round(bounds, 3).tolist()}"))
-    rng = np.random.default_rng(0)
     for index, box in enumerate(annotation.camera_volumes):
-        points = box.sample(rng, FREE_PROBES)
-        free = int(space.free(points, clearance).sum())
-        if free == 0:
-            problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: entirely inside "
-                                                                 f"geometry (0 of {FREE_PROBES} probe points free)"))
+        if not len(free_space.holding([box], FREE_PROBES)):
+            problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: no clear space in it "
+                                                                 f"(0 of {FREE_PROBES} probe points clear of geometry)"))
     return problems

@@ -18,7 +18,7 @@ import numpy as np
 from ..scenes import raycast
 from ..scenes.description import Camera
 from .space import SceneSpace
-from .stage import SceneCamera
+from .scene_cameras import SceneCamera
 
 #: A surface point counts as seen when the ray back from the scene camera meets nothing nearer than
 #: this share of its distance (the point itself lies on the triangle the ray meets).

@@ -15,11 +15,11 @@ from ..errors import InputError
 from ..jobs.renderers import scene_file_renderer_for
 from ..scenes.renderer import SceneLoadError
 from .exposure import scene_exposure
-from .framing import framing_of
 from .annotation_preview import write_preview
-from .sampling import PairOptions, PairSampler, SampledPair
+from .free_space import FreeSpace
+from .sampling import PairOptions, PairSampler, SampledPair, measure_free_space, scene_sampler
 from .space import SceneSpace
-from .stage import SceneCamera
+from .scene_cameras import SceneCamera
 
 PREVIEW_SIZE = (256, 192)
 
@@ -29,10 +29,12 @@ class OpenedScene:
     state: object  # the renderer's state of the scene
     space: SceneSpace | None  # what camera rays meet (the checks); None when the scene has no triangles
     changes: str = ""  # what was changed so that it renders as its author meant (OpenedFile.changes)
-    structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too (finds rooms)
+    structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too
     cameras: tuple = ()  # SceneCamera: the scene's own perspective cameras, the active one first
-    other_cameras: tuple = ()  # "NAME (orthographic)": cameras not used
-    bounds: SceneSpace | None = None  # what camera rays meet, and window panes (bounds the cameras' volumes)
+    other_cameras: tuple = ()  # "NAME (why)": cameras not used (orthographic, the startup camera nobody placed)
+    panoramic: tuple = ()  # SceneCamera: its panoramic cameras (where it is seen from, not what it shows)
+    metres_per_unit: float | None = None  # as the file states it (None: it does not)
+    bounds: SceneSpace | None = None  # what camera rays meet, and window panes: what stops a camera (its free space)
 
 
 def open_scene(path) -> OpenedScene:
@@ -44,24 +46,32 @@ def open_scene(path) -> OpenedScene:
     except SceneLoadError as error:
         raise InputError(str(error)) from None
     state, see_through = opened.state, opened.see_through
-    mesh = renderer.triangles(state, see_through)
+    culled = see_through - opened.panes
+    mesh = renderer.triangles(state, opened.panes, culled)
     space = SceneSpace(mesh) if len(mesh.faces) else None
     structure = SceneSpace(renderer.triangles(state)) if see_through and space is not None else space
-    culled = see_through - opened.panes
     bounds = (space if not opened.panes or space is None else structure if not culled
               else SceneSpace(renderer.triangles(state, culled)))
-    cameras = tuple(SceneCamera(*camera) for camera in renderer.cameras(state))
-    return OpenedScene(state, space, opened.changes, structure, cameras, tuple(renderer.other_cameras(state)), bounds)
+    cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)]
+    return OpenedScene(state, space, opened.changes, structure, cameras=tuple(c for c in cameras if c.kind == "perspective"),
+                       other_cameras=tuple(renderer.other_cameras(state)), bounds=bounds,
+                       panoramic=tuple(c for c in cameras if c.kind == "panoramic"),
+                       metres_per_unit=opened.metres_per_unit)
+
+
+def free_space_of(scene: OpenedScene, annotation: Annotation) -> FreeSpace:
+    """The free space ``render-blendswap`` would measure for ``annotation`` (its checks and its sampler)."""
+    return measure_free_space(scene.bounds, annotation, PairOptions())
 
 
 def preview_sampler(scene: OpenedScene, annotation: Annotation) -> PairSampler:
     """The sampler ``render-blendswap`` would use, at the preview size (framed by the scene cameras
     the annotation names; InputError where the scene lacks one)."""
     try:
-        framing = framing_of(annotation, scene.space, scene.cameras)
+        return scene_sampler(scene.space, free_space_of(scene, annotation), annotation, scene.cameras + scene.panoramic,
+                             *PREVIEW_SIZE)
     except ValueError as error:
         raise InputError(f"{annotation.scene_file}: {error}") from None
-    return PairSampler(scene.space, annotation, *PREVIEW_SIZE, PairOptions(), framing=framing)
 
 
 def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0):
@@ -70,24 +80,12 @@ def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int,
     return sampler.sample_pairs(np.random.default_rng(seed), count), sampler
 
 
-def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16,
-            rooms=()):
-    """Write the preview PNG; the views are rendered as ``render-blendswap`` renders, at ``samples``
-    Cycles samples per pixel.
-
-    ``rooms`` (``(label, annotation)`` pairs, the other proposed rooms) are drawn in the top view,
-    each with one view rendered from a pair sampled in it.
-    """
+def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16):
+    """Write the preview PNG; the view is rendered as ``render-blendswap`` renders, at ``samples``
+    Cycles samples per pixel."""
     settings = PRESETS["blendswap"].settings(samples=samples)
     view = render_view(scene.state, pairs[0].camera1, settings, exposed(scene, annotation, settings)) if pairs else None
-    room_views = []
-    for label, room in rooms:
-        room_pairs, _ = sample_preview_pairs(scene, room, 1)
-        if room_pairs:
-            room_views.append((f"a view from {label}", render_view(scene.state, room_pairs[0].camera1, settings,
-                                                                    exposed(scene, room, settings))))
-    return write_preview(path, scene.space, annotation, pairs, view,
-                         other_rooms=[(label, room.camera_volumes) for label, room in rooms], room_views=room_views)
+    return write_preview(path, scene.space, annotation, pairs, view)
 
 
 def exposed(scene: OpenedScene, annotation: Annotation, settings):

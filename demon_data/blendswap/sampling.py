@@ -7,8 +7,11 @@ point." Here camera ``i`` at distance ``d_i`` from the shared target ``T`` looks
 ``T + u_i``, ``u_i`` uniform in the cube of half-width ``noise_factor * d_i``.
 
 Both camera positions are uniform in the camera volumes. A camera is rejected (and the reason
-counted) inside geometry, too close to a surface, too close to its target, looking almost
-straight up or down, or seeing mostly sky, and, where the annotation names scene cameras
+counted) where no camera may stand (``not_free``: outside the scene's measured free space,
+:mod:`demon_data.blendswap.free_space`), too close to a surface, too close to its target, looking
+almost straight up or down, or showing what a person would not keep (mostly sky or backdrop, a
+close-up, flat depth, one surface: :mod:`demon_data.blendswap.view_content`), and, where the
+annotation names scene cameras
 (``framing``), sharing less than its ``min_shared`` of the view with what they see
 (:mod:`demon_data.blendswap.framing`); a pair is rejected when less than ``min_visible``
 of view 1 is visible in view 2. A rejected camera is drawn again with the same target; after
@@ -38,17 +41,19 @@ import numpy as np
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
 from ..scenes import raycast
-from ..scenes.camera_sampler import (CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility,
-                                     view_measures)
+from ..scenes.camera_sampler import CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility
 from ..scenes.description import Camera
 from ..setting_fields import FRACTION, NON_NEGATIVE, limited
-from .framing import SceneFraming
+from . import free_space, view_content
+from .framing import SceneFraming, framing_of
+from .free_space import FreeSpace
 from .space import SceneSpace
+from .view_content import ContentLimits
 from .volumes import Region
 
 
 @dataclass
-class PairOptions(CameraChecks):
+class PairOptions(CameraChecks, ContentLimits):
     """How pairs are drawn and checked (lengths in scene units).
 
     ``max_attempts`` counts camera proposals (two per pair at the least), hence 400 against
@@ -95,6 +100,8 @@ class PairSampler(CameraSampler):
     options: PairOptions = field(default_factory=PairOptions)
     rejections: Rejections = field(default_factory=Rejections)
     framing: SceneFraming | None = None  # the scene's cameras whose view every sampled view must share
+    free_space: FreeSpace | None = None  # the scene's measured free space (None: anywhere in the camera volumes)
+    references: list = field(default_factory=list)  # content measures of the scene's own cameras' views
 
     def __post_init__(self):
         a = self.annotation
@@ -102,6 +109,11 @@ class PairSampler(CameraSampler):
         self.targets = Region(a.look_at_volumes, a.exclusion_volumes)
         self.K = geometry.demon_intrinsics(self.width, self.height)
         self.check_K = geometry.demon_intrinsics(self.options.check_width, self.options.check_height)
+        # The clear spaces the camera volumes lie in: not an object's inside, not behind a wall.
+        self.spaces = None if self.free_space is None else self.free_space.holding(a.camera_volumes)
+        self.limits = self.options.relaxed_by(self.references)
+        self.backdrop = view_content.backdrop_distance(self.free_space) if self.free_space is not None else np.inf
+        self.near = self.options.near / (a.metres_per_unit or 1.0)
         if self.annotation.overrides.noise_factor is not None:
             self.noise_factor = self.annotation.overrides.noise_factor
         else:
@@ -167,16 +179,19 @@ class PairSampler(CameraSampler):
             self.rejections.reject("vertical", "camera", (), measured)
             return None
         measured["clearance"] = float(self.space.clearance(centre)[0])
+        if self.spaces is not None and not self.free_space.admits(centre[None], self.spaces)[0]:
+            self.rejections.reject("not_free", "camera", (), measured)
+            return None
         if measured["clearance"] < o.clearance:
             self.rejections.reject("too_close", "camera", (), measured)
             return None
         r, t = geometry.look_at(centre, aim)
         camera = Camera(r, t, self.K, self.width, self.height)
         cast = raycast.cast(self.space.caster, camera, o.check_width, o.check_height)
-        reason = raycast.view_rejection(cast, o.max_back_facing, o.max_sky)
+        shown = view_content.measure(cast, self.space.mesh, self.backdrop, self.near, o.surface_share)
+        reason = view_content.rejection(shown, self.limits)
         if reason is not None:
-            self.rejections.reject(reason, "camera", (camera,), {**measured, **view_measures(cast)}
-                                   if self.rejections.recording else None)
+            self.rejections.reject(reason, "camera", (camera,), {**measured, **shown})
             return None
         if self.framing is not None:
             shared = self.framing.shared(camera, cast)[0]
@@ -210,3 +225,33 @@ class PairSampler(CameraSampler):
             raycast.sky_fraction(view1),
             raycast.sky_fraction(view2),
         )
+
+
+def scene_sampler(space: SceneSpace, free: FreeSpace, annotation: Annotation, cameras, width: int, height: int,
+                  options: PairOptions | None = None, rejections: Rejections | None = None) -> PairSampler:
+    """The sampler of one opened scene: ``space`` what camera rays meet, ``free`` its free space over the
+    annotation's volumes (:func:`measure_free_space`), ``cameras`` the scene's own
+    (:class:`~demon_data.blendswap.scene_cameras.SceneCamera`; their views are the content criterion's reference
+    where they stand in the camera volumes' free space). ValueError names a framing camera the scene lacks."""
+    o = options or PairOptions()
+    framing = framing_of(annotation, space, [c for c in cameras if c.kind == "perspective"])
+    sampler = PairSampler(space, annotation, width, height, o, rejections or Rejections(), framing, free)
+    sampler.references = [content_of(sampler, camera) for camera in cameras
+                          if camera.kind == "perspective" and free.admits(np.asarray(camera.position)[None],
+                                                                          sampler.spaces)[0]]
+    sampler.limits = o.relaxed_by(sampler.references)
+    return sampler
+
+
+def measure_free_space(structure: SceneSpace, annotation: Annotation, options: PairOptions) -> FreeSpace:
+    """The free space the sampler and the annotation checks use: every triangle that stops a camera
+    (``structure``: window panes too) over the annotation's volumes, clear at the sampler's clearance."""
+    return free_space.measure(structure, options=free_space.FreeSpaceOptions(clearance=options.clearance),
+                              boxes=annotation.camera_volumes + annotation.look_at_volumes)
+
+
+def content_of(sampler: PairSampler, camera) -> dict:
+    """The content measures (:mod:`.view_content`) of a scene camera's view, cast as the sampler casts its own."""
+    o = sampler.options
+    cast = raycast.cast(sampler.space.caster, camera.as_camera(o.check_width, o.check_height))
+    return view_content.measure(cast, sampler.space.mesh, sampler.backdrop, sampler.near, o.surface_share)

@@ -40,7 +40,7 @@ def check_one(path: Path, args) -> list[str]:
     """The problems of one annotation (empty when it is good); writes its preview."""
     from ..annotations.checks import file_problems, scene_problems
     from ..annotations.format import AnnotationError, load_annotation
-    from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
+    from ..blendswap.opened_scene import free_space_of, open_scene, preview, sample_preview_pairs
 
     try:
         annotation = load_annotation(path)
@@ -55,7 +55,8 @@ def check_one(path: Path, args) -> list[str]:
     except InputError as error:
         return [str(error)]
     bounds = scene.space.mesh.bounds if scene.space else None
-    problems = [p.message for p in scene_problems(annotation, scene.space, bounds, str(path))]
+    free = free_space_of(scene, annotation) if scene.space else None
+    problems = [p.message for p in scene_problems(annotation, free, bounds, str(path))]
     if problems:
         return problems
     pairs, sampler = sample_preview_pairs(scene, annotation, args.pairs)

@@ -23,11 +23,10 @@ from render.render_settings import RenderSettings
 from ..annotations.checks import scene_problems
 from ..annotations.format import Annotation, parse_annotation
 from ..blendswap.exposure import scene_exposure
-from ..blendswap.framing import framing_of
 from ..blendswap.information import information_rejection
-from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
+from ..blendswap.sampling import PairOptions, SampledPair, measure_free_space, scene_sampler
 from ..blendswap.space import SceneSpace
-from ..blendswap.stage import SceneCamera
+from ..blendswap.scene_cameras import SceneCamera
 from ..errors import count_skip
 from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
 from ..geometry import np as geometry
@@ -107,21 +106,23 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
         except SceneLoadError as error:
             return _skipped("unreadable_blend", str(error))
         state = opened.state
-        mesh = renderer.triangles(state, opened.see_through)
-        # The scene's cameras where the annotation frames views by them, read before a render moves the active one.
-        cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)] if annotation.framing else []
+        mesh = renderer.triangles(state, opened.panes, opened.see_through - opened.panes)
+        # What stops a camera (its free space): window panes too, not the faces camera rays pass from behind.
+        structure = renderer.triangles(state, opened.see_through - opened.panes)
+        # The scene's cameras (framing and the content criterion's reference), read before a render moves the active one.
+        cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)]
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
-        problems = scene_problems(annotation, space, mesh.bounds if space else None, entry.annotation_file)
+        width, height = params.size
+        free = None if space is None else measure_free_space(SceneSpace(structure), annotation, params.cameras)
+        problems = scene_problems(annotation, free, mesh.bounds if space else None, entry.annotation_file)
         if problems:
             return _skipped(problems[0].reason, problems[0].message)
-        width, height = params.size
         try:
-            framing = framing_of(annotation, space, cameras)
+            sampler = scene_sampler(space, free, annotation, cameras, width, height, params.cameras,
+                                    Rejections(lines=[] if record else None))
         except ValueError as error:
             return _skipped("framing_camera_missing", f"{entry.annotation_file}: {error}")
-        sampler = PairSampler(space, annotation, width, height, params.cameras, framing=framing,
-                              rejections=Rejections(lines=[] if record else None))
     with timed(timings, "exposure"):
         exposure = scene_exposure(renderer, state, sampler, annotation, params.seed, block.scene,
                                   params.auto_exposure)

@@ -146,8 +146,6 @@ class CameraChecks:
     ``max_attempts`` (see its options class)."""
 
     clearance: float = limited(0.3, NON_NEGATIVE)  # minimum distance of a camera centre to any surface
-    max_sky: float = limited(0.5, FRACTION)  # reject views with a larger share of sky (rays that escape)
-    max_back_facing: float = limited(0.2, FRACTION)  # a larger share of back-face hits means "inside geometry"
     min_visible: float = limited(0.5, FRACTION)  # share of view 1 visible in view 2
     check_width: int = limited(64, {"minimum": 4})  # ray-cast resolution of the checks
     check_height: int = limited(48, {"minimum": 3})

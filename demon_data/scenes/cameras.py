@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from demon_data.geometry import np as geometry
-from demon_data.setting_fields import NON_NEGATIVE, POSITIVE, limited
+from demon_data.setting_fields import FRACTION, NON_NEGATIVE, POSITIVE, limited
 
 from . import raycast
 from .camera_sampler import CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility, view_measures
@@ -54,9 +54,13 @@ class Scenes11CameraOptions(CameraChecks):
 
     ``max_attempts`` counts pair proposals (each proposes camera 2, and now and then a new
     camera 1), so 200 is about the same budget of rendered checks as Blendswap's 400 camera
-    proposals; ``clearance`` 0.3 keeps cameras off the objects that stand in the open.
+    proposals; ``clearance`` 0.3 keeps cameras off the objects that stand in the open. Its
+    procedural objects are closed with outward normals, so a view mostly of back faces is one
+    from inside an object.
     """
 
+    max_sky: float = limited(0.5, FRACTION)  # reject views with a larger share of sky (rays that escape)
+    max_back_facing: float = limited(0.2, FRACTION)  # a larger share of back-face hits means "inside geometry"
     distance_min: float = limited(2.5, POSITIVE)  # camera 1 to its look-at point, uniform
     distance_max: float = limited(8.0, POSITIVE)
     elevation_mean: float = limited(15.0, ELEVATION)  # degrees above the horizon, Gaussian, clipped

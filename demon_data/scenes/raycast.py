@@ -29,15 +29,46 @@ class RayCast:
 
 
 def intersector(mesh: trimesh.Trimesh):
-    """A reusable ray intersector (embree if available, else trimesh's own)."""
+    """A reusable ray intersector (embree if available, else trimesh's own); where
+    ``mesh.metadata["one_sided"]`` marks triangles, rays pass their back faces (:class:`OneSidedCaster`)."""
     import trimesh  # where used: the synth writer and every command's parser import this module and need no mesh
 
     try:
         from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-        return RayMeshIntersector(mesh)
+        caster = RayMeshIntersector(mesh)
     except ImportError:
-        return trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+        caster = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+    one_sided = mesh.metadata.get("one_sided")
+    return OneSidedCaster(caster, np.asarray(one_sided, bool)) if one_sided is not None and np.any(one_sided) else caster
+
+
+class OneSidedCaster:
+    """A ray intersector whose rays pass the back faces of the ``one_sided`` triangles, as camera rays
+    pass the back faces of a material whose author culled them (a room's black box seen from inside)."""
+
+    def __init__(self, caster, one_sided: np.ndarray, passes: int = 8):
+        self.caster, self.mesh, self.one_sided, self.passes = caster, caster.mesh, one_sided, passes
+
+    def intersects_location(self, origins, directions, multiple_hits=False):
+        """``(locations, rays, triangles)`` of each ray's first hit that is not a one-sided back face."""
+        origins = np.array(np.broadcast_to(origins, np.shape(directions)), float)
+        directions = np.asarray(directions, float)
+        found_at, found_rays, found_triangles = [], [], []
+        pending, start = np.arange(len(origins)), origins.copy()
+        for _ in range(self.passes):
+            hits, index, triangles = self.caster.intersects_location(start[pending], directions[pending],
+                                                                     multiple_hits=False)
+            rays = pending[index]
+            passed = self.one_sided[triangles] & ((self.mesh.face_normals[triangles] * directions[rays]).sum(1) > 0)
+            found_at.append(hits[~passed])
+            found_rays.append(rays[~passed])
+            found_triangles.append(triangles[~passed])
+            pending = rays[passed]
+            if not len(pending):
+                break
+            start[pending] = hits[passed] + 1e-5 * directions[pending]
+        return np.concatenate(found_at), np.concatenate(found_rays), np.concatenate(found_triangles)
 
 
 def pixel_rays_world(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:

@@ -57,6 +57,7 @@ class OpenedFile:
     changes: str  # what was changed so that it renders as its author meant, one line (each sample's meta keeps it)
     see_through: frozenset[str]  # the materials camera rays pass: glass, and back faces the author culled
     panes: frozenset[str]  # those of them that are glass
+    metres_per_unit: float | None = None  # the length of one scene unit as the file states it (None: it does not)
 
 
 @runtime_checkable
@@ -65,13 +66,16 @@ class SceneFileRenderer(Renderer, Protocol):
         """Open the scene file ``path`` (:class:`SceneLoadError` where it does not open), ready to render
         as its author meant."""
 
-    def triangles(self, state, leave_out: frozenset[str] = frozenset()) -> trimesh.Trimesh:
+    def triangles(self, state, leave_out: frozenset[str] = frozenset(),
+                  one_sided: frozenset[str] = frozenset()) -> trimesh.Trimesh:
         """The render-visible triangles of the opened ``state`` in world coordinates, without those of the
-        materials ``leave_out`` (e.g. ``OpenedFile.see_through``: what camera rays meet)."""
+        materials ``leave_out`` (e.g. ``OpenedFile.panes``); those of ``one_sided`` (e.g. the culled
+        ones, ``see_through - panes``) are marked in ``mesh.metadata["one_sided"]``, a bool per
+        triangle: camera rays pass their back faces (:func:`demon_data.scenes.raycast.intersector`)."""
 
     def cameras(self, state) -> list[tuple]:
         """The scene's own perspective cameras, the active one first: ``(name, position, rotation,
-        tan_half_fov)`` each, the fields of :class:`demon_data.blendswap.stage.SceneCamera`."""
+        tan_half_fov)`` each, the fields of :class:`demon_data.blendswap.scene_cameras.SceneCamera`."""
 
     def other_cameras(self, state) -> list[str]:
         """``"NAME (kind)"`` of each camera :meth:`cameras` leaves out (orthographic, panoramic)."""

@@ -117,20 +117,23 @@ def write_model_text(folder, images, points):
                     + " ".join(f"{i} {j}" for i, j in track) + "\n")
 
 
-def write_reconstruction(root, text=False):
-    """``root/dense/{images, sparse, stereo/depth_maps}``; image 7 has no depth map."""
+def write_reconstruction(root, text=False, poses=None):
+    """``root/plane-scene/dense/{images, sparse, stereo/depth_maps}`` of the cameras ``poses``
+    (``IMG_0000.JPG``, ...; default :func:`cameras`) and ``IMG_extra.JPG`` at the third camera's
+    pose, without a depth map."""
     rng = np.random.default_rng(5)
     dense = root / "plane-scene" / "dense"
     for sub in ("images", "sparse", "stereo/depth_maps"):
         (dense / sub).mkdir(parents=True, exist_ok=True)
-    poses = cameras() + [cameras()[2]]
+    poses = cameras() if poses is None else poses
+    count, poses = len(poses), poses + [poses[2]]
     points_xyz = np.c_[rng.uniform(-1, 3, 60), rng.uniform(-1.5, 1.5, 60), np.full(60, PLANE_Z)]
     images, tracks, truth = [], {i + 1: [] for i in range(60)}, {}
     for k, (R, t) in enumerate(poses):
-        name = f"IMG_{k:04d}.JPG" if k < 6 else "IMG_extra.JPG"
+        name = f"IMG_{k:04d}.JPG" if k < count else "IMG_extra.JPG"
         image, depth = render(R, t, rng)
         Image.fromarray(image).save(dense / "images" / name, quality=100, subsampling=0)
-        if k < 6:
+        if k < count:
             write_depth_map(dense / "stereo" / "depth_maps" / f"{name}.geometric.bin", depth)
         obs = observations(points_xyz, R, t)
         for index, (_, _, pid) in enumerate(obs):

@@ -26,7 +26,14 @@ in the triangulation angle peaked at 5 degrees, spread 1 below and 10 above), th
 in that order that pass every criterion against the key image; images sharing no point with
 it are not candidates. Cameras of the radial and OpenCV models (SIMPLE_RADIAL, RADIAL,
 OPENCV, FULL_OPENCV) are undistorted with OpenCV first, keeping their pinhole K; --size
-native keeps each camera's size and that K."""
+native keeps each camera's size and that K.
+
+--scene-views K writes scene records instead (docs/scenes.md): a photo collection has no
+order, so each scene is grown from a seed image (the first left, in name order) by taking the
+image that shares the most 3-D points of the sparse model with the scene's views, leaving out
+near-duplicates of any view (closer than --min-baseline and turned less than
+--scene-min-rotation), up to K views; every ordered pair of a scene is measured as the video
+filters' scenes are."""
 
 #: Default smallest baseline as a fraction of the median point depth of the model.
 BASELINE_FRACTION = 0.02
@@ -39,9 +46,11 @@ COLMAP_OPTIONS = ("window", "stride", "max_partners", "min_baseline", "min_valid
 def register(subparsers) -> None:
     from demon_data.commands.common import (OUT_HELP, add_codec_argument, add_executor_arguments, add_size_argument,
                                             add_depth_all_arguments, add_views_argument, non_negative, output_location)
+    from demon_data.commands.filter_video import add_scene_arguments
     from demon_data.commands.generated_options import add_settings_options
     from demon_data.pairs.presets import FilterSettings
     from demon_data.pairs.registry import PHOTO_ERROR_DEFAULT
+    from demon_data.scene_record import MAX_VIEWS, MIN_VIEWS
 
     parser = subparsers.add_parser("filter-colmap", help="COLMAP reconstruction -> filtered pair shards",
                                    description=DESCRIPTION)
@@ -58,6 +67,9 @@ def register(subparsers) -> None:
     add_depth_all_arguments(parser)
     add_views_argument(parser, "the source views are the N-1 best by the MVS view-selection score that pass every "
                        "criterion against the key image (--max-partners is for pairs)")
+    add_scene_arguments(parser, f"each camera group's images grouped into scenes of at most K ({MIN_VIEWS}-"
+                                f"{MAX_VIEWS}), grown from a seed image by the 3-D points they share, no view within "
+                                "--min-baseline and --scene-min-rotation of another")
     parser.add_argument("--seed", type=non_negative, default=0, help="seed of the partner choice (default 0)")
     parser.add_argument("--strict", action="store_true", help="stop at the first bad image or depth map")
     parser.add_argument("--device", default="cpu", help="torch device for the criteria (default cpu)")
@@ -87,6 +99,7 @@ def scene_name(model_dir: str) -> str:
 
 def run(args) -> int:
     from demon_data.commands.common import check_something_usable, run_with_executor
+    from demon_data.commands.filter_video import check_scene_options
     from demon_data.errors import InputError
     from demon_data.jobs import colmap as colmap_job
     from demon_data.commands.generated_options import given_settings
@@ -96,12 +109,14 @@ def run(args) -> int:
     from demon_data.sample import is_pair_count
     from demon_data.sources import colmap
 
+    check_scene_options(args)
     for flag, folder in (("--model", args.model), ("--images", args.images), ("--depth", args.depth)):
         if not os.path.isdir(folder):
             raise InputError(f"{folder}: {flag} folder not found")
     model = colmap.read_model(args.model)
     if len(model.images) < 2:
-        raise InputError(f"{args.model}: the model has {len(model.images)} images; pairs need two")
+        raise InputError(f"{args.model}: the model has {len(model.images)} images; "
+                         f"{'scenes' if args.scene_views else 'pairs'} need two")
     where = os.path.join(args.model, "cameras")
     groups = [sorted(model.images)] if args.size is not None else colmap.camera_groups(model, where)
     for camera in model.cameras.values():
@@ -125,7 +140,8 @@ def run(args) -> int:
         model=os.path.abspath(args.model), images=os.path.abspath(args.images), depth=os.path.abspath(args.depth),
         depth_type=args.depth_type, scene=scene, units=tuple(tuple(group) for group in groups), size=args.size,
         split=args.split, settings=settings, seed=args.seed, strict=args.strict, device=args.device,
-        views=args.views, depth_all=args.depth_all, codec=args.codec)
+        views=args.views, depth_all=args.depth_all, codec=args.codec, scene_views=args.scene_views,
+        scene_min_rotation=args.scene_min_rotation)
     job = colmap_job.job(params)
     report = run_with_executor(job, args, counts=False)
     print(rejection_table(report.counters, report.examples))

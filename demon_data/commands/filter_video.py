@@ -62,17 +62,19 @@ def add_filter_arguments(parser: argparse.ArgumentParser) -> None:
     common.add_executor_arguments(parser)
 
 
-def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--scene-views K`` and the thinning of a scene's frames (docs/scenes.md)."""
+def add_scene_arguments(parser: argparse.ArgumentParser, grouped: str | None = None) -> None:
+    """``--scene-views K`` and the thinning of a scene's frames (docs/scenes.md); ``grouped``:
+    how the writer's frames become scenes of at most K, for the help (default: a video's)."""
     from ..scene_record import MAX_VIEWS, MIN_ROTATION, MIN_VIEWS
 
+    grouped = grouped or (f"the sequence cut into stretches of at most K frames ({MIN_VIEWS}-{MAX_VIEWS}), each "
+                          f"frame at least --min-baseline or --scene-min-rotation from the last one kept")
     parser.add_argument("--scene-views", type=common.bounded(int, MIN_VIEWS, MAX_VIEWS), default=None, metavar="K",
-                        help=f"write scene records instead of pairs: the sequence cut into stretches of at most K "
-                             f"frames ({MIN_VIEWS}-{MAX_VIEWS}), each frame at least --min-baseline or "
-                             f"--scene-min-rotation from the last one kept, every ordered pair measured")
+                        help=f"write scene records instead of pairs: {grouped}, every ordered pair measured")
     parser.add_argument("--scene-min-rotation", type=common.bounded(float, 0), default=MIN_ROTATION, metavar="DEG",
-                        help="with --scene-views: a frame that turned this many degrees from the last one kept is "
-                             f"kept too, however little it moved (default {MIN_ROTATION:g})")
+                        help="with --scene-views: a frame turned this many degrees from a view (in a video: the "
+                             f"last one kept) is no near-duplicate of it, however little it moved "
+                             f"(default {MIN_ROTATION:g})")
 
 
 def check_scene_options(args) -> None:

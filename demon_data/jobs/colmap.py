@@ -14,9 +14,10 @@ from ..pairs.samples import filter_generator, make_sample, stores_source_depth
 from ..pairs.view_selection import ranked_sources, view_scores
 from ..pairs.views import ViewGroup, count_source_views, preferred_groups, sample_groups
 from ..sample import is_pair_count
+from ..scene_record import MIN_ROTATION
 from ..sources import colmap, licences
 from ..writers import RERUN, Example, Writer, register_writer
-from .params import ViewsParams
+from .params import ViewsParams, added
 
 #: The rejection of candidates that share no 3-D point with the key view (``--views``):
 #: ``rejected: shared points``.
@@ -32,7 +33,9 @@ class ColmapParams(ViewsParams):
     """The sparse ``model``, its ``images`` and ``depth`` maps (``depth_type``) of ``scene``;
     ``units``: the image ids of each camera group; samples at ``size`` (None: each camera's
     own) through the filter's ``settings``; for N > 2 views a key image and its N - 1
-    best-scoring partners."""
+    best-scoring partners. ``scene_views`` K: scene records of at most K views instead, grown
+    by covisibility and thinned by the baseline criterion or ``scene_min_rotation`` degrees
+    (:mod:`demon_data.jobs.colmap_scenes`)."""
 
     model: str
     images: str
@@ -46,6 +49,8 @@ class ColmapParams(ViewsParams):
     seed: int = 0
     strict: bool = False
     device: str = "cpu"
+    scene_views: int | None = added(None)
+    scene_min_rotation: float = added(MIN_ROTATION)
 
 
 def job(params: ColmapParams) -> Job:
@@ -69,6 +74,10 @@ def colmap_unit(params: dict, unit: int, *, record: bool = False):
     sequence = colmap.colmap_sequence(model, list(params.units[unit]), params.images, params.depth, params.scene,
                                       params.size, params.depth_type)
     read = time.perf_counter()
+    if params.scene_views:
+        from .colmap_scenes import scene_unit
+
+        return scene_unit(sequence, point_scores(model, sequence)[1], params, unit, record, (start, read))
     seed = np.random.SeedSequence([params.seed, unit])
     pair_filter = SequenceFilter(sequence, params.settings, seed, strict=params.strict, device=params.device,
                                  cache_frames=cache_frames(sequence), record=record)
@@ -95,7 +104,8 @@ _EXAMPLE = ("filter-colmap", "--model", f"{_DENSE}/sparse", "--images", f"{_DENS
             f"{_DENSE}/stereo/depth_maps", "--size", "64x48")
 WRITER = register_writer(Writer(
     id="colmap", unit=colmap_unit, licence=licences.COLMAP, rebuild=RERUN,
-    examples=(Example("filter-colmap", _EXAMPLE), Example("filter-colmap-views3", (*_EXAMPLE, "--views", "3"))),
+    examples=(Example("filter-colmap", _EXAMPLE), Example("filter-colmap-views3", (*_EXAMPLE, "--views", "3")),
+              Example("filter-colmap-scenes", (*_EXAMPLE, "--scene-views", "4"))),
 ))
 
 
@@ -129,10 +139,7 @@ def source_preferences(model: colmap.Model, sequence, pair_filter: SequenceFilte
     ``view_score`` and ``shared_points`` a partner's scores keep. Usable frames within the
     filter's window that share no 3-D point with the reference are candidates rejected as
     :data:`NO_SHARED_POINTS` (before the filter's own criteria)."""
-    by_name = {image.name: image for image in model.images.values()}
-    observed = [by_name[frame.name].point3D_ids for frame in sequence.frames]
-    centres = np.array([-np.asarray(frame.R).T @ np.asarray(frame.t) for frame in sequence.frames])
-    score, shared = view_scores(centres, observed, model.points)
+    score, shared = point_scores(model, sequence)
     window = pair_filter.settings.window
     preferences = {}
     for i in pair_filter.usable[:: pair_filter.settings.stride]:
@@ -143,3 +150,12 @@ def source_preferences(model: colmap.Model, sequence, pair_filter: SequenceFilte
     measures = {(i, j): {"view_score": round(float(score[i, j]), 6), "shared_points": int(shared[i, j])}
                 for i, ranked in preferences.items() for j in ranked}
     return preferences, measures
+
+
+def point_scores(model: colmap.Model, sequence) -> tuple[np.ndarray, np.ndarray]:
+    """``(score, shared)`` of the sequence's frames by their index: the MVS view-selection
+    score and the 3-D points two frames both observe (:func:`~demon_data.pairs.view_selection.view_scores`)."""
+    by_name = {image.name: image for image in model.images.values()}
+    observed = [by_name[frame.name].point3D_ids for frame in sequence.frames]
+    centres = np.array([-np.asarray(frame.R).T @ np.asarray(frame.t) for frame in sequence.frames])
+    return view_scores(centres, observed, model.points)

@@ -4,6 +4,8 @@ of its views measured (:mod:`demon_data.pairs.scene_measures`, docs/scenes.md).
 
 Called by :func:`demon_data.jobs.video.filter_unit` once the sequence is read; a sequence too
 short for one scene (fewer than two frames kept) is a skipped sequence naming its folder.
+``filter-colmap`` writes its scenes with the same engine, records and counts
+(:mod:`demon_data.jobs.colmap_scenes`).
 """
 
 from __future__ import annotations
@@ -36,13 +38,14 @@ def scene_engine(sequence: Sequence, settings, views: int, seed_sequence, *, str
                           cache_frames=2 * (settings.window or 32) + views + 8)
 
 
-def scene_sample(engine: SequenceFilter, stretch: Stretch, size, generator: dict, root: str | None) -> Sample:
-    """The scene record of one stretch: its frames at ``size`` (None: native), each with its
-    depth and time, every ordered pair measured, its untrusted frames named."""
+def scene_sample(engine: SequenceFilter, stretch: Stretch, size, generator: dict, root: str | None, *,
+                 metric_scale: bool = True, timed: bool = True) -> Sample:
+    """The scene record of one stretch: its frames at ``size`` (None: as decoded), each with its
+    depth and, where ``timed``, its time, every ordered pair measured, its untrusted frames named."""
     sequence = engine.sequence
     group = ViewGroup(stretch.frames[0], [Pair(stretch.frames[0], j, {}) for j in stretch.frames[1:]])
-    sample = make_sample(sequence, group, engine.frames, size, True, generator, root)
-    views = [dataclasses.replace(view, time=_time(sequence.frames[index].timestamp))
+    sample = make_sample(sequence, group, engine.frames, size, True, generator, root, metric_scale)
+    views = [dataclasses.replace(view, time=_time(sequence.frames[index].timestamp) if timed else None)
              for view, index in zip(sample.views, stretch.frames)]
     matrices, verdict = measure(engine, stretch.frames, views)
     untrusted = [{"frame": sequence.frames[index].name, "reason": reason} for index, reason in stretch.untrusted]
@@ -73,30 +76,44 @@ def scene_records(sequence: Sequence, params, seed_sequence, counters, examples,
                           device=params.device)
     stretches = cut(engine, params.scene_views, params.scene_min_rotation)
     if not stretches:
-        message = (f"{os.path.join(params.root, sequence.name)}: {TOO_SHORT} (fewer than {MIN_VIEWS} frames "
-                   f"{_spacing(params)} apart)")
-        if params.strict:
-            raise InputError(message)
-        count_skip(counters, examples, f"sequences skipped: {TOO_SHORT}", message)
+        too_short(f"{os.path.join(params.root, sequence.name)}: {TOO_SHORT} (fewer than {MIN_VIEWS} frames "
+                  f"{spacing(params)} apart)", params.strict, counters, examples)
     generator = filter_generator(params.settings, params.size, params.split, params.seed, 2,
                                  scene_views=params.scene_views, scene_min_rotation=params.scene_min_rotation)
+    records, lines = written_scenes(engine, stretches, params.codec, counters, record,
+                                    lambda stretch: scene_sample(engine, stretch, params.size, generator, params.root))
+    return records, dict(engine.examples), lines
+
+
+def written_scenes(engine: SequenceFilter, stretches: list[Stretch], codec, counters, record: bool, made):
+    """The encoded scene records ``made(stretch)`` of each stretch, counting what they hold
+    (and the engine's counters) into ``counters``, and the decision lines where ``record``."""
     records, lines = [], []
     for stretch in stretches:
-        sample = scene_sample(engine, stretch, params.size, generator, params.root)
-        records.append(sample.encode(params.codec))
+        sample = made(stretch)
+        records.append(sample.encode(codec))
         _count(counters, sample)
         if record:
-            lines += decision_lines(sequence, engine.decisions)
+            lines += decision_lines(engine.sequence, engine.decisions)
         engine.decisions.clear()  # the verdicts are in the record: a long recording holds one scene's
     counters.update(engine.counters)
     counters["frames decoded"] = engine.frames.decodes
     counters["samples"] += len(records)
-    return records, dict(engine.examples), lines
+    return records, lines
 
 
-def _spacing(params) -> str:
+def too_short(message: str, strict: bool, counters, examples) -> None:
+    """A unit that makes no scene: the one-line error ``message`` under ``strict``, else a
+    skipped sequence (a run of nothing else ends with the "nothing usable" error naming it)."""
+    if strict:
+        raise InputError(message)
+    count_skip(counters, examples, f"sequences skipped: {TOO_SHORT}", message)
+
+
+def spacing(params, unit: str = "m") -> str:
+    """How far apart the views of a scene stand at least (``params``: the job's)."""
     baseline = params.settings.min_baseline or 0.0
-    return f"{baseline:g} m or {params.scene_min_rotation:g} deg"
+    return f"{baseline:g} {unit} or {params.scene_min_rotation:g} deg"
 
 
 def _count(counters, sample: Sample) -> None:

@@ -23,19 +23,20 @@ from demon_data.scene_record import MIN_VIEWS
 @dataclasses.dataclass
 class Stretch:
     """The kept frames of one stretch (indices into the sequence, in order) and the untrusted
-    frames between its first and last, ``(index, reason)``."""
+    frames between its first and last, ``(index, reason)``; also a COLMAP scene's views, in
+    the order grown, and its untrusted images (:mod:`demon_data.pairs.covisible_scenes`)."""
 
     frames: list[int]
     untrusted: list[tuple[int, str]]
 
 
-def _moved(engine: SequenceFilter, last: int, index: int, min_baseline: float, min_rotation: float) -> bool:
+def moved(engine: SequenceFilter, last: int, index: int, min_baseline: float, min_rotation: float) -> bool:
     """Whether frame ``index`` is no near-duplicate of frame ``last`` (the filter's pose measures)."""
     pose = engine.pose_scores(last, [index])
     return float(pose["baseline"][0]) >= min_baseline or float(pose["rotation"][0]) >= min_rotation
 
 
-def _depth_trouble(engine: SequenceFilter, index: int) -> str | None:
+def depth_trouble(engine: SequenceFilter, index: int) -> str | None:
     """Why frame ``index`` cannot be a view (it does not decode, or lacks depth), or None."""
     valid = engine.frames.valid(index)
     if valid < 0:
@@ -52,9 +53,9 @@ def cut(engine: SequenceFilter, views: int, min_rotation: float) -> list[Stretch
     problems = {index: frame.problem[0] for index, frame in enumerate(engine.sequence.frames) if frame.problem}
     kept, untrusted, stretches, last = [], dict(problems), [], None
     for index in range(len(engine.sequence.frames)):
-        if index in problems or (last is not None and not _moved(engine, last, index, min_baseline, min_rotation)):
+        if index in problems or (last is not None and not moved(engine, last, index, min_baseline, min_rotation)):
             continue
-        trouble = _depth_trouble(engine, index)
+        trouble = depth_trouble(engine, index)
         if trouble is not None:
             untrusted[index] = trouble
             continue

@@ -7,6 +7,7 @@ the filter (the video filters, ``filter-colmap``)."""
 from __future__ import annotations
 
 from demon_data.errors import skip_lines
+from demon_data.pairs.covisible_scenes import LEFT_OUT as SCENE_LEFT_OUT
 from demon_data.pairs.declaration import STAGES
 from demon_data.pairs.engine import LARGEST_CORRECTION, ROTATION_BINS, rotation_bin
 from demon_data.pairs.scene_measures import COUNTERS as SCENE_COUNTERS
@@ -36,6 +37,7 @@ def rejection_table(counters: dict, examples: dict | None = None) -> str:
     rows += sorted((k, v) for k, v in counters.items() if k.startswith(LEFT_OUT))
     rows += [("samples written", counters.get("samples", 0))]
     rows += [(k, counters[k]) for k in (SOURCE_VIEWS, *SCENE_COUNTERS) if k in counters]
+    rows += sorted((k, v) for k, v in counters.items() if k.startswith(SCENE_LEFT_OUT))
     width = max(len(k) for k, _ in rows)
     lines = ["rejections:"] + [f"  {k:<{width}}  {v:>9}" for k, v in rows]
     lines += rotation_lines(counters)

@@ -20,6 +20,8 @@ from ..errors import InputError
 from ..scenes.cameras import Scenes11CameraOptions
 from ..scenes.scenes11 import Scenes11SceneOptions
 from ..jobs.params import SOURCE_SEPARATION
+from ..sample import is_pair_count
+from ..scene_record import MAX_VIEWS, MIN_VIEWS
 from . import common
 from .generated_options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
@@ -59,6 +61,10 @@ def register(subparsers) -> None:
                               f"the key view, and apart from the other sources by at least {SOURCE_SEPARATION} "
                               "x the shorter of their baselines to the key camera; one scene build renders every view")
     common.add_depth_all_arguments(parser)
+    parser.add_argument("--scene-views", type=common.bounded(int, MIN_VIEWS, MAX_VIEWS), default=None, metavar="K",
+                        help=f"write one scene record per scene instead ({MIN_VIEWS}-{MAX_VIEWS} views): a key camera "
+                             "and up to K - 1 source cameras drawn as --views K draws them, each rendered once, every "
+                             "ordered pair measured; --n counts scenes")
     add_render_options(parser.add_argument_group("rendering"), PRESETS["scenes11"])
     for title, options, _ in _OPTION_GROUPS:
         add_settings_options(parser.add_argument_group(title), options)
@@ -73,6 +79,9 @@ def job_params(args):
     from ..scenes.assets import pybullet_folder
 
     pairs_per_scene = PAIRS_PER_SCENE[args.split] if args.pairs_per_scene is None else args.pairs_per_scene
+    if args.scene_views is not None:
+        _check_scene_options(args)
+        pairs_per_scene = 1
     if args.n < 1 or pairs_per_scene < 1:
         raise InputError(f"--n ({args.n}) and --pairs-per-scene ({pairs_per_scene}) must be >= 1")
     try:
@@ -90,7 +99,15 @@ def job_params(args):
         seed_stream=SPLIT_STREAMS[args.split],
         assets=pybullet_folder() if args.assets == "pybullet" else _directory(args.assets),
         textures=_directory(args.textures), depth_all=args.depth_all, views=args.views, render=render,
-        codec=args.codec, **options)
+        codec=args.codec, scene_views=args.scene_views, **options)
+
+
+def _check_scene_options(args) -> None:
+    """A scene record holds every view of its scene: one per scene, no N-view samples."""
+    given = {"--views": not is_pair_count(args.views), "--pairs-per-scene": args.pairs_per_scene is not None}
+    for option in (option for option, present in given.items() if present):
+        raise InputError(f"--scene-views {args.scene_views}: one scene record per scene holds every view; "
+                         f"leave out {option}")
 
 
 def _directory(path):

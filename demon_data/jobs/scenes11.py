@@ -27,7 +27,7 @@ from ..scenes.cameras import Scenes11CameraOptions, Scenes11CameraSampler
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
-from .params import RendererParams
+from .params import RendererParams, added
 from .renderers import renderer_for, worker_threads
 
 SOURCE = "scenes11"
@@ -38,7 +38,8 @@ class Scenes11Params(RendererParams):
     """``samples`` samples (pairs, or N views), ``samples_per_scene`` of them per scene (a
     unit), drawn from the ``split``'s random stream (``seed_stream``), with ``assets`` and
     ``textures`` (folders, or None) mixed in, rendered with ``render``. Releases before N views
-    named the counts ``pairs`` and ``pairs_per_scene``."""
+    named the counts ``pairs`` and ``pairs_per_scene``. ``scene_views`` K: one scene record of
+    at most K views per scene instead (:mod:`demon_data.jobs.scenes11_scenes`)."""
 
     FORMER: ClassVar[dict[str, str]] = {**RendererParams.FORMER, "pairs": "samples",
                                         "pairs_per_scene": "samples_per_scene"}
@@ -53,6 +54,14 @@ class Scenes11Params(RendererParams):
     render: RenderSettings = dataclasses.field(default_factory=RenderSettings)
     scene: Scenes11SceneOptions = dataclasses.field(default_factory=Scenes11SceneOptions)
     cameras: Scenes11CameraOptions = dataclasses.field(default_factory=Scenes11CameraOptions)
+    scene_views: int | None = added(None)
+
+    @property
+    def noun(self) -> str:
+        return "scene record" if self.scene_views else super().noun
+
+    def numbered(self, index: int) -> dict:
+        return {"scene_views": self.scene_views} if self.scene_views else super().numbered(index)
 
 
 def job(params: Scenes11Params, units_per_shard: int) -> Job:
@@ -77,6 +86,10 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     textures = find_textures(params.textures) if params.textures else ()
     scene = sample_scene(rng, params.scene, f"{unit:06d}", assets, params.assets, textures, skipped=skipped)
     sampler = Scenes11CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
+    if params.scene_views:
+        from .scenes11_scenes import scene_cameras
+
+        return scene, sampler, scene_cameras(sampler, rng, params)
     groups = sampler.sample_views(rng, samples_in_unit(params, unit), params.views, params.source_separation)
     return scene, sampler, groups
 
@@ -111,7 +124,9 @@ _EXAMPLE = ("render-scenes11", "--n", "4", "--seed", "8", "--size", "64x48", "--
 WRITER = register_writer(Writer(
     id="scenes11", unit=scenes11_unit, licence=licences.SCENES11, rebuild=FROM_OPTIONS, unit_field="scene_unit",
     examples=(Example("scenes11-cycles", _EXAMPLE), Example("scenes11-cycles-views3", (*_EXAMPLE, "--views", "3")),
-              Example("scenes11-workbench", (*_EXAMPLE, "--engine", "workbench"))),
+              Example("scenes11-workbench", (*_EXAMPLE, "--engine", "workbench")),
+              Example("scenes11-scenes", ("render-scenes11", "--n", "2", "--seed", "8", "--size", "64x48", "--samples",
+                                          "2", "--scene-views", "4", "--samples-per-shard", "1"))),
 ))
 
 
@@ -125,7 +140,11 @@ def render_scene(scene, cameras, settings, timings: dict) -> list:
 def scene_sample(params: Scenes11Params, index, scene, group, rendered, generator: dict) -> Sample:
     """Sample ``index``: the key view (view 1, its normals with ``render.normals``) and the source
     views of ``group`` (its pairs), each with its scores against the key view; source depth with
-    ``depth_all``."""
+    ``depth_all``; with ``scene_views``, the scene record of every view (:mod:`.scenes11_scenes`)."""
+    if params.scene_views:
+        from .scenes11_scenes import scene_record
+
+        return scene_record(params, scene, group, rendered, generator, SOURCE)
     key, key_camera = rendered[0], group[0].camera1
     views = [View(key.image, np.asarray(key_camera.K), f"{index:02d}a", np.asarray(key_camera.R),
                   np.asarray(key_camera.t), key.depth, key.normals if params.render.normals else None)]

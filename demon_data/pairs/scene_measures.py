@@ -14,6 +14,11 @@ scene's memory is its decoded frames and one batch whatever K is:
   ``kept``, and the photometric pose check's correction on every pair that reaches it (the
   pairs that pass every cheaper criterion: where the pair filter would run it), null elsewhere
   and where the settings turn the check off.
+
+A rendered scene (:func:`measure_rendered`) has no pair filter and no source frames beside its
+views: its depth and motion are exact, ``visibility`` is the same share as ``covisibility``
+without the occlusion test, ``pose_correction`` is null, and the verdict is the renderer's own
+visibility check (occlusion tested) on the stored views.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from demon_data import geometry
 from demon_data.pairs import criteria
 from demon_data.pairs.engine import SequenceFilter
 from demon_data.sample import View
-from demon_data.scene_record import NAMES
+from demon_data.scene_record import KEPT, NAMES
 
 #: Pairs measured at once.
 BATCH = 8
@@ -57,8 +62,9 @@ def _tensor(array) -> torch.Tensor:
     return torch.from_numpy(np.asarray(array, np.float64))
 
 
-def _covisibility(views: list[View], i: int, others: list[int]) -> list[float]:
-    """Covisibility of stored view ``i`` in each of the views ``others`` (0-based)."""
+def _covisibility(views: list[View], i: int, others: list[int], occlusion: bool = True) -> list[float]:
+    """Covisibility of stored view ``i`` in each of the views ``others`` (0-based); without
+    ``occlusion``, the share that lands inside them in front whatever hides it."""
     key = views[i]
     depth1 = _tensor(key.depth)
     values = []
@@ -69,7 +75,8 @@ def _covisibility(views: list[View], i: int, others: list[int]) -> list[float]:
         depth2 = torch.stack([_tensor(view.depth) for view in chosen])
         K2 = torch.stack([_tensor(view.K) for view in chosen])
         values += geometry.visible_fraction(depth1.expand(len(rows), *depth1.shape), _tensor(key.K).expand(len(rows), 3, 3),
-                                            R12, t12, tuple(depth2.shape[1:]), K2, depth2=depth2).tolist()
+                                            R12, t12, tuple(depth2.shape[1:]), K2,
+                                            depth2=depth2 if occlusion else None).tolist()
     return values
 
 
@@ -102,4 +109,26 @@ def measure(engine: SequenceFilter, frames: list[int], views: list[View]):
             reason, correction = judged[others[position]]
             verdict[i][j] = reason
             matrices["pose_correction"][i, j] = correction
+    return matrices, verdict
+
+
+def measure_rendered(views: list[View], min_visible: float, rejected: str):
+    """The ``[K, K]`` matrices and the verdict matrix of a rendered scene of ``views`` (each with
+    its depth): ``kept`` where view j sees at least ``min_visible`` of view i, occlusion tested
+    (the renderer's pair check), else ``rejected`` (its name for that check)."""
+    count = len(views)
+    matrices = {name: np.full((count, count), np.nan) for name in NAMES}
+    R, t = _tensor([view.R for view in views]), _tensor([view.t for view in views])
+    for i in range(count):
+        columns = [j for j in range(count) if j != i]
+        R12, t12 = geometry.relative_motion(R[i].expand(len(columns), 3, 3), t[i].expand(len(columns), 3),
+                                            R[columns], t[columns])
+        measured = {"covisibility": _covisibility(views, i, columns),
+                    "visibility": _covisibility(views, i, columns, occlusion=False),
+                    "baseline": criteria.baseline(t12).tolist(), "rotation": criteria.rotation_deg(R12).tolist()}
+        for name, values in measured.items():
+            matrices[name][i, columns] = values
+    covisible = matrices["covisibility"] >= min_visible
+    verdict = [[None if i == j else KEPT if covisible[i, j] else rejected for j in range(count)]
+               for i in range(count)]
     return matrices, verdict

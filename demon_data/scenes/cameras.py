@@ -12,7 +12,9 @@ For N views (:meth:`Scenes11CameraSampler.sample_sources`) the key camera and th
 source camera are drawn as a pair is; each further source camera is drawn like camera 2
 relative to the key camera (its own rotation and triangulation angles and its own ``max_attempts``, the same
 checks against the key view), and kept apart from the other sources by
-:mod:`demon_data.scenes.source_views`.
+:mod:`demon_data.scenes.source_views`. A scene of at most K views (``--scene-views``) is drawn
+so too, and keeps the sources that grew before one ran out of attempts
+(:meth:`Scenes11CameraSampler.grown_sources`).
 
 A proposal is rejected, and the reason counted, when a camera is inside geometry (most
 rays hit back faces), too close to a surface, sees mostly sky, when no baseline reaches
@@ -122,9 +124,16 @@ class Scenes11CameraSampler(CameraSampler):
         return None
 
     def sample_sources(self, rng, views: int, separation: float) -> list[CameraPair] | None:
+        sources, complete = self.grown_sources(rng, views, separation)
+        return sources if complete else None
+
+    def grown_sources(self, rng, views: int, separation: float) -> tuple[list[CameraPair], bool]:
+        """The checked pairs of up to ``views - 1`` source cameras around one key camera, as
+        many as grew before a source's attempts ran out (none where the first pair's did), and
+        whether all ``views - 1`` did: an N-view sample needs them all, a scene takes what grew."""
         first = self.sample_pair(rng)
         if first is None:
-            return None
+            return [], False
         key = first.camera1
         # the key view's check cast (sample_pair keeps none), once and only where a further source needs it
         key_view = functools.cache(lambda: self._check_view(key))
@@ -136,7 +145,7 @@ class Scenes11CameraSampler(CameraSampler):
                     for _ in range(self.options.max_attempts))
 
         sources, growth = [first], pair_sources(key, separation, self.rejections)
-        return sources if growth.grow(sources, views - 1, tries) else None
+        return sources, growth.grow(sources, views - 1, tries)
 
     def _angles(self, rng) -> tuple[float, float]:
         """Camera 2's rotation and triangulation angle (radians), drawn in this order."""

@@ -167,3 +167,18 @@ def test_the_decision_record_holds_every_ordered_pair_of_every_colmap_scene(mode
     verdicts = [v for sample in iter_samples(str(out)) for row in sample.scene_record.verdict for v in row if v]
     assert len(lines) == len(verdicts) == 26
     assert sum(line["decision"] == "kept" for line in lines) == verdicts.count("kept")
+
+
+def test_the_view_sampler_draws_admitted_views_from_colmap_scenes(model):
+    from demon_data.view_limits import ViewLimits
+    from demon_data.view_sampler import ViewSampler, read_scenes
+
+    _, _, out = model
+    sampler = ViewSampler(read_scenes([str(out)]), ViewLimits(), (2, 4))
+    items = sampler.items(seed=0)
+    for _ in range(6):
+        _, _, item = next(items)
+        scene = next(s for s in iter_samples(str(out)) if item.frames[0] in s.frames)
+        position = {frame: k for k, frame in enumerate(scene.frames)}
+        assert all(scene.scene_record.verdict[position[item.frames[0]]][position[frame]] == "kept"
+                   for frame in item.frames[1:])

@@ -108,3 +108,9 @@ def test_scene_renders_are_byte_identical_and_resume_after_a_kill(scenes, tmp_pa
     assert kill_at_point([*argv, "--out", str(killed)], "shard-rename", 2) != 0
     assert run_cli(*argv, "--out", killed) == 0
     assert same_output(scenes, killed)
+
+
+def test_rendered_scenes_are_indexed_and_rebuilt_from_their_options(scenes, tmp_path, capsys):
+    assert run_cli("index", scenes, "--out", tmp_path / "scenes.jsonl", "--quiet") == 0
+    assert run_cli("rebuild", tmp_path / "scenes.jsonl", "--out", tmp_path / "rebuilt", *SMALL) == 0
+    assert "2 of 2 samples equal to the index" in capsys.readouterr().out

@@ -7,6 +7,7 @@ import trimesh
 
 from demon_data.annotations.checks import file_problems, scene_problems
 from demon_data.annotations.format import Annotation, Box
+from demon_data.blendswap.sampling import PairOptions, measure_free_space
 from demon_data.blendswap.space import SceneSpace
 from demon_data.hashing import sha256_of
 
@@ -23,26 +24,35 @@ def _annotation(**changes):
     return dataclasses.replace(base, **changes)
 
 
+def _problems(annotation, origin=""):
+    space = _scene()
+    free = measure_free_space(space, annotation, PairOptions())
+    return scene_problems(annotation, space, free, origin), free
+
+
 def test_good_annotation_has_no_problems():
-    space = _scene()
-    assert scene_problems(_annotation(), space, space.mesh.bounds) == []
+    assert _problems(_annotation())[0] == []
 
 
-def test_look_at_volume_outside_the_scene():
-    space = _scene()
-    problems = scene_problems(_annotation(look_at_volumes=(Box((30, 0, 1), (1, 1, 1)),)), space, space.mesh.bounds, "a.json")
+def test_look_at_volume_far_outside_the_scene():
+    problems, _ = _problems(_annotation(look_at_volumes=(Box((30, 0, 1), (1, 1, 1)),)), "a.json")
     assert [p.reason for p in problems] == ["look_at_outside_scene"]
     assert problems[0].message.startswith("a.json: look_at_volumes[0]: reaches outside")
+    # A camera may frame the scene from outside its bounds (a set seen from in front of it).
+    assert _problems(_annotation(camera_volumes=(Box((7, 0, 1.5), (1, 1, 1)),)))[0] == []
 
 
 def test_camera_volume_inside_geometry():
-    space = _scene()
-    problems = scene_problems(_annotation(camera_volumes=(Box((0, 0, 1.5), (1, 1, 1)),)), space, space.mesh.bounds)
+    """A camera volume inside the pillar (a clear space, but shut off from the look-at volume beside it)."""
+    beside = (Box((3, -3, 1), (1, 1, 1)),)
+    problems, _ = _problems(_annotation(camera_volumes=(Box((0, 0, 1.5), (1, 1, 1)),), look_at_volumes=beside))
     assert [p.reason for p in problems] == ["camera_volume_in_geometry"]
     # Half inside the pillar is allowed: sampling rejects the cameras inside.
-    half = _annotation(camera_volumes=(Box((1.0, 0, 1.5), (1, 1, 1)),))
-    assert scene_problems(half, space, space.mesh.bounds) == []
-    assert 0.3 < space.inside(Box((1.0, 0, 1.5), (1, 1, 1)).sample(np.random.default_rng(0), 200)).mean() < 0.7
+    half = _annotation(camera_volumes=(Box((1.0, 0, 1.5), (1, 1, 1)),), look_at_volumes=beside)
+    problems, free = _problems(half)
+    assert problems == []
+    points = Box((1.0, 0, 1.5), (1, 1, 1)).sample(np.random.default_rng(0), 200)
+    assert 0.3 < (~free.admits(points, free.holding(half.camera_volumes))).mean() < 0.7
 
 
 def test_file_problems(tmp_path):

@@ -35,15 +35,6 @@ def _median_shared(path, annotation, pairs=4):
     return float(np.median([measure.measure(view) for pair in sampled for view in (pair.camera1, pair.camera2)]))
 
 
-def _today(path):
-    """The annotation today's finders (rooms, stage sets, open space) propose, as annotate called them."""
-    from demon_data.blendswap.opened_scene import open_scene
-    from demon_data.blendswap.proposal import propose
-
-    scene = open_scene(path)
-    return propose(scene.structure.mesh, path.name, None, 1.0, space=scene.structure, cameras=scene.cameras).annotation
-
-
 def test_a_camera_a_collection_instance_places_is_found_and_decides(tmp_path, capsys):
     """The hallway of the issue: its one camera (the active one) is reached only through the linked set's instance."""
     path = hallway_with_a_linked_camera(tmp_path / "hallway.blend", hallway(),
@@ -52,13 +43,13 @@ def test_a_camera_a_collection_instance_places_is_found_and_decides(tmp_path, ca
     capsys.readouterr()
     assert main(["annotate", str(path), "--out", str(out), "--preview-pairs", "1", "--samples", "1"]) == 0
     printed = capsys.readouterr().out
-    assert "cameras (active first): Camera" in printed and "evidence: the scene's cameras Camera (active)" in printed
+    assert "cameras: Camera; deciding: Camera" in printed and "the space the scene's cameras Camera stand in" in printed
     annotation = load_annotation(out)
     assert annotation.framing.cameras == ("Camera",)
-    (box,) = annotation.camera_volumes
-    corners = box.corners()
+    corners = np.concatenate([box.corners() for box in annotation.camera_volumes])
     assert np.all((corners[:, 0] > 0) & (corners[:, 0] < HALL_LENGTH)) and np.all(np.abs(corners[:, 1]) < HALL_WIDTH / 2)
-    assert box.size[0] > 0.6 and box.size[1] > 0.3  # room to move down the hallway, not a shelf's depth
+    largest = max(annotation.camera_volumes, key=lambda box: box.size[0] * box.size[1])
+    assert largest.size[0] > 0.6 and largest.size[1] > 0.3  # room to move down the hallway, not a shelf's depth
 
 
 @pytest.fixture(scope="module")
@@ -73,17 +64,14 @@ def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(inte
     capsys.readouterr()
     assert main(["annotate", str(interior), "--out", str(out), "--preview-pairs", "1", "--samples", "1"]) == 0
     printed = capsys.readouterr().out
-    assert "evidence: the scene's cameras Camera (active)" in printed and "geometry finders (not used)" in printed
+    assert "camera space: the space the scene's cameras Camera stand in and see" in printed
     annotation = load_annotation(out)
     corners = np.concatenate([box.corners() for box in annotation.camera_volumes])
     (x0, x1), (y0, y1) = INTERIOR["x"], INTERIOR["y"]
     assert np.all(corners[:, 0] > x0) and np.all(corners[:, 0] < x1) and np.all(corners[:, 1] < y1)  # not past a wall
     centre = np.mean(corners, 0)
     assert x0 < centre[0] < x1 and y0 < centre[1] < y1
-    after = _median_shared(interior, annotation)
-    before = _median_shared(interior, _today(interior))
-    print(f"windowed interior: median shared {before:.2f} with today's placement, {after:.2f} framed by its camera")
-    assert after >= 0.3
+    assert _median_shared(interior, annotation) >= 0.3
     shards = tmp_path / "shards"
     assert main(["render-blendswap", "--scenes", str(interior.parent), "--annotations", str(annotations), "--n", "1",
                  "--size", "32x24", "--samples", "1", "--no-auto-exposure", "--workers", "0", "--quiet",
@@ -96,14 +84,11 @@ def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(inte
 @pytest.mark.slow
 @pytest.mark.skipif(not BEDROOM.is_file(), reason=f"real scene not found at {BEDROOM}")
 def test_the_real_bedroom_is_framed_by_its_cameras():
-    from demon_data.blendswap.camera_volumes import CameraVolumeOptions, camera_volumes, framed_annotation
     from demon_data.blendswap.opened_scene import open_scene
+    from demon_data.blendswap.proposal import propose
 
     scene = open_scene(BEDROOM)
-    found = camera_volumes(scene.bounds, scene.space, scene.cameras)
-    assert found and found[0].camera.name == "Camera"  # the active camera first
-    annotation = framed_annotation(found, BEDROOM.name, None, 1.0, CameraVolumeOptions().min_shared)
-    after = _median_shared(BEDROOM, annotation)
-    before = _median_shared(BEDROOM, _today(BEDROOM))
-    print(f"bedroom: median shared {before:.2f} with today's placement, {after:.2f} framed by its cameras")
-    assert after >= 0.3
+    proposal = propose(scene.space, scene.bounds, scene.cameras + scene.panoramic, BEDROOM.name, None, 1.0)
+    assert proposal.free_space.cameras == ("Camera",)  # bakeCamera stands against a surface: it shows nothing
+    assert [line.split(":")[0] for line in proposal.free_space.unused] == ["bakeCamera"]
+    assert _median_shared(BEDROOM, proposal.annotation) >= 0.3

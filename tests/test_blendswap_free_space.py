@@ -164,7 +164,7 @@ def test_one_sided_faces_are_passed_from_behind_by_camera_rays():
 def test_what_annotate_proposes_the_checks_accept():
     proposal, space = _proposed(_quad_walls())
     free = measure_free_space(space, proposal.annotation, PairOptions())
-    assert scene_problems(proposal.annotation, free, space.mesh.bounds) == []
+    assert scene_problems(proposal.annotation, space, free) == []
 
 
 @pytest.mark.slow

@@ -20,49 +20,32 @@ pytestmark = [pytest.mark.blender, pytest.mark.slow,
 
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):
-    """The proposal as annotate writes it, and the bedroom's floor outline from the scene itself."""
+    """The proposal as annotate makes it, and the bedroom's floor outline from the scene itself."""
+    from demon_data.blendswap.opened_scene import open_scene
     from demon_data.blendswap.proposal import propose
-    from demon_data.blendswap.rooms import RoomOptions
     from demon_data.hashing import sha256_of
     from render.blend_file import scene_triangles
-    from demon_data.blendswap.opened_scene import open_scene
 
     scene = open_scene(SCENE / "bedroom.blend")
     mesh, face_objects, names = scene_triangles(scene.state)
     floor = mesh.vertices[mesh.faces[face_objects == names.index("floor")].ravel()]
-    proposal = propose(scene.structure.mesh, "bedroom.blend", sha256_of(SCENE / "bedroom.blend"), 1.0,
-                       space=scene.structure, cameras=scene.cameras)  # as annotate calls it
-    outdoor = propose(scene.structure.mesh, "bedroom.blend", None, 1.0, space=scene.structure, outdoor=True)
-    no_rooms = RoomOptions(min_area=1e9)  # the artist's camera alone decides
-    staged = propose(scene.structure.mesh, "bedroom.blend", None, 1.0, space=scene.structure, cameras=scene.cameras,
-                     room_options=no_rooms)
+    proposal = propose(scene.space, scene.bounds, scene.cameras + scene.panoramic, "bedroom.blend",
+                       sha256_of(SCENE / "bedroom.blend"), 1.0)  # as annotate calls it
     directory = tmp_path_factory.mktemp("bedroom") / "annotations"
     directory.mkdir()
     (directory / "bedroom.json").write_text(proposal.annotation.dumps())
-    return proposal, floor[:, :2].min(0), floor[:, :2].max(0), directory, outdoor, staged
+    return proposal, floor[:, :2].min(0), floor[:, :2].max(0), directory
 
 
-def test_camera_volume_lies_in_the_bedroom(annotated):
-    proposal, low, high, _, outdoor, _ = annotated
-    assert proposal.rooms and proposal.room == 0 and proposal.evidence == "room"
+def test_camera_volumes_lie_in_the_bedroom_not_on_the_terrace(annotated):
+    proposal, low, high, _ = annotated
+    assert proposal.free_space.cameras == ("Camera",)  # the author's view decides
     boxes = proposal.annotation.camera_volumes
     corners = np.concatenate([box.corners() for box in boxes])[:, :2]
-    assert np.all(corners >= low - 1e-6) and np.all(corners <= high + 1e-6)  # extent within the room's
+    assert np.all(corners >= low - 0.3) and np.all(corners <= high + 0.3)  # within the room's floor (and its walls)
     centre = np.mean([box.center for box in boxes], 0)[:2]
     assert np.all(centre > low) and np.all(centre < high)
-    # Without rooms, the free space above the floor spreads onto the terrace behind the window.
-    open_space = outdoor.annotation.camera_volumes[0].corners()[:, :2]
-    assert np.any(open_space < low - 1.0)
-
-
-def test_the_artists_camera_alone_finds_the_bedroom(annotated):
-    proposal, low, high, _, _, staged = annotated
-    assert staged.evidence == "stage set seen from camera Camera"
-    corners = np.concatenate([box.corners() for box in staged.annotation.camera_volumes])[:, :2]
-    assert np.all(corners >= low - 1e-6) and np.all(corners <= high + 1e-6)
-    centre = np.mean([box.center for box in staged.annotation.camera_volumes], 0)[:2]
-    room_centre = np.mean([box.center for box in proposal.annotation.camera_volumes], 0)[:2]
-    assert np.linalg.norm(centre - room_centre) < 0.5
+    assert proposal.free_space.floor_area > 2.0  # room to walk
 
 
 def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):

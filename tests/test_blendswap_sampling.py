@@ -98,15 +98,20 @@ def test_same_seed_same_cameras(kitchen):
     assert not np.allclose(draws[0], draws[2])
 
 
-def test_cameras_inside_geometry_are_rejected():
+@pytest.mark.parametrize("flip", [False, True])
+def test_cameras_inside_geometry_are_rejected(flip):
+    """A camera volume drawn inside a closed block, whichever way the block's normals point: the block's
+    inside is clear but shows nothing of the look-at volume outside it, so no camera stands there."""
     block = trimesh.creation.box((4, 4, 4))
+    if flip:
+        block.invert()
     floor = trimesh.Trimesh([[-20, -20, -2], [20, -20, -2], [20, 20, -2], [-20, 20, -2]], [[0, 1, 2], [0, 2, 3]])
     space = SceneSpace(trimesh.util.concatenate([block, floor]))
     inside = Annotation("x.blend", None, 1.0, (Box((0, 0, 0), (2, 2, 2)),), (Box((6, 0, 0), (1, 1, 1)),))
     sampler = PairSampler(space, inside, 64, 48, PairOptions(clearance=0.0, max_attempts=60))
     assert sampler.sample_pair(np.random.default_rng(0)) is None
-    assert sampler.rejections["inside_geometry"] > 0
-    assert set(sampler.rejections) <= {"inside_geometry", "vertical", "near_target"}
+    assert sampler.rejections["not_free"] > 0
+    assert set(sampler.rejections) <= {"not_free", "vertical", "near_target", "camera_excluded", "target_excluded"}
 
 
 def test_override_noise_factor_wins(kitchen):

@@ -46,17 +46,18 @@ def looks_like_blend(path) -> bool:
     return head.startswith((b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd"))
 
 
-def scene_problems(annotation: Annotation, free_space, bounds, origin: str = "") -> list[Problem]:
-    """Volumes near the scene's bounds; every camera volume partly in clear space.
+def scene_problems(annotation: Annotation, space, free_space, origin: str = "") -> list[Problem]:
+    """Volumes near the scene's bounds; every camera volume partly in clear space from which a look-at
+    volume is seen.
 
-    ``free_space`` is the scene's :class:`demon_data.blendswap.free_space.FreeSpace` over the
-    annotation's volumes (None for a scene without triangles), ``bounds`` its mesh's ``[2, 3]``
-    bounding box.
+    ``space`` is what camera rays meet (:class:`~demon_data.blendswap.space.SceneSpace`, None for a
+    scene without triangles), ``free_space`` the scene's
+    :class:`~demon_data.blendswap.free_space.FreeSpace` over the annotation's volumes.
     """
     prefix = f"{origin}: " if origin else ""
-    if free_space is None:
+    if space is None:
         return [Problem("empty_scene", f"{prefix}the scene has no render-visible geometry")]
-    bounds = np.asarray(bounds, float)
+    bounds = np.asarray(space.mesh.bounds, float)
     slack = BOUNDS_TOLERANCE * float(np.linalg.norm(bounds[1] - bounds[0]))
     problems = []
     for key, reason in (("camera_volumes", "camera_volume_outside_scene"), ("look_at_volumes", "look_at_outside_scene"),
@@ -64,10 +65,11 @@ def scene_problems(annotation: Annotation, free_space, bounds, origin: str = "")
         for index, box in enumerate(getattr(annotation, key)):
             corners = box.corners()
             if np.any(corners < bounds[0] - slack) or np.any(corners > bounds[1] + slack):
-                problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches far outside the scene's bounds "
-                                                f"{np.round(bounds, 3).tolist()}"))
+                problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches outside the scene's bounds "
+                                                f"{np.round(bounds, 3).tolist()} by more than their diagonal"))
     for index, box in enumerate(annotation.camera_volumes):
-        if not len(free_space.holding([box], FREE_PROBES)):
-            problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: no clear space in it "
-                                                                 f"(0 of {FREE_PROBES} probe points clear of geometry)"))
+        if not len(free_space.seeing(space, free_space.holding([box], FREE_PROBES), [box], annotation.look_at_volumes)):
+            problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: entirely inside geometry "
+                                                                 f"(no clear space in it from which a look-at volume "
+                                                                 f"can be seen)"))
     return problems

@@ -87,16 +87,29 @@ class FreeSpace:
 
     def holding(self, boxes, probes: int = 512, share: float = 0.1) -> np.ndarray:
         """The spaces (labels) that hold at least ``share`` of the clear points drawn in ``boxes``
-        (:class:`~demon_data.annotations.format.Box`): where an annotation's camera volumes lie."""
-        rng = np.random.default_rng(0)
-        points = np.concatenate([box.sample(rng, probes) for box in boxes])
-        cells, inside = self.index(points)
-        labels = self.spaces[tuple(cells[inside].T)]
+        (:class:`~demon_data.annotations.format.Box`: an annotation's camera volumes)."""
+        points = np.concatenate([box.sample(np.random.default_rng(0), probes) for box in boxes])
+        labels = self.spaces[tuple(self.index(points)[0].T)][self.index(points)[1]]
         labels = labels[labels > 0]
         if not len(labels):
             return np.zeros(0, np.int64)
-        counts = np.bincount(labels)
-        return np.flatnonzero(counts >= share * len(labels))
+        return np.flatnonzero(np.bincount(labels) >= share * len(labels))
+
+    def seeing(self, space, labels, boxes, looking_at, rays: int = 32) -> np.ndarray:
+        """Those of the spaces ``labels`` from which a ray towards a look-at volume (``looking_at``) meets
+        nothing until it is about there (within the volume grown by its half diagonal): a closed box's
+        inside may hold a camera volume drawn in it, and shows nothing of what lies outside."""
+        rng = np.random.default_rng(2)
+        starts = np.concatenate([box.sample(rng, 8 * rays) for box in boxes])
+        cells, inside = self.index(starts)
+        found = self.spaces[tuple(cells.T)] * inside
+        targets = [(box, box.sample(rng, rays)) for box in looking_at]
+        kept = []
+        for label in labels:
+            origins = starts[found == label][:rays]
+            if any(_seen(space, origins, box, points) for box, points in targets):
+                kept.append(label)
+        return np.array(kept, np.int64)
 
     def admits(self, points, spaces) -> np.ndarray:
         """Which world points ``[N, 3]`` lie in a clear cell of one of ``spaces`` (labels, :meth:`holding`)."""
@@ -154,6 +167,18 @@ def _measured(space, cameras, o: FreeSpaceOptions, rotation, low, high) -> FreeS
     if ground.any():
         grid.floor = float(low[2] + (np.median(np.argmax(ground[ground.any(1)], axis=1)) + 1) * cell)
     return grid
+
+
+def _seen(space, origins, box, points) -> bool:
+    """Whether a ray from one of ``origins`` towards its point of ``points`` (in ``box``) gets about there."""
+    count = min(len(origins), len(points))
+    if not count:
+        return False
+    offsets = points[:count] - origins[:count]
+    distance = np.linalg.norm(offsets, axis=1)
+    hits = hit_distances(space.caster, origins[:count], offsets / np.maximum(distance, 1e-12)[:, None])
+    ends = origins[:count] + offsets / np.maximum(distance, 1e-12)[:, None] * np.minimum(hits, distance)[:, None]
+    return bool(box.contains(ends, margin=float(np.linalg.norm(box.size)) / 2).any())
 
 
 def _in_scene_units(o: FreeSpaceOptions, metres_per_unit: float | None) -> FreeSpaceOptions:
@@ -273,7 +298,8 @@ def _camera_space(grid: FreeSpace, space, standing, cameras, o: FreeSpaceOptions
             unused.append(f"{camera.name}: sees nothing farther than {median:.3g} units (half its rays' hits)")
             continue
         reach = o.reach * median
-        mask |= _seen_from(grid, space, camera, grid.spaces == grid.spaces[tuple(cell)], reach, o)
+        shown = seen[np.linalg.norm(seen - np.asarray(camera.position), axis=1) <= reach]
+        mask |= _seen_from(grid, space, camera, grid.spaces == grid.spaces[tuple(cell)], shown, reach, o)
         used.append(camera.name)
     if mask.any():
         grid.camera_space, grid.cameras = mask, tuple(used)
@@ -300,12 +326,19 @@ def _nearest_clear(grid: FreeSpace, position, o: FreeSpaceOptions):
     return tuple(found[np.argmin((offsets ** 2).sum(1))] + lo)
 
 
-def _seen_from(grid: FreeSpace, space, camera: SceneCamera, connected, reach: float, o: FreeSpaceOptions) -> np.ndarray:
-    """Cells of the ``connected`` space within ``reach`` of ``camera`` and ``rise`` of its height, in
-    columns it sees (the line from the camera to the column's middle candidate meets no surface)."""
+def _seen_from(grid: FreeSpace, space, camera: SceneCamera, connected, shown, reach: float,
+               o: FreeSpaceOptions) -> np.ndarray:
+    """Cells of the ``connected`` space within ``reach`` of ``camera`` and ``rise`` of its height, over the
+    ground between it and what it shows (``shown``: the rectangle around both, seen from above), in columns
+    it sees (the line from the camera to the column's middle candidate meets no surface)."""
     position = np.asarray(camera.position, float)
     heights = grid.origin[2] + (np.arange(grid.spaces.shape[2]) + 0.5) * grid.cell
-    candidates = connected & (np.abs(heights - position[2]) <= o.rise)[None, None, :]
+    local = np.vstack([shown, position[None]]) @ grid.rotation
+    xs, ys = (grid.origin[axis] + (np.arange(grid.spaces.shape[axis]) + 0.5) * grid.cell for axis in (0, 1))
+    within_x = (xs >= local[:, 0].min()) & (xs <= local[:, 0].max())
+    within_y = (ys >= local[:, 1].min()) & (ys <= local[:, 1].max())
+    candidates = (connected & (np.abs(heights - position[2]) <= o.rise)[None, None, :]
+                  & within_x[:, None, None] & within_y[None, :, None])
     columns = np.argwhere(candidates.any(2))
     if not len(columns):
         return candidates

@@ -100,7 +100,7 @@ class PairSampler(CameraSampler):
     options: PairOptions = field(default_factory=PairOptions)
     rejections: Rejections = field(default_factory=Rejections)
     framing: SceneFraming | None = None  # the scene's cameras whose view every sampled view must share
-    free_space: FreeSpace | None = None  # the scene's measured free space (None: anywhere in the camera volumes)
+    free_space: FreeSpace | None = None  # the scene's measured free space (None: measured on ``space``)
     references: list = field(default_factory=list)  # content measures of the scene's own cameras' views
 
     def __post_init__(self):
@@ -109,10 +109,13 @@ class PairSampler(CameraSampler):
         self.targets = Region(a.look_at_volumes, a.exclusion_volumes)
         self.K = geometry.demon_intrinsics(self.width, self.height)
         self.check_K = geometry.demon_intrinsics(self.options.check_width, self.options.check_height)
-        # The clear spaces the camera volumes lie in: not an object's inside, not behind a wall.
-        self.spaces = None if self.free_space is None else self.free_space.holding(a.camera_volumes)
+        if self.free_space is None:
+            self.free_space = measure_free_space(self.space, a, self.options)
+        # The clear spaces the camera volumes lie in and the look-at volumes are seen from: not an object's inside.
+        self.spaces = self.free_space.seeing(self.space, self.free_space.holding(a.camera_volumes), a.camera_volumes,
+                                             a.look_at_volumes)
         self.limits = self.options.relaxed_by(self.references)
-        self.backdrop = view_content.backdrop_distance(self.free_space) if self.free_space is not None else np.inf
+        self.backdrop = view_content.backdrop_distance(self.free_space)
         self.near = self.options.near / (a.metres_per_unit or 1.0)
         if self.annotation.overrides.noise_factor is not None:
             self.noise_factor = self.annotation.overrides.noise_factor
@@ -179,11 +182,11 @@ class PairSampler(CameraSampler):
             self.rejections.reject("vertical", "camera", (), measured)
             return None
         measured["clearance"] = float(self.space.clearance(centre)[0])
-        if self.spaces is not None and not self.free_space.admits(centre[None], self.spaces)[0]:
-            self.rejections.reject("not_free", "camera", (), measured)
-            return None
         if measured["clearance"] < o.clearance:
             self.rejections.reject("too_close", "camera", (), measured)
+            return None
+        if not self.free_space.admits(centre[None], self.spaces)[0]:
+            self.rejections.reject("not_free", "camera", (), measured)
             return None
         r, t = geometry.look_at(centre, aim)
         camera = Camera(r, t, self.K, self.width, self.height)
@@ -235,7 +238,8 @@ def scene_sampler(space: SceneSpace, free: FreeSpace, annotation: Annotation, ca
     where they stand in the camera volumes' free space). ValueError names a framing camera the scene lacks."""
     o = options or PairOptions()
     framing = framing_of(annotation, space, [c for c in cameras if c.kind == "perspective"])
-    sampler = PairSampler(space, annotation, width, height, o, rejections or Rejections(), framing, free)
+    sampler = PairSampler(space, annotation, width, height, o, Rejections() if rejections is None else rejections,
+                          framing, free)
     sampler.references = [content_of(sampler, camera) for camera in cameras
                           if camera.kind == "perspective" and free.admits(np.asarray(camera.position)[None],
                                                                           sampler.spaces)[0]]

@@ -54,9 +54,8 @@ def check_one(path: Path, args) -> list[str]:
         scene = open_scene(scene_path)
     except InputError as error:
         return [str(error)]
-    bounds = scene.space.mesh.bounds if scene.space else None
     free = free_space_of(scene, annotation) if scene.space else None
-    problems = [p.message for p in scene_problems(annotation, free, bounds, str(path))]
+    problems = [p.message for p in scene_problems(annotation, scene.space, free, str(path))]
     if problems:
         return problems
     pairs, sampler = sample_preview_pairs(scene, annotation, args.pairs)

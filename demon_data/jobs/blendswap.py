@@ -115,7 +115,7 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
         space = SceneSpace(mesh) if len(mesh.faces) else None
         width, height = params.size
         free = None if space is None else measure_free_space(SceneSpace(structure), annotation, params.cameras)
-        problems = scene_problems(annotation, free, mesh.bounds if space else None, entry.annotation_file)
+        problems = scene_problems(annotation, space, free, entry.annotation_file)
         if problems:
             return _skipped(problems[0].reason, problems[0].message)
         try:

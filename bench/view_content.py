@@ -111,7 +111,10 @@ def main() -> None:
     parser.add_argument("--blend", nargs="*", default=[], help="further .blend files")
     parser.add_argument("--out", type=Path, default=None, help="also write the table here (markdown)")
     args = parser.parse_args()
-    rows = [row for path in scene_files(args.blend) for row in rows_of(path, args.spans, args.pairs)]
+    rows = []
+    for path in scene_files(args.blend):
+        rows += rows_of(path, args.spans, args.pairs)
+        print(table(rows[-len(args.spans):]).splitlines()[-len(args.spans):], flush=True)
     text = table(rows)
     print(text)
     if args.out:

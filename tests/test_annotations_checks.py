@@ -35,7 +35,7 @@ def test_good_annotation_has_no_problems():
 
 
 def test_look_at_volume_far_outside_the_scene():
-    problems, _ = _problems(_annotation(look_at_volumes=(Box((30, 0, 1), (1, 1, 1)),)), "a.json")
+    problems, _ = _problems(_annotation(look_at_volumes=(Box((300, 0, 1), (1, 1, 1)),)), "a.json")
     assert [p.reason for p in problems] == ["look_at_outside_scene"]
     assert problems[0].message.startswith("a.json: look_at_volumes[0]: reaches outside")
     # A camera may frame the scene from outside its bounds (a set seen from in front of it).

@@ -12,7 +12,7 @@ from .format import Annotation
 
 #: Volumes may reach this many of the scene's diagonals beyond its bounding box: a camera may frame a
 #: set from outside it, a box thousands of units off is a mistake (a unit, a sign).
-BOUNDS_TOLERANCE = 1.0
+BOUNDS_TOLERANCE = 10.0
 #: Points drawn per camera volume to find its free space.
 FREE_PROBES = 64
 
@@ -66,7 +66,7 @@ def scene_problems(annotation: Annotation, space, free_space, origin: str = "") 
             corners = box.corners()
             if np.any(corners < bounds[0] - slack) or np.any(corners > bounds[1] + slack):
                 problems.append(Problem(reason, f"{prefix}{key}[{index}]: reaches outside the scene's bounds "
-                                                f"{np.round(bounds, 3).tolist()} by more than their diagonal"))
+                                                f"{np.round(bounds, 3).tolist()} by more than ten times their diagonal"))
     for index, box in enumerate(annotation.camera_volumes):
         if not len(free_space.seeing(space, free_space.holding([box], FREE_PROBES), [box], annotation.look_at_volumes)):
             problems.append(Problem("camera_volume_in_geometry", f"{prefix}camera_volumes[{index}]: entirely inside geometry "

@@ -1,8 +1,16 @@
-"""The annotation preview: a top view of the scene with its volumes, next to one sampled view.
+"""The annotation preview: a top view of the scene with its volumes, next to sampled views.
 
-The top view is a height map ray-cast straight down from just above the camera volumes (so a
-room's ceiling does not hide its furniture), with camera volumes in white, look-at volumes
-in orange, exclusions in red, and sampled cameras as dots with a line to their target.
+The top view is framed on the region the volumes span (camera and look-at volumes, and the
+other rooms' boxes shown), with a margin of :data:`MARGIN` of its larger side, not on the
+scene's bounds: a landscape hundreds of units wide around a room would make the room a dot.
+It is a height map ray-cast straight down from just above the camera volumes (so a room's
+ceiling does not hide its furniture) through every cell of that frame, so it shows the
+scene's triangles clipped to the frame (grey where nothing is below), with camera volumes in white, look-at volumes in
+orange, exclusions in red, and sampled cameras as dots with a line to their target. Beside it:
+the rendered view(s) given, and the ray-cast depth of the first views of up to
+:data:`DEPTH_VIEWS` sampled pairs (inverse depth, as the contact sheets show it: near is
+bright, sky dark blue), so a wall filling the view or a view out into the sky shows without
+a render.
 """
 
 from __future__ import annotations
@@ -14,18 +22,29 @@ import numpy as np
 from ..annotations.format import Annotation
 
 COLOURS = {"camera_volumes": "white", "look_at_volumes": "orange", "exclusion_volumes": "red"}
+#: The top view's margin around the volumes, a share of the larger side of the region they span.
+MARGIN = 0.2
+#: Sampled pairs whose first view's ray-cast depth the preview shows.
+DEPTH_VIEWS = 4
+#: The size of those ray casts.
+DEPTH_SIZE = (128, 96)
+#: The top view's colours span at least this share of its width in height, so that a flat floor is
+#: one colour, not its rounding noise stretched over the whole colour map.
+MIN_RELIEF = 0.01
+
+
+def frame(boxes) -> tuple[np.ndarray, np.ndarray]:
+    """``(low [2], high [2])``: the top view's frame, the region ``boxes`` span with its margin."""
+    corners = np.concatenate([box.corners() for box in boxes])[:, :2]
+    low, high = corners.min(0), corners.max(0)
+    pad = MARGIN * float((high - low).max())
+    return low - pad, high + pad
 
 
 def height_map(space, annotation: Annotation, resolution: int = 320, others=()):
     """``(heights [H, W], extent (x0, x1, y0, y1))``: the first surface below the volumes' top
-    (the annotation's and the boxes in ``others``)."""
-    boxes = [*annotation.camera_volumes, *annotation.look_at_volumes, *others]
-    corners = np.concatenate([box.corners() for box in boxes])
-    bounds = space.mesh.bounds
-    low = np.minimum(corners.min(0), bounds[0])[:2]
-    high = np.maximum(corners.max(0), bounds[1])[:2]
-    pad = 0.05 * float((high - low).max())
-    low, high = low - pad, high + pad
+    (the annotation's and the boxes in ``others``), over their :func:`frame`."""
+    low, high = frame([*annotation.camera_volumes, *annotation.look_at_volumes, *others])
     step = float((high - low).max()) / resolution
     xs = np.arange(low[0], high[0], step) + step / 2
     ys = np.arange(low[1], high[1], step) + step / 2
@@ -41,7 +60,8 @@ def height_map(space, annotation: Annotation, resolution: int = 320, others=()):
 
 def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarray | None = None, title: str = "",
                   other_rooms=(), room_views=()) -> Path:
-    """Write the preview PNG: top view (+ ``pairs``' cameras and targets), and ``view`` when given.
+    """Write the preview PNG: top view (+ ``pairs``' cameras and targets), ``view`` when given, and
+    the ray-cast depth of the first views of ``pairs`` (up to :data:`DEPTH_VIEWS`).
 
     ``other_rooms`` (``(label, boxes)`` pairs) are drawn dashed with their label; ``room_views``
     (``(title, image)`` pairs) add one panel each beside ``view``.
@@ -50,16 +70,55 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    views = ([("a sampled view (camera 1 of the first pair)", view)] if view is not None else []) + list(room_views)
+    depths = [(f"pair {index}: view 1, ray-cast depth", depth_view(space, pair.camera1))
+              for index, pair in enumerate(list(pairs)[:DEPTH_VIEWS])]
+    columns = 1 + len(views)
+    thumbnails = 2 if depths else 0  # a 2 x 2 block of half-size panels
+    figure = plt.figure(figsize=(6.5 * (columns + thumbnails / 2), 6))
+    grid = figure.add_gridspec(2, columns + thumbnails, width_ratios=[2] * columns + [1] * thumbnails)
+    top = figure.add_subplot(grid[:, 0])
+    _draw_top_view(figure, top, space, annotation, pairs, title, other_rooms)
+    for column, (view_title, image) in enumerate(views, 1):
+        _show(figure.add_subplot(grid[:, column]), image, view_title)
+    for index, (depth_title, image) in enumerate(depths):
+        _show(figure.add_subplot(grid[index // 2, columns + index % 2]), image, depth_title, fontsize=7)
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+    return path
+
+
+def depth_view(space, camera) -> np.ndarray:
+    """``camera``'s view as an RGB image of its ray-cast depth at :data:`DEPTH_SIZE` (the contact sheets' colours)."""
+    from ..inspection.contact_sheet import colour_depth
+    from ..scenes import raycast
+
+    return colour_depth(raycast.cast(space.caster, camera, *DEPTH_SIZE).depth)
+
+
+def _show(axis, image, title: str, fontsize: int = 9) -> None:
+    axis.imshow(image)
+    axis.set_title(title, fontsize=fontsize)
+    axis.axis("off")
+
+
+def _draw_top_view(figure, top, space, annotation: Annotation, pairs, title: str, other_rooms) -> None:
+    """The height map of the volumes' frame with the volumes, the other rooms and the sampled pairs."""
+    from matplotlib import colormaps
     from matplotlib.patches import Polygon
 
     from ..geometry import np as geometry
 
-    views = ([("a sampled view (camera 1 of the first pair)", view)] if view is not None else []) + list(room_views)
-    columns = 1 + len(views)
-    figure, axes = plt.subplots(1, columns, figsize=(6.5 * columns, 6), squeeze=False)
-    top = axes[0, 0]
     heights, extent = height_map(space, annotation, others=[box for _, boxes in other_rooms for box in boxes])
-    image = top.imshow(heights, origin="lower", extent=extent, cmap="viridis")
+    hit = heights[np.isfinite(heights)]
+    low, high = (float(hit.min()), float(hit.max())) if len(hit) else (0.0, 0.0)
+    colours = colormaps["viridis"].with_extremes(bad="0.35")  # grey: nothing below (the white boxes show on it)
+    image = top.imshow(heights, origin="lower", extent=extent, cmap=colours, vmin=low,
+                       vmax=max(high, low + MIN_RELIEF * (extent[1] - extent[0])))
     figure.colorbar(image, ax=top, fraction=0.04, label="surface height")
     for key, colour in COLOURS.items():
         for index, box in enumerate(getattr(annotation, key)):
@@ -78,18 +137,10 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
             top.plot([centre[0], pair.target[0]], [centre[1], pair.target[1]], color="cyan", linewidth=0.6)
             top.plot(centre[0], centre[1], "o", color="cyan", markersize=3)
         top.plot(pair.target[0], pair.target[1], "x", color="orange", markersize=5)
+    top.set_xlim(extent[:2])
+    top.set_ylim(extent[2:])
     top.set_aspect("equal")
     top.set_xlabel("x")
     top.set_ylabel("y")
     top.set_title(title or f"{annotation.scene_name}: top view")
     top.legend(loc="upper right", fontsize=7, facecolor="grey")
-    for axis, (view_title, image) in zip(axes[0, 1:], views):
-        axis.imshow(image)
-        axis.set_title(view_title, fontsize=9)
-        axis.axis("off")
-    figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=90)
-    plt.close(figure)
-    return path

@@ -17,6 +17,11 @@ decided, and what the geometry finders would have proposed. It writes the annota
 file's sha256) and a preview PNG: a top view with the volumes (other rooms dashed), a few
 sampled camera pairs, and one rendered view from each room. Check the preview, adjust the boxes
 in the JSON if needed, and validate the result with ``demon-data check-annotations``.
+
+Where no preview pair passes the sampler's checks, render-blendswap would make nothing from the annotation: the
+annotation and the preview are written all the same (adjust the volumes there), and after its summary annotate
+exits with status 2 and one line naming the main rejection (the most frequent reason, its count and share) and what
+to change.
 """
 
 from __future__ import annotations
@@ -79,6 +84,7 @@ def run(args) -> int:
     from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
     from ..blendswap.rooms import RoomOptions
+    from ..blendswap.shortfall import main_rejection
     from ..blendswap.stage import StageOptions
 
     require_bpy()
@@ -133,6 +139,10 @@ def run(args) -> int:
           + (f"; not used: {', '.join(scene.other_cameras)}" if scene.other_cameras else ""))
     rejected = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items())) or "none"
     print(f"  {len(pairs)} of {args.preview_pairs} preview pairs sampled (rejections: {rejected}); preview: {preview_path}")
+    if not pairs:
+        main = main_rejection(sampler.rejections)
+        raise InputError(f"{args.out}: written, but 0 of {args.preview_pairs} preview pairs sampled; "
+                         f"{main.text() if main else 'no rejection recorded'}")
     return 0
 
 

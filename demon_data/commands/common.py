@@ -212,8 +212,11 @@ def print_summary(job, report, counts: bool = True) -> None:
     ]
     # Counters and times are summed over every shard of the output, resumed ones included.
     whole = " (all shards, those already complete included)" if report.shards_skipped else ""
-    if counts and report.counters:
-        lines.append(f"  counts{whole}: " + ", ".join(f"{key} {value}" for key, value in report.counters.items()))
+    from ..executors import BY_SCENE
+
+    totals = {key: value for key, value in report.counters.items() if not key.startswith(BY_SCENE)}
+    if counts and totals:
+        lines.append(f"  counts{whole}: " + ", ".join(f"{key} {value}" for key, value in totals.items()))
     if report.timings:
         total = sum(report.timings.values()) or 1.0
         lines.append(f"  time per stage (worker seconds{whole and ', all shards'}): " + ", ".join(

@@ -12,6 +12,12 @@ sets overrides.exposure; scenes made for EEVEE are prepared for Cycles (Freestyl
 haze removed, see-through materials invisible to camera rays; see the sample meta). Each
 work unit is one scene and a block of its pairs, rendered with the scene's own materials and lights. A scene whose
 annotation or file is bad is skipped with its reason (a run of one scene stops with it).
+
+The summary names every scene that yielded fewer pairs than asked, with its main rejection (the most frequent
+reason, its count and share of the scene's rejections) and what to change. A run that writes no pair at all exits
+with status 2 and that one line (a task of a job array exits 0, as where its input is unusable: the run is all
+its tasks); a rerun
+that finds every shard complete made what was asked and exits 0.
 """
 
 from __future__ import annotations
@@ -161,6 +167,7 @@ def _evidence(scenes: list[dict]) -> str:
 
 
 def run(args) -> int:
+    from ..blendswap.shortfall import nothing_made
     from ..jobs import blendswap
     from ..jobs.renderers import scene_file_renderer_for
 
@@ -176,7 +183,15 @@ def run(args) -> int:
     for line in plan.skipped:
         print(f"  skipped: {line}")
     common.print_skips(report, blendswap.SKIPPED_UNITS, strict_option=False)
+    yields = blendswap.yields(params, report)
+    for scene in yields:
+        if scene.short:
+            print(f"  fewer pairs than asked: {scene.line()}")
     if report.failed_units:
         return 1
     common.check_something_usable(args, args.scenes, report, blendswap.SKIPPED_UNITS)
+    if common.executor_options(args).num_tasks == 1:  # a job array's task: the others may make the pairs
+        problem = nothing_made(args.annotations, yields)
+        if problem:
+            raise InputError(problem)
     return 0

@@ -6,10 +6,10 @@ numbered units and calls :func:`run_job`; shard ``k`` always holds the samples o
 """
 
 from ..timing import timed
-from .job import Job, Unit, UnitResult, rejection_counters, unit_rng
+from .job import BY_SCENE, Job, Unit, UnitResult, counters_of_scene, rejection_counters, scene_counters, unit_rng
 from .options import ExecutorOptions
 from .run import RunReport, run_job
 from .tasks import resolve_task
 
-__all__ = ["ExecutorOptions", "Job", "Unit", "UnitResult", "rejection_counters", "timed", "unit_rng", "RunReport",
-           "run_job", "resolve_task"]
+__all__ = ["BY_SCENE", "ExecutorOptions", "Job", "Unit", "UnitResult", "counters_of_scene", "rejection_counters",
+           "scene_counters", "timed", "unit_rng", "RunReport", "run_job", "resolve_task"]

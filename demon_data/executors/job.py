@@ -44,6 +44,23 @@ def rejection_counters(rejections) -> dict[str, int]:
     return {f"rejected: {reason.replace('_', ' ')}": count for reason, count in sorted(rejections.items())}
 
 
+#: The prefix of counters that break a run's totals down by scene (``by scene: "<scene>": <counter>``,
+#: the name quoted as JSON so that no name is the start of another): the manifest keeps them, the
+#: summary's counts line leaves them out, a command reads them back with :func:`counters_of_scene`.
+BY_SCENE = "by scene: "
+
+
+def scene_counters(scene: str, counters: dict[str, int]) -> dict[str, int]:
+    """``counters`` as the ones of ``scene`` (:data:`BY_SCENE`)."""
+    return {f"{BY_SCENE}{json.dumps(scene)}: {key}": value for key, value in counters.items()}
+
+
+def counters_of_scene(scene: str, counters: dict[str, int]) -> dict[str, int]:
+    """The counters of ``scene`` among a run's ``counters``, by their own names."""
+    prefix = f"{BY_SCENE}{json.dumps(scene)}: "
+    return {key[len(prefix):]: value for key, value in counters.items() if key.startswith(prefix)}
+
+
 class Unit(Protocol):
     """A work unit: a picklable top-level function, deterministic in ``(params, unit)``.
 

@@ -26,15 +26,17 @@ from ..blendswap.exposure import scene_exposure
 from ..blendswap.framing import framing_of
 from ..blendswap.information import information_rejection
 from ..blendswap.sampling import PairOptions, PairSampler, SampledPair
+from ..blendswap.shortfall import SceneYield, scene_yields
 from ..blendswap.space import SceneSpace
 from ..blendswap.stage import SceneCamera
 from ..errors import count_skip
-from ..executors import Job, UnitResult, rejection_counters, timed, unit_rng
+from ..executors import Job, UnitResult, counters_of_scene, rejection_counters, scene_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..hashing import sha256_of
 from ..sample import Sample, View, pair_scores
 from ..scenes.camera_sampler import Rejections
 from ..scenes.renderer import SceneLoadError
+from ..shards.contents import manifest_scene_counts
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
 from .params import RendererParams
@@ -89,6 +91,26 @@ def job(params: BlendswapParams, units_per_shard: int) -> Job:
                       progress_counters=("pairs",))
 
 
+def yields(params: BlendswapParams, report) -> list[SceneYield]:
+    """What each scene of a run's shards (``report``: :class:`demon_data.executors.RunReport`,
+    shards already complete included) yielded against what its blocks asked, and its main
+    rejection; units that failed ask nothing (the summary names them). None known (empty) where
+    a shard's entry does not count its samples by scene (a manifest older than those counts)."""
+    counts = manifest_scene_counts({"shards": report.entries})
+    if counts is None:
+        return []
+    asked: dict[str, int] = {}
+    for entry in report.entries:
+        failed = {failure["unit"] for failure in entry.get("failed_units", ())}
+        for unit in (unit for unit in range(*entry["units"]) if unit not in failed):
+            block = params.blocks[unit]
+            name = params.scenes[block.scene].annotation["name"]
+            asked[name] = asked.get(name, 0) + block.pairs
+    reasons = {name: {key.split(": ", 1)[1]: count for key, count in counters_of_scene(name, report.counters).items()
+                      if key.startswith(("rejected: ", "blocks skipped: "))} for name in asked}
+    return scene_yields(asked, counts.get(SOURCE, {}), reasons)  # in the scenes' order, as their blocks are
+
+
 def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
     """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`); with
     ``record``, each camera proposal's and rendered sample's decision too."""
@@ -100,12 +122,12 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
     renderer = scene_file_renderer_for(dataclasses.replace(params.render, seed=params.seed, threads=worker_threads()))
     with timed(timings, "load"):
         if sha256_of(entry.file) != annotation.sha256:
-            return _skipped("scene_changed", f"{entry.file}: changed since it was annotated (sha256 differs "
-                                             f"from {entry.annotation_file})")
+            return _skipped(annotation, "scene_changed", f"{entry.file}: changed since it was annotated (sha256 "
+                                                         f"differs from {entry.annotation_file})")
         try:
             opened = renderer.open(entry.file)
         except SceneLoadError as error:
-            return _skipped("unreadable_blend", str(error))
+            return _skipped(annotation, "unreadable_blend", str(error))
         state = opened.state
         mesh = renderer.triangles(state, opened.see_through)
         # The scene's cameras where the annotation frames views by them, read before a render moves the active one.
@@ -114,12 +136,12 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
         space = SceneSpace(mesh) if len(mesh.faces) else None
         problems = scene_problems(annotation, space, mesh.bounds if space else None, entry.annotation_file)
         if problems:
-            return _skipped(problems[0].reason, problems[0].message)
+            return _skipped(annotation, problems[0].reason, problems[0].message)
         width, height = params.size
         try:
             framing = framing_of(annotation, space, cameras)
         except ValueError as error:
-            return _skipped("framing_camera_missing", f"{entry.annotation_file}: {error}")
+            return _skipped(annotation, "framing_camera_missing", f"{entry.annotation_file}: {error}")
         sampler = PairSampler(space, annotation, width, height, params.cameras, framing=framing,
                               rejections=Rejections(lines=[] if record else None))
     with timed(timings, "exposure"):
@@ -140,7 +162,9 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
             generator = {"seed": params.seed, "unit": unit, **params.numbered(index),
                          **_aims(group), "options": options, "annotation": annotation.to_json(), **rendering}
             records.append(scene_sample(params, index, annotation, group, group_views, generator).encode(params.codec))
-    counters = {"blocks": 1, f"{params.noun}s": len(records), **rejection_counters(sampler.rejections)}
+    rejected = rejection_counters(sampler.rejections)
+    counters = {"blocks": 1, f"{params.noun}s": len(records), **rejected,
+                **scene_counters(annotation.scene_name, rejected)}
     lines = [{"scene": annotation.scene_name, **line} for line in sampler.rejections.lines or ()]
     return UnitResult(records=records, counters=counters, timings=timings, decisions=lines)
 
@@ -181,11 +205,12 @@ def render_informative(renderer, state, draw, wanted: int, timings: dict, option
     return kept
 
 
-def _skipped(reason: str, message: str) -> UnitResult:
-    """A block not rendered because its scene is bad; ``message`` names the file."""
+def _skipped(annotation: Annotation, reason: str, message: str) -> UnitResult:
+    """A block of ``annotation``'s scene not rendered because the scene is bad; ``message`` names the file."""
     counters, examples = collections.Counter(blocks=1), {}
-    count_skip(counters, examples, f"blocks skipped: {reason.replace('_', ' ')}", message)
-    return UnitResult(counters=dict(counters), examples=examples)
+    counter = f"blocks skipped: {reason.replace('_', ' ')}"
+    count_skip(counters, examples, counter, message)
+    return UnitResult(counters={**counters, **scene_counters(annotation.scene_name, {counter: 1})}, examples=examples)
 
 
 def _aims(group: list[SampledPair]) -> dict:

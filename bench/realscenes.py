@@ -19,8 +19,8 @@ not, a scene unit is taken for a metre and the row says so):
 - span x2: the share of views whose valid depth spans at least a factor 2 from its 10th to its
   90th percentile;
 - floor: the area of the union of the camera volumes' footprints (m^2);
-- main rejection: the sampler's most frequent rejection (``pair given up`` left out), its
-  count and share of all rejections, from the manifest's counters;
+- main rejection: the most frequent rejection or skip of the run (``pair given up`` only where
+  alone, :mod:`demon_data.blendswap.shortfall`), its count and share of all, from the manifest;
 - time: wall seconds of both commands.
 
 With ``--sheets DIR`` each scene's annotation preview and contact sheet (``demon-data preview``)
@@ -89,13 +89,12 @@ def last_line(process: subprocess.CompletedProcess) -> str:
 
 
 def main_rejection(counters: dict) -> str:
-    """``"inside geometry 2396 (99%)"``: the most frequent rejection or skip of a run's counters."""
-    reasons = {key.split(": ", 1)[1]: value for key, value in counters.items()
-               if key.startswith(("rejected: ", "blocks skipped: ")) and key != "rejected: pair given up"}
-    if not reasons:
-        return "none"
-    reason = max(sorted(reasons), key=reasons.get)
-    return f"{reason} {reasons[reason]} ({100 * reasons[reason] / sum(reasons.values()):.0f}%)"
+    """``"inside geometry 2396 (99%)"``: a run's main rejection or skip (:func:`.shortfall.main_rejection`)."""
+    from demon_data.blendswap.shortfall import main_rejection as main
+
+    found = main({key.split(": ", 1)[1]: value for key, value in counters.items()
+                  if key.startswith(("rejected: ", "blocks skipped: "))})
+    return "none" if found is None else f"{found.reason} {found.count} ({100 * found.count / found.total:.0f}%)"
 
 
 def floor_area(annotation, scale: float) -> float:

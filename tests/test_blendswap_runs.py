@@ -123,3 +123,10 @@ def test_annotate_writes_the_annotation_and_says_when_its_preview_samples_nothin
     (line,) = err.strip().splitlines()
     assert line == (f"demon-data: error: {out}: written, but 0 of 3 preview pairs sampled; main rejection: too close, "
                     f"380 of 400 rejections (95%): {hint('too close')}")
+
+
+def test_check_annotations_names_the_main_rejection_of_an_annotation_that_samples_nothing(kitchen, tmp_path, capsys):
+    scenes = _scenes(kitchen, tmp_path, above=ABOVE)
+    assert run_cli("check-annotations", scenes / "annotations", "--scenes", scenes, "--no-previews", "--quiet") == 1
+    (line,) = [line for line in capsys.readouterr().out.splitlines() if line.startswith("PROBLEM")]
+    assert "above.json: no camera pair passes the checks (rejections: " in line and _main_rejection_with_hint(line)

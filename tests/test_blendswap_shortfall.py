@@ -21,6 +21,13 @@ def test_the_main_rejection_is_the_most_frequent_cause_with_its_hint():
     assert main_rejection({}) is None and main_rejection({"vertical": 0}) is None
 
 
+def test_where_no_pair_ran_out_the_rendered_views_cost_the_pairs():
+    reasons = {"wide_baseline": 65, "low_visibility": 4, "flat_view": 13}
+    assert main_rejection(reasons).text().startswith("main rejection: flat view, 13 of 82 rejections (16%)")
+    # A pair given up: the proposals ran out, their most frequent rejection is the cause.
+    assert main_rejection({**reasons, "pair_given_up": 1}).reason == "wide baseline"
+
+
 def test_a_reason_the_table_does_not_know_gets_the_generic_hint():
     main = main_rejection({"rejected by a check added later": 7})
     assert main.text().endswith(GENERIC) and "--decisions" in GENERIC

@@ -3,8 +3,13 @@
 A scene that yields fewer pairs than asked (in ``render-blendswap``, or none in ``annotate``'s
 preview) is named with its main rejection: the reason the sampler, the information check or
 the scene's checks counted most often, with its count and its share of all the scene's
-rejections, and a hint per reason (:data:`HINTS`). Reasons are read as the runs count them
-(``too_close`` or ``too close``), so a reason this table does not know gets :data:`GENERIC`.
+rejections, and a hint per reason (:data:`HINTS`). A scene falls short in one of two ways: a
+pair runs out of proposals (``pair given up``), and then the proposals' most frequent rejection
+is the cause; or no pair ran out, and the rendered views failed the information check round
+after round (:data:`RENDERED`): then the most frequent of those is (``hall``: 65 pairs rejected
+for their baseline and drawn again, 13 rendered views too flat, and 3 pairs short for those).
+Reasons are read as the runs count them (``too_close`` or ``too close``), so a reason this
+table does not know gets :data:`GENERIC`.
 """
 
 from __future__ import annotations
@@ -60,6 +65,8 @@ GENERIC = ("see which check rejects the views with --decisions FILE.jsonl (docs/
            "volumes in `demon-data annotate`'s preview")
 #: A reason that follows from the others (a pair whose proposals ran out): the main one only when alone.
 CONSEQUENCE = "pair given up"
+#: The reasons counted on rendered views (:mod:`.information`), after the sampler kept their pair.
+RENDERED = ("clipped view", "flat view")
 
 
 def reason_name(reason: str) -> str:
@@ -84,12 +91,16 @@ class MainRejection:
 
 
 def main_rejection(reasons: Mapping[str, int]) -> MainRejection | None:
-    """The most frequent of ``reasons`` (counts by reason; ties: the first by name), the
-    consequence only where nothing else was counted; None where nothing was."""
+    """The most frequent of ``reasons`` (counts by reason; ties: the first by name) that can have
+    cost pairs: of the rendered views' reasons where no pair was given up and some view was
+    rejected, else of the others, the consequence only where nothing else was counted; None
+    where nothing was."""
     counts = {reason_name(reason): count for reason, count in reasons.items() if count}
     if not counts:
         return None
-    causes = {reason: count for reason, count in counts.items() if reason != CONSEQUENCE} or counts
+    rendered = {reason: counts[reason] for reason in RENDERED if reason in counts}
+    causes = (rendered if rendered and CONSEQUENCE not in counts
+              else {reason: count for reason, count in counts.items() if reason != CONSEQUENCE} or counts)
     reason = max(sorted(causes), key=causes.get)
     return MainRejection(reason, causes[reason], sum(counts.values()))
 

@@ -41,6 +41,7 @@ def check_one(path: Path, args) -> list[str]:
     from ..annotations.checks import file_problems, scene_problems
     from ..annotations.format import AnnotationError, load_annotation
     from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
+    from ..blendswap.shortfall import main_rejection
 
     try:
         annotation = load_annotation(path)
@@ -61,7 +62,9 @@ def check_one(path: Path, args) -> list[str]:
     pairs, sampler = sample_preview_pairs(scene, annotation, args.pairs)
     if not pairs:
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items()))
-        problems.append(f"{path}: no camera pair passes the checks (rejections: {reasons})")
+        main = main_rejection(sampler.rejections)
+        problems.append(f"{path}: no camera pair passes the checks (rejections: {reasons})"
+                        + (f"; {main.text()}" if main else ""))
     if not args.no_previews:
         previews = args.previews or args.annotations / "previews"
         preview(previews / f"{annotation.scene_name}.png", scene, annotation, pairs, args.samples)

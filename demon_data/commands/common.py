@@ -205,6 +205,8 @@ def decisions_line(path, counts: dict) -> str:
 
 
 def print_summary(job, report, counts: bool = True) -> None:
+    from ..executors import BY_SCENE
+
     lines = [
         f"{job.name}-{job.split}: {plural(report.samples, 'sample')} in {plural(report.shards_written, 'new shard')} "
         f"({report.shards_skipped} already complete) in {report.seconds:.1f} s"
@@ -212,8 +214,6 @@ def print_summary(job, report, counts: bool = True) -> None:
     ]
     # Counters and times are summed over every shard of the output, resumed ones included.
     whole = " (all shards, those already complete included)" if report.shards_skipped else ""
-    from ..executors import BY_SCENE
-
     totals = {key: value for key, value in report.counters.items() if not key.startswith(BY_SCENE)}
     if counts and totals:
         lines.append(f"  counts{whole}: " + ", ".join(f"{key} {value}" for key, value in totals.items()))

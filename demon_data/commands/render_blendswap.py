@@ -14,10 +14,9 @@ work unit is one scene and a block of its pairs, rendered with the scene's own m
 annotation or file is bad is skipped with its reason (a run of one scene stops with it).
 
 The summary names every scene that yielded fewer pairs than asked, with its main rejection (the most frequent
-reason, its count and share of the scene's rejections) and what to change. A run that writes no pair at all exits
-with status 2 and that one line (a task of a job array exits 0, as where its input is unusable: the run is all
-its tasks); a rerun
-that finds every shard complete made what was asked and exits 0.
+reason that cost pairs, its count and share of the scene's rejections) and what to change. A run that writes no pair at all exits
+with status 2 and that one line (a task of a job array exits 0, as where its input is unusable: the run is all its
+tasks); a rerun that finds every shard complete made what was asked and exits 0.
 """
 
 from __future__ import annotations
@@ -190,7 +189,7 @@ def run(args) -> int:
     if report.failed_units:
         return 1
     common.check_something_usable(args, args.scenes, report, blendswap.SKIPPED_UNITS)
-    if common.executor_options(args).num_tasks == 1:  # a job array's task: the others may make the pairs
+    if common.executor_options(args).num_tasks == 1:  # a job array's task is part of a run: as check_something_usable
         problem = nothing_made(args.annotations, yields)
         if problem:
             raise InputError(problem)

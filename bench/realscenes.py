@@ -44,7 +44,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent.parent
-sys.path[0] = str(HERE)  # bench/render.py would shadow the package render
+# This checkout leads the path, and bench/ is off it: bench/render.py would shadow the package render.
+sys.path[:] = [str(HERE)] + [p for p in sys.path if Path(p or ".").resolve() != HERE / "bench"]
 
 REAL_SCENES = HERE.parent / "shared" / "realscenes"
 #: Depth nearer than this (m) is a close-up pixel; a view with more than half such pixels a close-up.

@@ -156,3 +156,16 @@ def test_learn_writes_the_real_test_split_into_a_work_folder_it_creates(tmp_path
     except InputError as error:  # a sequence without frames: filter-rgbd's own one line, not a traceback
         assert str(error).startswith("demon-data filter-rgbd: ")
     assert (data / "real-tum-sequences.txt").read_text() == "empty-sequence\n"
+
+
+def test_realscenes_floor_area_is_the_union_of_the_camera_volumes_footprints():
+    from demon_data.annotations.format import Annotation, Box
+
+    realscenes = load_bench("realscenes")
+    crossing = (Box((0, 0, 1.5), (2.0, 1.0, 0.6)), Box((0, 0, 1.0), (1.0, 2.0, 0.4)))  # a plus sign: 2 + 2 - 1
+    annotation = Annotation("x.blend", None, 1.0, crossing, (Box((0, 0, 1), (1, 1, 1)),))
+    assert abs(realscenes.floor_area(annotation, 1.0) - 3.0) < 0.05
+    turned = Annotation("x.blend", None, 0.5, (Box((3, 1, 1), (2.0, 2.0, 1.0), yaw_deg=45.0),), crossing)
+    assert abs(realscenes.floor_area(turned, 0.5) - 1.0) < 0.02  # 4 square units at half a metre each
+    assert realscenes.main_rejection({"rejected: too close": 3, "rejected: pair given up": 1, "pairs": 2}) == \
+        "too close 3 (75%)"

@@ -47,7 +47,7 @@ HINTS = {
     "flat view": "rendered views show no texture: move the look-at volumes onto furnished parts, or lower "
                  "--min-gradient",
     "pair given up": "every pair ran out of --max-attempts proposals: raise it, or see what rejects them with "
-                     "--decisions FILE.jsonl",
+                     "render-blendswap --decisions FILE.jsonl",
     "scene changed": "the .blend changed since it was annotated: annotate it again (demon-data annotate --force)",
     "unreadable blend": "Blender cannot open the file: open it in Blender and save it again",
     "framing camera missing": "the annotation names a camera the scene lacks: annotate it again",
@@ -61,8 +61,8 @@ HINTS = {
     "empty scene": "the scene has no render-visible geometry: turn its objects' render switch on",
 }
 #: The hint of a reason :data:`HINTS` does not know.
-GENERIC = ("see which check rejects the views with --decisions FILE.jsonl (docs/decisions.md), and look at the "
-           "volumes in `demon-data annotate`'s preview")
+GENERIC = ("see which check rejects the views with render-blendswap --decisions FILE.jsonl (docs/decisions.md), and "
+           "look at the volumes in `demon-data annotate`'s preview")
 #: A reason that follows from the others (a pair whose proposals ran out): the main one only when alone.
 CONSEQUENCE = "pair given up"
 #: The reasons counted on rendered views (:mod:`.information`), after the sampler kept their pair.

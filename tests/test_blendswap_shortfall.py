@@ -14,7 +14,7 @@ from demon_data.executors import counters_of_scene, scene_counters
 
 
 def test_the_main_rejection_is_the_most_frequent_cause_with_its_hint():
-    main = main_rejection({"too_close": 30, "pair_given_up": 50, "mostly_sky": 20})
+    main = main_rejection({"too_close": 30, "pair_given_up": 50, "mostly_backdrop": 20})
     assert (main.reason, main.count, main.total) == ("too close", 30, 100)  # a pair given up follows from the others
     assert main.text() == f"main rejection: too close, 30 of 100 rejections (30%): {HINTS['too close']}"
     assert main_rejection({"pair given up": 8}).reason == "pair given up"  # alone, it is the one known
@@ -35,10 +35,10 @@ def test_a_reason_the_table_does_not_know_gets_the_generic_hint():
 
 def test_scenes_short_of_what_was_asked_and_nothing_made():
     yields = scene_yields({"kitchen": 4, "garage": 4}, {"kitchen": 4},
-                          {"kitchen": {"vertical": 2}, "garage": {"inside geometry": 90, "too close": 10}})
+                          {"kitchen": {"vertical": 2}, "garage": {"not free": 90, "too close": 10}})
     assert [scene.short for scene in yields] == [False, True]
-    assert yields[1].line() == ("scene garage: 0 of 4 pairs written; main rejection: inside geometry, 90 of 100 "
-                                f"rejections (90%): {HINTS['inside geometry']}")
+    assert yields[1].line() == ("scene garage: 0 of 4 pairs written; main rejection: not free, 90 of 100 "
+                                f"rejections (90%): {HINTS['not free']}")
     assert nothing_made("notes", yields) is None  # the kitchen made its pairs
     assert nothing_made("notes", yields[1:]) == f"notes: nothing made: {yields[1].line()}"
     assert nothing_made("notes", []) is None  # a task given no shard

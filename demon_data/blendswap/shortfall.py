@@ -20,16 +20,19 @@ from dataclasses import dataclass
 #: What to change, per reason (the sampler's rejections, the rendered views' information check,
 #: the scene's and its annotation's checks that skip its blocks).
 HINTS = {
-    "inside geometry": "views from the camera volumes see mostly the back of faces (inside objects or walls): "
-                       "look at the camera volumes in `demon-data annotate`'s preview and move them into open space",
+    "not free": "cameras drawn in the camera volumes stand outside the scene's clear space (inside objects, or in "
+                "a space walled off from where its cameras stand): look at the camera volumes in `demon-data "
+                "annotate`'s preview and move them into that space",
     "too close": "cameras stand nearer a surface than --clearance: move the camera volumes into open space, or "
                  "lower --clearance",
-    "close up": "views look at a surface from too near: move the camera volumes away from walls and furniture, "
-                "or raise --clearance",
-    "flat depth": "views show one surface at one distance: put the look-at volumes where things stand in front of "
-                  "the walls",
-    "backdrop": "views show mostly the backdrop around the scene: move the look-at volumes onto the scene itself",
-    "mostly sky": "views look out of the scene: put the look-at volumes on its surfaces, or raise --max-sky",
+    "close up": "views show mostly surfaces nearer than --near: move the camera volumes away from walls and "
+                "furniture, or raise --clearance",
+    "flat depth": "views show one surface at one distance (their depth spans less than --min-depth-span): put the "
+                  "look-at volumes where things stand in front of the walls",
+    "one surface": "views show fewer than --min-surfaces orientations (a bare wall or floor): aim the look-at "
+                   "volumes at furnished parts",
+    "mostly backdrop": "views show mostly sky or the backdrop around the scene: move the look-at volumes onto the "
+                       "scene itself, or raise --max-backdrop",
     "near target": "cameras stand nearer their target than --min-target-distance: move the look-at volumes away "
                    "from the camera volumes",
     "vertical": "the look-at volumes lie straight above or below the camera volumes: move them aside",
@@ -56,8 +59,7 @@ HINTS = {
     "look at outside scene": "a look-at volume reaches beyond the scene's bounds: fix it in the annotation "
                              "(demon-data check-annotations names it)",
     "exclusion outside scene": "an exclusion volume reaches beyond the scene's bounds: fix it in the annotation",
-    "camera volume in geometry": "a camera volume lies entirely inside geometry: move it (annotate's preview shows "
-                                 "where)",
+    "camera volume in geometry": "a camera volume holds no clear space: move it (annotate's preview shows where)",
     "empty scene": "the scene has no render-visible geometry: turn its objects' render switch on",
 }
 #: The hint of a reason :data:`HINTS` does not know.

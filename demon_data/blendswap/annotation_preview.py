@@ -1,16 +1,15 @@
 """The annotation preview: a top view of the scene with its volumes, next to sampled views.
 
-The top view is framed on the region the volumes span (camera and look-at volumes, and the
-other rooms' boxes shown), with a margin of :data:`MARGIN` of its larger side, not on the
-scene's bounds: a landscape hundreds of units wide around a room would make the room a dot.
-It is a height map ray-cast straight down from just above the camera volumes (so a room's
-ceiling does not hide its furniture) through every cell of that frame, so it shows the
-scene's triangles clipped to the frame (grey where nothing is below), with camera volumes in white, look-at volumes in
-orange, exclusions in red, and sampled cameras as dots with a line to their target. Beside it:
-the rendered view(s) given, and the ray-cast depth of the first views of up to
-:data:`DEPTH_VIEWS` sampled pairs (inverse depth, as the contact sheets show it: near is
-bright, sky dark blue), so a wall filling the view or a view out into the sky shows without
-a render.
+The top view is framed on the region the camera and look-at volumes span, with a margin of
+:data:`MARGIN` of its larger side, not on the scene's bounds: a landscape hundreds of units
+wide around a room would make the room a dot. It is a height map ray-cast straight down from
+just above the camera volumes (so a room's ceiling does not hide its furniture) through every
+cell of that frame, so it shows the scene's triangles clipped to the frame (grey where nothing
+is below), with camera volumes in white, look-at volumes in orange, exclusions in red, and
+sampled cameras as dots with a line to their target. Beside it: the rendered view given, and
+the ray-cast depth of the first views of up to :data:`DEPTH_VIEWS` sampled pairs (inverse
+depth, as the contact sheets show it: near is bright, sky dark blue), so a wall filling the
+view or a view out into the sky shows without a render.
 """
 
 from __future__ import annotations
@@ -41,15 +40,15 @@ def frame(boxes) -> tuple[np.ndarray, np.ndarray]:
     return low - pad, high + pad
 
 
-def height_map(space, annotation: Annotation, resolution: int = 320, others=()):
-    """``(heights [H, W], extent (x0, x1, y0, y1))``: the first surface below the volumes' top
-    (the annotation's and the boxes in ``others``), over their :func:`frame`."""
-    low, high = frame([*annotation.camera_volumes, *annotation.look_at_volumes, *others])
+def height_map(space, annotation: Annotation, resolution: int = 320):
+    """``(heights [H, W], extent (x0, x1, y0, y1))``: the first surface below the camera volumes'
+    top, over the volumes' :func:`frame`."""
+    low, high = frame([*annotation.camera_volumes, *annotation.look_at_volumes])
     step = float((high - low).max()) / resolution
     xs = np.arange(low[0], high[0], step) + step / 2
     ys = np.arange(low[1], high[1], step) + step / 2
     gx, gy = np.meshgrid(xs, ys)
-    top = float(max(box.corners()[:, 2].max() for box in (*annotation.camera_volumes, *others))) + 0.05
+    top = float(max(box.corners()[:, 2].max() for box in annotation.camera_volumes)) + 0.05
     origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)], 1)
     directions = np.broadcast_to([0.0, 0.0, -1.0], origins.shape)
     locations, rays, _ = space.caster.intersects_location(origins, directions, multiple_hits=False)
@@ -58,20 +57,15 @@ def height_map(space, annotation: Annotation, resolution: int = 320, others=()):
     return heights.reshape(gx.shape), (low[0], low[0] + step * len(xs), low[1], low[1] + step * len(ys))
 
 
-def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarray | None = None, title: str = "",
-                  other_rooms=(), room_views=()) -> Path:
+def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarray | None = None) -> Path:
     """Write the preview PNG: top view (+ ``pairs``' cameras and targets), ``view`` when given, and
-    the ray-cast depth of the first views of ``pairs`` (up to :data:`DEPTH_VIEWS`).
-
-    ``other_rooms`` (``(label, boxes)`` pairs) are drawn dashed with their label; ``room_views``
-    (``(title, image)`` pairs) add one panel each beside ``view``.
-    """
+    the ray-cast depth of the first views of ``pairs`` (up to :data:`DEPTH_VIEWS`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    views = ([("a sampled view (camera 1 of the first pair)", view)] if view is not None else []) + list(room_views)
+    views = [("a sampled view (camera 1 of the first pair)", view)] if view is not None else []
     depths = [(f"pair {index}: view 1, ray-cast depth", depth_view(space, pair.camera1))
               for index, pair in enumerate(list(pairs)[:DEPTH_VIEWS])]
     columns = 1 + len(views)
@@ -79,7 +73,7 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
     figure = plt.figure(figsize=(6.5 * (columns + thumbnails / 2), 6))
     grid = figure.add_gridspec(2, columns + thumbnails, width_ratios=[2] * columns + [1] * thumbnails)
     top = figure.add_subplot(grid[:, 0])
-    _draw_top_view(figure, top, space, annotation, pairs, title, other_rooms)
+    _draw_top_view(figure, top, space, annotation, pairs)
     for column, (view_title, image) in enumerate(views, 1):
         _show(figure.add_subplot(grid[:, column]), image, view_title)
     for index, (depth_title, image) in enumerate(depths):
@@ -106,14 +100,14 @@ def _show(axis, image, title: str, fontsize: int = 9) -> None:
     axis.axis("off")
 
 
-def _draw_top_view(figure, top, space, annotation: Annotation, pairs, title: str, other_rooms) -> None:
-    """The height map of the volumes' frame with the volumes, the other rooms and the sampled pairs."""
+def _draw_top_view(figure, top, space, annotation: Annotation, pairs) -> None:
+    """The height map of the volumes' frame with the volumes and the sampled pairs."""
     from matplotlib import colormaps
     from matplotlib.patches import Polygon
 
     from ..geometry import np as geometry
 
-    heights, extent = height_map(space, annotation, others=[box for _, boxes in other_rooms for box in boxes])
+    heights, extent = height_map(space, annotation)
     hit = heights[np.isfinite(heights)]
     low, high = (float(hit.min()), float(hit.max())) if len(hit) else (0.0, 0.0)
     colours = colormaps["viridis"].with_extremes(bad="0.35")  # grey: nothing below (the white boxes show on it)
@@ -125,12 +119,6 @@ def _draw_top_view(figure, top, space, annotation: Annotation, pairs, title: str
             outline = box.corners()[[0, 2, 6, 4], :2]  # the bottom rectangle, in order
             top.add_patch(Polygon(outline, closed=True, fill=False, edgecolor=colour, linewidth=2,
                                   label=key.replace("_", " ") if index == 0 else None))
-    for label, boxes in other_rooms:
-        for box in boxes:
-            outline = box.corners()[[0, 2, 6, 4], :2]
-            top.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="white", linewidth=1.2, linestyle="--"))
-        centre = np.mean([box.center for box in boxes], 0)
-        top.text(centre[0], centre[1], label, color="white", fontsize=8, ha="center", va="center")
     for pair in pairs:
         for camera in (pair.camera1, pair.camera2):
             centre = geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
@@ -142,5 +130,5 @@ def _draw_top_view(figure, top, space, annotation: Annotation, pairs, title: str
     top.set_aspect("equal")
     top.set_xlabel("x")
     top.set_ylabel("y")
-    top.set_title(title or f"{annotation.scene_name}: top view")
+    top.set_title(f"{annotation.scene_name}: top view")
     top.legend(loc="upper right", fontsize=7, facecolor="grey")

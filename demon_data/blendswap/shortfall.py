@@ -6,8 +6,9 @@ the scene's checks counted most often, with its count and its share of all the s
 rejections, and a hint per reason (:data:`HINTS`). A scene falls short in one of two ways: a
 pair runs out of proposals (``pair given up``), and then the proposals' most frequent rejection
 is the cause; or no pair ran out, and the rendered views failed the information check round
-after round (:data:`RENDERED`): then the most frequent of those is (``hall``: 65 pairs rejected
-for their baseline and drawn again, 13 rendered views too flat, and 3 pairs short for those).
+after round (:data:`RENDERED`): then the most frequent of those is (``hall`` at 8e6350c: 65
+pairs rejected for their baseline and drawn again, 13 rendered views too flat, and 3 pairs
+short for those).
 Reasons are read as the runs count them (``too_close`` or ``too close``), so a reason this
 table does not know gets :data:`GENERIC`.
 """

@@ -51,8 +51,8 @@ def _box(room_point, size):
     return {"center": list(KITCHEN.to_world(room_point)), "size": list(size)}
 
 
-#: Every camera above its target: every view looks straight down.
-ABOVE = (_box((0.0, -0.5, 2.0), (0.1, 0.1, 0.1)), _box((0.0, -0.5, 0.5), (0.1, 0.1, 0.1)))
+#: The look-at volume is the camera volume: every camera stands nearer its target than the sampler allows.
+ON_TARGET = (_box((0.0, -0.5, 1.5), (0.3, 0.3, 0.3)), _box((0.0, -0.5, 1.5), (0.3, 0.3, 0.3)))
 #: A camera volume inside the fridge, a closed box.
 IN_THE_FRIDGE = (_box((-1.85, 1.6, 0.95), (0.3, 0.3, 0.5)), _box((0.3, -0.5, 0.75), (1.0, 1.0, 0.5)))
 
@@ -64,26 +64,26 @@ def _main_rejection_with_hint(line: str) -> bool:
 
 
 def test_a_scene_short_of_its_pairs_is_named_with_its_main_rejection(kitchen, tmp_path, capsys):
-    scenes = _scenes(kitchen, tmp_path, kitchen=None, above=ABOVE)
+    scenes = _scenes(kitchen, tmp_path, kitchen=None, on_target=ON_TARGET)
     assert _render(scenes, tmp_path / "out", 4) == 0  # the kitchen made its pairs: the run made something
     printed = capsys.readouterr().out
     (line,) = [line for line in printed.splitlines() if "fewer pairs than asked" in line]
-    assert line.startswith("  fewer pairs than asked: scene above: 0 of 2 pairs written; main rejection: ")
+    assert line.startswith("  fewer pairs than asked: scene on_target: 0 of 2 pairs written; main rejection: ")
     assert _main_rejection_with_hint(line)
     assert "by scene" not in printed  # the counters by scene stay in the manifest
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert any(key.startswith('by scene: "above": rejected: ') for key in manifest["counters"])
+    assert any(key.startswith('by scene: "on_target": rejected: ') for key in manifest["counters"])
 
 
 def test_a_run_that_makes_nothing_exits_2_with_one_line(kitchen, tmp_path, capsys):
-    scenes = _scenes(kitchen, tmp_path, above=ABOVE)
+    scenes = _scenes(kitchen, tmp_path, on_target=ON_TARGET)
     assert _render(scenes, tmp_path / "out", 2) == 2
     printed, err = capsys.readouterr()
     (line,) = err.strip().splitlines()  # one line, no traceback
-    assert line.startswith(f"demon-data: error: {scenes / 'annotations'}: nothing made: scene above: 0 of 2 pairs "
+    assert line.startswith(f"demon-data: error: {scenes / 'annotations'}: nothing made: scene on_target: 0 of 2 pairs "
                            "written; main rejection: ")
     assert _main_rejection_with_hint(line)
-    assert "fewer pairs than asked: scene above: 0 of 2" in printed
+    assert "fewer pairs than asked: scene on_target: 0 of 2" in printed
 
 
 def test_a_camera_volume_inside_a_closed_box_makes_nothing_and_says_so(kitchen, tmp_path, capsys):
@@ -126,7 +126,7 @@ def test_annotate_writes_the_annotation_and_says_when_its_preview_samples_nothin
 
 
 def test_check_annotations_names_the_main_rejection_of_an_annotation_that_samples_nothing(kitchen, tmp_path, capsys):
-    scenes = _scenes(kitchen, tmp_path, above=ABOVE)
+    scenes = _scenes(kitchen, tmp_path, on_target=ON_TARGET)
     assert run_cli("check-annotations", scenes / "annotations", "--scenes", scenes, "--no-previews", "--quiet") == 1
     (line,) = [line for line in capsys.readouterr().out.splitlines() if line.startswith("PROBLEM")]
-    assert "above.json: no camera pair passes the checks (rejections: " in line and _main_rejection_with_hint(line)
+    assert "on_target.json: no camera pair passes the checks (rejections: " in line and _main_rejection_with_hint(line)

@@ -12,6 +12,11 @@ render-blendswap keeps only views that share at least --min-shared of their pixe
 of them sees. It writes the annotation (with the file's sha256) and a preview PNG (the volumes
 from above, a few sampled pairs and one rendered view). Check the preview, adjust the boxes in
 the JSON if needed, and validate the result with ``demon-data check-annotations``.
+
+Where no preview pair passes the sampler's checks, render-blendswap would make nothing from the annotation: the
+annotation and the preview are written all the same (adjust the volumes there), and after its summary annotate
+exits with status 2 and one line naming the main rejection (the most frequent reason that cost pairs, its count and
+share) and what to change.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ def run(args) -> int:
     from ..blendswap.free_space import FreeSpaceOptions
     from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
+    from ..blendswap.shortfall import main_rejection
     from ..hashing import sha256_of
 
     require_bpy()
@@ -88,6 +94,10 @@ def run(args) -> int:
     _print_summary(args, scene, proposal, annotation, unit_note)
     rejected = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items())) or "none"
     print(f"  {len(pairs)} of {args.preview_pairs} preview pairs sampled (rejections: {rejected}); preview: {preview_path}")
+    if not pairs:
+        main = main_rejection(sampler.rejections)
+        raise InputError(f"{args.out}: written, but 0 of {args.preview_pairs} preview pairs sampled; "
+                         f"{main.text() if main else 'no rejection recorded'}")
     return 0
 
 

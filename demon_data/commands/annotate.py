@@ -124,7 +124,23 @@ def _print_summary(args, scene, proposal, annotation, unit_note: str) -> None:
     print(f"  cameras: {', '.join(names) or 'none'}" + (f"; deciding: {', '.join(free.cameras)}" if free.cameras else ""))
     for line in (*free.unused, *scene.other_cameras):
         print(f"  not used: {line}")
+    tilted = _tilted_up(scene.cameras)
+    if tilted:
+        print(f"  assumed: +z is up (Blender's); the scene's cameras hold {tilted} up: views are sampled upright "
+              f"in z, turned against theirs")
     print(f"  for Cycles: {scene.changes}")
+
+
+def _tilted_up(cameras) -> str | None:
+    """The world axis the scene's perspective cameras all hold up, where it is not +z (a scene modelled Y-up)."""
+    import numpy as np
+
+    ups = [np.asarray(camera.rotation, float)[:, 1] for camera in cameras]
+    if not ups or any(up[2] > 0.7 for up in ups):
+        return None
+    mean = np.mean(ups, 0)
+    axis = int(np.argmax(np.abs(mean)))
+    return ("-" if mean[axis] < 0 else "+") + "xyz"[axis]
 
 
 def _size(box) -> str:

@@ -35,8 +35,11 @@ TUNED_ON = ("engineer_sleep", "garage")
 
 
 def scene_files(extra) -> list[Path]:
-    found = sorted(REAL_SCENES.glob("*/*.blend")) if REAL_SCENES.is_dir() else []
-    return [path for path in found if "." not in path.stem] + [Path(p) for p in extra]
+    """The largest .blend of each real scene's folder (the others are libraries it links), and ``extra``."""
+    folders = sorted(path for path in REAL_SCENES.iterdir() if path.is_dir()) if REAL_SCENES.is_dir() else []
+    found = [max(folder.glob("*.blend"), key=lambda path: path.stat().st_size) for folder in folders
+             if any(folder.glob("*.blend"))]
+    return found + [Path(p) for p in extra]
 
 
 def measured_views(scene, sampler, pairs, metres_per_unit):

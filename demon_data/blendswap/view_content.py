@@ -42,7 +42,7 @@ class ContentLimits:
     max_backdrop: float = limited(0.5, FRACTION)  # reject a view with a larger share of sky or backdrop
     near: float = limited(0.5, NON_NEGATIVE)  # metres: nearer pixels count as close
     max_near: float = limited(0.5, FRACTION)  # reject a view with a larger share of close pixels
-    min_depth_span: float = limited(1.5, {"minimum": 1})  # reject a view whose depth spans less (90th / 10th percentile)
+    min_depth_span: float = limited(2.0, {"minimum": 1})  # reject a view whose depth spans less (90th / 10th percentile)
     min_surfaces: int = limited(2, {"minimum": 0})  # reject a view showing fewer orientations
     surface_share: float = limited(0.1, FRACTION)  # an orientation counts when it holds this share of the hits
 

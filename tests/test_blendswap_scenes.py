@@ -58,7 +58,7 @@ def test_depth_behind_glass_is_what_the_image_shows(glass_scene):
         seen = raycast.cast(with_pane, camera)
         behind = raycast.cast(without, camera)
         through = np.isin(seen.triangle, pane_faces)
-        assert through.mean() > 0.9  # the whole view looks through the pane
+        assert through.mean() > 0.8  # most of the view looks through the pane (its edges may show the room beside it)
         hit = through & np.isfinite(behind.depth)
         relative = np.abs(sample.views[0].depth[hit] - behind.depth[hit]) / behind.depth[hit]
         assert np.median(relative) < 1e-3  # the Z pass gives what lies behind the glass, not the glass

@@ -9,7 +9,8 @@ is below), with camera volumes in white, look-at volumes in orange, exclusions i
 sampled cameras as dots with a line to their target. Beside it: the rendered view given, and
 the ray-cast depth of the first views of up to :data:`DEPTH_VIEWS` sampled pairs (inverse
 depth, as the contact sheets show it: near is bright, sky dark blue), so a wall filling the
-view or a view out into the sky shows without a render.
+view or a view out into the sky shows without a render, each titled with what the sampler's
+content criterion measures of it (depth span, surfaces, share near and share of sky).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
     import matplotlib.pyplot as plt
 
     views = [("a sampled view (camera 1 of the first pair)", view)] if view is not None else []
-    depths = [(f"pair {index}: view 1, ray-cast depth", depth_view(space, pair.camera1))
+    depths = [depth_view(space, pair.camera1, f"pair {index}: view 1", annotation.metres_per_unit)
               for index, pair in enumerate(list(pairs)[:DEPTH_VIEWS])]
     columns = 1 + len(views)
     thumbnails = 2 if depths else 0  # a 2 x 2 block of half-size panels
@@ -86,12 +87,20 @@ def write_preview(path, space, annotation: Annotation, pairs=(), view: np.ndarra
     return path
 
 
-def depth_view(space, camera) -> np.ndarray:
-    """``camera``'s view as an RGB image of its ray-cast depth at :data:`DEPTH_SIZE` (the contact sheets' colours)."""
+def depth_view(space, camera, label: str, metres_per_unit: float | None) -> tuple[str, np.ndarray]:
+    """``(title, image)``: ``camera``'s view as an RGB image of its ray-cast depth at :data:`DEPTH_SIZE` (the
+    contact sheets' colours), titled with what the sampler's content criterion measures of it
+    (:mod:`demon_data.blendswap.view_content`)."""
     from ..inspection.contact_sheet import colour_depth
     from ..scenes import raycast
+    from .view_content import ContentLimits, measure
 
-    return colour_depth(raycast.cast(space.caster, camera, *DEPTH_SIZE).depth)
+    cast = raycast.cast(space.caster, camera, *DEPTH_SIZE)
+    shown = measure(cast, space.mesh, np.inf, ContentLimits().near / (metres_per_unit or 1.0))
+    span = "-" if shown["depth_span"] is None else f"{shown['depth_span']:.1f}"
+    title = (f"{label}: depth span {span}, {shown['surfaces']} surfaces, {100 * shown['near']:.0f}% near, "
+             f"{100 * shown['backdrop']:.0f}% sky")
+    return title, colour_depth(cast.depth)
 
 
 def _show(axis, image, title: str, fontsize: int = 9) -> None:

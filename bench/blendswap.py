@@ -49,13 +49,13 @@ def timed_run(scenes: Path, out: Path, pairs: int, size: str, *extra, annotation
 
 def annotate_real(scene: Path, directory: Path) -> Path:
     """The proposal ``annotate`` makes for ``scene/bedroom.blend``, written to ``directory``."""
-    from demon_data.annotations.format import file_sha256
-    from demon_data.blendswap.proposal import propose
     from demon_data.blendswap.opened_scene import open_scene
+    from demon_data.blendswap.proposal import propose
+    from demon_data.hashing import sha256_of
 
     opened = open_scene(scene / "bedroom.blend")
-    proposal = propose(opened.structure.mesh, "bedroom.blend", file_sha256(scene / "bedroom.blend"), 1.0,
-                       space=opened.structure)
+    proposal = propose(opened.space, opened.bounds, opened.cameras + opened.panoramic, "bedroom.blend",
+                       sha256_of(scene / "bedroom.blend"), 1.0)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "bedroom.json").write_text(proposal.annotation.dumps())
     return directory

@@ -13,21 +13,25 @@ from its normal, so nothing here looks at normals. Free space is measured on a v
 3. **Connected spaces**: clear cells joined through their faces. The inside of a closed object,
    the space behind a wall and a room are different spaces as long as a wall is thicker than
    nothing, whatever its normals say: a camera in one sees nothing of the others' insides.
-4. **Standing**: a clear cell stands over a surface when the nearest surface straight below it
-   is ``eye_low`` to ``eye_high`` down (a person's eye over a floor, a table or a roof).
-5. **The cameras' space**: where the scene's own cameras stand (of any kind, panoramic included;
-   :mod:`demon_data.blendswap.scene_cameras` leaves out a camera nobody placed), the spaces that
-   hold them, cut to the cells the cameras see (a straight line from a camera meets no surface)
-   within ``reach`` times the median distance of what they see, and to cells standing over a
-   surface or at a camera's own height (``rise``): an author may frame a table-top set from
-   mid-air. Where no camera stands in a clear cell, the space a person could walk in: the space
-   with the largest standing floor under a cover (something above within ``max_ceiling``),
-   else with the largest standing floor.
+4. **Standing**: a clear cell stands over the ground when it is ``eye_low`` to ``eye_high`` above
+   the lowest surface of its column (a person's eye over the floor, not on a shelf or a wall's top).
+5. **The cameras' space**: where the scene's own cameras stand (perspective and panoramic; the
+   renderer leaves out Blender's startup camera nobody moved, and a camera that sees nothing
+   farther than twice the clearance decides nothing), the spaces that hold them, cut to the
+   rectangle (seen from above) between each camera and what it shows, to cells within ``rise`` of
+   its height and ``reach`` times the median distance it sees, in columns it sees (a straight
+   line from the camera meets no surface): an author may frame a table-top set from mid-air, so
+   nothing need lie below. Where no camera stands in a clear cell, the largest room a person could
+   stand in: connected columns whose lowest standing cell is enclosed (``min_enclosure`` of 9 rays,
+   8 horizontal and one up, meet a surface within ``enclosure_reach``), else the clear space with
+   the largest standing floor.
 
 The grid's box is what the cameras see (their points and positions) where they see anything;
 else the scene without its enclosing shells (:func:`without_shells`: a sky dome); where that
-box needs cells coarser than ``cell``, the space found there is measured again at ``cell``. Lengths are scene units; the options are metres, divided by the scene's metres per
-unit where it states one.
+box needs cells coarser than ``cell``, the space found there is measured again at ``cell``.
+Lengths are scene units; the options are metres, divided by the scene's metres per unit where it
+states one. The sampler measures the same grid over an annotation's volumes
+(:meth:`FreeSpace.holding`, :meth:`FreeSpace.seeing`).
 """
 
 from __future__ import annotations

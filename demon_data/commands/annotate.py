@@ -106,6 +106,8 @@ def _metres_per_unit(args, scene) -> tuple[float | None, str]:
     if args.metres_per_unit is not None:
         value = args.metres_per_unit or None
         return value, "as given" if value else "unknown (given as 0): lengths in scene units"
+    if scene.metres_per_unit is None:
+        return None, "the file states no unit; --metres-per-unit gives it: lengths in metres are read as scene units"
     return scene.metres_per_unit, "the scene's own unit scale"
 
 
@@ -116,7 +118,8 @@ def _print_summary(args, scene, proposal, annotation, unit_note: str) -> None:
     print(f"{args.out}: camera space: {free.evidence}; {area:.1f} square {unit} of floor, camera boxes "
           f"{', '.join(_size(box) for box in annotation.camera_volumes)}, look-at boxes "
           f"{', '.join(_size(box) for box in annotation.look_at_volumes)} (yaw {proposal.yaw_deg:.1f} deg)")
-    print(f"  scale: {annotation.metres_per_unit or 'unknown'} metres per unit ({unit_note})")
+    scale = f"{annotation.metres_per_unit} metres per unit" if annotation.metres_per_unit else "unknown"
+    print(f"  scale: {scale} ({unit_note})")
     if annotation.framing is not None:
         print(f"  views must share at least {100 * annotation.framing.min_shared:.0f}% of their pixels with what camera "
               f"{' or '.join(annotation.framing.cameras)} sees")

@@ -145,10 +145,16 @@ class PairSampler(CameraSampler):
         return None
 
     def sample_sources(self, rng, views: int, separation: float) -> list[SampledPair] | None:
-        """One N-view sample: its pairs share camera 1, the key camera, and the target."""
+        sources, complete = self.grown_sources(rng, views, separation)
+        return sources if complete else None
+
+    def grown_sources(self, rng, views: int, separation: float) -> tuple[list[SampledPair], bool]:
+        """The pairs around one key camera (:meth:`CameraSampler.grown_sources`): they share
+        camera 1, the key camera, and the target; one budget of ``max_attempts`` for all
+        further sources."""
         first = self.sample_pair(rng)
         if first is None:
-            return None
+            return [], False
         o = self.options
         # the key view's check cast, made once and only where a further source needs it
         key_cast = functools.cache(lambda: raycast.cast(self.space.caster, first.camera1, o.check_width,
@@ -161,7 +167,7 @@ class PairSampler(CameraSampler):
 
         tries = (propose() for _ in range(o.max_attempts))  # one budget for all further sources
         sources, growth = [first], pair_sources(first.camera1, separation, self.rejections)
-        return sources if growth.grow(sources, views - 1, lambda: tries) else None
+        return sources, growth.grow(sources, views - 1, lambda: tries)
 
     def propose(self, rng, target) -> tuple[Camera, raycast.RayCast, np.ndarray] | None:
         """One camera in the camera volumes looking at the noisy target, with its check ray cast."""

@@ -30,6 +30,8 @@ from render.render_settings import PRESETS
 
 from ..errors import InputError
 from ..jobs.params import SOURCE_SEPARATION
+from ..sample import is_pair_count
+from ..scene_record import MAX_VIEWS, MIN_VIEWS
 from . import common
 from .generated_options import add_render_options, add_settings_options, render_settings_from_args, settings_from_args
 
@@ -51,8 +53,8 @@ def register(subparsers) -> None:
     parser.add_argument("--annotations", type=Path, required=True, help="directory of annotation files (*.json)")
     parser.add_argument("--n", type=common.count, default=None,
                         help="pairs in all, split evenly over the scenes (default: each scene's "
-                             "overrides.pairs, else --pairs-per-scene)")
-    parser.add_argument("--pairs-per-scene", type=common.count, default=DEFAULT_PAIRS_PER_SCENE,
+                             "overrides.pairs, else --pairs-per-scene); with --scene-views, scene records (required)")
+    parser.add_argument("--pairs-per-scene", type=common.count, default=None,
                         help=f"pairs of a scene without overrides.pairs when --n is not given (default {DEFAULT_PAIRS_PER_SCENE})")
     parser.add_argument("--pairs-per-unit", type=common.count, default=12,
                         help="pairs rendered per work unit (one scene load; default 12)")
@@ -65,6 +67,11 @@ def register(subparsers) -> None:
                               f"sources by at least {SOURCE_SEPARATION} x the shorter of their baselines to "
                               "the key camera; one scene load renders every view")
     common.add_depth_all_arguments(parser)
+    parser.add_argument("--scene-views", type=common.bounded(int, MIN_VIEWS, MAX_VIEWS), default=None, metavar="K",
+                        help=f"write scene records instead ({MIN_VIEWS}-{MAX_VIEWS} views), one per work unit: a key "
+                             "camera and up to K - 1 source cameras drawn as --views K draws them, each rendered "
+                             "once, every ordered pair measured; --n counts scene records, split evenly over the "
+                             "scenes")
     render = parser.add_argument_group("rendering")
     add_render_options(render, PRESETS["blendswap"])
     render.add_argument("--scene-settings", action="store_true",
@@ -106,7 +113,8 @@ def plan_scenes(args) -> Plan:
             skipped.append(problems[0].message)
             continue
         scenes.append({"file": str((args.scenes / annotation.scene_file).resolve()), "annotation_file": str(path),
-                       "annotation": annotation.to_json(), "pairs": annotation.overrides.pairs or args.pairs_per_scene})
+                       "annotation": annotation.to_json(),
+                       "pairs": annotation.overrides.pairs or _pairs_per_scene(args)})
     names = [s["annotation"]["name"] for s in scenes]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
@@ -126,21 +134,41 @@ def job_params(args, plan: Plan):
     from ..blendswap.sampling import PairOptions
     from ..jobs.blendswap import BlendScene, BlendswapParams, Block
 
-    if args.pairs_per_unit < 1 or args.pairs_per_scene < 1:
-        raise InputError(f"--pairs-per-unit ({args.pairs_per_unit}) and --pairs-per-scene ({args.pairs_per_scene}) must be >= 1")
+    if args.pairs_per_unit < 1 or _pairs_per_scene(args) < 1:
+        raise InputError(f"--pairs-per-unit ({args.pairs_per_unit}) and --pairs-per-scene ({_pairs_per_scene(args)}) "
+                         "must be >= 1")
     render = render_settings(args)
     try:
         cameras = PairOptions(**settings_from_args(args, PairOptions))
     except (TypeError, ValueError) as error:
         raise InputError(f"bad option: {error}") from error
-    blocks = [Block(index, first, min(args.pairs_per_unit, scene["pairs"] - first))
-              for index, scene in enumerate(plan.scenes) for first in range(0, scene["pairs"], args.pairs_per_unit)]
+    per_unit = 1 if args.scene_views else args.pairs_per_unit
+    blocks = [Block(index, first, min(per_unit, scene["pairs"] - first))
+              for index, scene in enumerate(plan.scenes) for first in range(0, scene["pairs"], per_unit)]
     return BlendswapParams(
         seed=args.seed, size=args.size, depth_all=args.depth_all, views=args.views,
         keep_scene_settings=args.scene_settings, auto_exposure=args.auto_exposure,
         persistent_data=args.persistent_data, render=render, cameras=cameras, codec=args.codec,
         scenes=tuple(BlendScene(s["file"], s["annotation_file"], s["annotation"]) for s in plan.scenes),
-        blocks=tuple(blocks))
+        blocks=tuple(blocks), scene_views=args.scene_views)
+
+
+def _pairs_per_scene(args) -> int:
+    """--pairs-per-scene, its default where not given (given, it does not combine with --scene-views)."""
+    return DEFAULT_PAIRS_PER_SCENE if args.pairs_per_scene is None else args.pairs_per_scene
+
+
+def check_scene_options(args) -> None:
+    """A scene record holds every view its unit drew, and ``--n`` counts them: no N-view
+    samples, no pairs per scene."""
+    if args.scene_views is None:
+        return
+    given = {"--views": not is_pair_count(args.views), "--pairs-per-scene": args.pairs_per_scene is not None}
+    for option in (option for option, present in given.items() if present):
+        raise InputError(f"--scene-views {args.scene_views}: a scene record holds every view it drew; "
+                         f"leave out {option}")
+    if args.n is None:
+        raise InputError(f"--scene-views {args.scene_views}: give --n, the number of scene records")
 
 
 def render_settings(args):
@@ -171,13 +199,16 @@ def run(args) -> int:
     from ..jobs.renderers import scene_file_renderer_for
 
     scene_file_renderer_for(render_settings(args))  # an engine that renders no .blend scene says so here
+    check_scene_options(args)
     require_bpy()
     plan = plan_scenes(args)
     params = job_params(args, plan)
-    print(f"{len(plan.scenes)} scenes, {sum(block.pairs for block in params.blocks)} pairs in {len(params.blocks)} units"
+    noun = "scene records" if params.scene_views else "pairs"
+    print(f"{len(plan.scenes)} scenes, {sum(block.pairs for block in params.blocks)} {noun} in {len(params.blocks)} units"
           + (f"; {len(plan.skipped)} annotations skipped" if plan.skipped else ""))
     print(f"  evidence: {_evidence(plan.scenes)}")
-    job = blendswap.job(params, common.units_per_shard(args.samples_per_shard, args.pairs_per_unit))
+    per_unit = 1 if params.scene_views else args.pairs_per_unit
+    job = blendswap.job(params, common.units_per_shard(args.samples_per_shard, per_unit))
     report = common.run_with_executor(job, args, units_per_worker=UNITS_PER_WORKER)
     for line in plan.skipped:
         print(f"  skipped: {line}")

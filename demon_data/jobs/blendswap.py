@@ -6,7 +6,9 @@ render settings name, :func:`.renderers.scene_file_renderer_for`), exports the t
 rays meet for the camera checks, sets the scene's exposure (:mod:`demon_data.blendswap.exposure`)
 and renders pairs sampled with :class:`demon_data.blendswap.sampling.PairSampler` whose views
 carry enough information (:func:`render_informative`), and encodes them: samples of a key view
-and N - 1 source views (:meth:`PairSampler.sample_views`; N = 2: pairs). A scene that
+and N - 1 source views (:meth:`PairSampler.sample_views`; N = 2: pairs), or with
+``--scene-views K`` one scene record of at most K views per unit
+(:meth:`PairSampler.sample_scenes`, :mod:`demon_data.jobs.rendered_scenes`). A scene that
 changed, does not open or fails its annotation's checks is skipped with its reason.
 """
 
@@ -38,7 +40,7 @@ from ..scenes.renderer import SceneLoadError
 from ..shards.contents import manifest_scene_counts
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
-from .params import RendererParams
+from .params import RendererParams, added
 from .renderers import scene_file_renderer_for, worker_threads
 
 SOURCE = "blendswap"
@@ -71,7 +73,8 @@ class BlendswapParams(RendererParams):
     """The ``blocks`` of the annotated ``scenes``, drawn with ``cameras`` at ``size`` and
     rendered with ``render``; ``keep_scene_settings`` keeps each scene's own Cycles settings,
     ``auto_exposure`` exposes a scene from probe renders (unless its annotation sets it),
-    ``persistent_data`` keeps the synchronised scene in Cycles between a unit's views."""
+    ``persistent_data`` keeps the synchronised scene in Cycles between a unit's views.
+    ``scene_views`` K: scene records of at most K views instead (a block of one each)."""
 
     scenes: tuple[BlendScene, ...]
     blocks: tuple[Block, ...]
@@ -81,13 +84,21 @@ class BlendswapParams(RendererParams):
     persistent_data: bool = True
     render: RenderSettings = dataclasses.field(default_factory=RenderSettings)
     cameras: PairOptions = dataclasses.field(default_factory=PairOptions)
+    scene_views: int | None = added(None)
+
+    @property
+    def noun(self) -> str:
+        return "scene record" if self.scene_views else super().noun
+
+    def numbered(self, index: int) -> dict:
+        return {"scene_views": self.scene_views} if self.scene_views else super().numbered(index)
 
 
 def job(params: BlendswapParams, units_per_shard: int) -> Job:
     names = [params.scenes[block.scene].annotation["name"] for block in params.blocks]
     return WRITER.job("blendswap", "train", num_units=len(params.blocks), units_per_shard=units_per_shard,
                       params=params, unit_names=[f"{name}:{block.first}" for name, block in zip(names, params.blocks)],
-                      progress_counters=("pairs",))
+                      progress_counters=(f"{params.noun}s",) if params.scene_views else ("pairs",))
 
 
 def yields(params: BlendswapParams, report) -> list[SceneYield]:
@@ -151,7 +162,7 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
     renderer.configure(state, width, height, dataclasses.replace(annotation.overrides, exposure=exposure["stops"]),
                        params.keep_scene_settings, params.persistent_data)
     rng = unit_rng(params.seed, unit)
-    draw = lambda count: sampler.sample_views(rng, count, params.views, params.source_separation)  # noqa: E731
+    draw = lambda count: _draw(sampler, rng, count, params)  # noqa: E731
     rendered = render_informative(renderer, state, draw, block.pairs, timings, params.cameras, sampler.rejections)
     records = []
     recorded = params.to_dict()
@@ -175,8 +186,19 @@ _EXAMPLE = ("render-blendswap", "--scenes", "{inputs}/scenes", "--annotations", 
             "--samples", "1", "--seed", "3")
 WRITER = register_writer(Writer(
     id="blendswap", unit=blendswap_unit, licence=licences.BLENDSWAP, rebuild=FROM_OPTIONS, unit_field="unit",
-    examples=(Example("blendswap", _EXAMPLE), Example("blendswap-views3", (*_EXAMPLE, "--views", "3", "--depth-all"))),
+    examples=(Example("blendswap", _EXAMPLE), Example("blendswap-views3", (*_EXAMPLE, "--views", "3", "--depth-all")),
+              Example("blendswap-scenes", ("render-blendswap", "--scenes", "{inputs}/scenes", "--annotations",
+                                           "{inputs}/scenes/annotations", "--n", "2", "--scene-views", "4",
+                                           "--samples-per-shard", "1", "--size", "64x48", "--samples", "1",
+                                           "--seed", "3"))),
 ))
+
+
+def _draw(sampler, rng, count: int, params: BlendswapParams) -> list[list[SampledPair]]:
+    """Up to ``count`` samples' pairs: N-view samples, or scenes with ``scene_views``."""
+    if params.scene_views:
+        return sampler.sample_scenes(rng, count, params.scene_views, params.source_separation)
+    return sampler.sample_views(rng, count, params.views, params.source_separation)
 
 
 def render_informative(renderer, state, draw, wanted: int, timings: dict, options, rejections, rounds: int = 3):
@@ -226,7 +248,15 @@ def scene_sample(params: BlendswapParams, index: int, annotation: Annotation, gr
     """Sample ``index`` of its scene (the frame names): the key view (camera 1 of ``group``'s
     pairs, its normals with ``render.normals``) and a source view per pair (its depth with
     ``depth_all``), each with its scores against the key view; lengths in metres when the
-    annotation gives the unit."""
+    annotation gives the unit; with ``scene_views``, the scene record of every view
+    (:mod:`.rendered_scenes`), its frames ``{index:04d}_00``, ``{index:04d}_01``, ..."""
+    if params.scene_views:
+        from .rendered_scenes import scene_record
+
+        return scene_record(group, views, generator, min_visible=params.cameras.min_visible,
+                            normals=params.render.normals, frame=f"{index:04d}_", scale=annotation.metres_per_unit,
+                            source=SOURCE, scene=annotation.scene_name,
+                            metric_scale=annotation.metres_per_unit is not None)
     scale = annotation.metres_per_unit or 1.0
     cameras = [group[0].camera1, *(pair.camera2 for pair in group)]
     depths = [(view.depth * scale).astype(np.float32) for view in views]

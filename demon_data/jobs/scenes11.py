@@ -39,7 +39,7 @@ class Scenes11Params(RendererParams):
     unit), drawn from the ``split``'s random stream (``seed_stream``), with ``assets`` and
     ``textures`` (folders, or None) mixed in, rendered with ``render``. Releases before N views
     named the counts ``pairs`` and ``pairs_per_scene``. ``scene_views`` K: one scene record of
-    at most K views per scene instead (:mod:`demon_data.jobs.scenes11_scenes`)."""
+    at most K views per scene instead (:mod:`demon_data.jobs.rendered_scenes`)."""
 
     FORMER: ClassVar[dict[str, str]] = {**RendererParams.FORMER, "pairs": "samples",
                                         "pairs_per_scene": "samples_per_scene"}
@@ -87,9 +87,7 @@ def sample_unit(params: Scenes11Params, unit: int, skipped: Counter | None = Non
     scene = sample_scene(rng, params.scene, f"{unit:06d}", assets, params.assets, textures, skipped=skipped)
     sampler = Scenes11CameraSampler(scene, width, height, params.cameras, Rejections(lines=[] if record else None))
     if params.scene_views:
-        from .scenes11_scenes import scene_cameras
-
-        return scene, sampler, scene_cameras(sampler, rng, params)
+        return scene, sampler, sampler.sample_scenes(rng, 1, params.scene_views, params.source_separation)
     groups = sampler.sample_views(rng, samples_in_unit(params, unit), params.views, params.source_separation)
     return scene, sampler, groups
 
@@ -140,11 +138,12 @@ def render_scene(scene, cameras, settings, timings: dict) -> list:
 def scene_sample(params: Scenes11Params, index, scene, group, rendered, generator: dict) -> Sample:
     """Sample ``index``: the key view (view 1, its normals with ``render.normals``) and the source
     views of ``group`` (its pairs), each with its scores against the key view; source depth with
-    ``depth_all``; with ``scene_views``, the scene record of every view (:mod:`.scenes11_scenes`)."""
+    ``depth_all``; with ``scene_views``, the scene record of every view (:mod:`.rendered_scenes`)."""
     if params.scene_views:
-        from .scenes11_scenes import scene_record
+        from .rendered_scenes import scene_record
 
-        return scene_record(params, scene, group, rendered, generator, SOURCE)
+        return scene_record(group, rendered, generator, min_visible=params.cameras.min_visible,
+                            normals=params.render.normals, source=SOURCE, scene=scene.name, metric_scale=False)
     key, key_camera = rendered[0], group[0].camera1
     views = [View(key.image, np.asarray(key_camera.K), f"{index:02d}a", np.asarray(key_camera.R),
                   np.asarray(key_camera.t), key.depth, key.normals if params.render.normals else None)]

@@ -58,6 +58,13 @@ class CameraSampler(abc.ABC):
         camera, their cameras 2 kept apart by ``separation`` (:func:`pair_sources`); None where
         its attempts ran out."""
 
+    def grown_sources(self, rng, views: int, separation: float) -> tuple[list[CheckedPair], bool]:
+        """The pairs of up to ``views - 1`` source cameras around one key camera, drawn as
+        :meth:`sample_sources` draws them: as many as grew before a source's attempts ran out
+        (none where the first pair's did), and whether all did (what :meth:`sample_sources`
+        asks). A sampler whose renderer writes scenes (:meth:`sample_scenes`) implements it."""
+        raise NotImplementedError(f"{type(self).__name__} draws no scenes")
+
     def sample_pairs(self, rng, count: int) -> list[CheckedPair]:
         """Up to ``count`` pairs (fewer only when a pair exhausts ``max_attempts``)."""
         return draw_pairs(self.sample_pair, rng, count, self.rejections)
@@ -66,6 +73,13 @@ class CameraSampler(abc.ABC):
         """Up to ``count`` N-view samples (:meth:`sample_sources`; fewer only when one exhausts
         ``max_attempts``)."""
         return draw_pairs(lambda generator: self.sample_sources(generator, views, separation), rng, count,
+                          self.rejections)
+
+    def sample_scenes(self, rng, count: int, views: int, separation: float) -> list[list[CheckedPair]]:
+        """Up to ``count`` scenes of at most ``views`` cameras (``--scene-views``): each the
+        pairs that grew around its key camera (:meth:`grown_sources`; a scene takes what grew,
+        two views at the least), drawn, counted and recorded as one sample draw."""
+        return draw_pairs(lambda generator: self.grown_sources(generator, views, separation)[0] or None, rng, count,
                           self.rejections)
 
 

@@ -3,14 +3,12 @@ cameras drawn and checked as an N-view sample's, each rendered once, every order
 measured; read back, verified, against warping by the rendered depth; bad input; determinism
 and resumption."""
 
-import numpy as np
 import pytest
 
 from conftest import run_cli
 from demon_data.shards.reader import iter_samples
 from faults import SMALL, kill_at_point, same_output
-from test_scene_records import _project
-from test_scene_records_scenes11 import _hidden
+from rendered_scene_checks import check_covisibility_by_warping, check_record_matrices
 
 pytest.importorskip("bpy")
 pytestmark = [pytest.mark.blender, pytest.mark.usefixtures("one_torch_thread")]
@@ -50,31 +48,12 @@ def test_one_scene_record_per_block_with_every_view_and_pair(scenes):
         count = len(sample.views)
         assert 2 <= count <= VIEWS and sample.frames == tuple(f"{index:04d}_{n:02d}" for n in range(count))
         assert all(view.depth is not None for view in sample.views) and sample.metric_scale is True
-        record = sample.scene_record
-        off = ~np.eye(count, dtype=bool)
-        for name in ("covisibility", "visibility", "baseline", "rotation"):
-            assert np.isfinite(record.matrices[name][off]).all(), name
-        assert np.isnan(record.matrices["pose_correction"]).all()
-        assert (record.matrices["visibility"][off] >= record.matrices["covisibility"][off] - 1e-9).all()
-        # the key camera's sources passed the sampler's visibility check against it (on 64 x 48 ray casts)
-        assert (record.matrices["covisibility"][0, 1:] >= 0.5 - 0.05).all()
-        kept = record.matrices["covisibility"] >= 0.5
-        assert all(record.verdict[i][j] == ("kept" if kept[i, j] else "low visibility")
-                   for i in range(count) for j in range(count) if i != j)
+        check_record_matrices(sample, 0.05)  # the sampler checks visibility on 64 x 48 ray casts
 
 
 def test_covisibility_agrees_with_warping_by_the_rendered_depth(scenes):
     for sample in iter_samples(str(scenes)):
-        matrix = sample.scene_record.matrices["covisibility"]
-        count = len(sample.views)
-        for i, j in [(0, 1), (1, 0), (1, count - 1), (count - 1, 0)]:
-            first, second = sample.views[i], sample.views[j]
-            R12 = second.R @ first.R.T
-            t12 = second.t - R12 @ first.t
-            depth = np.where(np.isfinite(first.depth), first.depth, 0.0).astype(np.float64)
-            u, v, z, inside = _project(depth, first.K, R12, t12, second.K, second.size)
-            agree = inside & ~_hidden(u, v, z, second.depth.astype(np.float64))
-            assert matrix[i, j] == pytest.approx(agree.sum() / (depth > 0).sum(), abs=1e-3), (i, j)
+        check_covisibility_by_warping(sample)
 
 
 def test_bad_scene_options_are_one_line(demo, tmp_path, capsys):

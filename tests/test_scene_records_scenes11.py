@@ -11,7 +11,7 @@ import pytest
 from conftest import run_cli
 from demon_data.shards.reader import iter_pair_samples, iter_samples
 from faults import SMALL, kill_at_point, same_output
-from test_scene_records import _project
+from rendered_scene_checks import check_covisibility_by_warping, check_record_matrices
 
 pytest.importorskip("bpy")
 pytestmark = [pytest.mark.blender, pytest.mark.usefixtures("one_torch_thread")]
@@ -35,46 +35,13 @@ def test_one_scene_record_per_scene_with_every_view_and_pair(scenes):
         count = len(sample.views)
         assert 2 <= count <= 6 and sample.frames == tuple(f"{n:02d}" for n in range(count))
         assert all(view.depth is not None for view in sample.views) and sample.metric_scale is False
-        record = sample.scene_record
-        off = ~np.eye(count, dtype=bool)
-        for name in ("covisibility", "visibility", "baseline", "rotation"):
-            assert np.isfinite(record.matrices[name][off]).all(), name
-        assert np.isnan(record.matrices["pose_correction"]).all()
-        assert (record.matrices["visibility"][off] >= record.matrices["covisibility"][off] - 1e-9).all()
-        # the key camera's sources passed the sampler's visibility check against it
-        assert (record.matrices["covisibility"][0, 1:] >= 0.5 - 0.02).all()
-        kept = record.matrices["covisibility"] >= 0.5
-        assert all(record.verdict[i][j] == ("kept" if kept[i, j] else "low visibility")
-                   for i in range(count) for j in range(count) if i != j)
+        check_record_matrices(sample, 0.02)  # the key camera's sources passed the sampler's visibility check
     pairs = list(iter_pair_samples(str(scenes)))
     assert len(pairs) == sum(row.count("kept") for sample in samples for row in sample.scene_record.verdict)
 
 
-def _hidden(u, v, z, depth2):
-    """Points hidden in view 2: all four pixel centres around them nearer than 0.98 z (sky never hides)."""
-    seen = np.where(np.isfinite(depth2) & (depth2 > 0), depth2, np.inf)
-    height, width = depth2.shape
-    farthest = np.full(z.shape, -np.inf)
-    for dx in (0, 1):
-        for dy in (0, 1):
-            column = np.clip(np.floor(np.nan_to_num(u - 0.5)).astype(int) + dx, 0, width - 1)
-            row = np.clip(np.floor(np.nan_to_num(v - 0.5)).astype(int) + dy, 0, height - 1)
-            farthest = np.maximum(farthest, seen[row, column])
-    return farthest < (1 - 0.02) * z
-
-
 def test_covisibility_agrees_with_warping_by_the_rendered_depth(scenes):
-    sample = next(iter_samples(str(scenes)))
-    matrix = sample.scene_record.matrices["covisibility"]
-    count = len(sample.views)
-    for i, j in [(0, 1), (1, 0), (1, count - 1), (count - 1, 0)]:
-        first, second = sample.views[i], sample.views[j]
-        R12 = second.R @ first.R.T
-        t12 = second.t - R12 @ first.t
-        depth = np.where(np.isfinite(first.depth), first.depth, 0.0).astype(np.float64)
-        u, v, z, inside = _project(depth, first.K, R12, t12, second.K, second.size)
-        agree = inside & ~_hidden(u, v, z, second.depth.astype(np.float64))
-        assert matrix[i, j] == pytest.approx(agree.sum() / (depth > 0).sum(), abs=1e-3), (i, j)
+    check_covisibility_by_warping(next(iter_samples(str(scenes))))
 
 
 def test_each_scene_is_one_kept_sample_draw_of_its_cameras(scenes, tmp_path):

@@ -40,7 +40,7 @@ from ..scenes.renderer import SceneLoadError
 from ..shards.contents import manifest_scene_counts
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
-from .params import RendererParams, added
+from .params import RenderedScenesParams
 from .renderers import scene_file_renderer_for, worker_threads
 
 SOURCE = "blendswap"
@@ -69,7 +69,7 @@ class Block:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class BlendswapParams(RendererParams):
+class BlendswapParams(RenderedScenesParams):
     """The ``blocks`` of the annotated ``scenes``, drawn with ``cameras`` at ``size`` and
     rendered with ``render``; ``keep_scene_settings`` keeps each scene's own Cycles settings,
     ``auto_exposure`` exposes a scene from probe renders (unless its annotation sets it),
@@ -84,14 +84,6 @@ class BlendswapParams(RendererParams):
     persistent_data: bool = True
     render: RenderSettings = dataclasses.field(default_factory=RenderSettings)
     cameras: PairOptions = dataclasses.field(default_factory=PairOptions)
-    scene_views: int | None = added(None)
-
-    @property
-    def noun(self) -> str:
-        return "scene record" if self.scene_views else super().noun
-
-    def numbered(self, index: int) -> dict:
-        return {"scene_views": self.scene_views} if self.scene_views else super().numbered(index)
 
 
 def job(params: BlendswapParams, units_per_shard: int) -> Job:

@@ -149,3 +149,18 @@ class RendererParams(ViewsParams):
             views = data.pop("views")
             data.update(views=views["count"], source_separation=views["source_separation"])
         return super().from_dict(data)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RenderedScenesParams(RendererParams):
+    """A renderer that writes, with ``scene_views`` K, scene records of at most K cameras instead of
+    N-view samples (:mod:`demon_data.jobs.rendered_scenes`): counted and numbered as such."""
+
+    scene_views: int | None = added(None)
+
+    @property
+    def noun(self) -> str:
+        return "scene record" if self.scene_views else super().noun
+
+    def numbered(self, index: int) -> dict:
+        return {"scene_views": self.scene_views} if self.scene_views else super().numbered(index)

@@ -27,21 +27,21 @@ from ..scenes.cameras import Scenes11CameraOptions, Scenes11CameraSampler
 from ..scenes.scenes11 import Scenes11SceneOptions, find_textures, sample_scene
 from ..sources import licences
 from ..writers import FROM_OPTIONS, Example, Writer, register_writer
-from .params import RendererParams, added
+from .params import RenderedScenesParams
 from .renderers import renderer_for, worker_threads
 
 SOURCE = "scenes11"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Scenes11Params(RendererParams):
+class Scenes11Params(RenderedScenesParams):
     """``samples`` samples (pairs, or N views), ``samples_per_scene`` of them per scene (a
     unit), drawn from the ``split``'s random stream (``seed_stream``), with ``assets`` and
     ``textures`` (folders, or None) mixed in, rendered with ``render``. Releases before N views
     named the counts ``pairs`` and ``pairs_per_scene``. ``scene_views`` K: one scene record of
     at most K views per scene instead (:mod:`demon_data.jobs.rendered_scenes`)."""
 
-    FORMER: ClassVar[dict[str, str]] = {**RendererParams.FORMER, "pairs": "samples",
+    FORMER: ClassVar[dict[str, str]] = {**RenderedScenesParams.FORMER, "pairs": "samples",
                                         "pairs_per_scene": "samples_per_scene"}
 
     samples: int
@@ -54,14 +54,6 @@ class Scenes11Params(RendererParams):
     render: RenderSettings = dataclasses.field(default_factory=RenderSettings)
     scene: Scenes11SceneOptions = dataclasses.field(default_factory=Scenes11SceneOptions)
     cameras: Scenes11CameraOptions = dataclasses.field(default_factory=Scenes11CameraOptions)
-    scene_views: int | None = added(None)
-
-    @property
-    def noun(self) -> str:
-        return "scene record" if self.scene_views else super().noun
-
-    def numbered(self, index: int) -> dict:
-        return {"scene_views": self.scene_views} if self.scene_views else super().numbered(index)
 
 
 def job(params: Scenes11Params, units_per_shard: int) -> Job:

@@ -64,33 +64,37 @@ def free_space_of(scene: OpenedScene, annotation: Annotation) -> FreeSpace:
     return measure_free_space(scene.bounds, annotation, PairOptions())
 
 
-def preview_sampler(scene: OpenedScene, annotation: Annotation) -> PairSampler:
+def preview_sampler(scene: OpenedScene, annotation: Annotation, free: FreeSpace | None = None) -> PairSampler:
     """The sampler ``render-blendswap`` would use, at the preview size (framed by the scene cameras
-    the annotation names; InputError where the scene lacks one)."""
+    the annotation names; InputError where the scene lacks one), on ``free`` where it was measured
+    already (:func:`free_space_of`)."""
+    free = free_space_of(scene, annotation) if free is None else free
     try:
-        return scene_sampler(scene.space, free_space_of(scene, annotation), annotation, scene.cameras + scene.panoramic,
-                             *PREVIEW_SIZE)
+        return scene_sampler(scene.space, free, annotation, scene.cameras + scene.panoramic, *PREVIEW_SIZE)
     except ValueError as error:
         raise InputError(f"{annotation.scene_file}: {error}") from None
 
 
-def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0):
-    """Up to ``count`` checked pairs at the preview size, and the sampler (its rejection counts)."""
-    sampler = preview_sampler(scene, annotation)
+def sample_preview_pairs(scene: OpenedScene, annotation: Annotation, count: int, seed: int = 0,
+                         free: FreeSpace | None = None):
+    """Up to ``count`` checked pairs at the preview size, and the sampler (its rejection counts and free space)."""
+    sampler = preview_sampler(scene, annotation, free)
     return sampler.sample_pairs(np.random.default_rng(seed), count), sampler
 
 
-def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16):
+def preview(path, scene: OpenedScene, annotation: Annotation, pairs: list[SampledPair], samples: int = 16,
+            free: FreeSpace | None = None):
     """Write the preview PNG; the view is rendered as ``render-blendswap`` renders, at ``samples``
-    Cycles samples per pixel."""
+    Cycles samples per pixel (``free``: the annotation's free space, where measured already)."""
     settings = PRESETS["blendswap"].settings(samples=samples)
-    view = render_view(scene.state, pairs[0].camera1, settings, exposed(scene, annotation, settings)) if pairs else None
+    view = (render_view(scene.state, pairs[0].camera1, settings, exposed(scene, annotation, settings, free))
+            if pairs else None)
     return write_preview(path, scene.space, annotation, pairs, view)
 
 
-def exposed(scene: OpenedScene, annotation: Annotation, settings):
+def exposed(scene: OpenedScene, annotation: Annotation, settings, free: FreeSpace | None = None):
     """The annotation's overrides with the exposure ``render-blendswap`` would use (probes unless set)."""
-    sampler = preview_sampler(scene, annotation)
+    sampler = preview_sampler(scene, annotation, free)
     exposure = scene_exposure(scene_file_renderer_for(settings), scene.state, sampler, annotation, 0, 0, True)
     return replace(annotation.overrides, exposure=exposure["stops"])
 

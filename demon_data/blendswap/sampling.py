@@ -101,7 +101,6 @@ class PairSampler(CameraSampler):
     rejections: Rejections = field(default_factory=Rejections)
     framing: SceneFraming | None = None  # the scene's cameras whose view every sampled view must share
     free_space: FreeSpace | None = None  # the scene's measured free space (None: measured on ``space``)
-    references: list = field(default_factory=list)  # content measures of the scene's own cameras' views
 
     def __post_init__(self):
         a = self.annotation
@@ -114,7 +113,7 @@ class PairSampler(CameraSampler):
         # The clear spaces the camera volumes lie in and the look-at volumes are seen from: not an object's inside.
         self.spaces = self.free_space.seeing(self.space, self.free_space.holding(a.camera_volumes), a.camera_volumes,
                                              a.look_at_volumes)
-        self.limits = self.options.relaxed_by(self.references)
+        self.limits: ContentLimits = self.options  # relaxed by the scene's cameras' views in :func:`scene_sampler`
         self.backdrop = view_content.backdrop_distance(self.free_space)
         self.near = self.options.near / (a.metres_per_unit or 1.0)
         if self.annotation.overrides.noise_factor is not None:
@@ -246,10 +245,9 @@ def scene_sampler(space: SceneSpace, free: FreeSpace, annotation: Annotation, ca
     framing = framing_of(annotation, space, [c for c in cameras if c.kind == "perspective"])
     sampler = PairSampler(space, annotation, width, height, o, Rejections() if rejections is None else rejections,
                           framing, free)
-    sampler.references = [content_of(sampler, camera) for camera in cameras
-                          if camera.kind == "perspective" and free.admits(np.asarray(camera.position)[None],
-                                                                          sampler.spaces)[0]]
-    sampler.limits = o.relaxed_by(sampler.references)
+    sampler.limits = o.relaxed_by([content_of(sampler, camera) for camera in cameras
+                                   if camera.kind == "perspective" and free.admits(np.asarray(camera.position)[None],
+                                                                                   sampler.spaces)[0]])
     return sampler
 
 

@@ -90,7 +90,8 @@ def run(args) -> int:
     partial.write_text(annotation.dumps())
     os.replace(partial, args.out)
     pairs, sampler = sample_preview_pairs(scene, annotation, args.preview_pairs)
-    preview_path = preview(args.preview or args.out.with_suffix(".png"), scene, annotation, pairs, args.samples)
+    preview_path = preview(args.preview or args.out.with_suffix(".png"), scene, annotation, pairs, args.samples,
+                           sampler.free_space)
     _print_summary(args, scene, proposal, annotation, unit_note)
     rejected = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items())) or "none"
     print(f"  {len(pairs)} of {args.preview_pairs} preview pairs sampled (rejections: {rejected}); preview: {preview_path}")

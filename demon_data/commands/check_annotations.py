@@ -59,7 +59,7 @@ def check_one(path: Path, args) -> list[str]:
     problems = [p.message for p in scene_problems(annotation, scene.space, free, str(path))]
     if problems:
         return problems
-    pairs, sampler = sample_preview_pairs(scene, annotation, args.pairs)
+    pairs, sampler = sample_preview_pairs(scene, annotation, args.pairs, free=free)
     if not pairs:
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(sampler.rejections.items()))
         main = main_rejection(sampler.rejections)
@@ -67,7 +67,7 @@ def check_one(path: Path, args) -> list[str]:
                         + (f"; {main.text()}" if main else ""))
     if not args.no_previews:
         previews = args.previews or args.annotations / "previews"
-        preview(previews / f"{annotation.scene_name}.png", scene, annotation, pairs, args.samples)
+        preview(previews / f"{annotation.scene_name}.png", scene, annotation, pairs, args.samples, free)
     return problems
 
 

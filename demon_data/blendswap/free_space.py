@@ -84,16 +84,12 @@ class FreeSpace:
         inside = np.all((cells >= 0) & (cells < self.camera_space.shape), axis=1)
         return np.clip(cells, 0, np.array(self.camera_space.shape) - 1), inside
 
-    def contains(self, points) -> np.ndarray:
-        """Which world points ``[N, 3]`` lie where a camera may stand."""
-        cells, inside = self.index(points)
-        return inside & self.camera_space[tuple(cells.T)]
-
     def holding(self, boxes, probes: int = 512, share: float = 0.1) -> np.ndarray:
         """The spaces (labels) that hold at least ``share`` of the clear points drawn in ``boxes``
         (:class:`~demon_data.annotations.format.Box`: an annotation's camera volumes)."""
         points = np.concatenate([box.sample(np.random.default_rng(0), probes) for box in boxes])
-        labels = self.spaces[tuple(self.index(points)[0].T)][self.index(points)[1]]
+        cells, inside = self.index(points)
+        labels = self.spaces[tuple(cells[inside].T)]
         labels = labels[labels > 0]
         if not len(labels):
             return np.zeros(0, np.int64)

@@ -194,21 +194,21 @@ def _turn(yaw_deg: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def seen_points(space, camera: SceneCamera) -> np.ndarray:
-    """World points ``[N, 3]`` a scene camera's rays meet (a 32 x 24 grid over its image; all
-    around for a panoramic camera)."""
-    directions = camera.ray_directions(image_grid())
-    position = np.asarray(camera.position, float)
-    distance = hit_distances(space.caster, position, directions)
-    hit = np.isfinite(distance)
-    return position + directions[hit] * distance[hit, None]
+def seen_points(space, camera: SceneCamera) -> tuple[np.ndarray, np.ndarray]:
+    """``(points [N, 3], image points [N, 2])``: where a scene camera's rays through a 32 x 24 grid over
+    its image (all around for a panoramic camera) meet the scene, and the image points of those rays."""
+    image = image_grid()
+    directions = camera.ray_directions(image)
+    origins = np.broadcast_to(np.asarray(camera.position, float), directions.shape)
+    locations, rays, _ = space.caster.intersects_location(origins, directions, multiple_hits=False)
+    return locations, image[rays]
 
 
 def _grid_box(space, cameras, rotation, o: FreeSpaceOptions) -> tuple[np.ndarray, np.ndarray]:
     """The frame-coordinate box the grid covers (see the module docstring)."""
     points = [np.asarray(c.position, float)[None] for c in cameras]
     for camera in cameras:
-        seen = seen_points(space, camera)
+        seen = seen_points(space, camera)[0]
         if len(seen):
             distance = np.linalg.norm(seen - np.asarray(camera.position), axis=1)
             points.append(seen[distance <= o.reach * np.median(distance)])
@@ -292,7 +292,7 @@ def _camera_space(grid: FreeSpace, space, standing, cameras, o: FreeSpaceOptions
         if cell is None:
             unused.append(f"{camera.name}: stands inside geometry or closer than the clearance to it")
             continue
-        seen = seen_points(space, camera)
+        seen = seen_points(space, camera)[0]
         median = float(np.median(np.linalg.norm(seen - np.asarray(camera.position), axis=1))) if len(seen) else 0.0
         if median < 2 * o.clearance:
             unused.append(f"{camera.name}: sees nothing farther than {median:.3g} units (half its rays' hits)")

@@ -29,7 +29,7 @@ import numpy as np
 from ..annotations.format import Annotation, Box, Framing
 from ..setting_fields import FRACTION, limited
 from . import free_space
-from .scene_cameras import SceneCamera, image_grid, wall_yaw
+from .scene_cameras import SceneCamera, wall_yaw
 
 
 @dataclass(frozen=True)
@@ -108,17 +108,13 @@ def camera_boxes(free: free_space.FreeSpace, yaw: float, o: ProposalOptions) -> 
 
 def shown_box(space, camera: SceneCamera, rotation, yaw: float, o: ProposalOptions) -> Box:
     """Step 3 of the module docstring for one scene camera."""
-    image = image_grid()
-    directions = camera.ray_directions(image)
-    position = np.asarray(camera.position, float)
-    locations, rays, _ = space.caster.intersects_location(np.broadcast_to(position, directions.shape), directions,
-                                                          multiple_hits=False)
-    distance = np.linalg.norm(locations - position, axis=1)
+    locations, image = free_space.seen_points(space, camera)
+    distance = np.linalg.norm(locations - np.asarray(camera.position, float), axis=1)
     shown = distance <= o.seen_near * np.median(distance)
     if camera.kind == "panoramic":
         weights = np.ones(int(shown.sum()))
     else:
-        weights = np.exp(-np.sum(image[rays[shown]] ** 2, 1) / (2 * o.seen_framing ** 2))
+        weights = np.exp(-np.sum(image[shown] ** 2, 1) / (2 * o.seen_framing ** 2))
     local = locations[shown] @ rotation
     low, high = np.array([weighted_percentiles(local[:, axis], weights, 10.0, 90.0) for axis in range(3)]).T
     return _box(low, np.maximum(high, low + 0.1), rotation, yaw, f"seen from camera {camera.name} (proposed)")

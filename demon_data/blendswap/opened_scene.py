@@ -18,7 +18,7 @@ from .exposure import scene_exposure
 from .annotation_preview import write_preview
 from .free_space import FreeSpace
 from .sampling import PairOptions, PairSampler, SampledPair, measure_free_space, scene_sampler
-from .space import SceneSpace
+from .space import SceneSpace, scene_meshes
 from .scene_cameras import SceneCamera
 
 PREVIEW_SIZE = (256, 192)
@@ -29,7 +29,6 @@ class OpenedScene:
     state: object  # the renderer's state of the scene
     space: SceneSpace | None  # what camera rays meet (the checks); None when the scene has no triangles
     changes: str = ""  # what was changed so that it renders as its author meant (OpenedFile.changes)
-    structure: SceneSpace | None = None  # every render-visible triangle, panes and culled boxes too
     cameras: tuple = ()  # SceneCamera: the scene's own perspective cameras, the active one first
     other_cameras: tuple = ()  # "NAME (why)": cameras not used (orthographic, the startup camera nobody placed)
     panoramic: tuple = ()  # SceneCamera: its panoramic cameras (where it is seen from, not what it shows)
@@ -45,15 +44,12 @@ def open_scene(path) -> OpenedScene:
         opened = renderer.open(path)
     except SceneLoadError as error:
         raise InputError(str(error)) from None
-    state, see_through = opened.state, opened.see_through
-    culled = see_through - opened.panes
-    mesh = renderer.triangles(state, opened.panes, culled)
-    space = SceneSpace(mesh) if len(mesh.faces) else None
-    structure = SceneSpace(renderer.triangles(state)) if see_through and space is not None else space
-    bounds = (space if not opened.panes or space is None else structure if not culled
-              else SceneSpace(renderer.triangles(state, culled)))
+    state = opened.state
+    rays, stops = scene_meshes(renderer, opened)
+    space = SceneSpace(rays) if len(rays.faces) else None
+    bounds = None if space is None else space if stops is rays else SceneSpace(stops)
     cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)]
-    return OpenedScene(state, space, opened.changes, structure, cameras=tuple(c for c in cameras if c.kind == "perspective"),
+    return OpenedScene(state, space, opened.changes, cameras=tuple(c for c in cameras if c.kind == "perspective"),
                        other_cameras=tuple(renderer.other_cameras(state)), bounds=bounds,
                        panoramic=tuple(c for c in cameras if c.kind == "panoramic"),
                        metres_per_unit=opened.metres_per_unit)

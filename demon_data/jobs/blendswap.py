@@ -28,7 +28,7 @@ from ..blendswap.exposure import scene_exposure
 from ..blendswap.information import information_rejection
 from ..blendswap.sampling import PairOptions, SampledPair, measure_free_space, scene_sampler
 from ..blendswap.shortfall import SceneYield, scene_yields
-from ..blendswap.space import SceneSpace
+from ..blendswap.space import SceneSpace, scene_meshes
 from ..blendswap.scene_cameras import SceneCamera
 from ..errors import count_skip
 from ..executors import Job, UnitResult, counters_of_scene, rejection_counters, scene_counters, timed, unit_rng
@@ -131,15 +131,14 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
         except SceneLoadError as error:
             return _skipped(annotation, "unreadable_blend", str(error))
         state = opened.state
-        mesh = renderer.triangles(state, opened.panes, opened.see_through - opened.panes)
-        # What stops a camera (its free space): window panes too, not the faces camera rays pass from behind.
-        structure = renderer.triangles(state, opened.see_through - opened.panes)
+        mesh, stops = scene_meshes(renderer, opened)
         # The scene's cameras (framing and the content criterion's reference), read before a render moves the active one.
         cameras = [SceneCamera(*camera) for camera in renderer.cameras(state)]
     with timed(timings, "sample"):
         space = SceneSpace(mesh) if len(mesh.faces) else None
         width, height = params.size
-        free = None if space is None else measure_free_space(SceneSpace(structure), annotation, params.cameras)
+        free = None if space is None else measure_free_space(space if stops is mesh else SceneSpace(stops), annotation,
+                                                             params.cameras)
         problems = scene_problems(annotation, space, free, entry.annotation_file)
         if problems:
             return _skipped(annotation, problems[0].reason, problems[0].message)

@@ -102,8 +102,8 @@ def test_the_scenes_bench_names_a_missing_recording_in_one_line(tmp_path):
     missing = tmp_path / "no-tum"
     result = _run_bench("scenes", "--root", missing)
     assert result.returncode == 2, result.stderr[-500:]
-    assert result.stderr.splitlines() == [f"scenes.py: error: {missing}: no rgbd_dataset_freiburg1_rpy here: the real "
-                                          "TUM recording (../shared/realdata/tum) is needed; name its folder with --root"]
+    assert result.stderr.splitlines() == [f"scenes.py: error: {missing}: no recording in TUM's layout (a folder with "
+                                          "rgb.txt) here; name one with --root"]
 
 
 def test_bench_scripts_report_a_bad_option_value_in_one_line():

@@ -369,8 +369,8 @@ def test_a_scenes_exported_pairs_warp(scene_set):
 @pytest.mark.slow
 @needs_real_tum
 def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
-    """TUM fr1/rpy as scenes of 8 views (its 48 thinned frames in 6 scenes; 32-view scenes are
-    tests/test_scene_records.py's): 48 images, one per view, and the admitted pairs with the
+    """TUM fr1/rpy as scenes of 8 views (its 43 thinned frames in 6 scenes; 32-view scenes are
+    tests/test_scene_records.py's): 43 images, one per view, and the admitted pairs with the
     stored covisibility, which the export's own measuring gives again."""
     shards = tmp_path / "tum-scenes"
     assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--scene-views", 8, "--workers", 0,
@@ -379,7 +379,7 @@ def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
     root, measured = tmp_path / "tum-root", tmp_path / "tum-measured-root"
     assert _export(shards, root) == 0 and _export(shards, measured, "--covisibility", "measured") == 0
     views, pairs = read_layout(root)
-    assert len(views) == sum(len(s.views) for s in samples) == 48
+    assert len(views) == sum(len(s.views) for s in samples) == 43
     rows = _scene_rows(samples, views)
     assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
     assert pairs[:, 2].tolist() == [row[2] for row in rows]

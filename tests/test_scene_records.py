@@ -59,9 +59,9 @@ def test_a_scene_stores_each_frame_once_with_every_ordered_pair_measured(scenes)
         for name in ("covisibility", "visibility", "baseline", "rotation"):
             assert np.isfinite(record.matrices[name][off]).all(), name
         assert [record.verdict[i][i] for i in range(count)] == [None] * count
-        # neighbours were thinned: at least the baseline criterion or 5 degrees apart
+        # thinned against every view: any two at least the baseline criterion or 5 degrees apart
         baseline, rotation = record.matrices["baseline"], record.matrices["rotation"]
-        assert all(baseline[i, i + 1] >= 0.05 or rotation[i, i + 1] >= 5.0 for i in range(count - 1))
+        assert all(baseline[i, j] >= 0.05 or rotation[i, j] >= 5.0 for i in range(count) for j in range(i))
 
 
 def test_scene_set_verifies_and_broken_matrices_are_named(scenes):
@@ -146,6 +146,23 @@ def test_a_scene_reads_as_the_pairs_its_verdicts_keep(scenes):
     assert first.key == f"sun3d-{sample.scene.replace('/', '_')}-{sample.frames[i]}-{sample.frames[j]}"
     encoded = first.encode()
     assert json.loads(encoded["meta.json"])["format"] == 1
+
+
+def test_a_camera_that_swings_back_stores_no_view_twice(tmp_path):
+    """A video that goes out and comes back along its path: the way back revisits the views the
+    scene already holds, so the scene keeps the way out's views only."""
+    K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), step=0.03)
+    back = list(range(11, -1, -1))
+    root = tmp_path / "sun3d"
+    sun3d.write_sequence(str(root), "room/out", images, depths, K, R, t)
+    sun3d.write_sequence(str(root), "room/swing", [*images, *(images[k] for k in back)],
+                         [*depths, *(depths[k] for k in back)], K, [*R, *(R[k] for k in back)],
+                         [*t, *(t[k] for k in back)])
+    assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "out", "--size", "64x48",
+                   "--scene-views", 32, *SMALL) == 0
+    views = {sample.scene: sample.frames for sample in iter_samples(str(tmp_path / "out"))}
+    assert len(views["room/out"]) >= 4
+    assert views["room/swing"] == views["room/out"]  # the frames of the way back are all left out
 
 
 def test_untrusted_frames_are_named_with_their_reason(tmp_path):
@@ -234,7 +251,8 @@ def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
 @needs_real_tum
 def test_a_32_view_scene_of_the_real_recording(tmp_path):
     out = tmp_path / "tum"
-    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", out, "--scene-views", 32, *SMALL) == 0
+    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", out, "--scene-views", 32, "--scene-min-rotation", 3,
+                   *SMALL) == 0
     assert run_cli("verify", out) == 0
     samples = list(iter_samples(str(out)))
     assert len(samples[0].views) == 32 and all(view.size == (256, 192) for view in samples[0].views)

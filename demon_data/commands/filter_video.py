@@ -68,13 +68,12 @@ def add_scene_arguments(parser: argparse.ArgumentParser, grouped: str | None = N
     from ..scene_record import MAX_VIEWS, MIN_ROTATION, MIN_VIEWS
 
     grouped = grouped or (f"the sequence cut into stretches of at most K frames ({MIN_VIEWS}-{MAX_VIEWS}), each "
-                          f"frame at least --min-baseline or --scene-min-rotation from the last one kept")
+                          f"frame at least --min-baseline or --scene-min-rotation from every one kept")
     parser.add_argument("--scene-views", type=common.bounded(int, MIN_VIEWS, MAX_VIEWS), default=None, metavar="K",
                         help=f"write scene records instead of pairs: {grouped}, every ordered pair measured")
     parser.add_argument("--scene-min-rotation", type=common.bounded(float, 0), default=MIN_ROTATION, metavar="DEG",
-                        help="with --scene-views: a frame turned this many degrees from a view (in a video: the "
-                             f"last one kept) is no near-duplicate of it, however little it moved "
-                             f"(default {MIN_ROTATION:g})")
+                        help="with --scene-views: a frame turned this many degrees from a view is no near-duplicate "
+                             f"of it, however little it moved (default {MIN_ROTATION:g})")
 
 
 def check_scene_options(args) -> None:

@@ -10,7 +10,7 @@ distance alone would not do: two cameras side by side can look apart, and the mo
 is arbitrary.
 
 The thinning is the video filters' (:func:`demon_data.pairs.stretches.moved`), against every
-view of the scene, for an unordered set has no "last frame kept": an image closer than the
+view of the scene: an image closer than the
 filter's ``min_baseline`` to a view **and** turned less than ``min_rotation`` degrees from it
 is a near-duplicate, left out of every scene. A view must decode and hold the filter's
 ``min_valid_depth`` (:func:`demon_data.pairs.stretches.depth_trouble`); an image that does not,
@@ -74,7 +74,7 @@ class _Grower:
         return [self.left[k] for k in order if linked[k] > 0]
 
     def duplicate(self, views: list[int], index: int) -> bool:
-        return any(not moved(self.engine, view, index, self.min_baseline, self.min_rotation) for view in views)
+        return not moved(self.engine, index, views, self.min_baseline, self.min_rotation)
 
     def grow(self, seed: int, count: int) -> list[int]:
         """The views of the scene grown from ``seed`` (a view), at most ``count``."""

@@ -1,11 +1,13 @@
 """A recording cut into the stretches that become scenes (``--scene-views K``).
 
-The frames are walked in order and thinned against the last frame kept: a frame joins the
-stretch once it has moved at least the filter's ``min_baseline`` from that frame (the pair
-filter's baseline criterion: nearer frames see the scene from the same place) or turned at
-least ``min_rotation`` degrees (a camera turning on the spot still shows new parts of the scene;
-without it a turning recording keeps a handful of frames: 9 of the 200 real TUM fr1/rpy frames
-at 5 cm, 48 with 5 degrees). A kept frame must decode and hold the filter's ``min_valid_depth``;
+The frames are walked in order and thinned against every frame the stretch has kept: a frame
+joins it once it has moved at least the filter's ``min_baseline`` (the pair filter's baseline
+criterion: nearer frames see the scene from the same place) or turned at least ``min_rotation``
+degrees (a camera turning on the spot still shows new parts of the scene) from each of them.
+Against every kept frame, not the last one only, because a camera that swings back (a turning
+recording's usual motion) would otherwise store again the views it already has: on the 200
+real TUM fr1/rpy frames, 48 views against the last frame, 30 against every one (docs/scenes.md).
+A kept frame must decode and hold the filter's ``min_valid_depth``;
 a frame that does not, and a frame the reader marked unusable, is *untrusted*: left out, with
 its reason, and listed by the scene whose frames surround it. A stretch closes at K frames; the
 rest of the recording makes one more stretch if it holds at least two.
@@ -30,10 +32,13 @@ class Stretch:
     untrusted: list[tuple[int, str]]
 
 
-def moved(engine: SequenceFilter, last: int, index: int, min_baseline: float, min_rotation: float) -> bool:
-    """Whether frame ``index`` is no near-duplicate of frame ``last`` (the filter's pose measures)."""
-    pose = engine.pose_scores(last, [index])
-    return float(pose["baseline"][0]) >= min_baseline or float(pose["rotation"][0]) >= min_rotation
+def moved(engine: SequenceFilter, index: int, kept: list[int], min_baseline: float, min_rotation: float) -> bool:
+    """Whether frame ``index`` is a near-duplicate of none of the frames ``kept`` (the filter's
+    pose measures)."""
+    if not kept:
+        return True
+    pose = engine.pose_scores(index, kept)
+    return bool(((pose["baseline"] >= min_baseline) | (pose["rotation"] >= min_rotation)).all())
 
 
 def depth_trouble(engine: SequenceFilter, index: int) -> str | None:
@@ -51,16 +56,15 @@ def cut(engine: SequenceFilter, views: int, min_rotation: float) -> list[Stretch
     """The stretches of at most ``views`` kept frames of the filter's sequence, in order."""
     min_baseline = engine.settings.min_baseline or 0.0
     problems = {index: frame.problem[0] for index, frame in enumerate(engine.sequence.frames) if frame.problem}
-    kept, untrusted, stretches, last = [], dict(problems), [], None
+    kept, untrusted, stretches = [], dict(problems), []
     for index in range(len(engine.sequence.frames)):
-        if index in problems or (last is not None and not moved(engine, last, index, min_baseline, min_rotation)):
+        if index in problems or not moved(engine, index, kept, min_baseline, min_rotation):
             continue
         trouble = depth_trouble(engine, index)
         if trouble is not None:
             untrusted[index] = trouble
             continue
         kept.append(index)
-        last = index
         if len(kept) == views:
             stretches.append(kept)
             kept = []

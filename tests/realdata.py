@@ -15,3 +15,10 @@ TUM_SEQUENCE = TUM_ROOT / TUM_NAME
 needs_real_tum = pytest.mark.skipif(
     not TUM_SEQUENCE.is_dir(),
     reason=f"real TUM frames not found at {TUM_SEQUENCE} (set DEMON_DATA_REAL_TUM to the folder holding it)")
+
+#: Each real recording of ``../shared/realdata`` (TUM's layout) as a test parameter, skipped
+#: where absent: fr1/rpy, its fast turns, fr3/cabinet's key frames.
+REAL_RECORDINGS = [
+    pytest.param(TUM_ROOT.parent / name, id=name, marks=pytest.mark.skipif(
+        not any((TUM_ROOT.parent / name).glob("*/rgb.txt")), reason=f"real recording not found at {TUM_ROOT.parent / name}"))
+    for name in ("tum", "tum-fast", "tum-keyframes")]

@@ -18,7 +18,7 @@ from demon_data.view_limits import ViewLimits
 from demon_data.view_sampler import ViewSampler, read_scenes
 from demon_model import scene_stream, train
 from faults import SMALL
-from realdata import TUM_ROOT, needs_real_tum
+from realdata import REAL_RECORDINGS
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -157,34 +157,45 @@ def test_scene_and_pair_sets_do_not_mix_in_the_trainer(scenes, tiny_synth, tmp_p
         config.train_loader(2, rank=0)
 
 
+#: The pair filter's reasons that a scene stores the measurement of (and ``kept``).
+MEASURED_VERDICTS = ("kept", "baseline", "rotation", "visibility", "pose correction")
+
+
 def _decisions(path):
     return {tuple(line["frames"]): (line["reason"] or "kept", line["index"])
             for line in map(json.loads, path.read_text().splitlines())}
 
 
 @pytest.mark.slow
-@needs_real_tum
-def test_the_paper_limits_on_the_real_recordings_scenes_admit_what_the_pair_filter_keeps(tmp_path):
-    """On TUM fr1/rpy, every ordered pair that both the pair filter (every frame a reference,
-    10 frames ahead, 10 partners: the partner limit never binds) and a scene judged: the
-    paper preset's limits on the stored measurements admit it exactly when the pair filter
-    keeps it. The pair filter's other kept pairs have a frame the scenes thinned out or their
-    frames in two scenes; the scenes' other admitted pairs lie behind view 1 or beyond the window."""
-    sequence = ["--root", TUM_ROOT, "--size", "128x96", *SMALL]
+@pytest.mark.parametrize("recording", REAL_RECORDINGS)
+def test_the_paper_limits_on_the_real_recordings_scenes_admit_what_the_pair_filter_keeps(recording, tmp_path):
+    """On each real recording, every ordered pair that both the pair filter (every frame a
+    reference, 10 frames ahead, 10 partners: the partner limit never binds) and a scene judged:
+    the paper preset's view limits admit it exactly when the pair filter keeps it, and so do the
+    limits on the stored measurements alone wherever the verdict is one of those measurements'
+    (the pose check's own limits, which store none, are held by the verdict). The pair filter's
+    other kept pairs have a frame the scenes thinned out or their frames in two scenes; the
+    scenes' other admitted pairs lie behind view 1 or beyond the window."""
+    sequence = ["--root", recording, "--size", "128x96", *SMALL]
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8,
                    "--decisions", tmp_path / "scenes.jsonl") == 0
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--window", 10,
                    "--max-partners", 10, "--decisions", tmp_path / "pairs.jsonl") == 0
     filtered = _decisions(tmp_path / "pairs.jsonl")
-    limits, judged, scene_only, scene_of = ViewLimits.from_preset("paper", verdict=False), 0, set(), {}
+    limits, measured = ViewLimits.from_preset("paper"), ViewLimits.from_preset("paper", verdict=False)
+    judged, scene_only, scene_of, admitted = 0, set(), {}, 0
     for k, sample in enumerate(iter_samples(str(tmp_path / "scenes"))):
-        admits = limits.admitted(sample.scene_record)
+        admits, by_measurement = limits.admitted(sample.scene_record), measured.admitted(sample.scene_record)
+        admitted += int(admits.sum())
         for i, a in enumerate(sample.frames):
             scene_of[a] = k
             for j, b in enumerate(sample.frames):
                 if i == j:
                     continue
-                assert admits[i, j] == (sample.scene_record.verdict[i][j] == "kept")
+                verdict = sample.scene_record.verdict[i][j]
+                assert admits[i, j] == (verdict == "kept")
+                if verdict in MEASURED_VERDICTS:
+                    assert by_measurement[i, j] == admits[i, j], (a, b, verdict)
                 if (a, b) in filtered:
                     assert (filtered[a, b][0] == "kept") == admits[i, j], (a, b)
                     assert filtered[a, b][0] == sample.scene_record.verdict[i][j]
@@ -198,7 +209,8 @@ def test_the_paper_limits_on_the_real_recordings_scenes_admit_what_the_pair_filt
                                   for a, b in kept_elsewhere)
     offsets = [index[1] - index[0] for pair, (_, index) in _decisions(tmp_path / "scenes.jsonl").items()
                if pair in scene_only]
-    assert len(offsets) == len(scene_only) > 0 and all(offset < 0 or offset > 10 for offset in offsets)
+    assert len(offsets) == len(scene_only) and all(offset < 0 or offset > 10 for offset in offsets)
+    assert bool(scene_only) == bool(admitted)  # where scenes admit pairs, some lie where the filter never looks
 
 
 def test_the_pair_stream_reads_a_scene_as_one_of_the_pairs_it_keeps(scenes):

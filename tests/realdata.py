@@ -22,3 +22,21 @@ REAL_RECORDINGS = [
     pytest.param(TUM_ROOT.parent / name, id=name, marks=pytest.mark.skipif(
         not any((TUM_ROOT.parent / name).glob("*/rgb.txt")), reason=f"real recording not found at {TUM_ROOT.parent / name}"))
     for name in ("tum", "tum-fast", "tum-keyframes")]
+
+
+def first_frames(root: Path, count: int, out: Path) -> Path:
+    """A copy of the TUM-layout recording ``root`` holding its first ``count`` colour frames
+    (``rgb.txt`` cut, every other file linked), for tests whose point is not the length."""
+    for sequence in root.iterdir():
+        if not (sequence / "rgb.txt").is_file():
+            continue
+        copy = out / sequence.name
+        copy.mkdir(parents=True)
+        for entry in sequence.iterdir():
+            if entry.name != "rgb.txt":
+                (copy / entry.name).symlink_to(entry.resolve())
+        lines = (sequence / "rgb.txt").read_text().splitlines()
+        header = [line for line in lines if line.startswith("#")]
+        frames = [line for line in lines if line.strip() and not line.startswith("#")][:count]
+        (copy / "rgb.txt").write_text("\n".join([*header, *frames]) + "\n")
+    return out

@@ -15,7 +15,7 @@ from demon_data.shards.reader import iter_pair_samples, iter_samples, pair_datas
 from demon_data.sources import sun3d
 from demon_data.synth import video as synthetic
 from faults import SMALL, kill_at_point, same_output
-from realdata import TUM_ROOT, needs_real_tum
+from realdata import TUM_ROOT, first_frames, needs_real_tum
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -250,8 +250,10 @@ def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
 @pytest.mark.slow
 @needs_real_tum
 def test_a_32_view_scene_of_the_real_recording(tmp_path):
+    """Its first 100 frames, thinned to 3 degrees: a scene of 32 views at 256 x 192."""
     out = tmp_path / "tum"
-    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", out, "--scene-views", 32, "--scene-min-rotation", 3,
+    root = first_frames(TUM_ROOT, 100, tmp_path / "first-frames")
+    assert run_cli("filter-rgbd", "--root", root, "--out", out, "--scene-views", 32, "--scene-min-rotation", 3,
                    *SMALL) == 0
     assert run_cli("verify", out) == 0
     samples = list(iter_samples(str(out)))

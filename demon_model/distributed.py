@@ -74,8 +74,13 @@ class Processes:
         ids = [self.device.index] if self.device.type == "cuda" else None
         return DistributedDataParallel(module, device_ids=ids)
 
-    def close(self) -> None:
+    def close(self, finished: bool = False) -> None:
+        """Leave the process group; ``finished``: every process ended its run, and they meet
+        once more first, so that none tears the group down while another still works in it
+        (gloo's threads abort a process that exits under them)."""
         if self.world > 1:
+            if finished:
+                dist.barrier()
             dist.destroy_process_group()
 
 

@@ -118,8 +118,10 @@ def main(argv: list[str] | None = None) -> None:
         trainer = Trainer(parse_config(argv))
         try:
             trainer.run()
-        finally:
+        except BaseException:
             trainer.processes.close()
+            raise
+        trainer.processes.close(finished=True)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         sys.exit(2)

@@ -6,7 +6,7 @@ from its normal, so nothing here looks at normals. Free space is measured on a v
 (``cell`` edge, world frame turned by ``yaw_deg`` about +z):
 
 1. **Surfaces**: the triangles inside the grid's box, cut finer until no edge is longer than
-   half a cell; every cell holding a vertex is a surface cell.
+   half a cell (:mod:`.halving`); every cell holding a point of them is a surface cell.
 2. **Clearance**: each cell's distance to the nearest surface cell (a Euclidean distance
    transform), less half a cell for the surface's place inside its cell. A cell is *clear* at
    ``clearance`` or more.
@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..scenes.raycast import hit_distances
+from .halving import halved_points
 from ..setting_fields import NON_NEGATIVE, limited
 from .scene_cameras import SceneCamera, image_grid
 
@@ -267,10 +268,10 @@ def _surface_cells(mesh, low, cell: float, shape, rotation) -> np.ndarray:
     surface = np.zeros(shape, bool)
     if not len(faces):
         return surface
-    cut_vertices, _ = trimesh.remesh.subdivide_to_size(vertices, faces, max_edge=cell / 2, max_iter=40)
-    cells = np.floor(cut_vertices / cell).astype(np.int64)
-    cells = cells[np.all((cells >= 0) & (cells < shape), 1)]
-    surface[tuple(cells.T)] = True
+    for points in halved_points(vertices, faces, cell / 2):
+        cells = np.floor(points / cell).astype(np.int64)
+        cells = cells[np.all((cells >= 0) & (cells < shape), 1)]
+        surface[tuple(cells.T)] = True
     return surface
 
 

@@ -8,8 +8,9 @@ the midpoints; the pieces are cut again while an edge is long. These are the rul
 ``trimesh.remesh.subdivide_to_size``, which gives the same points. Here each triangle is cut on
 its own corners' coordinates (an edge two triangles share is halved at the same point by both),
 and a triangle whose edges are all short leaves the rounds: the cost is the pieces still being
-cut, not a mesh of every piece with its shared edges found again each round (a room's free space
-in about a fifth of the time).
+cut, not a mesh of every piece with its shared edges found again each round (the demo
+interiors' triangles are cut 3-3.5x faster; their whole free space 2.4-2.8x,
+``bench/free_space.py``).
 """
 
 from __future__ import annotations

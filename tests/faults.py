@@ -54,6 +54,17 @@ def kill_at_point(argv, point: str, when: int) -> int:
     return process.returncode
 
 
+def rerun_and_resume_give(reference: Path, argv: list[str], work: Path) -> None:
+    """Assert that ``argv`` (a writer's command without ``--out``) writes ``reference``'s bytes
+    again in a fresh run, and in a run killed at its second shard rename then run again."""
+    assert main([*argv, "--out", str(work / "again")]) == 0
+    assert same_output(reference, work / "again")
+    killed = work / "killed"
+    assert kill_at_point([*argv, "--out", str(killed)], "shard-rename", 2) != 0
+    assert main([*argv, "--out", str(killed)]) == 0
+    assert same_output(reference, killed)
+
+
 def tars(directory: Path) -> dict[str, bytes]:
     return {path.name: path.read_bytes() for path in sorted(Path(directory).glob("*.tar"))}
 

@@ -14,7 +14,7 @@ from demon_data.inspection.validate import sample_problems
 from demon_data.shards.reader import iter_pair_samples, iter_samples, pair_dataset
 from demon_data.sources import sun3d
 from demon_data.synth import video as synthetic
-from faults import SMALL, kill_at_point, same_output
+from faults import SMALL, rerun_and_resume_give
 from realdata import TUM_ROOT, first_frames, needs_real_tum
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -196,13 +196,7 @@ def test_bad_scene_options_and_a_too_short_recording_are_one_line(tmp_path, caps
 
 def test_scene_runs_are_byte_identical_and_resume_after_a_kill(scenes, tmp_path):
     root, out = scenes
-    argv = ["filter-sun3d", "--root", str(root), *map(str, SCENE)]
-    assert run_cli(*argv, "--out", tmp_path / "again") == 0
-    assert same_output(out, tmp_path / "again")
-    killed = tmp_path / "killed"
-    assert kill_at_point([*argv, "--out", str(killed)], "shard-rename", 2) != 0
-    assert run_cli(*argv, "--out", killed) == 0
-    assert same_output(out, killed)
+    rerun_and_resume_give(out, ["filter-sun3d", "--root", str(root), *map(str, SCENE)], tmp_path)
 
 
 def test_inspection_commands_read_a_scene_set(scenes, tmp_path, capsys):

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import run_cli
 from demon_data.shards.reader import iter_pair_samples, iter_samples
-from faults import SMALL, kill_at_point, same_output
+from faults import SMALL, rerun_and_resume_give
 from rendered_scene_checks import check_covisibility_by_warping, check_record_matrices
 
 pytest.importorskip("bpy")
@@ -68,13 +68,7 @@ def test_bad_scene_options_are_one_line(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_scene_renders_are_byte_identical_and_resume_after_a_kill(scenes, tmp_path):
-    argv = [str(arg) for arg in ARGV]
-    assert run_cli(*argv, "--out", tmp_path / "again") == 0
-    assert same_output(scenes, tmp_path / "again")
-    killed = tmp_path / "killed"
-    assert kill_at_point([*argv, "--out", str(killed)], "shard-rename", 2) != 0
-    assert run_cli(*argv, "--out", killed) == 0
-    assert same_output(scenes, killed)
+    rerun_and_resume_give(scenes, [str(arg) for arg in ARGV], tmp_path)
 
 
 def test_rendered_scenes_are_indexed_and_rebuilt_from_their_options(scenes, tmp_path, capsys):

@@ -19,9 +19,9 @@ needs_real_tum = pytest.mark.skipif(
 #: Each real recording of ``../shared/realdata`` (TUM's layout) as a test parameter, skipped
 #: where absent: fr1/rpy, its fast turns, fr3/cabinet's key frames.
 REAL_RECORDINGS = [
-    pytest.param(TUM_ROOT.parent / name, id=name, marks=pytest.mark.skipif(
-        not any((TUM_ROOT.parent / name).glob("*/rgb.txt")), reason=f"real recording not found at {TUM_ROOT.parent / name}"))
-    for name in ("tum", "tum-fast", "tum-keyframes")]
+    pytest.param(folder, id=folder.name, marks=pytest.mark.skipif(
+        not any(folder.glob("*/rgb.txt")), reason=f"real recording not found at {folder}"))
+    for folder in (TUM_ROOT.parent / name for name in ("tum", "tum-fast", "tum-keyframes"))]
 
 
 def first_frames(root: Path, count: int, out: Path) -> Path:

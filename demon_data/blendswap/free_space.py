@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..scenes.raycast import hit_distances
-from .halving import halved_points
 from ..setting_fields import NON_NEGATIVE, limited
+from .halving import halved_points
 from .scene_cameras import SceneCamera, image_grid
 
 

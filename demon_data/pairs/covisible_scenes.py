@@ -10,9 +10,8 @@ distance alone would not do: two cameras side by side can look apart, and the mo
 is arbitrary.
 
 The thinning is the video filters' (:func:`demon_data.pairs.stretches.moved`), against every
-view of the scene: an image closer than the
-filter's ``min_baseline`` to a view **and** turned less than ``min_rotation`` degrees from it
-is a near-duplicate, left out of every scene. A view must decode and hold the filter's
+view of the scene: an image closer than the filter's ``min_baseline`` to a view **and** turned
+less than ``min_rotation`` degrees from it is a near-duplicate, left out of every scene. A view must decode and hold the filter's
 ``min_valid_depth`` (:func:`demon_data.pairs.stretches.depth_trouble`); an image that does not,
 or that the reader marked unusable, is *untrusted*, and listed, with its reason, by the scene
 whose views share the most points with it (none where it shares none). A seed left without a

@@ -7,9 +7,9 @@ degrees (a camera turning on the spot still shows new parts of the scene) from e
 Against every kept frame, not the last one only, because a camera that swings back (a turning
 recording's usual motion) would otherwise store again the views it already has: on the 200
 real TUM fr1/rpy frames, 48 views against the last frame, 30 against every one (docs/scenes.md).
-A kept frame must decode and hold the filter's ``min_valid_depth``;
-a frame that does not, and a frame the reader marked unusable, is *untrusted*: left out, with
-its reason, and listed by the scene whose frames surround it. A stretch closes at K frames; the
+A kept frame must decode and hold the filter's ``min_valid_depth``; a frame that does not, and
+a frame the reader marked unusable, is *untrusted*: left out, with its reason, and listed by
+the scene whose frames surround it. A stretch closes at K frames; the
 rest of the recording makes one more stretch if it holds at least two.
 """
 

@@ -51,7 +51,7 @@ def test_camera_volumes_lie_in_the_bedroom_not_on_the_terrace(annotated):
 def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):
     out = tmp_path / "shards"
     assert main(["render-blendswap", "--scenes", str(SCENE), "--annotations", str(annotated[3]), "--n", "2",
-                 "--size", "128x96", "--samples", "8", "--depth2", "--workers", "0", "--quiet", "--out", str(out)]) == 0
+                 "--size", "64x48", "--samples", "8", "--depth2", "--workers", "0", "--quiet", "--out", str(out)]) == 0
     assert main(["verify", str(out), "--quiet"]) == 0
     samples = list(iter_pair_samples(str(out)))
     assert len(samples) == 2

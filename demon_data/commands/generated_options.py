@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import enum
+import functools
 import typing
 
 from ..pairs.presets import count_or_off, number_or_off
@@ -25,6 +26,13 @@ class _Unset(enum.Enum):
 KEEP_PRESET = _Unset.KEEP_PRESET
 
 
+@functools.cache
+def _field_types(settings_class) -> dict:
+    """The fields' types, their string annotations evaluated once a process (every command's
+    parser is built on each call of ``cli.main``)."""
+    return typing.get_type_hints(settings_class)
+
+
 def add_settings_options(group, settings_class, *, preset: bool = False, names=None, help=None, defaults=None,
                          reasons=None) -> None:
     """Add ``--field-name`` for the fields of ``settings_class``.
@@ -39,7 +47,7 @@ def add_settings_options(group, settings_class, *, preset: bool = False, names=N
     the help), ``choices``, and ``minimum``, ``maximum`` or ``above``: limits checked at parse
     time (numbers must be finite in any case).
     """
-    hints = typing.get_type_hints(settings_class)
+    hints = _field_types(settings_class)
     for field in dataclasses.fields(settings_class):
         text = (help or {}).get(field.name, field.metadata.get("help"))
         if (preset and text is None) or (names is not None and field.name not in names):

@@ -7,6 +7,7 @@ atomically after every finished shard, which is what makes a killed run resumabl
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 from importlib import metadata
@@ -25,13 +26,19 @@ def partial_manifest_name(task_index: int, num_tasks: int) -> str:
 
 
 def package_versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
+    return dict(_installed_versions())
+
+
+@functools.cache
+def _installed_versions() -> tuple[tuple[str, str], ...]:
+    """Looked up once a process: each lookup scans every installed distribution."""
+    versions = [("python", platform.python_version())]
     for package in _VERSIONED:
         try:
-            versions[package] = metadata.version(package)
+            versions.append((package, metadata.version(package)))
         except metadata.PackageNotFoundError:
             pass
-    return versions
+    return tuple(versions)
 
 
 JSON_SUFFIX = ".tmp"

@@ -21,8 +21,10 @@ write byte-identical shards.
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import dataclasses
+import hashlib
 import io
 import json
 import os
@@ -36,6 +38,38 @@ from PIL import Image
 
 PNG_COMPRESSION = 6
 NORMAL_CHANNELS = ("X", "Y", "Z")
+
+
+def _fingerprint(array: np.ndarray) -> tuple:
+    return array.shape, array.dtype.str, hashlib.blake2b(np.ascontiguousarray(array).data, digest_size=16).digest()
+
+
+class _RecentEncodings:
+    """The bytes of the last few arrays encoded in this process, by their content. A video
+    filter writes a reference frame's image and depth once for each of its partners, and
+    encoding one (PNG, ZIP) costs a hundred times hashing it; as encodings are deterministic,
+    the bytes are the same either way."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._bytes = collections.OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key, encode) -> bytes:
+        with self._lock:
+            if key in self._bytes:
+                self._bytes.move_to_end(key)
+                return self._bytes[key]
+        value = encode()
+        with self._lock:
+            self._bytes[key] = value
+            while len(self._bytes) > self.size:
+                self._bytes.popitem(last=False)
+        return value
+
+
+#: Enough for a reference frame's image and depth to stay while its partners are written.
+_RECENT = _RecentEncodings(16)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,14 +86,23 @@ class Codec:
 
     def encode_image(self, image: np.ndarray) -> bytes:
         """An ``[H, W, 3]`` (or ``[H, W]``) uint8 array as image bytes."""
+        image = np.ascontiguousarray(image)
+        return _RECENT.get((self.name, "image", _fingerprint(image)), lambda: self._image_bytes(image))
+
+    def _image_bytes(self, image: np.ndarray) -> bytes:
         buffer = io.BytesIO()
-        Image.fromarray(np.ascontiguousarray(image)).save(buffer, format=self.image_format.upper(), **self.image_options)
+        Image.fromarray(image).save(buffer, format=self.image_format.upper(), **self.image_options)
         return buffer.getvalue()
 
     def encode_exr(self, channels: dict[str, np.ndarray], compression: str = "ZIP") -> bytes:
         """Named float ``[H, W]`` channels as a scanline EXR (``compression``: an OpenEXR name)."""
-        header = {"compression": getattr(OpenEXR, f"{compression}_COMPRESSION"), "type": OpenEXR.scanlineimage}
         arrays = {name: self._float_array(value) for name, value in channels.items()}
+        key = (self.name, "exr", compression, tuple((name, _fingerprint(value)) for name, value in arrays.items()))
+        return _RECENT.get(key, lambda: self._exr_bytes(arrays, compression))
+
+    @staticmethod
+    def _exr_bytes(arrays: dict[str, np.ndarray], compression: str) -> bytes:
+        header = {"compression": getattr(OpenEXR, f"{compression}_COMPRESSION"), "type": OpenEXR.scanlineimage}
         buffer = io.BytesIO()
         OpenEXR.File(header, arrays).write(buffer)
         return buffer.getvalue()

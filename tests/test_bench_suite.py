@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from conftest import load_bench, run_cli
 
@@ -98,11 +99,12 @@ def test_bench_scripts_report_a_missing_input_in_one_line(tmp_path):
         assert result.stderr.splitlines() == [f"{name}.py: error: {missing}: no such file or directory"]
 
 
-def test_the_scenes_bench_names_a_missing_recording_in_one_line(tmp_path):
+@pytest.mark.parametrize("bench", ["scenes", "encode"])
+def test_the_real_recording_benches_name_a_missing_recording_in_one_line(bench, tmp_path):
     missing = tmp_path / "no-tum"
-    result = _run_bench("scenes", "--root", missing)
+    result = _run_bench(bench, "--root", missing)
     assert result.returncode == 2, result.stderr[-500:]
-    assert result.stderr.splitlines() == [f"scenes.py: error: {missing}: no recording in TUM's layout (a folder with "
+    assert result.stderr.splitlines() == [f"{bench}.py: error: {missing}: no recording in TUM's layout (a folder with "
                                           "rgb.txt) here; name one with --root"]
 
 

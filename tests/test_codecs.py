@@ -167,3 +167,25 @@ def test_corrupt_exr_bytes_are_one_value_error_and_the_terminal_stays_as_it_was(
     assert out == "" and err == ""
     assert os.fstat(2).st_ino == stderr_before  # file descriptor 2 points where it did
     np.testing.assert_array_equal(codecs.decode_depth(data), depth)  # and good bytes still decode exactly
+
+
+@pytest.mark.parametrize("name", sorted(codecs.CODECS))
+def test_a_repeated_encoding_gives_a_fresh_encodings_bytes_and_follows_the_arrays_content(name, monkeypatch):
+    """The codecs' memory of recent encodings (a reference frame stored with each partner)
+    answers by content: the same array gives a fresh encoding's bytes, a changed one is encoded again."""
+    codec = codecs.CODECS[name]
+    rng = np.random.default_rng(3)
+    image = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
+    depth = rng.uniform(0.5, 4.0, (12, 16)).astype(np.float32)
+    remembered = [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression)]
+    again = [codec.encode_image(image.copy()), codec.encode_exr({"Z": depth.copy()}, codec.depth_compression)]
+    image[:6] = 255 - image[:6]
+    depth[:6] += 1
+    changed = [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression),
+               codec.encode_exr({"Y": depth}, codec.depth_compression)]
+    monkeypatch.setattr(codecs._RECENT, "size", 0)
+    assert again == remembered
+    assert changed == [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression),
+                       codec.encode_exr({"Y": depth}, codec.depth_compression)]
+    assert changed[0] != remembered[0] and changed[1] != remembered[1]
+    assert codecs.decode_exr(changed[2])["Y"][0, 0] == pytest.approx(depth[0, 0], rel=1e-3)  # float16 too

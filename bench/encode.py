@@ -1,0 +1,94 @@
+"""How long a video filter's samples take to encode, against encoding every member anew, in the
+same run, on the same samples; the bytes are checked equal first.
+
+A pair filter keeps several partners per reference frame (the paper preset: 3), and each pair
+stores the reference's image and depth again. ``codecs`` keeps the bytes of the last arrays it
+encoded, so a reference is encoded once for all its partners; the baseline empties that memory
+(every member encoded, as before it existed). The samples: ``filter-rgbd`` of a real recording
+(default ../shared/realdata/tum-keyframes, fr3/cabinet) at 128 x 96, paper preset, written in
+this process, decoded, then encoded in their order. One row, CPU seconds, the median of
+interleaved rounds.
+
+Run: ``.venv/bin/python bench/encode.py [--root DIR] [--rounds N]``
+"""
+
+from __future__ import annotations
+
+import contextlib
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from demon_data.cli import OneLineErrorParser  # noqa: E402
+from demon_data.errors import InputError, exit_on_bad_input  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum-keyframes"
+
+
+def _samples(root: Path) -> list:
+    from demon_data.cli import main
+    from demon_data.shards.reader import iter_samples
+
+    if not (root / "rgb.txt").is_file() and not any(root.glob("*/rgb.txt")):
+        raise InputError(f"{root}: no recording in TUM's layout (a folder with rgb.txt) here; name one with --root")
+    with tempfile.TemporaryDirectory(prefix="bench-encode-") as work:
+        out = Path(work) / "pairs"
+        if main(["filter-rgbd", "--root", str(root), "--size", "128x96", "--workers", "0", "--quiet", "--out", str(out)]):
+            raise InputError(f"filter-rgbd: failed on {root}")
+        samples = list(iter_samples(str(out)))
+    if not samples:
+        raise InputError(f"{root}: the filter kept no pair")
+    return samples
+
+
+@contextlib.contextmanager
+def _every_member_anew():
+    from demon_data import codecs
+
+    size = codecs._RECENT.size
+    codecs._RECENT.size = 0
+    try:
+        yield
+    finally:
+        codecs._RECENT.size = size
+
+
+def _encoded(samples) -> tuple[float, list]:
+    start = time.process_time()
+    records = [sample.encode() for sample in samples]
+    return time.process_time() - start, records
+
+
+def measure(quick: bool = True, rounds: int | None = None, root: Path = ROOT) -> list[dict]:
+    """The row (stage, ours, baseline) for bench/run.py, CPU seconds: lower is better."""
+    rounds = rounds or (3 if quick else 7)
+    samples = _samples(root)
+    ours, anew = [], []
+    for _ in range(rounds):
+        with _every_member_anew():
+            seconds, before = _encoded(samples)
+        anew.append(seconds)
+        seconds, after = _encoded(samples)
+        ours.append(seconds)
+        if before != after:
+            raise AssertionError("the encoded bytes differ from encoding every member anew")
+    return [{"stage": f"encoding {len(samples)} pairs of filter-rgbd on {root.name} 128x96, paper preset, CPU seconds "
+                      "(vs every member encoded anew, same run; bytes equal)",
+             "ours": statistics.median(ours), "baseline": statistics.median(anew), "higher_is_better": False}]
+
+
+if __name__ == "__main__":
+    from run import print_table  # this script's folder, after the repository (``render`` is the package)
+
+    from demon_data.commands.common import count
+
+    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--root", type=Path, default=ROOT, help="a recording in TUM's layout (default %(default)s)")
+    parser.add_argument("--rounds", type=count, default=7, help="interleaved rounds, the median kept (default 7)")
+    arguments = parser.parse_args()
+    with exit_on_bad_input(Path(__file__).name):
+        print_table(measure(quick=False, rounds=arguments.rounds, root=arguments.root))

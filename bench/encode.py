@@ -22,23 +22,23 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# bench/ after the repository: its scenes.py and run.py, while ``render`` stays the package.
+sys.path.append(str(Path(__file__).resolve().parent))
 
 from demon_data.cli import OneLineErrorParser  # noqa: E402
 from demon_data.errors import InputError, exit_on_bad_input  # noqa: E402
+from scenes import check_root, write  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum-keyframes"
 
 
 def _samples(root: Path) -> list:
-    from demon_data.cli import main
     from demon_data.shards.reader import iter_samples
 
-    if not (root / "rgb.txt").is_file() and not any(root.glob("*/rgb.txt")):
-        raise InputError(f"{root}: no recording in TUM's layout (a folder with rgb.txt) here; name one with --root")
+    check_root(root)
     with tempfile.TemporaryDirectory(prefix="bench-encode-") as work:
         out = Path(work) / "pairs"
-        if main(["filter-rgbd", "--root", str(root), "--size", "128x96", "--workers", "0", "--quiet", "--out", str(out)]):
-            raise InputError(f"filter-rgbd: failed on {root}")
+        write(root, out, "--size", "128x96")
         samples = list(iter_samples(str(out)))
     if not samples:
         raise InputError(f"{root}: the filter kept no pair")
@@ -82,7 +82,7 @@ def measure(quick: bool = True, rounds: int | None = None, root: Path = ROOT) ->
 
 
 if __name__ == "__main__":
-    from run import print_table  # this script's folder, after the repository (``render`` is the package)
+    from run import print_table
 
     from demon_data.commands.common import count
 

@@ -13,6 +13,9 @@ scene (``SceneFixes.summary``), which ``annotate`` prints and every sample's met
   light out, an inverted-hull outline) get back faces that camera rays pass, as in EEVEE;
   Cycles has no such switch and would show the box from inside. Shadow rays still stop
   there, as EEVEE's shadows do. Their triangles are left out of the camera checks' mesh;
+- modifiers textured by Blender's Noise texture (a Displace roughening a pillow) are switched
+  off: that texture draws new random values each time the scene is evaluated, so the
+  geometry, its depth and every sample would change from run to run;
 - linked .blend libraries and image files that are missing are reported with their path
   (Blender renders them as nothing and as magenta).
 """
@@ -65,6 +68,10 @@ def prepare_for_cycles(scene) -> SceneFixes:
         fixes.changes.append(f"{len(culled)} materials with backface culling: back faces invisible to camera rays "
                              f"({_listed(culled)})")
     fixes.see_through = set(names) | set(culled)
+    random = _random_modifiers_off()
+    if random:
+        fixes.changes.append(f"{len(random)} modifiers textured by Blender's random Noise texture off "
+                             f"(a new shape at every evaluation: {_listed(random)})")
     fixes.missing = missing_files()
     return fixes
 
@@ -91,6 +98,21 @@ def _cull_back_faces(material) -> bool:
     tree.links.new(transparent.outputs["BSDF"], mix.inputs[2])
     tree.links.new(mix.outputs["Shader"], output.inputs["Surface"])
     return True
+
+
+def _random_modifiers_off() -> list[str]:
+    """Switch off (render and viewport: the camera checks' triangles come from the latter) each
+    modifier whose texture is a Noise texture; ``OBJECT: MODIFIER`` of each."""
+    import bpy
+
+    names = []
+    for obj in bpy.data.objects:
+        for modifier in obj.modifiers:
+            texture = getattr(modifier, "texture", None)
+            if texture is not None and texture.type == "NOISE" and (modifier.show_render or modifier.show_viewport):
+                modifier.show_render = modifier.show_viewport = False
+                names.append(f"{obj.name}: {modifier.name}")
+    return names
 
 
 def _drop_world_volume(world) -> bool:

@@ -146,3 +146,28 @@ def test_eevee_scene_is_prepared_for_cycles(tmp_path):
     assert str(library) in fixes.missing and str(picture) in fixes.missing
     assert "fake glass" in fixes.see_through and "outline" in fixes.see_through and "leaf" not in fixes.see_through
     assert "material000" not in fixes.see_through
+
+
+def test_a_shape_made_by_the_random_noise_texture_is_switched_off_and_loads_alike(tmp_path):
+    """Blender's Noise texture draws new values at each evaluation: a room with a cushion displaced
+    by it loads with the same triangles every time, the modifier off and named in the fixes."""
+    from demon_data.blendswap.space import scene_meshes
+    from demon_data.jobs.renderers import scene_file_renderer_for
+    from render.render_settings import RenderSettings
+
+    build(closed_room("cushioned"))
+    add_box("cushion", (0.6, 0.6, 0.2), (0, 0, 0.5), principled("cloth"))
+    cushion = bpy.data.objects["cushion"]
+    cushion.modifiers.new("Subdivision", "SUBSURF").levels = 3
+    displace = cushion.modifiers.new("Displace", "DISPLACE")
+    displace.texture, displace.strength = bpy.data.textures.new("grain", "NOISE"), 0.05
+    path = save(tmp_path, "cushioned", Box((1.0, 0.0, 1.4), (1, 1, 0.5)), Box((0, 0, 0.5), (1, 1, 1)))
+    loads = []
+    for _ in range(2):
+        renderer = scene_file_renderer_for(RenderSettings(samples=1))
+        opened = renderer.open(path)
+        loads.append((scene_meshes(renderer, opened)[0], opened.changes))
+    (first, changes), (second, _) = loads
+    assert "random Noise texture off" in changes and "cushion: Displace" in changes, changes
+    assert np.array_equal(first.vertices, second.vertices) and np.array_equal(first.faces, second.faces)
+    assert len(first.faces) > 12 * 60  # the cushion is still there, subdivided

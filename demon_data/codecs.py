@@ -21,10 +21,8 @@ write byte-identical shards.
 from __future__ import annotations
 
 import atexit
-import collections
 import contextlib
 import dataclasses
-import hashlib
 import io
 import json
 import os
@@ -36,40 +34,15 @@ import numpy as np
 import OpenEXR
 from PIL import Image
 
+from .recent import RecentResults, fingerprint
+
 PNG_COMPRESSION = 6
 NORMAL_CHANNELS = ("X", "Y", "Z")
 
 
-def _fingerprint(array: np.ndarray) -> tuple:
-    return array.shape, array.dtype.str, hashlib.blake2b(np.ascontiguousarray(array).data, digest_size=16).digest()
-
-
-class _RecentEncodings:
-    """The bytes of the last few arrays encoded in this process, by their content. A video
-    filter writes a reference frame's image and depth once for each of its partners, and
-    encoding one (PNG, ZIP) costs a hundred times hashing it; as encodings are deterministic,
-    the bytes are the same either way."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._bytes = collections.OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(self, key, encode) -> bytes:
-        with self._lock:
-            if key in self._bytes:
-                self._bytes.move_to_end(key)
-                return self._bytes[key]
-        value = encode()
-        with self._lock:
-            self._bytes[key] = value
-            while len(self._bytes) > self.size:
-                self._bytes.popitem(last=False)
-        return value
-
-
-#: Enough for a reference frame's image and depth to stay while its partners are written.
-_RECENT = _RecentEncodings(16)
+#: The bytes of the last arrays encoded (PNG or ZIP costs a hundred times the hash): enough for
+#: a reference frame's image and depth to stay while its partners are written.
+_RECENT = RecentResults(16)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,7 +60,7 @@ class Codec:
     def encode_image(self, image: np.ndarray) -> bytes:
         """An ``[H, W, 3]`` (or ``[H, W]``) uint8 array as image bytes."""
         image = np.ascontiguousarray(image)
-        return _RECENT.get((self.name, "image", _fingerprint(image)), lambda: self._image_bytes(image))
+        return _RECENT.get((self.name, "image", fingerprint(image)), lambda: self._image_bytes(image))
 
     def _image_bytes(self, image: np.ndarray) -> bytes:
         buffer = io.BytesIO()
@@ -97,7 +70,7 @@ class Codec:
     def encode_exr(self, channels: dict[str, np.ndarray], compression: str = "ZIP") -> bytes:
         """Named float ``[H, W]`` channels as a scanline EXR (``compression``: an OpenEXR name)."""
         arrays = {name: self._float_array(value) for name, value in channels.items()}
-        key = (self.name, "exr", compression, tuple((name, _fingerprint(value)) for name, value in arrays.items()))
+        key = (self.name, "exr", compression, tuple((name, fingerprint(value)) for name, value in arrays.items()))
         return _RECENT.get(key, lambda: self._exr_bytes(arrays, compression))
 
     @staticmethod

@@ -40,6 +40,7 @@ import numpy as np
 
 from ..annotations.format import Annotation
 from ..geometry import np as geometry
+from ..recent import RecentResults, fingerprint
 from ..scenes import raycast
 from ..scenes.camera_sampler import CameraChecks, CameraSampler, Rejections, pair_sources, relative_visibility
 from ..scenes.description import Camera
@@ -251,11 +252,27 @@ def scene_sampler(space: SceneSpace, free: FreeSpace, annotation: Annotation, ca
     return sampler
 
 
+#: The free space last measured in this process (a grid of up to 4 million cells: one is kept).
+_RECENT = RecentResults(1)
+
+
 def measure_free_space(structure: SceneSpace, annotation: Annotation, options: PairOptions) -> FreeSpace:
     """The free space the sampler and the annotation checks use: every triangle that stops a camera
-    (``structure``: window panes too) over the annotation's volumes, clear at the sampler's clearance."""
-    return free_space.measure(structure, options=free_space.FreeSpaceOptions(clearance=options.clearance),
-                              boxes=annotation.camera_volumes + annotation.look_at_volumes)
+    (``structure``: window panes too) over the annotation's volumes, clear at the sampler's clearance.
+
+    Measured once for consecutive calls on the same triangles, volumes and clearance (a worker
+    rendering one scene's blocks; annotate's preview, its checks and a render in one process):
+    the measure is a function of those alone, and its grids are returned read-only."""
+    boxes = annotation.camera_volumes + annotation.look_at_volumes
+    key = (fingerprint(structure.mesh.vertices), fingerprint(structure.mesh.faces), boxes, options.clearance)
+    return _RECENT.get(key, lambda: _read_only(free_space.measure(
+        structure, options=free_space.FreeSpaceOptions(clearance=options.clearance), boxes=boxes)))
+
+
+def _read_only(free: FreeSpace) -> FreeSpace:
+    for grid in (free.clearance_grid, free.spaces, free.camera_space):
+        grid.flags.writeable = False
+    return free
 
 
 def content_of(sampler: PairSampler, camera) -> dict:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import json
 
 import numpy as np
 import trimesh  # noqa: F401  (the units' scene meshes: the pool's forkserver loads it once for all workers)
@@ -34,6 +35,7 @@ from ..errors import count_skip
 from ..executors import Job, UnitResult, counters_of_scene, rejection_counters, scene_counters, timed, unit_rng
 from ..geometry import np as geometry
 from ..hashing import sha256_of
+from ..recent import RecentResults
 from ..sample import Sample, View, pair_scores
 from ..scenes.camera_sampler import Rejections
 from ..scenes.renderer import SceneLoadError
@@ -113,6 +115,12 @@ def yields(params: BlendswapParams, report) -> list[SceneYield]:
     return scene_yields(asked, counts.get(SOURCE, {}), reasons)  # in the scenes' order, as their blocks are
 
 
+#: The exposures of the scenes this process rendered blocks of last. The probes are drawn by the
+#: run's seed and the scene, not the block (renders do not depend on what a worker rendered
+#: before), so every block of a scene gets the same exposure: its probes are rendered once.
+_EXPOSURES = RecentResults(4)
+
+
 def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResult:
     """Render the sample block ``unit`` (``params``: :meth:`BlendswapParams.to_dict`); with
     ``record``, each camera proposal's and rendered sample's decision too."""
@@ -147,16 +155,17 @@ def blendswap_unit(params: dict, unit: int, *, record: bool = False) -> UnitResu
                                     Rejections(lines=[] if record else None))
         except ValueError as error:
             return _skipped(annotation, "framing_camera_missing", f"{entry.annotation_file}: {error}")
+    recorded = params.to_dict()
     with timed(timings, "exposure"):
-        exposure = scene_exposure(renderer, state, sampler, annotation, params.seed, block.scene,
-                                  params.auto_exposure)
+        run_and_scene = (json.dumps({k: v for k, v in recorded.items() if k != "blocks"}, sort_keys=True), block.scene)
+        exposure = dict(_EXPOSURES.get(run_and_scene, lambda: scene_exposure(
+            renderer, state, sampler, annotation, params.seed, block.scene, params.auto_exposure)))
     renderer.configure(state, width, height, dataclasses.replace(annotation.overrides, exposure=exposure["stops"]),
                        params.keep_scene_settings, params.persistent_data)
     rng = unit_rng(params.seed, unit)
     draw = lambda count: _draw(sampler, rng, count, params)  # noqa: E731
     rendered = render_informative(renderer, state, draw, block.pairs, timings, params.cameras, sampler.rejections)
     records = []
-    recorded = params.to_dict()
     options = {key: recorded[key] for key in ("cameras", "render", "keep_scene_settings", "auto_exposure",
                                               "persistent_data")}
     rendering = {"exposure": exposure, "scene_fixes": opened.changes}

@@ -244,14 +244,15 @@ def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
 @pytest.mark.slow
 @needs_real_tum
 def test_a_32_view_scene_of_the_real_recording(tmp_path):
-    """Its first 100 frames, thinned to 3 degrees: a scene of 32 views at 256 x 192."""
+    """Its first 100 frames, thinned to 3 degrees: a scene of 32 views (stored at 128 x 96: the
+    views' size is not what K changes)."""
     out = tmp_path / "tum"
     root = first_frames(TUM_ROOT, 100, tmp_path / "first-frames")
     assert run_cli("filter-rgbd", "--root", root, "--out", out, "--scene-views", 32, "--scene-min-rotation", 3,
-                   *SMALL) == 0
+                   "--size", "128x96", *SMALL) == 0
     assert run_cli("verify", out) == 0
     samples = list(iter_samples(str(out)))
-    assert len(samples[0].views) == 32 and all(view.size == (256, 192) for view in samples[0].views)
+    assert len(samples[0].views) == 32 and all(view.size == (128, 96) for view in samples[0].views)
     record = samples[0].scene_record
     assert np.isfinite(record.matrices["pose_correction"]).sum() > 0
     assert sum(row.count("kept") for row in record.verdict) > 0

@@ -29,8 +29,8 @@ from demon_data.errors import InputError, exit_on_bad_input
 
 HERE = Path(__file__).resolve().parent
 #: In table order: data generation, filtering, importing, reading, training.
-MODULES = ("render", "cycles_levers", "blendswap", "free_space", "synth", "workers", "startup", "ray_executor",
-           "filter", "encode", "scenes", "import_h5", "read", "train", "view_sampler")
+MODULES = ("render", "cycles_levers", "blendswap", "blocks", "free_space", "synth", "workers", "startup",
+           "ray_executor", "filter", "encode", "scenes", "import_h5", "read", "train", "view_sampler")
 MODULE_SECONDS = 900
 
 

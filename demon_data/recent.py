@@ -30,6 +30,10 @@ class RecentResults:
         self._results = collections.OrderedDict()
         self._lock = threading.Lock()  # callers may compute from threads
 
+    def clear(self) -> None:
+        with self._lock:
+            self._results.clear()
+
     def get(self, key, compute):
         with self._lock:
             if key in self._results:

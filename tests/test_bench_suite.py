@@ -108,6 +108,13 @@ def test_the_real_recording_benches_name_a_missing_recording_in_one_line(bench, 
                                           "rgb.txt) here; name one with --root"]
 
 
+def test_the_block_bench_names_a_missing_scene_in_one_line(tmp_path):
+    missing = tmp_path / "no-scene.blend"
+    result = _run_bench("blocks", "--scene", missing)
+    assert result.returncode == 2, result.stderr[-500:]
+    assert result.stderr.splitlines() == [f"blocks.py: error: {missing}: no such .blend file; name one with --scene"]
+
+
 def test_bench_scripts_report_a_bad_option_value_in_one_line():
     result = _run_bench("learn", "--minutes", "0")
     assert result.returncode == 2 and "Traceback" not in result.stderr

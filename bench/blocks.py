@@ -40,15 +40,10 @@ def _memories():
 
 @contextlib.contextmanager
 def _forgetting():
-    memories = _memories()
-    sizes = [memory.size for memory in memories]
-    for memory in memories:
-        memory.size = 0
-    try:
+    with contextlib.ExitStack() as stack:
+        for memory in _memories():
+            stack.enter_context(memory.off())
         yield
-    finally:
-        for memory, size in zip(memories, sizes):
-            memory.size = size
 
 
 def _run(scene: Path, annotations: Path, out: Path, blocks: int) -> tuple[float, dict]:

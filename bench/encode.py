@@ -14,7 +14,6 @@ Run: ``.venv/bin/python bench/encode.py [--root DIR] [--rounds N]``
 
 from __future__ import annotations
 
-import contextlib
 import statistics
 import sys
 import tempfile
@@ -45,18 +44,6 @@ def _samples(root: Path) -> list:
     return samples
 
 
-@contextlib.contextmanager
-def _every_member_anew():
-    from demon_data import codecs
-
-    size = codecs._RECENT.size
-    codecs._RECENT.size = 0
-    try:
-        yield
-    finally:
-        codecs._RECENT.size = size
-
-
 def _encoded(samples) -> tuple[float, list]:
     start = time.process_time()
     records = [sample.encode() for sample in samples]
@@ -65,11 +52,13 @@ def _encoded(samples) -> tuple[float, list]:
 
 def measure(quick: bool = True, rounds: int | None = None, root: Path = ROOT) -> list[dict]:
     """The row (stage, ours, baseline) for bench/run.py, CPU seconds: lower is better."""
+    from demon_data import codecs
+
     rounds = rounds or (3 if quick else 7)
     samples = _samples(root)
     ours, anew = [], []
     for _ in range(rounds):
-        with _every_member_anew():
+        with codecs._RECENT.off():
             seconds, before = _encoded(samples)
         anew.append(seconds)
         seconds, after = _encoded(samples)

@@ -10,6 +10,7 @@ and a worker rendering one scene's blocks measures its free space once
 from __future__ import annotations
 
 import collections
+import contextlib
 import hashlib
 import threading
 
@@ -33,6 +34,18 @@ class RecentResults:
     def clear(self) -> None:
         with self._lock:
             self._results.clear()
+
+    @contextlib.contextmanager
+    def off(self):
+        """Within: nothing remembered or answered, every result computed anew (what was held is forgotten)."""
+        size = self.size
+        with self._lock:
+            self._results.clear()
+            self.size = 0
+        try:
+            yield
+        finally:
+            self.size = size
 
     def get(self, key, compute):
         with self._lock:

@@ -170,7 +170,7 @@ def test_corrupt_exr_bytes_are_one_value_error_and_the_terminal_stays_as_it_was(
 
 
 @pytest.mark.parametrize("name", sorted(codecs.CODECS))
-def test_a_repeated_encoding_gives_a_fresh_encodings_bytes_and_follows_the_arrays_content(name, monkeypatch):
+def test_a_repeated_encoding_gives_a_fresh_encodings_bytes_and_follows_the_arrays_content(name):
     """The codecs' memory of recent encodings (a reference frame stored with each partner)
     answers by content: the same array gives a fresh encoding's bytes, a changed one is encoded again."""
     codec = codecs.CODECS[name]
@@ -183,9 +183,10 @@ def test_a_repeated_encoding_gives_a_fresh_encodings_bytes_and_follows_the_array
     depth[:6] += 1
     changed = [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression),
                codec.encode_exr({"Y": depth}, codec.depth_compression)]
-    monkeypatch.setattr(codecs._RECENT, "size", 0)
+    with codecs._RECENT.off():
+        fresh = [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression),
+                 codec.encode_exr({"Y": depth}, codec.depth_compression)]
     assert again == remembered
-    assert changed == [codec.encode_image(image), codec.encode_exr({"Z": depth}, codec.depth_compression),
-                       codec.encode_exr({"Y": depth}, codec.depth_compression)]
+    assert changed == fresh
     assert changed[0] != remembered[0] and changed[1] != remembered[1]
     assert codecs.decode_exr(changed[2])["Y"][0, 0] == pytest.approx(depth[0, 0], rel=1e-3)  # float16 too

@@ -25,8 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 # bench/ after the repository: its run.py, while ``render`` stays the package.
 sys.path.append(str(Path(__file__).resolve().parent))
 
-from demon_data.cli import OneLineErrorParser  # noqa: E402
-from demon_data.errors import InputError, exit_on_bad_input  # noqa: E402
+from demon_data.errors import InputError  # noqa: E402
 
 SCENE = Path(__file__).resolve().parents[1] / ".." / "shared" / "realscenes" / "engineer_sleep" / "bedroom.blend"
 
@@ -119,14 +118,13 @@ def measure(quick: bool = True, rounds: int | None = None, blocks: int | None = 
 
 
 if __name__ == "__main__":
-    from run import print_table
+    from run import run_as_script
 
     from demon_data.commands.common import count
 
-    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scene", type=Path, default=SCENE, help="a .blend scene (default %(default)s)")
-    parser.add_argument("--blocks", type=count, default=8, help="one-pair blocks a run renders (default 8)")
-    parser.add_argument("--rounds", type=count, default=3, help="interleaved rounds, the median kept (default 3)")
-    arguments = parser.parse_args()
-    with exit_on_bad_input(Path(__file__).name):
-        print_table(measure(quick=False, rounds=arguments.rounds, blocks=arguments.blocks, scene=arguments.scene))
+    def options(parser):
+        parser.add_argument("--scene", type=Path, default=SCENE, help="a .blend scene (default %(default)s)")
+        parser.add_argument("--blocks", type=count, default=8, help="one-pair blocks a run renders (default 8)")
+        parser.add_argument("--rounds", type=count, default=3, help="interleaved rounds, the median kept (default 3)")
+
+    run_as_script(__file__, __doc__, measure, options)

@@ -24,8 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 # bench/ after the repository: its scenes.py and run.py, while ``render`` stays the package.
 sys.path.append(str(Path(__file__).resolve().parent))
 
-from demon_data.cli import OneLineErrorParser  # noqa: E402
-from demon_data.errors import InputError, exit_on_bad_input  # noqa: E402
+from demon_data.errors import InputError  # noqa: E402
 from scenes import check_root, write  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "tum-keyframes"
@@ -71,13 +70,12 @@ def measure(quick: bool = True, rounds: int | None = None, root: Path = ROOT) ->
 
 
 if __name__ == "__main__":
-    from run import print_table
+    from run import run_as_script
 
     from demon_data.commands.common import count
 
-    parser = OneLineErrorParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--root", type=Path, default=ROOT, help="a recording in TUM's layout (default %(default)s)")
-    parser.add_argument("--rounds", type=count, default=7, help="interleaved rounds, the median kept (default 7)")
-    arguments = parser.parse_args()
-    with exit_on_bad_input(Path(__file__).name):
-        print_table(measure(quick=False, rounds=arguments.rounds, root=arguments.root))
+    def options(parser):
+        parser.add_argument("--root", type=Path, default=ROOT, help="a recording in TUM's layout (default %(default)s)")
+        parser.add_argument("--rounds", type=count, default=7, help="interleaved rounds, the median kept (default 7)")
+
+    run_as_script(__file__, __doc__, measure, options)

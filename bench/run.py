@@ -100,6 +100,16 @@ def print_table(rows: list[dict], markdown: bool = False) -> None:
     print("\n".join(table_lines(rows, markdown)))
 
 
+def run_as_script(script: str, doc: str, measure, add_options) -> None:
+    """A benchmark's own command line: the options ``add_options(parser)`` adds, then the table of
+    ``measure(quick=False, **options)``; a bad input is one line naming ``script``."""
+    parser = OneLineErrorParser(description=doc.split("\n\n")[0])
+    add_options(parser)
+    options = vars(parser.parse_args())
+    with exit_on_bad_input(Path(script).name):
+        print_table(measure(quick=False, **options))
+
+
 #: The page whose table ``--page`` regenerates, and the markers around that table.
 PAGE = HERE.parent / "docs" / "performance.md"
 TABLE_BEGIN, TABLE_END = "<!-- bench/run.py --page: begin -->", "<!-- bench/run.py --page: end -->"

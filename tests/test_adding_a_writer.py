@@ -19,18 +19,22 @@ PAGE = REPO / "docs" / "adding-a-writer.md"
 KINDS = {"job": r"demon_data/jobs/\w+\.py", "command": r"demon_data/commands/\w+\.py", "test": r"tests/test_\w+\.py"}
 #: The files of tests/test_writers.py's structure checks, copied beside the example's test.
 STRUCTURE_TESTS = ("conftest.py", "test_writers.py", "writer_examples.py", "realdata.py")
-#: Runs the command line of argv[2:] into argv[1], then prints the samples of the set, and the
-#: module and example count of the writer its manifest names.
-MAKE_AND_READ_BACK = """
+#: Runs the command line of argv[3:] into argv[1] and prints the samples of the set, and the
+#: module and example count of the writer its manifest names, on one line; then runs the tests
+#: argv[2] names (comma-separated) with pytest and exits with its status. One process for both:
+#: each start imports the copied package and torch again.
+MAKE_READ_BACK_AND_TEST = """
 import json, sys
+import pytest
 from demon_data.cli import main
 from demon_data.shards.reader import iter_samples
 from demon_data.writers import find_writer
 
-out = sys.argv[1]
-assert main([*sys.argv[2:], "--out", out]) == 0
+out, tests, argv = sys.argv[1], sys.argv[2].split(","), sys.argv[3:]
+assert main([*argv, "--out", out]) == 0
 writer = find_writer(json.load(open(out + "/manifest.json"))["job"]["unit"])
-print(len(list(iter_samples(out))), writer.unit.__module__, len(writer.examples))
+print("read back:", len(list(iter_samples(out))), writer.unit.__module__, len(writer.examples), flush=True)
+sys.exit(pytest.main(["-q", "-p", "no:cacheprovider", "-p", "no:xdist", *tests]))
 """
 
 
@@ -74,13 +78,11 @@ def test_the_worked_example_is_a_writer_with_no_other_file_changed(tmp_path):
         (package / path).write_text(code)
     job, command, test = (next(path for path in files if kind_of(path) == kind) for kind in KINDS)
 
-    checked = _run(["-c", MAKE_AND_READ_BACK, str(tmp_path / "set"), Path(command).stem, "--n", "2", "--size", "64x48",
-                    "--workers", "0", "--quiet"], package)
-    assert checked.returncode == 0, checked.stderr
-    assert checked.stdout.splitlines()[-1].split() == ["2", f"demon_data.jobs.{Path(job).stem}", "1"]
-
-    tested = _run(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", test,
-                   "tests/test_writers.py::test_every_registered_writer_has_an_example_run",
-                   "tests/test_writers.py::test_every_command_that_runs_a_job_is_a_writers_or_rebuild"], package)
-    assert tested.returncode == 0, tested.stdout[-3000:]
-    assert "3 passed" in tested.stdout
+    tests = [test, "tests/test_writers.py::test_every_registered_writer_has_an_example_run",
+             "tests/test_writers.py::test_every_command_that_runs_a_job_is_a_writers_or_rebuild"]
+    result = _run(["-c", MAKE_READ_BACK_AND_TEST, str(tmp_path / "set"), ",".join(tests), Path(command).stem,
+                   "--n", "2", "--size", "64x48", "--workers", "0", "--quiet"], package)
+    read_back = [line.split()[2:] for line in result.stdout.splitlines() if line.startswith("read back:")]
+    assert read_back == [["2", f"demon_data.jobs.{Path(job).stem}", "1"]], result.stderr[-3000:]
+    assert result.returncode == 0, result.stdout[-3000:]
+    assert "3 passed" in result.stdout

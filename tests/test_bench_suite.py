@@ -1,5 +1,8 @@
 """bench/read.py's layouts hold the same pairs, and bench/run.py's table and ratios."""
 
+import runpy
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +11,32 @@ import pytest
 from conftest import load_bench, run_cli
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+@pytest.fixture
+def run_bench(capsys, monkeypatch):
+    """``run_bench(name, *arguments)``: ``bench/<name>.py`` run as ``python bench/<name>.py
+    arguments`` runs it (its ``__main__`` block, its folder first on the path), in this process:
+    the interpreter's start-up is not what these tests check. Its exit status and output; the
+    bench modules it imported are forgotten afterwards."""
+    before = set(sys.modules)
+
+    def run(name, *arguments) -> subprocess.CompletedProcess:
+        script = BENCH / f"{name}.py"
+        monkeypatch.setattr(sys, "argv", [str(script), *map(str, arguments)])
+        monkeypatch.syspath_prepend(str(script.parent))
+        try:
+            runpy.run_path(str(script), run_name="__main__")
+            status = 0
+        except SystemExit as exit:
+            status = exit.code
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(sys.argv, status, out, err)
+
+    yield run
+    for name in set(sys.modules) - before:
+        if str(getattr(sys.modules[name], "__file__", None)).startswith(str(BENCH)):
+            del sys.modules[name]
 
 
 def test_h5_and_folder_baselines_read_back_the_shards_pairs(tmp_path):
@@ -48,12 +77,8 @@ def test_table_ratios_favour_the_better_figure(capsys):
     assert lines[4] == "| broken: no measure() |  |  |  |"
 
 
-def test_nyu_threshold_bench_explains_itself_with_help():
-    import subprocess
-    import sys
-
-    result = subprocess.run([sys.executable, str(BENCH / "nyu_threshold.py"), "--help"], capture_output=True,
-                            text=True, timeout=120)
+def test_nyu_threshold_bench_explains_itself_with_help(run_bench):
+    result = run_bench("nyu_threshold", "--help")
     assert result.returncode == 0 and result.stdout.startswith("usage: nyu_threshold.py"), result.stderr[-500:]
     assert "noise floor" in result.stdout and "--images" in result.stdout
     assert "threshold/floor" not in result.stdout  # --help measures nothing
@@ -81,52 +106,40 @@ def test_the_performance_page_holds_the_table_that_run_regenerates():
     assert run.update_page(text, []) == text  # nothing measured: every row stays as it is
 
 
-def _run_bench(name, *arguments):
-    import subprocess
-    import sys
-
-    return subprocess.run([sys.executable, str(BENCH / f"{name}.py"), *map(str, arguments)], capture_output=True,
-                          text=True, timeout=300)
-
-
-def test_bench_scripts_report_a_missing_input_in_one_line(tmp_path):
+def test_bench_scripts_report_a_missing_input_in_one_line(tmp_path, run_bench):
     missing = tmp_path / "no-such-shards"
     for name, arguments in (("learn", ["--train", missing, "--val", missing, "--test", missing, "--real", missing,
                                        "--work", tmp_path / "new" / "work", "--out", tmp_path / "new" / "out"]),
                             ("read", ["--shards", missing])):
-        result = _run_bench(name, *arguments)
+        result = run_bench(name, *arguments)
         assert result.returncode == 2, result.stderr[-500:]
         assert result.stderr.splitlines() == [f"{name}.py: error: {missing}: no such file or directory"]
 
 
 @pytest.mark.parametrize("bench", ["scenes", "encode"])
-def test_the_real_recording_benches_name_a_missing_recording_in_one_line(bench, tmp_path):
+def test_the_real_recording_benches_name_a_missing_recording_in_one_line(bench, tmp_path, run_bench):
     missing = tmp_path / "no-tum"
-    result = _run_bench(bench, "--root", missing)
+    result = run_bench(bench, "--root", missing)
     assert result.returncode == 2, result.stderr[-500:]
     assert result.stderr.splitlines() == [f"{bench}.py: error: {missing}: no recording in TUM's layout (a folder with "
                                           "rgb.txt) here; name one with --root"]
 
 
-def test_the_block_bench_names_a_missing_scene_in_one_line(tmp_path):
+def test_the_block_bench_names_a_missing_scene_in_one_line(tmp_path, run_bench):
     missing = tmp_path / "no-scene.blend"
-    result = _run_bench("blocks", "--scene", missing)
+    result = run_bench("blocks", "--scene", missing)
     assert result.returncode == 2, result.stderr[-500:]
     assert result.stderr.splitlines() == [f"blocks.py: error: {missing}: no such .blend file; name one with --scene"]
 
 
-def test_bench_scripts_report_a_bad_option_value_in_one_line():
-    result = _run_bench("learn", "--minutes", "0")
+def test_bench_scripts_report_a_bad_option_value_in_one_line(run_bench):
+    result = run_bench("learn", "--minutes", "0")
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.splitlines() == ["learn.py: error: argument --minutes: expected a number > 0, not '0' "
                                           "(see 'learn.py --help')"]
 
 
 def test_the_filter_benchmark_and_its_studies_explain_themselves_with_help(capsys, monkeypatch):
-    import sys
-
-    import pytest
-
     for name, option in (("filter", "--baseline-candidates"), ("studies/photo", "--videos"), ("studies/pose", "--real"),
                          ("studies/judge", "--real-report"), ("studies/generality", "--keyframes")):
         script = f"{Path(name).name}.py"
@@ -137,13 +150,9 @@ def test_the_filter_benchmark_and_its_studies_explain_themselves_with_help(capsy
         assert exit.value.code == 0 and out.startswith(f"usage: {script}") and option in out
 
 
-def test_the_studies_report_a_missing_folder_or_a_bad_value_in_one_line(tmp_path, capsys, monkeypatch):
-    import sys
-
-    import pytest
-
+def test_the_studies_report_a_missing_folder_or_a_bad_value_in_one_line(tmp_path, capsys, monkeypatch, run_bench):
     missing = tmp_path / "no-such-recording"
-    result = _run_bench("studies/judge", "--real-report", missing)
+    result = run_bench("studies/judge", "--real-report", missing)
     assert result.returncode == 2
     assert result.stderr.splitlines() == [f"judge.py: error: {missing}: no such folder (--real-report)"]
     options = load_bench("studies/options")

@@ -22,7 +22,8 @@ def test_network_runs_at_256x192_and_keeps_shapes():
 
 
 def test_width_multiplier_scales_parameters_quadratically():
-    small, full = count_parameters(DeMoN(0.25)), count_parameters(DeMoN(1.0))
+    with torch.device("meta"):  # shapes only: the count needs no 40 million initialised weights
+        small, full = count_parameters(DeMoN(0.25)), count_parameters(DeMoN(1.0))
     assert 10 < full / small < 20  # about 16x for 4x the channels
     assert full > 40_000_000  # the paper-size chain
 

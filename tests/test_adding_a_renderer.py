@@ -76,16 +76,50 @@ def _changed(root: Path) -> set[str]:
             or (ROOT / path.relative_to(root)).read_bytes() != path.read_bytes()}
 
 
-def _demon_data(root: Path, *argv) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "demon_data", *map(str, argv)], cwd=root, capture_output=True,
-                          text=True, env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+#: Runs each command (a JSON list of argument lists on stdin) as ``python -m demon_data`` would, one
+#: after another in this one interpreter, and prints each one's exit status and error output.
+_RUN_EACH = """
+import contextlib, io, json, sys
+from demon_data.cli import main
+
+runs = []
+for argv in json.load(sys.stdin):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            status = main(argv)
+        except SystemExit as stop:
+            status = stop.code
+    runs.append({"returncode": status, "stderr": err.getvalue()})
+print(json.dumps(runs))
+"""
 
 
-def test_the_worked_example_renders_grey_pairs_with_the_triangle_ray_casters_depth(grey_package, tmp_path):
-    assert _changed(grey_package) == {path for _, path, _ in _blocks()}
-    out = tmp_path / "grey"
-    run = _demon_data(grey_package, "render-scenes11", "--engine", "grey", "--n", 4, "--size", "64x48", "--out", out)
+def _demon_data(root: Path, *commands) -> list[dict]:
+    """Each command's ``returncode`` and ``stderr``, run by the CLI of the package copy at ``root``
+    in one new interpreter (it starts, and imports torch, once for all of them)."""
+    run = subprocess.run([sys.executable, "-c", _RUN_EACH], cwd=root, capture_output=True, text=True, timeout=300,
+                         input=json.dumps([[str(arg) for arg in argv] for argv in commands]),
+                         env={**os.environ, "PYTHONPATH": str(root)})
     assert run.returncode == 0, run.stderr
+    return json.loads(run.stdout)
+
+
+@pytest.fixture(scope="module")
+def grey_runs(grey_package, tmp_path_factory) -> dict:
+    """The page's two commands run in the copy: ``render-scenes11 --engine grey`` (its output
+    folder under ``"out"``) and ``render-blendswap --engine grey``."""
+    out, empty = tmp_path_factory.mktemp("grey") / "out", tmp_path_factory.mktemp("no-scenes")
+    scenes11, blendswap = _demon_data(
+        grey_package, ["render-scenes11", "--engine", "grey", "--n", 4, "--size", "64x48", "--out", out],
+        ["render-blendswap", "--scenes", empty, "--annotations", empty, "--engine", "grey", "--out", empty / "out"])
+    return {"render-scenes11": scenes11, "render-blendswap": blendswap, "out": out}
+
+
+def test_the_worked_example_renders_grey_pairs_with_the_triangle_ray_casters_depth(grey_package, grey_runs):
+    assert _changed(grey_package) == {path for _, path, _ in _blocks()}
+    out, run = grey_runs["out"], grey_runs["render-scenes11"]
+    assert run["returncode"] == 0, run["stderr"]
     samples = list(iter_samples(str(out)))
     assert len(samples) == 4 and all(len(sample.views) == 2 for sample in samples)
     assert all(view.image.shape == (48, 64, 3) and (view.image == 128).all() for s in samples for view in s.views)
@@ -101,9 +135,8 @@ def test_the_worked_example_renders_grey_pairs_with_the_triangle_ray_casters_dep
         assert np.array_equal(sample.views[0].depth, view.depth)
 
 
-def test_the_worked_examples_engine_refuses_blend_scenes_in_one_line(grey_package, tmp_path):
-    run = _demon_data(grey_package, "render-blendswap", "--scenes", tmp_path, "--annotations", tmp_path,
-                      "--engine", "grey", "--out", tmp_path / "out")
-    assert run.returncode == 2
-    assert run.stderr == "demon-data: error: the grey engine does not render .blend scenes; choose cycles\n"
+def test_the_worked_examples_engine_refuses_blend_scenes_in_one_line(grey_runs):
+    run = grey_runs["render-blendswap"]
+    assert run["returncode"] == 2
+    assert run["stderr"] == "demon-data: error: the grey engine does not render .blend scenes; choose cycles\n"
     assert "`the grey engine does not render .blend scenes; choose cycles`" in _section("A worked example")

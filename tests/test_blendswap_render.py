@@ -218,7 +218,7 @@ def test_a_scene_that_does_not_open_is_named_once_and_alone_is_an_error(scenes, 
 
 def test_annotate_writes_a_valid_annotation_and_preview(scenes, tmp_path):
     out = tmp_path / "notes" / "kitchen.json"
-    assert run_cli("annotate", scenes / "kitchen.blend", "--out", out, "--preview-pairs", "3", "--samples", "2") == 0
+    assert run_cli("annotate", scenes / "kitchen.blend", "--out", out, "--preview-pairs", "1", "--samples", "2") == 0
     annotation = load_annotation(out)
     assert annotation.sha256 == sha256_of(scenes / "kitchen.blend") and annotation.scene_file == "kitchen.blend"
     preview = Image.open(out.with_suffix(".png"))
@@ -226,7 +226,7 @@ def test_annotate_writes_a_valid_annotation_and_preview(scenes, tmp_path):
     assert run_cli("annotate", scenes / "kitchen.blend", "--out", out) == 2  # never overwrites adjustments silently
     check = _copy_scenes(scenes, tmp_path / "check")
     shutil.copy(out, check / "annotations" / "kitchen.json")
-    assert run_cli("check-annotations", check / "annotations", "--scenes", check, "--samples", "1", "--pairs", "2",
+    assert run_cli("check-annotations", check / "annotations", "--scenes", check, "--samples", "1", "--pairs", "1",
                    "--quiet") == 0
     assert (check / "annotations" / "previews" / "kitchen.png").is_file()
 

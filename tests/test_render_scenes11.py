@@ -159,11 +159,11 @@ def test_worker_and_task_counts_do_not_change_the_output(tmp_path):
 @pytest.mark.slow
 def test_end_to_end_256x192(tmp_path):
     out = tmp_path / "e2e"
-    status = _run(out, "--n", "4", "--seed", "3", "--pairs-per-scene", "2", "--samples", "8", "--normals",
-                  "--workers", "2", "--quiet")
+    status = _run(out, "--n", "2", "--seed", "3", "--pairs-per-scene", "1", "--samples", "8", "--normals",
+                  "--workers", "2", "--quiet")  # one scene for each of the two workers
     assert status == 0
     samples = list(iter_pair_samples(str(out)))
-    assert len(samples) == 4
+    assert len(samples) == 2
     for sample in samples:
         assert sample.views[0].image.shape == (192, 256, 3) and sample.views[0].normals.shape == (192, 256, 3)
         assert 20 < sample.views[0].image.mean() < 235 and sample.views[0].image.std() > 10

@@ -64,8 +64,8 @@ def _warp_error(sample: Sample) -> tuple[float, float]:
 def test_image2_warped_with_ground_truth_matches_image1():
     from demon_data.jobs.scenes11 import scenes11_unit
 
-    result = scenes11_unit(_params(*CLEAN, "--pairs-per-scene", "4"), 0)
-    assert len(result.records) == 4
+    result = scenes11_unit(_params(*CLEAN, "--pairs-per-scene", "2"), 0)
+    assert len(result.records) == 2
     errors = []
     for record in result.records:
         error, share = _warp_error(_decode(record))

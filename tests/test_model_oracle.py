@@ -1,11 +1,9 @@
 """The Base-Oracle (plane sweep with the true motion) and the benchmark table's paper rows."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from demon_data.shards import reader
 from demon_model import benchmark, oracle
 
@@ -24,8 +22,7 @@ def test_a_plane_homography_maps_a_point_of_the_plane_to_its_projection():
 
 def test_the_oracle_recovers_rendered_depth_from_the_true_motion(tmp_path):
     out = tmp_path / "D"
-    subprocess.run([sys.executable, "-m", "demon_data.cli", "synth", "--n", "2", "--size", "128x96", "--out", str(out),
-                    "--workers", "0", "--quiet", "--seed", "3"], check=True)
+    assert run_cli("synth", "--n", 2, "--size", "128x96", "--out", out, "--workers", 0, "--quiet", "--seed", 3) == 0
     for sample in reader.iter_pair_samples(str(out)):
         depth = oracle.depth(sample.views[0].image, sample.views[1].image, sample.views[0].K, *sample.motion())
         truth = sample.views[0].depth / np.linalg.norm(sample.motion().t)

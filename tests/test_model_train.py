@@ -1,7 +1,8 @@
 """Training, evaluation and prediction on small synth pairs (128 x 96, batch 2, width 0.125).
-Training runs in this process (``train.main``, what ``python -m demon_model.train`` runs); a run
-that resumes from a checkpoint runs as a command of its own, so that all it continues with comes
-from the checkpoint."""
+Training, evaluation and prediction run in this process (``train.main``, what ``python -m
+demon_model.train`` runs, and likewise ``evaluate.main`` and ``predict.main``); a run that resumes
+from a checkpoint runs as a command of its own, so that all it continues with comes from the
+checkpoint."""
 
 import csv
 import dataclasses
@@ -20,7 +21,7 @@ from conftest import run_cli
 from demon_data.geometry import np as gnp
 from demon_data.shards import reader
 from demon_data import geometry
-from demon_model import baseline, data, evaluate, metrics, runlog, scoring, train
+from demon_model import baseline, data, evaluate, metrics, predict, runlog, scoring, train
 from demon_model import losses as L
 
 PY = sys.executable
@@ -97,16 +98,16 @@ def test_classic_baseline_runs_on_a_synth_pair(shards):
 
 @pytest.mark.slow
 def test_training_overfits_two_pairs_and_writes_a_checkpoint(tmp_path):
-    """At 64 x 64, where the loss falls faster than at 128 x 96, 60 steps on two pairs take it
-    below a third of the first step's."""
+    """At 64 x 64, where the loss falls faster than at 128 x 96, 30 steps at a learning rate of
+    3e-3 on two pairs take it below a third of the first step's."""
     two = tmp_path / "two"
     assert run_cli("synth", "--n", 2, "--size", "128x96", "--out", two, "--workers", 0, "--quiet") == 0
-    rows = _train(str(two), tmp_path / "R", "--size", "64x64", "--stage", "joint", "--steps", "60", "--lr", "1e-3",
+    rows = _train(str(two), tmp_path / "R", "--size", "64x64", "--stage", "joint", "--steps", "30", "--lr", "3e-3",
                   "--ramp", "0", "--no-augment", "--log-every", "1", "--shuffle-buffer", "1")
     losses = [float(r["joint/loss"]) for r in rows]
-    assert len(losses) == 60 and losses[-1] < losses[0] / 3
+    assert len(losses) == 30 and losses[-1] < losses[0] / 3
     state = torch.load(tmp_path / "R" / "last.pt", weights_only=False)
-    assert state["step"] == 60 and state["config"]["width"] == 0.125
+    assert state["step"] == 30 and state["config"]["width"] == 0.125
 
 
 @pytest.mark.slow
@@ -169,14 +170,15 @@ def test_evaluation_at_the_ground_truth_resolution_maps_the_prediction(tmp_path)
 
 
 @pytest.mark.slow
-def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
+def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path, capsys):
     _train(shards, tmp_path / "R", "--steps", "2", "--val-shards", shards, "--val-samples", "2")
     val = runlog.read(tmp_path / "R" / "val.csv")[1]
     assert val[0]["step"] == "2" and float(val[0]["pairs"]) == 2 and float(val[0]["l1_inv"]) >= 0
     ckpt = tmp_path / "R" / "last.pt"
-    out = subprocess.run([PY, "-m", "demon_model.evaluate", "--checkpoint", str(ckpt), "--shards", shards,
-                          "--limit", "3", "--csv", str(tmp_path / "eval.csv")], check=True, capture_output=True,
-                         text=True).stdout
+    capsys.readouterr()
+    evaluate.main(["--checkpoint", str(ckpt), "--shards", shards, "--limit", "3", "--csv",
+                   str(tmp_path / "eval.csv")])
+    out = capsys.readouterr().out
     assert "DeMoN" in out and "SIFT+5pt" in out and "l1_inv" in out
     with open(tmp_path / "eval.csv") as f:
         rows = list(csv.DictReader(f))
@@ -189,9 +191,8 @@ def test_evaluate_and_predict_run_on_a_checkpoint(shards, tmp_path):
     Image.fromarray(sample.views[0].image).save(tmp_path / "a.png")
     Image.fromarray(sample.views[1].image).save(tmp_path / "b.png")
     k = sample.views[0].K
-    subprocess.run([PY, "-m", "demon_model.predict", "--checkpoint", str(ckpt), str(tmp_path / "a.png"),
-                    str(tmp_path / "b.png"), "--out", str(tmp_path / "P"),
-                    "--K", f"{k[0, 0]},{k[1, 1]},{k[0, 2]},{k[1, 2]}"], check=True, capture_output=True)
+    predict.main(["--checkpoint", str(ckpt), str(tmp_path / "a.png"), str(tmp_path / "b.png"), "--out",
+                  str(tmp_path / "P"), "--K", f"{k[0, 0]},{k[1, 1]},{k[0, 2]},{k[1, 2]}"])
     motion = json.loads((tmp_path / "P" / "motion.json").read_text())
     assert np.asarray(motion["R"]).shape == (3, 3) and len(motion["t"]) == 3
     from demon_data import codecs

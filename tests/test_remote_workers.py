@@ -26,6 +26,7 @@ import pytest
 from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_model import data, distributed, runlog
+from demon_model.train import main as train_main
 from remote_server import no_backoff, serve, synth_set  # noqa: F401  (fixtures)
 from test_deploy_torchrun import _free_port
 
@@ -61,9 +62,15 @@ def intact(request, synth_set, serve, short_timeout):
     return lambda: serve(synth_set.parent, pauses=slow) + "set/"
 
 
-def test_two_workers_of_each_rank_draw_from_a_recovered_fault_what_they_draw_from_the_folder(synth_set, intact):
-    for rank in (0, 1):
-        local = drawn(str(synth_set), rank)
+@pytest.fixture(scope="module")
+def drawn_from_the_folder(synth_set) -> dict[int, list[tuple]]:
+    """Each rank's :func:`drawn` on the set's local folder, the reference of every recovered fault."""
+    return {rank: drawn(str(synth_set), rank) for rank in (0, 1)}
+
+
+def test_two_workers_of_each_rank_draw_from_a_recovered_fault_what_they_draw_from_the_folder(drawn_from_the_folder,
+                                                                                           intact):
+    for rank, local in drawn_from_the_folder.items():
         assert drawn(intact(), rank) == local
         assert {stream for _, stream, _ in local} == {rank * 1000, rank * 1000 + 1}  # both workers drew
 
@@ -115,10 +122,28 @@ def test_a_fault_met_by_a_worker_is_raised_once_as_its_line_naming_the_url(fault
         assert multiprocessing.active_children() == []  # the loader's workers have ended
 
 
-def _rank(rank: int, port: int, fails_at: int | None, out: str) -> None:
+def as_rank(rank: int, port: int) -> None:
+    """This process as rank ``rank`` of two meeting at ``port``, as torchrun sets up each of its ranks."""
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), LOCAL_RANK=str(rank),
+                      WORLD_SIZE="2")
+
+
+def forked_ranks(target, *args) -> list[int]:
+    """``target(rank, port, *args)`` in two processes forked from this one, ranks 0 and 1 meeting
+    at a free port; their exit statuses once both have ended."""
+    port, context = _free_port(), multiprocessing.get_context("fork")
+    ranks = [context.Process(target=target, args=(rank, port, *args)) for rank in (0, 1)]
+    for process in ranks:
+        process.start()
+    for process in ranks:
+        process.join(timeout=300)
+    return [process.exitcode for process in ranks]
+
+
+def _rank(rank: int, port: int, fails_at: int | None, folder: str) -> None:
     """One of two gloo processes taking items through :func:`distributed.agreed`; rank 1's
-    loader fails at ``fails_at``; what it took and how it stopped go to ``out``."""
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE="2")
+    loader fails at ``fails_at``; what it took and how it stopped go to ``{folder}/{rank}.json``."""
+    as_rank(rank, port)
     processes = distributed.start("cpu")
 
     def loader():
@@ -136,20 +161,13 @@ def _rank(rank: int, port: int, fails_at: int | None, out: str) -> None:
     except (InputError, distributed.StoppedElsewhere) as error:
         stopped = f"{type(error).__name__}: {error}"
     processes.close()
-    with open(out, "w") as file:
+    with open(os.path.join(folder, f"{rank}.json"), "w") as file:
         json.dump({"taken": taken, "stopped": stopped}, file)
 
 
 @pytest.mark.parametrize("fails_at", [None, 3])
 def test_a_loader_failing_on_one_rank_stops_both_at_that_step_named_by_the_first(tmp_path, fails_at):
-    port, context = _free_port(), multiprocessing.get_context("fork")
-    ranks = [context.Process(target=_rank, args=(rank, port, fails_at, str(tmp_path / f"{rank}.json")))
-             for rank in (0, 1)]
-    for process in ranks:
-        process.start()
-    for process in ranks:
-        process.join(timeout=60)
-    assert [process.exitcode for process in ranks] == [0, 0]  # both ended by themselves
+    assert forked_ranks(_rank, fails_at, str(tmp_path)) == [0, 0]  # both ended by themselves
     outcome = [json.loads((tmp_path / f"{rank}.json").read_text()) for rank in (0, 1)]
     if fails_at is None:
         assert outcome == [{"taken": [0, 1, 2, 3, 4], "stopped": None}] * 2
@@ -169,6 +187,21 @@ def train(shards: str, out, steps: int, ranks: int = 1) -> subprocess.CompletedP
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
     return subprocess.run([*launcher, "-m", "demon_model.train", "--shards", shards, "--out", str(out),
                            "--steps", str(steps), *TRAIN], capture_output=True, text=True, env=env, timeout=300)
+
+
+def _train_rank(rank: int, port: int, argv: list[str]) -> None:
+    """One of two gloo ranks of the trainer."""
+    as_rank(rank, port)
+    train_main(argv)
+
+
+def train_two_forked_ranks(shards: str, out, steps: int) -> list[int]:
+    """The trainer's two ranks (gloo, two loader workers each) forked from this process, which
+    has imported torch and the trainer already; their exit statuses. The launcher and its
+    report are torchrun's (:func:`train`); here the ranks' training is what is tested."""
+    import torch._dynamo  # noqa: F401  (every optimiser step imports it: once here, not once a rank)
+
+    return forked_ranks(_train_rank, ["--shards", shards, "--out", str(out), "--steps", str(steps), *TRAIN])
 
 
 def assert_stopped_by(result: subprocess.CompletedProcess, shard: str, problem: str) -> None:
@@ -194,8 +227,7 @@ def test_two_ranks_of_two_workers_train_from_a_recovered_fault_as_from_the_folde
     url = serve(synth_set.parent, drops={name: 1 for name in names(synth_set)}) + "set/"
     losses = []
     for name, shards in (("folder", str(synth_set)), ("url", url)):
-        result = train(shards, tmp_path / name, steps=3, ranks=2)
-        assert result.returncode == 0, result.stderr[-3000:]
+        assert train_two_forked_ranks(shards, tmp_path / name, steps=3) == [0, 0]
         losses.append([row["joint/loss"] for row in runlog.read(tmp_path / name / "train.csv")[1]])
     assert len(losses[0]) == 3 and losses[0] == losses[1]
 

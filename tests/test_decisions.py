@@ -84,14 +84,34 @@ def videos(tmp_path_factory):
             "filter-frames": (base / "frames" / "room", flags)}
 
 
+@pytest.fixture(scope="module")
+def recorded_run(videos, tmp_path_factory):
+    """A video filter's run on its videos with ``--decisions`` (no pool), made once per command
+    for the tests that check it or compare another run's record with it: ``command -> (out,
+    record)``."""
+    runs = {}
+
+    def recorded(command):
+        if command not in runs:
+            root, flags = videos[command]
+            base = tmp_path_factory.mktemp(command)
+            out, path = base / "out", base / "decisions.jsonl"
+            assert run(command, "--root", root, *flags, *VIDEO, "--workers", "0", *QUIET, "--out", out,
+                       "--decisions", path) == 0
+            runs[command] = out, path
+        return runs[command]
+
+    return recorded
+
+
 @pytest.mark.parametrize("command", ["filter-sun3d", "filter-rgbd", "filter-7scenes", "filter-scannet",
                                      "filter-frames"])
-def test_video_filters_record_every_candidate_as_counted_without_changing_the_shards(videos, command, tmp_path):
+def test_video_filters_record_every_candidate_as_counted_without_changing_the_shards(videos, recorded_run, command,
+                                                                                     tmp_path):
     root, flags = videos[command]
-    plain, recorded, path = tmp_path / "plain", tmp_path / "recorded", tmp_path / "decisions.jsonl"
+    plain = tmp_path / "plain"
     assert run(command, "--root", root, *flags, *VIDEO, "--workers", "0", *QUIET, "--out", plain) == 0
-    assert run(command, "--root", root, *flags, *VIDEO, "--workers", "0", *QUIET, "--out", recorded,
-               "--decisions", path) == 0
+    recorded, path = recorded_run(command)
     assert shard_hashes(plain) == shard_hashes(recorded) and shard_hashes(plain)
     lines = check_record(recorded, path, "pairs kept")
     assert not list(plain.glob("*.jsonl"))  # nothing recorded without --decisions
@@ -121,22 +141,21 @@ def test_video_record_keeps_what_was_measured_up_to_the_rejection(videos, tmp_pa
         assert measured["baseline"] < 0.05 and measured["visibility"] is None
 
 
-def test_worker_pool_records_the_same_lines_in_the_same_order(videos, tmp_path):
+def test_worker_pool_records_the_same_lines_in_the_same_order(videos, recorded_run, tmp_path):
     root, _ = videos["filter-sun3d"]
-    paths = {}
-    for workers in ("0", "2"):
-        paths[workers] = tmp_path / f"decisions-{workers}.jsonl"
-        assert run("filter-sun3d", "--root", root, *VIDEO, "--workers", workers, *QUIET,
-                   "--out", tmp_path / f"out-{workers}", "--decisions", paths[workers]) == 0
-    assert paths["0"].read_bytes() == paths["2"].read_bytes()
-    assert shard_hashes(tmp_path / "out-0") == shard_hashes(tmp_path / "out-2")
+    alone, record = recorded_run("filter-sun3d")
+    pooled, path = tmp_path / "out", tmp_path / "decisions.jsonl"
+    assert run("filter-sun3d", "--root", root, *VIDEO, "--workers", "2", *QUIET, "--out", pooled,
+               "--decisions", path) == 0
+    assert path.read_bytes() == record.read_bytes()
+    assert shard_hashes(pooled) == shard_hashes(alone)
 
 
-def test_resume_completes_the_record_also_of_shards_written_without_it(videos, tmp_path):
+def test_resume_completes_the_record_also_of_shards_written_without_it(videos, recorded_run, tmp_path):
     root, _ = videos["filter-rgbd"]
-    whole, path = tmp_path / "whole.jsonl", tmp_path / "resumed.jsonl"
+    _, whole = recorded_run("filter-rgbd")
+    path = tmp_path / "resumed.jsonl"
     argv = ["filter-rgbd", "--root", root, *VIDEO, "--workers", "0", *QUIET]
-    assert run(*argv, "--out", tmp_path / "whole", "--decisions", whole) == 0
     out = tmp_path / "out"
     assert run(*argv, "--out", out) == 0  # shards complete, no record
     hashes = shard_hashes(out)
@@ -148,22 +167,22 @@ def test_resume_completes_the_record_also_of_shards_written_without_it(videos, t
 
 
 @pytest.mark.slow
-def test_a_killed_run_leaves_no_partial_record_and_its_resume_completes_it(videos, tmp_path):
+def test_a_killed_run_leaves_no_partial_record_and_its_resume_completes_it(videos, recorded_run, tmp_path):
     root, _ = videos["filter-sun3d"]
-    whole, path, out = tmp_path / "whole.jsonl", tmp_path / "decisions.jsonl", tmp_path / "out"
+    _, whole = recorded_run("filter-sun3d")
+    path, out = tmp_path / "decisions.jsonl", tmp_path / "out"
     argv = ["filter-sun3d", "--root", str(root), *VIDEO, "--workers", "0", *QUIET]
-    assert run(*argv, "--out", tmp_path / "whole", "--decisions", whole) == 0
     assert kill_at_point([*argv, "--out", str(out), "--decisions", str(path)], "shard-rename", 2) != 0
     assert not path.exists() and len(list(out.glob("*.decisions.jsonl"))) == 2  # the second shard's came first
     assert run(*argv, "--out", out, "--decisions", path) == 0
     assert path.read_bytes() == whole.read_bytes() and not leftovers(out)
 
 
-def test_job_array_tasks_write_their_parts_and_merge_joins_the_whole(videos, tmp_path):
+def test_job_array_tasks_write_their_parts_and_merge_joins_the_whole(videos, recorded_run, tmp_path):
     root, _ = videos["filter-rgbd"]
-    whole, path, out = tmp_path / "whole.jsonl", tmp_path / "decisions.jsonl", tmp_path / "out"
+    _, whole = recorded_run("filter-rgbd")
+    path, out = tmp_path / "decisions.jsonl", tmp_path / "out"
     argv = ["filter-rgbd", "--root", root, *VIDEO, "--workers", "0", *QUIET]
-    assert run(*argv, "--out", tmp_path / "whole", "--decisions", whole) == 0
     for task in ("0", "1"):
         assert run(*argv, "--out", out, "--task-index", task, "--num-tasks", "2", "--decisions", path) == 0
     parts = [tmp_path / f"decisions.task-000{task}-of-0002.jsonl" for task in (0, 1)]

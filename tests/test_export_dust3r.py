@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from realdata import TUM_ROOT, needs_real_tum
+from realdata import TUM_ROOT, first_frames, needs_real_tum
 from warping import warp_errors
 from demon_data.geometry import np as geometry
 from demon_data.sample import Sample, sanitize_key
@@ -369,17 +369,19 @@ def test_a_scenes_exported_pairs_warp(scene_set):
 @pytest.mark.slow
 @needs_real_tum
 def test_the_real_recordings_scenes_export_with_their_covisibility(tmp_path):
-    """TUM fr1/rpy as scenes of 8 views (its 43 thinned frames in 6 scenes; 32-view scenes are
-    tests/test_scene_records.py's): 43 images, one per view, and the admitted pairs with the
+    """TUM fr1/rpy's first 130 frames as scenes of 8 views (their 32 thinned frames in 4 scenes,
+    which hold all 14 pairs the whole recording's scenes admit; 32-view scenes are
+    tests/test_scene_records.py's): 32 images, one per view, and the admitted pairs with the
     stored covisibility, which the export's own measuring gives again."""
     shards = tmp_path / "tum-scenes"
-    assert run_cli("filter-rgbd", "--root", TUM_ROOT, "--out", shards, "--scene-views", 8, "--workers", 0,
+    recording = first_frames(TUM_ROOT, 130, tmp_path / "first-frames")
+    assert run_cli("filter-rgbd", "--root", recording, "--out", shards, "--scene-views", 8, "--workers", 0,
                    "--quiet") == 0
     samples = list(iter_samples(shards))
     root, measured = tmp_path / "tum-root", tmp_path / "tum-measured-root"
     assert _export(shards, root) == 0 and _export(shards, measured, "--covisibility", "measured") == 0
     views, pairs = read_layout(root)
-    assert len(views) == sum(len(s.views) for s in samples) == 43
+    assert len(views) == sum(len(s.views) for s in samples) == 32
     rows = _scene_rows(samples, views)
     assert [tuple(row) for row in pairs[:, :2].astype(int)] == [row[:2] for row in rows]
     assert pairs[:, 2].tolist() == [row[2] for row in rows]

@@ -38,11 +38,30 @@ def paper_decisions(video):
     return _decisions(video[0])
 
 
-def _decisions(sequence, **overrides):
+def _engine(sequence, **overrides):
+    """The paper preset on every candidate, with no partner limit, recording its decisions."""
     settings = settings_for("paper", stride=1, max_partners=10_000, **overrides)
-    engine = SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
+    return SequenceFilter(sequence, settings, np.random.SeedSequence(0), record=True)
+
+
+def _reasons(engine):
+    return {(i, j): reason for i, j, reason in engine.decisions}
+
+
+def _decisions(sequence, **overrides):
+    engine = _engine(sequence, **overrides)
     result = engine.run()
-    return {(i, j): reason for i, j, reason in engine.decisions}, result
+    return _reasons(engine), result
+
+
+def _reference_decisions(sequence, references, **overrides):
+    """The decisions on the candidates of the reference frames ``references`` alone: those the
+    whole run makes on them, as without a partner limit no reference's candidates depend on
+    another reference's."""
+    engine = _engine(sequence, **overrides)
+    for i in references:
+        engine.partners(i, engine.candidates(i, [j for j in engine.usable if j > i]))
+    return _reasons(engine)
 
 
 def test_paper_preset_rejects_each_fault_for_its_reason(video, paper_decisions):
@@ -81,15 +100,19 @@ def test_paper_preset_rejects_each_fault_for_its_reason(video, paper_decisions):
     for pair in result.pairs:
         assert pair.scores["baseline"] >= 0.05 and pair.scores["visibility"] >= 0.5
         assert pair.scores["pose_correction"] <= limit and pair.scores["photo_error"] < 0.1
-    # With two-way depth consistency added, the wrong depth map goes at every baseline.
-    decisions, _ = _decisions(sequence, depth_ratio=0.9, max_pose_correction=OFF)
+    # With two-way depth consistency added, the wrong depth map goes at every baseline (its
+    # frame's candidates judged again).
+    decisions = _reference_decisions(sequence, [WRONG_DEPTH], depth_ratio=0.9, max_pose_correction=OFF)
     wrong = [reason for (i, j), reason in decisions.items() if i == WRONG_DEPTH and reason != "baseline"]
     assert wrong and "kept" not in wrong
 
 
 def test_old_absolute_photo_criterion_is_an_option(video):
+    """The candidates of the faulty frames' references (the wrong depth map's and the perturbed
+    pose's) under the absolute photo criterion instead of the pose check."""
     sequence, R, t = video
-    decisions, _ = _decisions(sequence, max_pose_correction=OFF, max_photo_error=PHOTO_ERROR_DEFAULT)
+    decisions = _reference_decisions(sequence, [WRONG_DEPTH, PERTURBED], max_pose_correction=OFF,
+                                     max_photo_error=PHOTO_ERROR_DEFAULT)
     photo = [pair for pair, reason in decisions.items() if reason == "photo consistency"]
     assert sum(PERTURBED in pair for pair in photo) >= 20
     assert sum(pair[0] == WRONG_DEPTH for pair in photo) >= 10

@@ -115,9 +115,10 @@ def test_covisibility_agrees_with_warping_by_the_true_depth_and_motion(scenes):
 
 
 def test_the_pair_filters_kept_pairs_have_the_scenes_scores(scenes, tmp_path):
+    """The pair filter on the first video (18 of its kept pairs have both frames in one scene)."""
     root, out = scenes
     assert run_cli("filter-sun3d", "--root", root, "--out", tmp_path / "pairs", "--size", "64x48", "--stride", 1,
-                   "--max-partners", 30, *SMALL) == 0
+                   "--max-partners", 30, "--sequences", NAMES[0], *SMALL) == 0
     kept = {(pair.scene, pair.frames): pair.scores for pair in iter_pair_samples(str(tmp_path / "pairs"))}
     compared = 0
     for sample in iter_samples(str(out)):
@@ -222,7 +223,10 @@ def test_inspection_commands_read_a_scene_set(scenes, tmp_path, capsys):
 @pytest.mark.slow
 @needs_real_tum
 def test_scenes_of_the_real_recording_keep_the_pair_filters_pairs(tmp_path):
-    sequence = ["--root", TUM_ROOT, "--size", "128x96", *SMALL]  # the filter measures the source frames at any size
+    """Its first 130 frames: 4 scenes of 8 views, the last ending at frame 128 and holding both
+    frames of the two pairs kept within 10 frames (116-125 and 119-128) that one scene holds."""
+    root = first_frames(TUM_ROOT, 130, tmp_path / "first-frames")
+    sequence = ["--root", root, "--size", "128x96", *SMALL]  # the filter measures the source frames at any size
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8) == 0
     assert run_cli("verify", tmp_path / "scenes") == 0
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "pairs", "--stride", 1, "--window", 10,

@@ -18,7 +18,7 @@ from demon_data.view_limits import ViewLimits
 from demon_data.view_sampler import ViewSampler, read_scenes
 from demon_model import scene_stream, train
 from faults import SMALL
-from realdata import REAL_RECORDINGS
+from realdata import REAL_RECORDINGS, first_frames
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -166,16 +166,26 @@ def _decisions(path):
             for line in map(json.loads, path.read_text().splitlines())}
 
 
+#: The first frames of a real recording that the paper-limits test judges (the others: all):
+#: fr1/rpy's first 130 hold 59 pairs both judged (2 kept, the rest rejected by baseline) and the
+#: 4 scenes holding all 14 pairs its scenes admit; the key frames' first 24, 84 pairs both judged (52
+#: kept; rejected by rotation, pose correction and the pose check's uncertainty).
+JUDGED_FRAMES = {"tum": 130, "tum-keyframes": 24}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("recording", REAL_RECORDINGS)
 def test_the_paper_limits_on_the_real_recordings_scenes_admit_what_the_pair_filter_keeps(recording, tmp_path):
-    """On each real recording, every ordered pair that both the pair filter (every frame a
-    reference, 10 frames ahead, 10 partners: the partner limit never binds) and a scene judged:
-    the paper preset's view limits admit it exactly when the pair filter keeps it, and so do the
-    limits on the stored measurements alone wherever the verdict is one of those measurements'
-    (the pose check's own limits, which store none, are held by the verdict). The pair filter's
-    other kept pairs have a frame the scenes thinned out or their frames in two scenes; the
-    scenes' other admitted pairs lie behind view 1 or beyond the window."""
+    """On each real recording (its first frames of :data:`JUDGED_FRAMES`), every ordered
+    pair that both the pair filter (every frame a reference, 10 frames ahead, 10 partners: the
+    partner limit never binds) and a scene judged: the paper preset's view limits admit it
+    exactly when the pair filter keeps it, and so do the limits on the stored measurements alone
+    wherever the verdict is one of those measurements' (the pose check's own limits, which store
+    none, are held by the verdict). The pair filter's other kept pairs have a frame the scenes
+    thinned out or their frames in two scenes; the scenes' other admitted pairs lie behind view 1
+    or beyond the window."""
+    if recording.name in JUDGED_FRAMES:
+        recording = first_frames(recording, JUDGED_FRAMES[recording.name], tmp_path / "first-frames")
     sequence = ["--root", recording, "--size", "128x96", *SMALL]
     assert run_cli("filter-rgbd", *sequence, "--out", tmp_path / "scenes", "--scene-views", 8,
                    "--decisions", tmp_path / "scenes.jsonl") == 0

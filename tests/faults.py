@@ -1,57 +1,72 @@
 """The fault tests' inputs and what they compare: shard bytes, manifest entries, leftovers."""
 
+import contextlib
+import errno
+import io
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
+import webdataset
 
 from demon_data.cli import main
+from forked import run_forked
 
 SMALL = ["--workers", "0", "--quiet"]
 
 
-# Runs the command and SIGKILLs its own process group at the k-th arrival at a point.
-_SELF_KILLING = r"""
-import os, signal, sys
-import webdataset
-from demon_data.cli import main
+def run_killing_itself(point: str, when: int, argv: list[str]) -> None:
+    """Run the command, SIGKILLing this process's group at the ``when``-th arrival at ``point``
+    (``mid-shard``, ``shard-rename`` or ``manifest-rename``); exit with its status."""
+    arrivals = 0
 
-point, when, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
-arrivals = 0
+    def arrive():
+        nonlocal arrivals
+        arrivals += 1
+        if arrivals == when:
+            os.killpg(0, signal.SIGKILL)
 
-def arrive():
-    global arrivals
-    arrivals += 1
-    if arrivals == when:
-        os.killpg(0, signal.SIGKILL)
+    if point == "mid-shard":
+        write = webdataset.TarWriter.write
 
-if point == "mid-shard":
-    write = webdataset.TarWriter.write
-    def patched_write(self, record):
-        written = write(self, record)
-        arrive()
-        return written
-    webdataset.TarWriter.write = patched_write
-else:
-    replace = os.replace
-    suffix = {"shard-rename": ".tar", "manifest-rename": "manifest.json"}[point]
-    def patched_replace(source, target):
-        if str(target).endswith(suffix):
+        def patched_write(self, record):
+            written = write(self, record)
             arrive()
-        return replace(source, target)
-    os.replace = patched_replace
-sys.exit(main(argv))
-"""
+            return written
+        webdataset.TarWriter.write = patched_write
+    else:
+        replace = os.replace
+        suffix = {"shard-rename": ".tar", "manifest-rename": "manifest.json"}[point]
+
+        def patched_replace(source, target):
+            if str(target).endswith(suffix):
+                arrive()
+            return replace(source, target)
+        os.replace = patched_replace
+    sys.exit(main(argv))
+
+
+_SELF_KILLING = "import sys; sys.path.insert(0, sys.argv[1]); from faults import run_killing_itself; " \
+                "run_killing_itself(sys.argv[2], int(sys.argv[3]), sys.argv[4:])"
 
 
 def kill_at_point(argv, point: str, when: int) -> int:
     """Run the command in a new process group that SIGKILLs itself at the ``when``-th arrival at
     ``point`` (``mid-shard``, ``shard-rename`` or ``manifest-rename``); its exit status."""
-    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, point, str(when), *argv],
-                             capture_output=True, start_new_session=True, timeout=300)
+    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, str(Path(__file__).parent), point, str(when),
+                              *argv], capture_output=True, start_new_session=True, timeout=300)
     return process.returncode
+
+
+def kill_forked_at_point(argv, point: str, when: int) -> int:
+    """:func:`kill_at_point` in a process forked from this one's forkserver (:mod:`forked`):
+    the same run and kill without a new interpreter's start and torch import."""
+    return run_forked(run_killing_itself, point, when, [str(arg) for arg in argv])
 
 
 def rerun_and_resume_give(reference: Path, argv: list[str], work: Path) -> None:
@@ -109,35 +124,27 @@ def make_inputs(base: Path) -> Path:
     return base
 
 
-# Runs the command with every temporary output file failing with ENOSPC after a byte budget.
-_FULL_DISK = r"""
-import errno, io, sys
-from demon_data.shards import atomic
-from demon_data.cli import main
+@contextlib.contextmanager
+def a_full_disk(budget: int):
+    """Within it, the files the writers open for output (:mod:`demon_data.shards.atomic`) take
+    ``budget`` bytes in all before every further write fails with ENOSPC."""
+    from demon_data.shards import atomic
 
-budget = int(sys.argv[1])
+    left = budget
 
-class FullDisk(io.FileIO):
-    def write(self, data):
-        global budget
-        budget -= len(data)
-        if budget < 0:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return super().write(data)
+    class FullDisk(io.FileIO):
+        def write(self, data):
+            nonlocal left
+            left -= len(data)
+            if left < 0:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return super().write(data)
 
-def open_on_a_full_disk(path, mode="r", *args, **kwargs):
-    if "w" in mode:
-        file = FullDisk(path, "w")
-        return file if "b" in mode else io.TextIOWrapper(file)
-    return open(path, mode, *args, **kwargs)
+    def open_on_a_full_disk(path, mode="r", *args, **kwargs):
+        if "w" in mode:
+            file = FullDisk(path, "w")
+            return file if "b" in mode else io.TextIOWrapper(file)
+        return open(path, mode, *args, **kwargs)
 
-atomic.open = open_on_a_full_disk
-sys.exit(main(sys.argv[2:]))
-"""
-
-
-def run_on_a_full_disk(argv, budget: int) -> subprocess.CompletedProcess:
-    """Run the command in a child process whose output files take ``budget`` bytes in all
-    before every further write fails with ENOSPC."""
-    return subprocess.run([sys.executable, "-c", _FULL_DISK, str(budget), *map(str, argv)], capture_output=True,
-                          text=True, timeout=300)
+    with mock.patch.object(atomic, "open", open_on_a_full_disk, create=True):
+        yield

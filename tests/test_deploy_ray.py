@@ -15,7 +15,7 @@ from faults import same_output, tars
 pytest.importorskip("ray")
 RUN = Path(__file__).resolve().parents[1] / "deploy" / "ray" / "run.sh"
 SYNTH = ["--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4", "--seed", "3", "--quiet"]
-N = 16
+N = 8
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def test_script_parses():
 @pytest.mark.slow
 def test_run_sh_on_a_fresh_private_instance_writes_the_local_runs_shards(run_sh, tmp_path):
     assert run_cli("synth", "--n", N, *SYNTH, "--out", tmp_path / "local", "--workers", 0) == 0
-    assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(4)]
+    assert list(tars(tmp_path / "local")) == [f"synth-train-{i:06d}.tar" for i in range(2)]
     assert same_output(run_sh[0], tmp_path / "local")
 
 

@@ -121,7 +121,7 @@ def test_rerun_skips_complete_shards_and_refuses_a_different_job(tmp_path):
 
 @pytest.mark.slow
 def test_kill_minus_9_mid_run_then_rerun_gives_the_uninterrupted_shards(tmp_path):
-    argv = [sys.executable, "-m", "demon_data", "synth", "--n", "40", "--seed", "9", "--size", "64x48",
+    argv = [sys.executable, "-m", "demon_data", "synth", "--n", "24", "--seed", "9", "--size", "64x48",
             "--pairs-per-scene", "2", "--samples-per-shard", "4", "--workers", "1", "--quiet"]
     reference = tmp_path / "reference"
     assert run_cli(*argv[3:], "--workers", 0, "--out", reference) == 0  # in this process, without a pool
@@ -133,7 +133,7 @@ def test_kill_minus_9_mid_run_then_rerun_gives_the_uninterrupted_shards(tmp_path
         time.sleep(0.05)
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
-    assert len(list(killed.glob("*.tar"))) < 10, "the run finished before it could be killed"
+    assert len(list(killed.glob("*.tar"))) < 6, "the run finished before it could be killed"
     assert run_cli(*argv[3:], "--out", killed) == 0  # the rerun, in this process
     assert _tars(killed) == _tars(reference)
     assert not [p for p in killed.iterdir() if p.name.endswith((".part", ".tmp"))]

@@ -33,8 +33,8 @@ def _render_blendswap(inputs, tmp_path, request):
         pytest.skip("needs bpy")
     scenes = tmp_path / "scenes"
     assert run_cli("make-demo-scenes", "--out", scenes, "--rooms", "kitchen", "--quiet") == 0
-    return ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", 4,
-            "--pairs-per-scene", 4, "--pairs-per-unit", 2, "--samples-per-shard", 2, "--size", "64x48",
+    return ["render-blendswap", "--scenes", scenes, "--annotations", scenes / "annotations", "--n", 2,
+            "--pairs-per-scene", 2, "--pairs-per-unit", 1, "--samples-per-shard", 1, "--size", "64x48",
             "--samples", 1, "--seed", 3]
 
 

@@ -5,7 +5,8 @@ moment after a random number of finished shards (the command and its pool worker
 the time is spent rendering or ray casting), or by the command itself at the k-th arrival
 (k random) at a point that a random moment rarely hits: half-way through writing a shard,
 just before a shard's rename, just before the manifest's rename (points in the writing
-process, so these runs have no pool). The run after the kills
+process, so these runs have no pool; each is forked from the test process's forkserver,
+tests/forked.py). The run after the kills
 must leave byte-identical shards, an identical complete manifest and no temporary files.
 (tests/test_executor.py kills synth once after three shards; this extends that to random
 points, repeated kills, a renderer and a filter.)
@@ -23,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from faults import kill_at_point, leftovers, same_output, shard_entries, tars
+from faults import a_full_disk, kill_forked_at_point, leftovers, same_output, shard_entries, tars
 
 pytestmark = pytest.mark.slow
 
@@ -51,7 +52,8 @@ def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[
             codes.append(_kill_at_random_moment([*argv, "--workers", "1"], out,
                                                 rng.randint(done, max(done, num_shards - 2)), rng))
         else:  # the k-th arrival, k at most the shards still to write (each gives one arrival at least)
-            codes.append(kill_at_point([*argv, "--workers", "0"], point, rng.randint(1, max(1, min(3, num_shards - done)))))
+            when = rng.randint(1, max(1, min(3, num_shards - done)))
+            codes.append(kill_forked_at_point([*argv, "--workers", "0"], point, when))
     assert run_cli(*argv, "--workers", 1) == 0
     return codes
 
@@ -73,12 +75,12 @@ def test_a_kill_leaves_only_complete_shards_and_temporaries_the_rerun_removes(tm
     """The state right after a kill: every *.tar is complete, a .part or .tmp may remain."""
     argv = ["synth", "--n", "24", "--seed", "2", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
             "--workers", "0", "--quiet", "--out", str(tmp_path / "out")]
-    assert kill_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
+    assert kill_forked_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
     assert sorted(tars(tmp_path / "out")) == ["synth-train-000000.tar", "synth-train-000001.tar"]
     assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
         ["synth-train-000002", "tar", "part"]]
     assert [shard["index"] for shard in shard_entries(tmp_path / "out")] == [0, 1]
-    assert kill_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
+    assert kill_forked_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
     assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
         ["manifest", "json", "tmp"]]
     assert run_cli(*argv) == 0 and not leftovers(tmp_path / "out")
@@ -121,13 +123,13 @@ def test_filter_sun3d_killed_at_random_points_resumes_identically(tmp_path, sun3
 
 
 @pytest.mark.parametrize("budget", [5_000, 70_000])  # the first shard, a later one
-def test_a_full_disk_mid_shard_prints_one_line_and_exits_2(tmp_path, budget):
-    from faults import run_on_a_full_disk
-
+def test_a_full_disk_mid_shard_prints_one_line_and_exits_2(tmp_path, budget, capsys):
     out = tmp_path / "out"
-    result = run_on_a_full_disk(["synth", "--n", 4, "--size", "64x48", "--pairs-per-scene", 1,
-                                 "--samples-per-shard", 1, "--out", out, "--workers", 0, "--quiet"], budget)
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    with a_full_disk(budget):
+        status = run_cli("synth", "--n", 4, "--size", "64x48", "--pairs-per-scene", 1, "--samples-per-shard", 1,
+                         "--out", out, "--workers", 0, "--quiet")
+    error = capsys.readouterr().err
+    lines = error.strip().splitlines()
+    assert status == 2 and len(lines) == 1, error
     assert lines[0].startswith(f"demon-data: error: {out}/synth-train-") and "No space left on device" in lines[0]
     assert not leftovers(out)

@@ -46,9 +46,9 @@ def test_a_hung_task_is_cancelled_retried_once_then_reported(tmp_path, local_ray
     The timeout counts from when a task starts running, so the retries' wait for new worker
     processes (the hung ones were killed), seconds on a busy machine, does not count."""
     report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out",
-                     ExecutorOptions(executor="ray", unit_timeout=3, progress=False))
+                     ExecutorOptions(executor="ray", unit_timeout=1, progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [2]
-    assert "ran past --unit-timeout 3 s" in report.failed_units[0]["error"]
+    assert "ran past --unit-timeout 1 s" in report.failed_units[0]["error"]
     assert attempts(tmp_path) == ["1", "2", "2", "1"]
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert [shard["samples"] for shard in manifest["shards"]] == [2, 1] and manifest["complete"]

@@ -42,7 +42,7 @@ def attempts(tmp_path) -> list[str]:
 def test_a_hung_worker_is_killed_retried_once_then_reported(tmp_path):
     """Unit 1 hangs once (its retry succeeds), unit 2 every time (reported, its shard written without it)."""
     report = run_job(toy_job(tmp_path, hangs={"1": 1, "2": 9}), tmp_path / "out",
-                     ExecutorOptions(workers=2, unit_timeout=3, progress=False))
+                     ExecutorOptions(workers=2, unit_timeout=1, progress=False))
     assert [failure["unit"] for failure in report.failed_units] == [2]
     assert "TimeoutError" in report.failed_units[0]["error"]
     assert attempts(tmp_path) == ["1", "2", "2", "1"]

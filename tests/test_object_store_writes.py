@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
+from forked import run_forked
+from store_kills import run_killing_itself_at_upload
 
 moto_server = pytest.importorskip("moto.server", reason="the S3 server of the tests: pip install 'moto[server]'")
 s3fs = pytest.importorskip("s3fs", reason="S3 through fsspec: pip install s3fs")
@@ -103,36 +105,10 @@ def test_a_rerun_of_a_complete_set_on_s3_makes_nothing_again(s3, capsys):
         shard_entries(before["manifest.json"])
 
 
-# Runs the command and SIGKILLs its own process group at the k-th arrival at a point of publishing:
-# just before a shard's upload, or just after it (before the manifest that lists it).
-_SELF_KILLING = r"""
-import os, signal, sys
-from demon_data.cli import main
-from demon_data.shards.store_output import StoreOutput
-
-point, when, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
-arrivals = 0
-upload = StoreOutput._upload
-
-def patched_upload(self, path):
-    global arrivals
-    if path.name.endswith(".tar"):
-        arrivals += 1
-        if arrivals == when and point == "before-shard":
-            os.killpg(0, signal.SIGKILL)
-    upload(self, path)
-    if path.name.endswith(".tar") and arrivals == when:
-        os.killpg(0, signal.SIGKILL)
-
-StoreOutput._upload = patched_upload
-sys.exit(main(argv))
-"""
-
-
 def _kill_at(argv, point: str, when: int) -> int:
-    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, point, str(when), *map(str, argv)],
-                             capture_output=True, start_new_session=True, timeout=300)
-    return process.returncode
+    """The command run in a process forked from the forkserver (tests/forked.py), killed at the
+    ``when``-th shard it publishes (``point``: tests/store_kills.py); its exit status."""
+    return run_forked(run_killing_itself_at_upload, point, when, [str(arg) for arg in argv])
 
 
 def test_a_killed_run_leaves_only_complete_objects_and_its_rerun_completes_the_set(s3, reference):

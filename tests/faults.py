@@ -6,7 +6,6 @@ import io
 import json
 import os
 import signal
-import subprocess
 import sys
 from pathlib import Path
 from unittest import mock
@@ -51,21 +50,11 @@ def run_killing_itself(point: str, when: int, argv: list[str]) -> None:
     sys.exit(main(argv))
 
 
-_SELF_KILLING = "import sys; sys.path.insert(0, sys.argv[1]); from faults import run_killing_itself; " \
-                "run_killing_itself(sys.argv[2], int(sys.argv[3]), sys.argv[4:])"
-
-
 def kill_at_point(argv, point: str, when: int) -> int:
-    """Run the command in a new process group that SIGKILLs itself at the ``when``-th arrival at
-    ``point`` (``mid-shard``, ``shard-rename`` or ``manifest-rename``); its exit status."""
-    process = subprocess.run([sys.executable, "-c", _SELF_KILLING, str(Path(__file__).parent), point, str(when),
-                              *argv], capture_output=True, start_new_session=True, timeout=300)
-    return process.returncode
-
-
-def kill_forked_at_point(argv, point: str, when: int) -> int:
-    """:func:`kill_at_point` in a process forked from this one's forkserver (:mod:`forked`):
-    the same run and kill without a new interpreter's start and torch import."""
+    """Run the command in a process of its own session (forked from this one's forkserver,
+    :mod:`forked`: no new interpreter's start and torch import) that SIGKILLs its group at the
+    ``when``-th arrival at ``point`` (``mid-shard``, ``shard-rename`` or ``manifest-rename``);
+    its exit status."""
     return run_forked(run_killing_itself, point, when, [str(arg) for arg in argv])
 
 

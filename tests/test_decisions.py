@@ -69,7 +69,6 @@ def videos(tmp_path_factory):
     """Two 12-frame synthetic videos in each video source's layout: ``{command: (root, reader flags)}``."""
     base = tmp_path_factory.mktemp("videos")
     K_fr3 = tum.camera_matrix("fr3", (64, 48))
-    roots = {}
     for seed, name in enumerate(("room", "hall")):
         K, images, depths, R, t = synthetic.video_with_faults(12, (64, 48), seed=seed)
         sun3d.write_sequence(str(base / "sun3d"), f"{name}/take", images, depths, K, R, t)

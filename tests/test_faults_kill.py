@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from faults import a_full_disk, kill_forked_at_point, leftovers, same_output, shard_entries, tars
+from faults import a_full_disk, kill_at_point, leftovers, same_output, shard_entries, tars
 
 pytestmark = pytest.mark.slow
 
@@ -53,7 +53,7 @@ def _kill_then_resume(argv, out: Path, num_shards: int, seed: int, points: list[
                                                 rng.randint(done, max(done, num_shards - 2)), rng))
         else:  # the k-th arrival, k at most the shards still to write (each gives one arrival at least)
             when = rng.randint(1, max(1, min(3, num_shards - done)))
-            codes.append(kill_forked_at_point([*argv, "--workers", "0"], point, when))
+            codes.append(kill_at_point([*argv, "--workers", "0"], point, when))
     assert run_cli(*argv, "--workers", 1) == 0
     return codes
 
@@ -75,12 +75,12 @@ def test_a_kill_leaves_only_complete_shards_and_temporaries_the_rerun_removes(tm
     """The state right after a kill: every *.tar is complete, a .part or .tmp may remain."""
     argv = ["synth", "--n", "24", "--seed", "2", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "4",
             "--workers", "0", "--quiet", "--out", str(tmp_path / "out")]
-    assert kill_forked_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
+    assert kill_at_point(argv, "mid-shard", 9) == -signal.SIGKILL  # inside the third shard
     assert sorted(tars(tmp_path / "out")) == ["synth-train-000000.tar", "synth-train-000001.tar"]
     assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
         ["synth-train-000002", "tar", "part"]]
     assert [shard["index"] for shard in shard_entries(tmp_path / "out")] == [0, 1]
-    assert kill_forked_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
+    assert kill_at_point(argv, "manifest-rename", 2) == -signal.SIGKILL
     assert [name.split(".")[:2] + name.split(".")[-1:] for name in leftovers(tmp_path / "out")] == [
         ["manifest", "json", "tmp"]]
     assert run_cli(*argv) == 0 and not leftovers(tmp_path / "out")

@@ -26,7 +26,7 @@ from demon_data.errors import InputError
 from demon_data.shards import lock as locks
 from demon_data.shards.atomic import atomic_file
 from demon_data.shards.manifest import merge
-from faults import kill_forked_at_point, leftovers, same_output, tars
+from faults import kill_at_point, leftovers, same_output, tars
 
 SYNTH = ["synth", "--seed", "3", "--size", "64x48", "--pairs-per-scene", "2", "--samples-per-shard", "2",
          "--quiet", "--workers", "0"]
@@ -121,7 +121,7 @@ def test_a_killed_runs_lock_is_taken_over_and_the_rerun_completes_identical_shar
     argv = [*SYNTH, "--n", "12"]
     assert run_cli(*argv, "--out", tmp_path / "reference") == 0
     killed = tmp_path / "killed"
-    assert kill_forked_at_point([*argv, "--out", str(killed)], "mid-shard", 5) == -signal.SIGKILL
+    assert kill_at_point([*argv, "--out", str(killed)], "mid-shard", 5) == -signal.SIGKILL
     stale = json.loads((killed / "manifest.json.lock").read_text())
     with pytest.raises(ProcessLookupError):
         os.kill(stale["pid"], 0)  # the holder is dead: its lock is free, its record stays

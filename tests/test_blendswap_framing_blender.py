@@ -21,13 +21,12 @@ BEDROOM = Path(__file__).resolve().parents[1] / ".." / "shared" / "realscenes" /
 INTERIOR_CAMERA = look_from("Camera", (2.2, -1.6, 1.6), (-1.5, 1.5, 0.8))
 
 
-def _median_shared(path, annotation, pairs=4):
-    """The median shared fraction of the views sampled for ``annotation`` in the scene at ``path``,
+def _median_shared(scene, annotation, pairs=4):
+    """The median shared fraction of the views sampled for ``annotation`` in the opened ``scene``,
     each cast at 128 x 96 against all of the scene's cameras (the sampler frames by the annotation's)."""
     from demon_data.blendswap.framing import SceneFraming
-    from demon_data.blendswap.opened_scene import open_scene, preview_sampler
+    from demon_data.blendswap.opened_scene import preview_sampler
 
-    scene = open_scene(path)
     sampler = preview_sampler(scene, annotation)
     sampled = sampler.sample_pairs(np.random.default_rng(0), pairs)
     assert sampled, sampler.rejections
@@ -59,6 +58,8 @@ def interior(tmp_path_factory):
 
 
 def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(interior, tmp_path, capsys):
+    from demon_data.blendswap.opened_scene import open_scene
+
     annotations = tmp_path / "annotations"
     out = annotations / "interior.json"
     capsys.readouterr()
@@ -71,7 +72,7 @@ def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(inte
     assert np.all(corners[:, 0] > x0) and np.all(corners[:, 0] < x1) and np.all(corners[:, 1] < y1)  # not past a wall
     centre = np.mean(corners, 0)
     assert x0 < centre[0] < x1 and y0 < centre[1] < y1
-    assert _median_shared(interior, annotation) >= 0.3
+    assert _median_shared(open_scene(interior), annotation) >= 0.3
     shards = tmp_path / "shards"
     assert main(["render-blendswap", "--scenes", str(interior.parent), "--annotations", str(annotations), "--n", "1",
                  "--size", "32x24", "--samples", "1", "--no-auto-exposure", "--workers", "0", "--quiet",
@@ -91,4 +92,4 @@ def test_the_real_bedroom_is_framed_by_its_cameras():
     proposal = propose(scene.space, scene.bounds, scene.cameras + scene.panoramic, BEDROOM.name, None, 1.0)
     assert proposal.free_space.cameras == ("Camera",)  # bakeCamera stands against a surface: it shows nothing
     assert [line.split(":")[0] for line in proposal.free_space.unused] == ["bakeCamera"]
-    assert _median_shared(BEDROOM, proposal.annotation) >= 0.3
+    assert _median_shared(scene, proposal.annotation) >= 0.3

@@ -3,6 +3,8 @@ it (proposal.py), on scenes the tests build (trimesh, no Blender): the cameras o
 rooms with a garden or a sky dome around them, one-sided walls with flipped normals, a panoramic
 camera, a closed box no camera may enter."""
 
+import functools
+
 import numpy as np
 import pytest
 import trimesh
@@ -21,6 +23,13 @@ from stage_sets import (CAMERA_CASES, HALL_LENGTH, HALL_WIDTH, HEIGHT, INSIDE, L
 def _proposed(mesh, cameras=()):
     space = SceneSpace(mesh)
     return propose(space, space, list(cameras), "scene.blend", None, 1.0), space
+
+
+@functools.cache
+def _proposed_case(case):
+    """``_proposed`` of a case of CAMERA_CASES with its camera, made once for the tests that check it."""
+    build, camera = CAMERA_CASES[case]
+    return _proposed(build(), [camera])
 
 
 def _corners(annotation):
@@ -45,6 +54,12 @@ def _quad_walls(flip_every=2):
     return trimesh.util.concatenate([room, box((1.2, 1.0, 1.8), (1.2, 0.8, 0.9))])
 
 
+@functools.cache
+def _proposed_quad_walls(flip_every=2):
+    """``_proposed`` of ``_quad_walls(flip_every)``, made once for the tests that check it."""
+    return _proposed(_quad_walls(flip_every))
+
+
 def test_a_camera_outside_a_set_gets_volumes_in_front_of_the_open_side_not_behind_it():
     proposal, _ = _proposed(stage_set(("x-", "x+", "y+"), False, landscape=True),
                             [look_from("Front", (0, -5, 1.7), INSIDE)])
@@ -58,8 +73,8 @@ def test_a_camera_outside_a_set_gets_volumes_in_front_of_the_open_side_not_behin
 
 @pytest.mark.parametrize("case", ["camera in a closed room", "camera down a hallway", "camera inside a stage set"])
 def test_a_camera_inside_walls_gets_camera_volumes_within_them_around_it(case):
-    build, camera = CAMERA_CASES[case]
-    proposal, _ = _proposed(build(), [camera])
+    _, camera = CAMERA_CASES[case]
+    proposal, _ = _proposed_case(case)
     corners = _corners(proposal.annotation)
     if case == "camera down a hallway":
         assert np.all((corners[:, 0] > 0) & (corners[:, 0] < HALL_LENGTH)) and np.all(np.abs(corners[:, 1]) < HALL_WIDTH / 2)
@@ -107,8 +122,7 @@ def test_two_rooms_joined_by_a_door_the_larger_is_chosen():
 
 @pytest.mark.parametrize("flip_every", [2, 3])
 def test_one_sided_walls_with_flipped_normals_are_a_room_and_the_sampler_stays_in_it(flip_every):
-    mesh = _quad_walls(flip_every)
-    proposal, space = _proposed(mesh)
+    proposal, space = _proposed_quad_walls(flip_every)
     corners = _corners(proposal.annotation)
     assert np.all(np.abs(corners[:, 0]) < LENGTH / 2) and np.all(np.abs(corners[:, 1]) < WIDTH / 2)
     assert proposal.free_space.floor_area > 0.5 * LENGTH * WIDTH
@@ -122,8 +136,7 @@ def test_one_sided_walls_with_flipped_normals_are_a_room_and_the_sampler_stays_i
 
 
 def test_the_inside_of_a_closed_object_is_clear_but_no_place_for_a_camera():
-    mesh = _quad_walls()
-    proposal, space = _proposed(mesh)
+    proposal, space = _proposed_quad_walls()
     free = measure_free_space(space, proposal.annotation, PairOptions())
     crate_middle = np.array([[1.2, 0.8, 0.9]])  # half a metre from the crate's walls
     assert free.clearance(crate_middle)[0] > 0.25
@@ -162,7 +175,7 @@ def test_one_sided_faces_are_passed_from_behind_by_camera_rays():
 
 
 def test_what_annotate_proposes_the_checks_accept():
-    proposal, space = _proposed(_quad_walls())
+    proposal, space = _proposed_quad_walls()
     free = measure_free_space(space, proposal.annotation, PairOptions())
     assert scene_problems(proposal.annotation, space, free) == []
 
@@ -172,8 +185,8 @@ def test_what_annotate_proposes_the_checks_accept():
 def test_sampled_views_share_what_the_scene_camera_sees(case):
     """The median sampled view shares >= 30 % with the scene camera's view (cast at 128 x 96, not the
     sampler's check grid), on every built scene."""
-    build, camera = CAMERA_CASES[case]
-    proposal, space = _proposed(build(), [camera])
+    _, camera = CAMERA_CASES[case]
+    proposal, space = _proposed_case(case)
     pairs, sampler = _sampled(proposal, space, 3, [camera])
     assert len(pairs) == 3, sampler.rejections
     framing = SceneFraming(space, (camera,), 0.3)

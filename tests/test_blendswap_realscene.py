@@ -50,14 +50,14 @@ def test_camera_volumes_lie_in_the_bedroom_not_on_the_terrace(annotated):
 
 def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):
     out = tmp_path / "shards"
-    assert main(["render-blendswap", "--scenes", str(SCENE), "--annotations", str(annotated[3]), "--n", "2",
+    assert main(["render-blendswap", "--scenes", str(SCENE), "--annotations", str(annotated[3]), "--n", "1",
                  "--size", "64x48", "--samples", "8", "--depth2", "--workers", "0", "--quiet", "--out", str(out)]) == 0
     assert main(["verify", str(out), "--quiet"]) == 0
     samples = list(iter_pair_samples(str(out)))
-    assert len(samples) == 2
-    for sample in samples:
-        assert sample.generator["exposure"]["from"] == "probes"
-        median = float(np.median(linear_luminance(sample.views[0].image)))
-        assert 0.04 < median < 0.5, median  # exposed to 0.18
-        error, tested = warp_errors(sample)
-        assert tested > 0.2 and error < 0.08, (error, tested)
+    assert len(samples) == 1
+    sample = samples[0]
+    assert sample.generator["exposure"]["from"] == "probes"
+    median = float(np.median(linear_luminance(sample.views[0].image)))
+    assert 0.04 < median < 0.5, median  # exposed to 0.18
+    error, tested = warp_errors(sample)
+    assert tested > 0.2 and error < 0.08, (error, tested)

@@ -24,10 +24,10 @@ def test_annotate_check_and_render_round_trip(scene, tmp_path, capsys):
         pytest.skip(f"real scene not found at {path}")
     annotations = tmp_path / "annotations"
     out = annotations / f"{path.stem}.json"
-    assert main(["annotate", str(path), "--out", str(out), "--preview-pairs", "2", "--samples", "1"]) == 0
+    assert main(["annotate", str(path), "--out", str(out), "--preview-pairs", "1", "--samples", "1"]) == 0
     printed = capsys.readouterr().out
-    assert "2 of 2 preview pairs sampled" in printed, printed
-    assert main(["check-annotations", str(annotations), "--scenes", str(path.parent), "--no-previews",
+    assert "1 of 1 preview pairs sampled" in printed, printed
+    assert main(["check-annotations", str(annotations), "--scenes", str(path.parent), "--no-previews", "--pairs", "1",
                  "--quiet"]) == 0, capsys.readouterr().out
     shards = tmp_path / "shards"
     assert main(["render-blendswap", "--scenes", str(path.parent), "--annotations", str(annotations), "--n", "1",

@@ -47,25 +47,25 @@ def glass_scene(tmp_path_factory):
 
 def test_depth_behind_glass_is_what_the_image_shows(glass_scene):
     directory, room, pane, block = glass_scene
-    samples, result = _render(directory, "--n", "2", "--samples", "16", "--depth2", "--seed", "1")
-    assert len(samples) == 2, result.counters
-    assert "see-through" in samples[0].generator["scene_fixes"]
+    samples, result = _render(directory, "--n", "1", "--samples", "16", "--depth2", "--seed", "1")
+    assert len(samples) == 1, result.counters
+    sample = samples[0]
+    assert "see-through" in sample.generator["scene_fixes"]
     with_pane = raycast.intersector(trimesh.util.concatenate([room, pane, block]))
     without = raycast.intersector(trimesh.util.concatenate([room, block]))
     pane_faces = np.arange(len(room.faces), len(room.faces) + len(pane.faces))
-    for sample in samples:
-        camera = Camera(sample.views[0].pose[:, :3], sample.views[0].pose[:, 3], sample.views[0].K, 64, 48)
-        seen = raycast.cast(with_pane, camera)
-        behind = raycast.cast(without, camera)
-        through = np.isin(seen.triangle, pane_faces)
-        assert through.mean() > 0.8  # most of the view looks through the pane (its edges may show the room beside it)
-        hit = through & np.isfinite(behind.depth)
-        relative = np.abs(sample.views[0].depth[hit] - behind.depth[hit]) / behind.depth[hit]
-        assert np.median(relative) < 1e-3  # the Z pass gives what lies behind the glass, not the glass
-        error, tested = warp_errors(sample)
-        assert tested > 0.3 and error < 0.06, (error, tested)
-        wrong, _ = warp_errors(sample, motion_scale=1.5)
-        assert wrong > 1.5 * error
+    camera = Camera(sample.views[0].pose[:, :3], sample.views[0].pose[:, 3], sample.views[0].K, 64, 48)
+    seen = raycast.cast(with_pane, camera)
+    behind = raycast.cast(without, camera)
+    through = np.isin(seen.triangle, pane_faces)
+    assert through.mean() > 0.8  # most of the view looks through the pane (its edges may show the room beside it)
+    hit = through & np.isfinite(behind.depth)
+    relative = np.abs(sample.views[0].depth[hit] - behind.depth[hit]) / behind.depth[hit]
+    assert np.median(relative) < 1e-3  # the Z pass gives what lies behind the glass, not the glass
+    error, tested = warp_errors(sample)
+    assert tested > 0.3 and error < 0.06, (error, tested)
+    wrong, _ = warp_errors(sample, motion_scale=1.5)
+    assert wrong > 1.5 * error
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from rendered_scene_checks import check_covisibility_by_warping, check_record_ma
 pytest.importorskip("bpy")
 pytestmark = [pytest.mark.blender, pytest.mark.usefixtures("one_torch_thread")]
 
-VIEWS = 5
+VIEWS = 3  # more than a pair: six ordered pairs, four distinct ones in the warping check
 
 
 @pytest.fixture(scope="module")

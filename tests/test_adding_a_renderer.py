@@ -116,6 +116,7 @@ def grey_runs(grey_package, tmp_path_factory) -> dict:
     return {"render-scenes11": scenes11, "render-blendswap": blendswap, "out": out}
 
 
+@pytest.mark.slow
 def test_the_worked_example_renders_grey_pairs_with_the_triangle_ray_casters_depth(grey_package, grey_runs):
     assert _changed(grey_package) == {path for _, path, _ in _blocks()}
     out, run = grey_runs["out"], grey_runs["render-scenes11"]

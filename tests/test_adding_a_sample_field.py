@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "adding-a-sample-field.md"
 #: What the copy needs to import the package and run a test of it.
@@ -46,6 +48,7 @@ def _contents(root: Path) -> dict[str, bytes]:
             if path.is_file() and "__pycache__" not in path.parts}
 
 
+@pytest.mark.slow
 def test_the_worked_example_adds_a_trained_field_in_three_files(tmp_path):
     copy = tmp_path / "copy"
     copy.mkdir()

@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 PAGE = REPO / "docs" / "adding-a-writer.md"
 #: What each file the page names is, by its path's pattern.
@@ -66,6 +68,7 @@ def _run(argv, package: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *argv], cwd=package, env=environment, capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_the_worked_example_is_a_writer_with_no_other_file_changed(tmp_path):
     package = tmp_path / "package"
     shutil.copytree(REPO / "demon_data", package / "demon_data", ignore=shutil.ignore_patterns("__pycache__"))

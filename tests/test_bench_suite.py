@@ -162,6 +162,7 @@ def test_the_studies_report_a_missing_folder_or_a_bad_value_in_one_line(tmp_path
     assert exit.value.code == 2 and capsys.readouterr().err.startswith("photo.py: error: argument --videos: ")
 
 
+@pytest.mark.slow
 def test_learn_writes_the_real_test_split_into_a_work_folder_it_creates(tmp_path, monkeypatch):
     from demon_data.errors import InputError
 

@@ -34,6 +34,7 @@ def _median_shared(scene, annotation, pairs=4):
     return float(np.median([measure.measure(view) for pair in sampled for view in (pair.camera1, pair.camera2)]))
 
 
+@pytest.mark.slow
 def test_a_camera_a_collection_instance_places_is_found_and_decides(tmp_path, capsys):
     """The hallway of the issue: its one camera (the active one) is reached only through the linked set's instance."""
     path = hallway_with_a_linked_camera(tmp_path / "hallway.blend", hallway(),
@@ -57,6 +58,7 @@ def interior(tmp_path_factory):
     return windowed_interior(directory / "interior.blend", INTERIOR_CAMERA)
 
 
+@pytest.mark.slow
 def test_an_interior_with_windows_and_an_open_front_is_framed_by_its_camera(interior, tmp_path, capsys):
     from demon_data.blendswap.opened_scene import open_scene
 

@@ -92,6 +92,7 @@ def test_a_camera_that_sees_nothing_decides_nothing():
     assert [line.split(":")[0] for line in proposal.free_space.unused] == ["Sky"]
 
 
+@pytest.mark.slow
 def test_without_a_camera_the_room_is_chosen_not_the_garden_around_it():
     garden = [box((30, 30, 0.1), (-8, 0, -0.35)), box((4.2, 1.8, 1.4), (-8, 3, 0.4)),
               box((4.0, 6.0, 0.1), (-7, 0, 2.9)), *[box((0.15, 0.15, 2.9), (x, y, 1.2)) for x in (-9, -5) for y in (-3, 3)]]

@@ -23,7 +23,7 @@ def _soup(seed: int):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-@pytest.mark.parametrize("max_edge", [0.1, 0.4])
+@pytest.mark.parametrize("max_edge", [pytest.param(0.1, marks=pytest.mark.slow), 0.4])
 def test_the_points_are_those_of_trimesh_subdivision(seed, max_edge):
     vertices, faces = _soup(seed)
     shared = trimesh.Trimesh(vertices, faces, process=False)

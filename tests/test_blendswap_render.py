@@ -81,6 +81,7 @@ def rendered(scenes):
     return [_decode(record) for record in result.records], result
 
 
+@pytest.mark.slow
 def test_unit_writes_pairs_with_counts(rendered):
     samples, result = rendered
     assert len(samples) == 2 and result.counters["pairs"] == 2
@@ -132,6 +133,7 @@ def test_image2_warped_with_ground_truth_matches_image1(rendered):
         _assert_image2_warps_into_view1(sample)
 
 
+@pytest.mark.slow
 def test_every_source_view_of_three_warps_into_the_key_view(scenes):
     from demon_data.jobs.blendswap import blendswap_unit
     from demon_data.sample import Sample
@@ -172,6 +174,7 @@ def test_bad_inputs_are_one_line_errors(scenes, tmp_path, capsys):
     assert "kitchen.json: look_at_volumes: missing" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_multi_scene_run_skips_and_counts_bad_scenes(scenes, tmp_path, capsys):
     mixed = _copy_scenes(scenes, tmp_path / "mixed")
     notes = json.loads((mixed / "annotations" / "kitchen.json").read_text())
@@ -216,6 +219,7 @@ def test_a_scene_that_does_not_open_is_named_once_and_alone_is_an_error(scenes, 
     assert run_cli(*argv, "--out", tmp_path / "task", "--task-index", "0", "--num-tasks", "2") == 0
 
 
+@pytest.mark.slow
 def test_annotate_writes_a_valid_annotation_and_preview(scenes, tmp_path):
     out = tmp_path / "notes" / "kitchen.json"
     assert run_cli("annotate", scenes / "kitchen.blend", "--out", out, "--preview-pairs", "1", "--samples", "2") == 0
@@ -257,6 +261,7 @@ def test_make_render_verify_end_to_end(tmp_path, capsys):
     assert len({s.key for s in samples}) == 6
 
 
+@pytest.mark.slow
 def test_light_and_exposure_overrides_change_the_image(scenes):
     from demon_data.annotations.format import Overrides
     from demon_data.blendswap.opened_scene import open_scene, render_view, sample_preview_pairs

@@ -105,6 +105,7 @@ def test_a_resumed_complete_run_exits_0(kitchen, tmp_path, capsys):
     assert "0 new shards (1 already complete)" in printed and "fewer pairs than asked" not in printed
 
 
+@pytest.mark.slow
 def test_annotate_writes_the_annotation_and_says_when_its_preview_samples_nothing(kitchen, tmp_path, capsys,
                                                                                   monkeypatch):
     from demon_data.blendswap import opened_scene

@@ -32,6 +32,7 @@ def _centre(camera):
     return geometry.camera_center(np.asarray(camera.R), np.asarray(camera.t))
 
 
+@pytest.mark.slow
 def test_region_is_uniform_over_the_union_without_exclusions():
     a, b = Box((0, 0, 0), (2, 2, 2)), Box((1, 0, 0), (2, 2, 2))  # overlap x in [0, 1]: 4 of 12 units
     hole = Box((-0.5, 0, 0), (0.4, 0.4, 0.4))
@@ -44,6 +45,7 @@ def test_region_is_uniform_over_the_union_without_exclusions():
     assert abs(overlap - 4 / (12 - 0.064)) < 0.03  # counted once, not twice (that would be 8/16)
 
 
+@pytest.mark.slow
 def test_cameras_and_targets_lie_in_their_volumes(pairs, kitchen):
     found, _ = pairs
     _, notes = kitchen
@@ -134,6 +136,7 @@ def test_angle_distribution_near_table1():
     assert 15 < np.mean(triangulation) < 25 and 7 < np.std(triangulation) < 18  # paper 20.1 / 13.6
 
 
+@pytest.mark.slow
 def test_n_view_samples_share_the_key_camera_and_target_and_keep_sources_apart(kitchen):
     space, notes = kitchen
     sampler = PairSampler(space, notes, 64, 48)

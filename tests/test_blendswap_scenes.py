@@ -45,6 +45,7 @@ def glass_scene(tmp_path_factory):
     return directory, room, pane, block
 
 
+@pytest.mark.slow
 def test_depth_behind_glass_is_what_the_image_shows(glass_scene):
     directory, room, pane, block = glass_scene
     samples, result = _render(directory, "--n", "1", "--samples", "16", "--depth2", "--seed", "1")
@@ -80,6 +81,7 @@ def dark_scene(tmp_path_factory):
     return directory
 
 
+@pytest.mark.slow
 def test_exposure_brings_a_dark_room_to_mid_grey(dark_scene):
     exposed, result = _render(dark_scene, "--n", "1", "--samples", "8", "--seed", "2")
     plain, _ = _render(dark_scene, "--n", "1", "--samples", "8", "--seed", "2", "--no-auto-exposure")

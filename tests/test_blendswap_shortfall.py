@@ -2,6 +2,7 @@
 preview framed on the volumes (trimesh scenes, no Blender)."""
 
 import numpy as np
+import pytest
 import trimesh
 from PIL import Image
 
@@ -62,6 +63,7 @@ def _room_on_a_huge_ground():
     return SceneSpace(trimesh.util.concatenate(boxes))
 
 
+@pytest.mark.slow
 def test_the_preview_frames_the_volumes_not_the_scene(tmp_path):
     space = _room_on_a_huge_ground()
     cameras, look_at = Box((-0.8, -0.5, 1.5), (2.0, 1.6, 0.8)), Box((0.8, 0.6, 0.8), (1.6, 1.0, 1.0))

@@ -32,6 +32,7 @@ def assert_same(first, second):
             np.testing.assert_array_equal(pair_fields(first[key])[name], pair_fields(second[key])[name])
 
 
+@pytest.mark.slow
 def test_readers_take_a_folder_url_and_give_what_the_folder_gives(synth_set, serve, tmp_path, capsys):
     url = serve(synth_set.parent) + "set/"
     assert_same(samples(str(synth_set)), samples(url))

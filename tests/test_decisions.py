@@ -310,6 +310,7 @@ def test_synth_records_each_camera_proposal(views, tmp_path):
     assert np.allclose(kept_poses, sample_poses(tmp_path / "out"))
 
 
+@pytest.mark.slow
 def test_scenes11_records_each_camera_proposal(tmp_path):
     argv = ["render-scenes11", "--n", "2", "--seed", "8", "--size", "64x48", "--samples", "1", "--pairs-per-scene",
             "2", "--engine", "workbench", "--min-visible", "0.7", "--workers", "0", *QUIET]
@@ -324,6 +325,7 @@ def test_scenes11_records_each_camera_proposal(tmp_path):
     assert np.allclose(kept_poses, sample_poses(tmp_path / "out"))
 
 
+@pytest.mark.slow
 def test_blendswap_records_each_camera_proposal_and_rendered_sample(tmp_path):
     scenes = tmp_path / "scenes"
     assert run("make-demo-scenes", "--out", scenes, "--rooms", "kitchen", "--quiet") == 0

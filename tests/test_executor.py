@@ -51,6 +51,7 @@ def _job(tmp_path, **params):
     return Job("toy", "train", 6, 2, counting_unit, {"markers": str(markers), "fail": [], "failures": 0, **params})
 
 
+@pytest.mark.slow
 def test_one_worker_and_two_workers_write_identical_shards(tmp_path):
     assert run_cli(*SYNTH, "--out", tmp_path / "inline", "--workers", 0) == 0
     assert run_cli(*SYNTH, "--out", tmp_path / "pool", "--workers", 2) == 0

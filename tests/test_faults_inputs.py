@@ -361,12 +361,15 @@ CASES = [
 ]
 NEEDS_BPY = {corrupt_texture_image, corrupt_mesh_asset, truncated_blend, annotation_not_json,
              bad_annotation_among_good_ones}
+SLOW = {bad_annotation_among_good_ones}  # renders the good scenes
 
 def _params():
     for case in CASES:
         marks = []
         if case in NEEDS_BPY:
             marks = [pytest.mark.blender, pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy")]
+        if case in SLOW:
+            marks.append(pytest.mark.slow)
         yield pytest.param(case, id=case.__name__, marks=marks)
 
 

@@ -111,6 +111,7 @@ def _source_pair(sample, number):
     return pair
 
 
+@pytest.mark.slow
 def test_every_source_view_warps_into_the_key_view(sun3d_root, tmp_path, capsys):
     out = tmp_path / "views"
     assert run_cli("filter-sun3d", "--root", sun3d_root, "--out", out, "--views", 4, *COMMON) == 0
@@ -138,6 +139,7 @@ def test_every_source_view_warps_into_the_key_view(sun3d_root, tmp_path, capsys)
     assert run_cli("verify", out, "--quiet") == 0
 
 
+@pytest.mark.slow
 def test_partners_are_the_kept_pairs_of_shortest_and_longest_baseline(sun3d_root, tmp_path, capsys):
     # --views 3 draws from 2(N-1) = 4 kept partners per key frame: the pair filter's with --max-partners 4.
     assert run_cli("filter-sun3d", "--root", sun3d_root, "--out", tmp_path / "views", "--views", 3, *COMMON) == 0
@@ -171,6 +173,7 @@ def test_test_split_builds_n_view_test_sets(sun3d_root, tmp_path, capsys):
     assert json.loads((out / "manifest.json").read_text())["counters"]["test samples"] == 2
 
 
+@pytest.mark.slow
 def test_native_views_keep_the_cameras_size_and_k(sun3d_root, tmp_path, capsys):
     out = tmp_path / "native"
     assert run_cli("filter-sun3d", "--root", sun3d_root, "--out", out, "--views", 3, *COMMON, "--size", "native",

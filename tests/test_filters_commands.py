@@ -71,6 +71,7 @@ def _check_against_renderer(out_dir):
     return samples
 
 
+@pytest.mark.slow
 def test_filter_sun3d_train(roots, tmp_path, capsys):
     out = tmp_path / "sun3d"
     status, stdout, _ = _run(capsys, "filter-sun3d", "--root", str(roots / "sun3d"), "--out", str(out), *COMMON)
@@ -126,6 +127,7 @@ def test_unreadable_depth_is_counted_or_fatal(roots, tmp_path, capsys):
     assert status == 2 and victim in stderr and len(stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_filter_rgbd_train_and_default_test_sequences(roots, tmp_path, capsys):
     out = tmp_path / "rgbd"
     status, stdout, _ = _run(capsys, "filter-rgbd", "--root", str(roots / "tum"), "--out", str(out),

@@ -64,6 +64,7 @@ def _reference_decisions(sequence, references, **overrides):
     return _reasons(engine)
 
 
+@pytest.mark.slow
 def test_paper_preset_rejects_each_fault_for_its_reason(video, paper_decisions):
     sequence, R, t = video
     decisions, result = paper_decisions
@@ -129,6 +130,7 @@ def test_scores_match_an_independent_computation(video, paper_decisions):
     assert pair.scores["axis_angle"] == pytest.approx(np.degrees(np.arccos(cosine)), abs=1e-4)
 
 
+@pytest.mark.slow
 def test_random_partner_choice_is_seeded_and_bounded(video):
     sequence, _, _ = video
     settings = settings_for("paper", stride=5, max_partners=2)
@@ -144,6 +146,7 @@ def test_random_partner_choice_is_seeded_and_bounded(video):
     assert decided == counters["candidates"]
 
 
+@pytest.mark.slow
 def test_released_code_preset_groups(video):
     sequence, R, _ = video
     engine = SequenceFilter(sequence, settings_for("released-code", sharpness_window=2),
@@ -169,6 +172,7 @@ def test_released_code_preset_groups(video):
     assert any(p.scores["tested"] == "untested" for p in result.pairs)
 
 
+@pytest.mark.slow
 def test_subgrid_measurement_agrees_with_every_pixel(tmp_path):
     K, images, depths, R, t = synthetic.video_with_faults(24, (160, 120), seed=5)
     sun3d.write_sequence(str(tmp_path), "room/take_2", images, depths, K, R, t)

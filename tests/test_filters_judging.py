@@ -2,6 +2,7 @@
 synthetic sensor videos (rolling shutter, blur, depth noise) against single-pose renderings."""
 
 import numpy as np
+import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
@@ -134,6 +135,7 @@ def test_shutter_skew_from_frame_poses_matches_the_rows_own_poses():
     assert np.all(exact > 0.2) and np.allclose(skew, exact, atol=0.2), (skew, exact)  # one-sided differences
 
 
+@pytest.mark.slow
 def test_filter_rejects_pairs_it_cannot_judge_under_their_own_reason(tmp_path):
     from demon_data.pairs.engine import SequenceFilter
     from demon_data.pairs.presets import OFF, settings_for

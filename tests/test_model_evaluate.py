@@ -70,6 +70,7 @@ def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(sha
     assert expected <= set(header)
 
 
+@pytest.mark.slow
 def test_a_missing_prediction_names_the_key_or_is_skipped_and_counted(shards, tmp_path, capsys):
     keys = _write_scaled(shards, tmp_path / "P", 1.0)
     (tmp_path / "P" / f"{keys[1]}.npy").unlink()
@@ -83,6 +84,7 @@ def test_a_missing_prediction_names_the_key_or_is_skipped_and_counted(shards, tm
     assert json.loads((tmp_path / "m.json").read_text())["demon"]["scaled"]["pairs"] == 3
 
 
+@pytest.mark.slow
 def test_a_misshapen_prediction_and_an_unsaid_kind_are_one_line_errors(shards, tmp_path, capsys):
     keys = _write_scaled(shards, tmp_path / "P", 1.0)
     np.save(tmp_path / "P" / f"{keys[0]}.npy", np.zeros((48, 64), np.float32))

@@ -78,6 +78,7 @@ def shard_entries(manifest: bytes | str) -> list[dict]:
     return [{key: value for key, value in shard.items() if key != "timings"} for shard in shards]
 
 
+@pytest.mark.slow
 def test_a_set_written_to_s3_is_the_folders_byte_for_byte_and_verifies(s3, reference, capsys):
     assert run_cli(*SYNTH, "--out", "s3://writes/same") == 0
     output = capsys.readouterr()
@@ -111,6 +112,7 @@ def _kill_at(argv, point: str, when: int) -> int:
     return run_forked(run_killing_itself_at_upload, point, when, [str(arg) for arg in argv])
 
 
+@pytest.mark.slow
 def test_a_killed_run_leaves_only_complete_objects_and_its_rerun_completes_the_set(s3, reference):
     argv = [*SYNTH, "--out", "s3://writes/killed"]
     assert _kill_at(argv, "before-shard", 2) == -signal.SIGKILL
@@ -213,6 +215,7 @@ def test_an_upload_that_fails_once_is_made_again(s3, reference):
     assert failures and tars(objects(s3, "writes/flaky")) == tars(local_files(reference))
 
 
+@pytest.mark.slow
 def test_a_job_array_on_s3_merged_in_the_bucket_is_the_single_run(s3, reference, tmp_path, capsys):
     path = tmp_path / "decisions.jsonl"
     for task in (0, 1):

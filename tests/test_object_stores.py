@@ -55,6 +55,7 @@ def members(dataset):
     return [{name: value for name, value in record.items() if name != "__local_path__"} for record in dataset]
 
 
+@pytest.mark.slow
 def test_a_set_on_s3_reads_as_the_same_samples_and_verifies(s3, capsys):
     assert run_cli("verify", s3["url"], "--quiet") == 0
     assert "OK: 8 samples in 4 shards, 0 problems" in capsys.readouterr().out
@@ -75,6 +76,7 @@ def test_a_glob_and_a_brace_pattern_on_s3_name_the_manifests_shards(s3):
         reader.resolve_shards(s3["url"] + "/*.png")
 
 
+@pytest.mark.slow
 def test_stats_preview_card_index_and_the_trainer_stream_read_s3(s3, tmp_path, capsys):
     from demon_model.data import TrainStream, shard_sets
 

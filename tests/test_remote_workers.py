@@ -53,7 +53,7 @@ def names(folder) -> list[str]:
     return [path.name for path in sorted(folder.glob("*.tar"))]
 
 
-@pytest.fixture(params=["cut off once", "slow"])
+@pytest.fixture(params=["cut off once", pytest.param("slow", marks=pytest.mark.slow)])
 def intact(request, synth_set, serve, short_timeout):
     """``intact()`` -> the set's URL on a new server with a fault the reader recovers from."""
     if request.param == "cut off once":

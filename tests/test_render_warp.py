@@ -61,6 +61,7 @@ def _warp_error(sample: Sample) -> tuple[float, float]:
     return float(difference.mean()), float(mask.float().mean())
 
 
+@pytest.mark.slow
 def test_image2_warped_with_ground_truth_matches_image1():
     from demon_data.jobs.scenes11 import scenes11_unit
 
@@ -74,6 +75,7 @@ def test_image2_warped_with_ground_truth_matches_image1():
     assert max(errors) < 0.03, errors
 
 
+@pytest.mark.slow
 def test_every_source_view_of_four_warps_into_the_key_view():
     from demon_data.jobs.scenes11 import scenes11_unit
     from demon_data.sample import Sample

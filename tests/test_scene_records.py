@@ -114,6 +114,7 @@ def test_covisibility_agrees_with_warping_by_the_true_depth_and_motion(scenes):
         assert matrix[i, j] == pytest.approx(expected, abs=0.03), (i, j)
 
 
+@pytest.mark.slow
 def test_the_pair_filters_kept_pairs_have_the_scenes_scores(scenes, tmp_path):
     """The pair filter on the first video (18 of its kept pairs have both frames in one scene)."""
     root, out = scenes
@@ -195,11 +196,13 @@ def test_bad_scene_options_and_a_too_short_recording_are_one_line(tmp_path, caps
     assert "too short for one scene" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_scene_runs_are_byte_identical_and_resume_after_a_kill(scenes, tmp_path):
     root, out = scenes
     rerun_and_resume_give(out, ["filter-sun3d", "--root", str(root), *map(str, SCENE)], tmp_path)
 
 
+@pytest.mark.slow
 def test_inspection_commands_read_a_scene_set(scenes, tmp_path, capsys):
     root, out = scenes
     assert run_cli("stats", out, "--out", tmp_path / "stats.json", "--quiet") == 0

@@ -40,6 +40,7 @@ def scenes(argv, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_one_scene_record_per_block_with_every_view_and_pair(scenes):
     samples = list(iter_samples(str(scenes)))
     assert [sample.scene for sample in samples] == ["kitchen", "kitchen"]
@@ -75,6 +76,7 @@ def test_scene_renders_are_byte_identical_and_resume_after_a_kill(scenes, argv, 
     rerun_and_resume_give(scenes, argv, tmp_path)
 
 
+@pytest.mark.slow
 def test_rendered_scenes_are_indexed_and_rebuilt_from_their_options(scenes, demo, tmp_path, capsys):
     assert run_cli("index", scenes, "--out", tmp_path / "scenes.jsonl", "--quiet") == 0
     assert run_cli("rebuild", tmp_path / "scenes.jsonl", "--root", demo, "--out", tmp_path / "rebuilt", *SMALL) == 0

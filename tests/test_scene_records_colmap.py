@@ -146,6 +146,7 @@ def test_bad_scene_options_and_a_model_too_small_for_one_scene_are_one_line(tmp_
     assert "too short for one scene" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_colmap_scene_runs_are_byte_identical_and_resume_after_a_kill(model, tmp_path):
     dense, _, out = model
     argv = [str(arg) for arg in _argv(dense, "--size", "native", "--scene-views", 5)]

@@ -2,9 +2,12 @@
 command's options) and a synth run import neither trimesh, scipy nor h5py (bench/startup.py
 measures what that saves)."""
 
+import pytest
+
 from conftest import load_bench
 
 
+@pytest.mark.slow
 def test_a_synth_run_imports_no_mesh_library_scipy_or_h5py(tmp_path):
     startup = load_bench("startup")
     argv = ["synth", "--n", "1", "--size", "64x48", "--out", str(tmp_path / "s"), "--workers", "0", "--quiet"]

@@ -197,6 +197,7 @@ def _same_camera(sample):
     return sample
 
 
+@pytest.mark.slow
 def test_verify_stats_preview_and_export_h5_read_n_view_shards(tmp_path, capsys):
     import json
 

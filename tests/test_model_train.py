@@ -1,16 +1,14 @@
 """Training, evaluation and prediction on small synth pairs (128 x 96, batch 2, width 0.125).
 Training, evaluation and prediction run in this process (``train.main``, what ``python -m
 demon_model.train`` runs, and likewise ``evaluate.main`` and ``predict.main``); a run that resumes
-from a checkpoint runs as a command of its own, so that all it continues with comes from the
-checkpoint."""
+from a checkpoint runs in a process of its own forked from a clean one (``tests/forked.py``), so
+that all it continues with comes from the checkpoint."""
 
 import csv
 import dataclasses
 import json
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +16,13 @@ import pytest
 import torch
 
 from conftest import run_cli
+from forked import run_forked
 from demon_data.geometry import np as gnp
 from demon_data.shards import reader
 from demon_data import geometry
 from demon_model import baseline, data, evaluate, metrics, predict, runlog, scoring, train
 from demon_model import losses as L
 
-PY = sys.executable
 SMALL = ["--size", "128x96", "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard"]
 
 
@@ -43,9 +41,10 @@ def _train(shards, out, *extra):
 
 
 def _train_command(shards, out, *extra):
-    """Train in a process of its own, as a user (re)runs the command; the rows of train.csv."""
-    cmd = [PY, "-m", "demon_model.train", "--shards", shards, "--out", str(out), *SMALL, *extra]
-    subprocess.run(cmd, check=True, capture_output=True)
+    """Train in a process of its own that holds nothing of this process's runs (forked from the
+    forkserver, :mod:`forked`: a clean process that never trained), as a user (re)runs the
+    command; the rows of train.csv."""
+    assert run_forked(train.main, ["--shards", shards, "--out", str(out), *SMALL, *extra]) == 0
     return runlog.read(Path(out) / "train.csv")[1]
 
 

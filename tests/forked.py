@@ -11,7 +11,7 @@ import os
 PRELOAD = ["demon_data.shards.writer", "demon_data.cli"]
 
 
-def _child(function, args, environ: dict, cwd: str) -> None:
+def _child(function, args, environ: dict, cwd: str, stderr: str | None) -> None:
     os.setsid()
     # A command's default start method: its multiprocessing locks (tqdm's) are then not
     # registered with this test process's resource tracker, which would report those of a
@@ -20,20 +20,24 @@ def _child(function, args, environ: dict, cwd: str) -> None:
     devnull = os.open(os.devnull, os.O_RDWR)
     for fd in (0, 1, 2):
         os.dup2(devnull, fd)
+    if stderr is not None:
+        os.dup2(os.open(stderr, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644), 2)
     os.environ.clear()
     os.environ.update(environ)
     os.chdir(cwd)
     function(*args)
 
 
-def run_forked(function, *args, timeout: float = 300) -> int:
+def run_forked(function, *args, timeout: float = 300, stderr: str | None = None) -> int:
     """Call ``function(*args)`` (importable by name) in a new process in its own session, as
     ``start_new_session`` starts a command, with this process's environment and working
-    directory and its output discarded; its exit status (``sys.exit``'s code, 1 after an
-    exception, ``-9`` after SIGKILL)."""
+    directory, its standard error written to the file ``stderr`` when given and its other
+    output discarded; its exit status (``sys.exit``'s code, 1 after an exception, ``-9`` after
+    SIGKILL)."""
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(PRELOAD)
-    process = context.Process(target=_child, args=(function, args, dict(os.environ), os.getcwd()))
+    process = context.Process(target=_child, args=(function, args, dict(os.environ), os.getcwd(),
+                                                   None if stderr is None else str(stderr)))
     process.start()
     process.join(timeout)
     if process.exitcode is None:

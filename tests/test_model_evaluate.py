@@ -1,19 +1,20 @@
 """evaluate on predictions folders: any method's maps, the checkpoint's saved ones, bad folders.
 Scoring runs in this process (``evaluate.main``, what ``python -m demon_model.evaluate`` runs);
-the errors a user meets run as the command."""
+the errors a user meets run as the command would, in a process of its own (``tests/forked.py``)."""
 
 import json
 import subprocess
-import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import run_cli
+from forked import run_forked
 from demon_data.shards import reader
 from demon_model import evaluate, train
 
-PY = sys.executable
 EVAL = ["--size", "128x96"]
 
 
@@ -46,8 +47,12 @@ def _evaluate(capsys, *args):
 
 
 def _command(*args):
-    """Evaluate as the command a user types, for the error it stops with; the finished process."""
-    return subprocess.run([PY, "-m", "demon_model.evaluate", *EVAL, *args], capture_output=True, text=True)
+    """Evaluate as the command a user types, in a process of its own forked from a clean one
+    (:mod:`forked`), for the error it stops with: its exit status and standard error."""
+    with tempfile.TemporaryDirectory() as folder:
+        errors = Path(folder) / "stderr"
+        status = run_forked(evaluate.main, [*EVAL, *args], stderr=errors)
+        return subprocess.CompletedProcess(args, status, "", errors.read_text())
 
 
 def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(shards, tmp_path, capsys):

@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -27,6 +28,7 @@ from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_model import data, distributed, runlog
 from demon_model.train import main as train_main
+from forked import run_forked
 from remote_server import no_backoff, serve, synth_set  # noqa: F401  (fixtures)
 from test_deploy_torchrun import _free_port
 
@@ -181,12 +183,18 @@ TRAIN = ["--size", "64x64", "--batch-size", "2", "--width", "0.125", "--workers"
 
 
 def train(shards: str, out, steps: int, ranks: int = 1) -> subprocess.CompletedProcess:
-    """The trainer command on ``shards`` (two ranks: under torchrun, gloo), to its end by itself."""
-    launcher = ([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(ranks),
-                 "--master-port", str(_free_port())] if ranks > 1 else [sys.executable])
+    """The trainer on ``shards``, to its end by itself: one rank in a process of its own forked
+    from a clean one (:mod:`forked`), two ranks as the command under torchrun (gloo); its exit
+    status and standard error."""
+    argv = ["--shards", shards, "--out", str(out), "--steps", str(steps), *TRAIN]
+    if ranks == 1:
+        errors = Path(f"{out}.stderr")
+        return subprocess.CompletedProcess(argv, run_forked(train_main, argv, stderr=errors), "", errors.read_text())
+    launcher = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(ranks),
+                "--master-port", str(_free_port())]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}
-    return subprocess.run([*launcher, "-m", "demon_model.train", "--shards", shards, "--out", str(out),
-                           "--steps", str(steps), *TRAIN], capture_output=True, text=True, env=env, timeout=300)
+    return subprocess.run([*launcher, "-m", "demon_model.train", *argv], capture_output=True, text=True, env=env,
+                          timeout=300)
 
 
 def _train_rank(rank: int, port: int, argv: list[str]) -> None:

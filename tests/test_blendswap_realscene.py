@@ -48,7 +48,7 @@ def test_camera_volumes_lie_in_the_bedroom_not_on_the_terrace(annotated):
     assert proposal.free_space.floor_area > 2.0  # room to walk
 
 
-def test_pairs_verify_warp_and_are_exposed(annotated, tmp_path):
+def test_a_rendered_pair_verifies_warps_and_is_exposed(annotated, tmp_path):
     out = tmp_path / "shards"
     assert main(["render-blendswap", "--scenes", str(SCENE), "--annotations", str(annotated[3]), "--n", "1",
                  "--size", "64x48", "--samples", "8", "--depth2", "--workers", "0", "--quiet", "--out", str(out)]) == 0

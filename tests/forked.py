@@ -7,6 +7,9 @@ child does not import them again (about 2 s of CPU in every Python process that 
 
 import multiprocessing
 import os
+import subprocess
+import tempfile
+from pathlib import Path
 
 PRELOAD = ["demon_data.shards.writer", "demon_data.cli"]
 
@@ -45,3 +48,12 @@ def run_forked(function, *args, timeout: float = 300, stderr: str | None = None)
         process.join()
         raise TimeoutError(f"{function.__name__} still running after {timeout:g} s")
     return process.exitcode
+
+
+def run_forked_command(main, argv: list[str]) -> subprocess.CompletedProcess:
+    """A command's ``main(argv)`` run as :func:`run_forked` runs it: its exit status and standard
+    error, as a finished command's (``returncode``, ``stderr``)."""
+    with tempfile.TemporaryDirectory() as folder:
+        errors = Path(folder) / "stderr"
+        status = run_forked(main, argv, stderr=errors)
+        return subprocess.CompletedProcess(argv, status, "", errors.read_text())

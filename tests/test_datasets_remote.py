@@ -11,7 +11,7 @@ import pytest
 import webdataset as wds
 
 from conftest import run_cli
-from forked import run_forked
+from forked import run_forked_command
 from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_data.shards.reader import decode_member, iter_pair_samples, resolve_shards
@@ -128,13 +128,12 @@ def test_training_from_a_url_equals_training_from_the_folder(synth_set, serve, t
     bad = sorted(copy.glob("*.tar"))[1]
     bad.write_bytes(bad.read_bytes()[:-4096])
     url = serve(copy.parent) + "set/"
-    status = run_forked(train.main, ["--shards", url, "--out", str(tmp_path / "bad"), "--size", "64x64",
-                                     "--batch-size", "2", "--width", "0.125", "--workers", "0", "--no-tensorboard",
-                                     "--steps", "20", "--stage", "joint"], stderr=tmp_path / "stderr")
-    errors = (tmp_path / "stderr").read_text()
+    failed = run_forked_command(train.main, ["--shards", url, "--out", str(tmp_path / "bad"), "--size", "64x64",
+                                             "--batch-size", "2", "--width", "0.125", "--workers", "0",
+                                             "--no-tensorboard", "--steps", "20", "--stage", "joint"])
     expected = (f"error: {url}{bad.name}: truncated: {bad.stat().st_size} bytes, manifest says "
                 f"{(synth_set / bad.name).stat().st_size}; not used")
-    assert status == 2 and expected in errors and "Traceback" not in errors
+    assert failed.returncode == 2 and expected in failed.stderr and "Traceback" not in failed.stderr
 
 
 def test_a_shard_whose_manifest_cannot_be_fetched_is_not_read_unchecked(synth_set, serve, tmp_path):

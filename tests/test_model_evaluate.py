@@ -3,15 +3,12 @@ Scoring runs in this process (``evaluate.main``, what ``python -m demon_model.ev
 the errors a user meets run as the command would, in a process of its own (``tests/forked.py``)."""
 
 import json
-import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import run_cli
-from forked import run_forked
+from forked import run_forked_command
 from demon_data.shards import reader
 from demon_model import evaluate, train
 
@@ -49,10 +46,7 @@ def _evaluate(capsys, *args):
 def _command(*args):
     """Evaluate as the command a user types, in a process of its own forked from a clean one
     (:mod:`forked`), for the error it stops with: its exit status and standard error."""
-    with tempfile.TemporaryDirectory() as folder:
-        errors = Path(folder) / "stderr"
-        status = run_forked(evaluate.main, [*EVAL, *args], stderr=errors)
-        return subprocess.CompletedProcess(args, status, "", errors.read_text())
+    return run_forked_command(evaluate.main, [*EVAL, *args])
 
 
 def test_a_known_depth_error_scores_as_computed_by_hand_under_every_protocol(shards, tmp_path, capsys):

@@ -20,7 +20,6 @@ import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -28,7 +27,7 @@ from demon_data.errors import InputError
 from demon_data.shards import remote
 from demon_model import data, distributed, runlog
 from demon_model.train import main as train_main
-from forked import run_forked
+from forked import run_forked_command
 from remote_server import no_backoff, serve, synth_set  # noqa: F401  (fixtures)
 from test_deploy_torchrun import _free_port
 
@@ -188,8 +187,7 @@ def train(shards: str, out, steps: int, ranks: int = 1) -> subprocess.CompletedP
     status and standard error."""
     argv = ["--shards", shards, "--out", str(out), "--steps", str(steps), *TRAIN]
     if ranks == 1:
-        errors = Path(f"{out}.stderr")
-        return subprocess.CompletedProcess(argv, run_forked(train_main, argv, stderr=errors), "", errors.read_text())
+        return run_forked_command(train_main, argv)
     launcher = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(ranks),
                 "--master-port", str(_free_port())]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(sys.path)}

@@ -22,7 +22,6 @@ share) and what to change.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from pathlib import Path
 
@@ -62,7 +61,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from ..annotations.checks import looks_like_blend
-    from ..annotations.format import parse_annotation
+    from ..annotations.format import load_annotation
     from ..blendswap.free_space import FreeSpaceOptions
     from ..blendswap.opened_scene import open_scene, preview, sample_preview_pairs
     from ..blendswap.proposal import ProposalOptions, propose
@@ -89,11 +88,9 @@ def run(args) -> int:
     annotation = dataclasses.replace(proposal.annotation, name=args.name or args.scene.stem)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     partial = args.out.with_suffix(args.out.suffix + ".part")
-    text = annotation.dumps()
-    partial.write_text(text)
+    partial.write_text(annotation.dumps())
     os.replace(partial, args.out)
-    # The preview samples what a render will read: the written volumes, rounded as the file holds them.
-    annotation = parse_annotation(json.loads(text), str(args.out))
+    annotation = load_annotation(args.out)  # what a render reads: the volumes rounded as the file holds them
     pairs, sampler = sample_preview_pairs(scene, annotation, args.preview_pairs)
     preview_path = preview(args.preview or args.out.with_suffix(".png"), scene, annotation, pairs, args.samples,
                            sampler.free_space)
